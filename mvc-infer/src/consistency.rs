@@ -1,0 +1,695 @@
+//! The pose-differentiable ray-consistency loss of one view, with its exact gradient.
+//!
+//! For the ray of pixel `p` with observation `v_p` and depth samples `d_1 < ... < d_N`:
+//!
+//! - the sample points `p_i = R (d_i r_p - t)` (`r_p` the pixel's camera-frame ray, see
+//!   [`crate::geometry`]) read occupancies `o_i = T(occ, p_i)` (trilinear, [`crate::grid`]);
+//!   the emptiness is `x_i = 1 - o_i`;
+//! - the **event probabilities** are `q_i = P_{i-1} (1 - x_i)` (the ray stops at sample `i`)
+//!   and `q_{N+1} = P_N` (it escapes), with `P_0 = 1`, `P_i = x_1 ... x_i`;
+//! - the **event costs** are, for depth, `psi_i = |d_p - d_i|` and `psi_{N+1} = |d_max - d_p|`
+//!   (`d_max` the background depth); for a mask with foreground probability `m_p` (1 = object),
+//!   `psi_i = 1 - m_p` and `psi_{N+1} = m_p` (the paper's `|s_p - 1(i <= N)|`; the original
+//!   code stored the complement, 1 = background);
+//! - the per-pixel loss is `L_p = w_p sum_i q_i psi_i`, with `w_p = 1` on foreground pixels and
+//!   the background weight on background ones (depth `>= d_max`, or `m_p < 0.5`); the view loss
+//!   is the mean of `L_p` over the pixels.
+//!
+//! # The exact gradient
+//!
+//! With `C_k` the expected cost of a ray that has reached sample `k`,
+//! `C_{N+1} = psi_{N+1}` and `C_k = psi_k + x_k (C_{k+1} - psi_k)`, the gradient is
+//! `dL_p / dx_k = w_p P_{k-1} (C_{k+1} - psi_k)`: one forward sweep (the `P`) and one backward
+//! sweep (the `C`), with no division. (The original code divided `sum_{i>=k} (psi_{i+1} - psi_i)
+//! P_i` by `x_k` clamped to 1e-8, which is wrong where a sample is fully occupied.) The `C_k` are
+//! convex combinations of costs, so the sweep is also free of cancellation.
+//!
+//! Then `dL/do_i = -dL/dx_i`; the trilinear weights scatter it to the 8 corners, and the
+//! trilinear spatial gradient gives `g_i = dL/dp_i`, whence `dL/dt = -R^T sum_i g_i` and
+//! `dL/dR = sum_i g_i (d_i r_p - t)^T`, which [`PoseGradient`] chains into a quaternion or
+//! azimuth and elevation.
+//!
+//! Only the samples whose 8 corners are not all outside the grid are visited (a slab test per
+//! ray); the others have `x_i = 1` and contribute nothing. All functions take shared
+//! references and write only into caller buffers, so views can be evaluated from several threads
+//! at once (one gradient buffer per thread).
+
+use crate::error::{Error, Input, check_finite, check_len};
+use crate::geometry::{Intrinsics, Mat3, Pose, Vec3};
+use crate::grid::{Grid, corner_weights, interpolate};
+
+/// The largest number of depth samples per ray (the per-ray sweep keeps two values per sample
+/// on the stack: 2 KiB).
+pub const MAX_DEPTH_SAMPLES: usize = 256;
+/// The default depth range of the samples (grid units): the object at distance 4 spans [3, 5].
+pub const DEFAULT_DEPTH_RANGE: (f32, f32) = (2.0, 6.0);
+/// The default number of depth samples per ray (the paper's N = 80; the original code used 81).
+pub const DEFAULT_DEPTH_SAMPLE_COUNT: usize = 80;
+/// The depth of a pixel that sees no object.
+pub const DEFAULT_BACKGROUND_DEPTH: f32 = 20.0;
+/// The default weight of background pixels in the loss (the original experiments' `bgWt`).
+pub const DEFAULT_BACKGROUND_WEIGHT: f32 = 0.2;
+
+/// A validated list of depth samples: non-empty, finite, strictly increasing, at most
+/// [`MAX_DEPTH_SAMPLES`] long.
+#[derive(Clone, Copy, Debug)]
+pub struct DepthSamples<'a> {
+    depths: &'a [f32],
+}
+
+impl<'a> DepthSamples<'a> {
+    /// Validates a list of depths.
+    ///
+    /// # Errors
+    /// [`Error::EmptyDepthSamples`], [`Error::NonFinite`], [`Error::UnsortedDepthSamples`] or
+    /// [`Error::TooManyDepthSamples`].
+    pub fn new(depths: &'a [f32]) -> Result<DepthSamples<'a>, Error> {
+        if depths.is_empty() {
+            return Err(Error::EmptyDepthSamples);
+        }
+        if depths.len() > MAX_DEPTH_SAMPLES {
+            return Err(Error::TooManyDepthSamples {
+                count: depths.len(),
+            });
+        }
+        check_finite(depths, Input::DepthSamples)?;
+        if depths.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(Error::UnsortedDepthSamples);
+        }
+        Ok(DepthSamples { depths })
+    }
+
+    /// Fills `out` with `out.len()` depths evenly spaced from `near` to `far` (both included)
+    /// and validates them.
+    ///
+    /// # Errors
+    /// As [`DepthSamples::new`] (e.g. `near >= far` with two or more samples).
+    pub fn linspace(near: f32, far: f32, out: &'a mut [f32]) -> Result<DepthSamples<'a>, Error> {
+        let n = out.len();
+        let step = if n > 1 {
+            (far - near) / (n - 1) as f32
+        } else {
+            0.0
+        };
+        for (i, d) in out.iter_mut().enumerate() {
+            *d = near + step * i as f32;
+        }
+        if let (true, Some(last)) = (n > 1, out.last_mut()) {
+            *last = far;
+        }
+        DepthSamples::new(out)
+    }
+
+    /// The depths.
+    pub fn as_slice(&self) -> &'a [f32] {
+        self.depths
+    }
+}
+
+/// An observed image of the view: depth (grid units along the camera z axis, the background
+/// depth where no object is seen) or mask (foreground probability, 1 = object), one value per
+/// pixel in row-major order (`v * width + u`).
+#[derive(Clone, Copy, Debug)]
+pub enum Observation<'a> {
+    /// A depth image.
+    Depth(&'a [f32]),
+    /// A foreground mask (1 = object, 0 = background; soft values allowed).
+    Mask(&'a [f32]),
+}
+
+impl Observation<'_> {
+    fn values(&self) -> &[f32] {
+        match self {
+            Observation::Depth(v) | Observation::Mask(v) => v,
+        }
+    }
+}
+
+/// The loss's settings: depth samples, background depth and background weight.
+#[derive(Clone, Copy, Debug)]
+pub struct RaySettings<'a> {
+    depths: DepthSamples<'a>,
+    background_depth: f32,
+    background_weight: f32,
+}
+
+impl<'a> RaySettings<'a> {
+    /// Settings from their parts.
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] or [`Error::InvalidSetting`] for a non-finite background depth, or a
+    /// background weight that is negative or not finite.
+    pub fn new(
+        depths: DepthSamples<'a>,
+        background_depth: f32,
+        background_weight: f32,
+    ) -> Result<RaySettings<'a>, Error> {
+        if !background_depth.is_finite() || !background_weight.is_finite() {
+            return Err(Error::NonFinite {
+                input: Input::Setting,
+            });
+        }
+        if background_weight < 0.0 {
+            return Err(Error::InvalidSetting);
+        }
+        Ok(RaySettings {
+            depths,
+            background_depth,
+            background_weight,
+        })
+    }
+
+    /// The default settings over the given samples: background depth 20, background weight 0.2.
+    pub fn with_defaults(depths: DepthSamples<'a>) -> RaySettings<'a> {
+        RaySettings {
+            depths,
+            background_depth: DEFAULT_BACKGROUND_DEPTH,
+            background_weight: DEFAULT_BACKGROUND_WEIGHT,
+        }
+    }
+
+    /// The depth samples.
+    pub fn depths(&self) -> &'a [f32] {
+        self.depths.depths
+    }
+
+    /// The background depth `d_max`.
+    pub fn background_depth(&self) -> f32 {
+        self.background_depth
+    }
+
+    /// The weight of background pixels.
+    pub fn background_weight(&self) -> f32 {
+        self.background_weight
+    }
+}
+
+/// One view to check a shape against: its camera, its pose and its observed image.
+#[derive(Clone, Copy, Debug)]
+pub struct View<'a> {
+    /// The camera of the observation image.
+    pub intrinsics: Intrinsics,
+    /// The pose of the camera relative to the shape.
+    pub pose: Pose,
+    /// The observed depth or mask, `intrinsics.width * intrinsics.height` values.
+    pub observation: Observation<'a>,
+}
+
+/// The gradient of a view loss with respect to the pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseGradient {
+    /// `dL/dR`, with respect to the entries of the rotation matrix.
+    pub rotation: Mat3,
+    /// `dL/dt`.
+    pub translation: Vec3,
+}
+
+impl PoseGradient {
+    /// The gradient with respect to the four components of a quaternion `q` (not necessarily
+    /// unit) whose normalisation is the pose's rotation; see
+    /// [`crate::geometry::quaternion_gradient`].
+    ///
+    /// # Errors
+    /// As [`crate::geometry::Quat::new`] for `q`.
+    pub fn quaternion(&self, q: [f32; 4]) -> Result<[f32; 4], Error> {
+        crate::geometry::quaternion_gradient(q, &self.rotation)
+    }
+
+    /// The gradient with respect to the azimuth and elevation (radians) of a pose built by
+    /// [`Pose::look_at`].
+    pub fn azimuth_elevation(&self, azimuth: f32, elevation: f32) -> (f32, f32) {
+        crate::geometry::azimuth_elevation_gradient(azimuth, elevation, &self.rotation)
+    }
+}
+
+/// The per-pixel quantities of the loss.
+#[derive(Clone, Copy)]
+struct PixelCost {
+    /// `|d_p - d_i|` is `(psi_target - d_i).abs()` for depth; a constant for masks.
+    kind: CostKind,
+    /// `psi_{N+1}`.
+    escape: f32,
+    /// `w_p`.
+    weight: f32,
+}
+
+#[derive(Clone, Copy)]
+enum CostKind {
+    Depth(f32),
+    Constant(f32),
+}
+
+impl PixelCost {
+    fn new(obs: &Observation<'_>, index: usize, settings: &RaySettings<'_>) -> PixelCost {
+        match *obs {
+            Observation::Depth(d) => {
+                let d = d.get(index).copied().unwrap_or(settings.background_depth);
+                let background = d >= settings.background_depth;
+                PixelCost {
+                    kind: CostKind::Depth(d),
+                    escape: (settings.background_depth - d).abs(),
+                    weight: if background {
+                        settings.background_weight
+                    } else {
+                        1.0
+                    },
+                }
+            }
+            Observation::Mask(m) => {
+                let m = m.get(index).copied().unwrap_or(0.0);
+                PixelCost {
+                    kind: CostKind::Constant(1.0 - m),
+                    escape: m,
+                    weight: if m < 0.5 {
+                        settings.background_weight
+                    } else {
+                        1.0
+                    },
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn at(&self, depth: f32) -> f32 {
+        match self.kind {
+            CostKind::Depth(d) => (d - depth).abs(),
+            CostKind::Constant(c) => c,
+        }
+    }
+}
+
+/// What one pass over the pixels accumulates.
+struct Totals {
+    loss: f32,
+    /// `sum over rays of (sum_i d_i g_i) r_p^T`.
+    rot: Mat3,
+    /// `sum over all samples of g_i`.
+    sum_g: Vec3,
+}
+
+/// Checks the inputs shared by every entry point.
+fn check_view(view: &View<'_>) -> Result<(), Error> {
+    view.intrinsics.validate()?;
+    view.pose.validate()?;
+    let obs = view.observation.values();
+    check_len(obs.len(), view.intrinsics.pixels(), Input::Observation)?;
+    check_finite(obs, Input::Observation)
+}
+
+/// The range `[lo, hi)` of sample indices whose points may read a nonzero value: the ray's
+/// interval inside the grid's padded box (a little enlarged, so rounding never drops a sample).
+#[inline]
+fn sample_range(grid: &Grid<'_>, origin: Vec3, dir: Vec3, depths: &[f32]) -> (usize, usize) {
+    // Some corner is inside iff -1 < g < G on each axis: |c| < 1 + 2 / (G - 1).
+    let bound = 1.0 + 1.0 / grid.scale() + 1e-4;
+    let (mut t0, mut t1) = (f32::NEG_INFINITY, f32::INFINITY);
+    for (o, d) in [(origin.x, dir.x), (origin.y, dir.y), (origin.z, dir.z)] {
+        if d.abs() < 1e-12 {
+            if o.abs() >= bound {
+                return (0, 0);
+            }
+        } else {
+            let (a, b) = ((-bound - o) / d, (bound - o) / d);
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+        }
+    }
+    if t0.is_nan() || t1.is_nan() || t0 > t1 {
+        return (0, 0);
+    }
+    let lo = depths.partition_point(|&d| d < t0);
+    let hi = depths.partition_point(|&d| d <= t1);
+    (lo, hi.max(lo))
+}
+
+/// One pass over every pixel: the loss, and with `GRAD` the gradients.
+fn sweep<const GRAD: bool>(
+    grid: &Grid<'_>,
+    view: &View<'_>,
+    settings: &RaySettings<'_>,
+    grid_grad: &mut [f32],
+) -> Totals {
+    let k = &view.intrinsics;
+    let r = view.pose.rotation.to_matrix();
+    let t = view.pose.translation;
+    let origin = -r.mul_vec(t);
+    let depths = settings.depths();
+    let npix = k.pixels() as f32;
+    let scale = grid.scale();
+    let mut totals = Totals {
+        loss: 0.0,
+        rot: Mat3::ZERO,
+        sum_g: Vec3::ZERO,
+    };
+    // Per-ray scratch: emptiness and transmittance before each visited sample.
+    let mut xs = [0.0f32; MAX_DEPTH_SAMPLES];
+    let mut ps = [0.0f32; MAX_DEPTH_SAMPLES];
+    for v in 0..k.height {
+        for u in 0..k.width {
+            let index = v * k.width + u;
+            let cost = PixelCost::new(&view.observation, index, settings);
+            let ray = k.ray(u, v);
+            let dir = r.mul_vec(ray);
+            let (lo, hi) = sample_range(grid, origin, dir, depths);
+            let visited = &depths[lo..hi];
+
+            // Forward: L_p = sum_i P_{i-1} o_i psi_i + P_N psi_{N+1}.
+            let mut trans = 1.0f32;
+            let mut lp = 0.0f32;
+            for (n, &d) in visited.iter().enumerate() {
+                let o = match grid.locate(origin + dir * d) {
+                    Some(cell) => interpolate(&grid.corner_values(&cell), cell.frac).0,
+                    None => 0.0,
+                };
+                lp += trans * o * cost.at(d);
+                if GRAD {
+                    xs[n] = 1.0 - o;
+                    ps[n] = trans;
+                }
+                trans *= 1.0 - o;
+            }
+            lp += trans * cost.escape;
+            totals.loss += cost.weight * lp;
+
+            if !GRAD {
+                continue;
+            }
+            // Backward: C = psi_{N+1}; dL/dx_k = P_{k-1} (C_{k+1} - psi_k).
+            let coef = cost.weight / npix;
+            let mut c_next = cost.escape;
+            let (mut g_sum, mut gd_sum) = (Vec3::ZERO, Vec3::ZERO);
+            for (n, &d) in visited.iter().enumerate().rev() {
+                let psi = cost.at(d);
+                let dx = ps[n] * (c_next - psi);
+                c_next = psi + xs[n] * (c_next - psi);
+                let d_occ = -dx * coef;
+                if d_occ == 0.0 {
+                    continue;
+                }
+                let Some(cell) = grid.locate(origin + dir * d) else {
+                    continue;
+                };
+                let (_, dg) = interpolate(&grid.corner_values(&cell), cell.frac);
+                scatter(grid, &cell, d_occ, grid_grad);
+                let g = dg * (d_occ * scale);
+                g_sum += g;
+                gd_sum += g * d;
+            }
+            totals.rot = totals.rot.add(&Mat3::outer(gd_sum, ray));
+            totals.sum_g += g_sum;
+        }
+    }
+    totals.loss /= npix;
+    totals
+}
+
+/// Adds `d_occ` times the trilinear weights of `cell` to the gradient buffer.
+#[inline(always)]
+fn scatter(grid: &Grid<'_>, cell: &crate::grid::Cell, d_occ: f32, grad: &mut [f32]) {
+    let w = corner_weights(cell.frac);
+    if grid.interior(cell) {
+        let g = grid.size();
+        let b = grid.flat(cell);
+        let offsets = [0, 1, g, g + 1, g * g, g * g + 1, g * g + g, g * g + g + 1];
+        for (off, wc) in offsets.iter().zip(w.iter()) {
+            if let Some(slot) = grad.get_mut(b + off) {
+                *slot += d_occ * wc;
+            }
+        }
+    } else {
+        for (corner, wc) in w.iter().enumerate() {
+            if let Some(slot) = grid
+                .corner_index(cell, corner)
+                .and_then(|i| grad.get_mut(i))
+            {
+                *slot += d_occ * wc;
+            }
+        }
+    }
+}
+
+/// The consistency loss of one view: the mean over pixels of the weighted expected event cost.
+///
+/// # Errors
+/// [`Error::BufferSize`] if the observation does not have one value per pixel,
+/// [`Error::NonFinite`] for a non-finite observation or translation,
+/// [`Error::DegenerateIntrinsics`] for bad intrinsics.
+pub fn loss(grid: &Grid<'_>, view: &View<'_>, settings: &RaySettings<'_>) -> Result<f32, Error> {
+    check_view(view)?;
+    Ok(sweep::<false>(grid, view, settings, &mut []).loss)
+}
+
+/// The consistency loss of one view and its exact gradient: `grid_grad` (`G^3` values, laid out
+/// as the grid) is **incremented** by `dL/docc`, so the gradients of several views of one shape
+/// can be accumulated into one buffer; the pose gradient is returned.
+///
+/// # Errors
+/// As [`loss`], and [`Error::BufferSize`] if `grid_grad` does not have `G^3` values.
+pub fn loss_and_gradient(
+    grid: &Grid<'_>,
+    view: &View<'_>,
+    settings: &RaySettings<'_>,
+    grid_grad: &mut [f32],
+) -> Result<(f32, PoseGradient), Error> {
+    check_view(view)?;
+    check_len(grid_grad.len(), grid.values().len(), Input::GridGradient)?;
+    let totals = sweep::<true>(grid, view, settings, grid_grad);
+    let r = view.pose.rotation.to_matrix();
+    let t = view.pose.translation;
+    // dL/dR = sum_i g_i (d_i r_p - t)^T; dL/dt = -R^T sum_i g_i.
+    let rotation = totals.rot.add(&Mat3::outer(totals.sum_g, t).scale(-1.0));
+    let translation = -r.transpose().mul_vec(totals.sum_g);
+    Ok((
+        totals.loss,
+        PoseGradient {
+            rotation,
+            translation,
+        },
+    ))
+}
+
+/// The expected depth `sum_i q_i d_i + q_{N+1} d_max` and the expected mask `1 - q_{N+1}` of
+/// every pixel of a camera at `pose`, for figures. Either output may be empty to skip it;
+/// otherwise each holds one value per pixel, row-major.
+///
+/// # Errors
+/// [`Error::BufferSize`] for an output of the wrong size, and the intrinsics and pose errors of
+/// [`loss`].
+pub fn expected_images(
+    grid: &Grid<'_>,
+    intrinsics: &Intrinsics,
+    pose: &Pose,
+    settings: &RaySettings<'_>,
+    depth_out: &mut [f32],
+    mask_out: &mut [f32],
+) -> Result<(), Error> {
+    intrinsics.validate()?;
+    pose.validate()?;
+    let npix = intrinsics.pixels();
+    for out in [&*depth_out, &*mask_out] {
+        if !out.is_empty() {
+            check_len(out.len(), npix, Input::Output)?;
+        }
+    }
+    let r = pose.rotation.to_matrix();
+    let origin = -r.mul_vec(pose.translation);
+    let depths = settings.depths();
+    for v in 0..intrinsics.height {
+        for u in 0..intrinsics.width {
+            let dir = r.mul_vec(intrinsics.ray(u, v));
+            let (lo, hi) = sample_range(grid, origin, dir, depths);
+            let (mut trans, mut depth) = (1.0f32, 0.0f32);
+            for &d in &depths[lo..hi] {
+                let o = grid.sample(origin + dir * d).value;
+                depth += trans * o * d;
+                trans *= 1.0 - o;
+            }
+            depth += trans * settings.background_depth;
+            let index = v * intrinsics.width + u;
+            if let Some(slot) = depth_out.get_mut(index) {
+                *slot = depth;
+            }
+            if let Some(slot) = mask_out.get_mut(index) {
+                *slot = 1.0 - trans;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The event probabilities of the ray of pixel `(u, v)`: `out[i] = q_{i+1}` for the `N` depth
+/// samples and `out[N] = q_{N+1}` (the ray escapes). They sum to 1 (for occupancies in [0, 1]).
+///
+/// # Errors
+/// [`Error::BufferSize`] if `out` does not have `N + 1` values or `(u, v)` is outside the image,
+/// and the intrinsics and pose errors of [`loss`].
+pub fn event_probabilities(
+    grid: &Grid<'_>,
+    intrinsics: &Intrinsics,
+    pose: &Pose,
+    settings: &RaySettings<'_>,
+    pixel: (usize, usize),
+    out: &mut [f32],
+) -> Result<(), Error> {
+    intrinsics.validate()?;
+    pose.validate()?;
+    let depths = settings.depths();
+    check_len(out.len(), depths.len() + 1, Input::Events)?;
+    let (u, v) = pixel;
+    if u >= intrinsics.width || v >= intrinsics.height {
+        return Err(Error::BufferSize {
+            input: Input::Output,
+            expected: intrinsics.pixels(),
+            actual: v.saturating_mul(intrinsics.width).saturating_add(u),
+        });
+    }
+    let r = pose.rotation.to_matrix();
+    let origin = -r.mul_vec(pose.translation);
+    let dir = r.mul_vec(intrinsics.ray(u, v));
+    let mut trans = 1.0f32;
+    for (slot, &d) in out.iter_mut().zip(depths.iter()) {
+        let o = grid.sample(origin + dir * d).value;
+        *slot = trans * o;
+        trans *= 1.0 - o;
+    }
+    if let Some(last) = out.last_mut() {
+        *last = trans;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Quat;
+
+    const G: usize = 8;
+
+    fn ball() -> [f32; G * G * G] {
+        let mut v = [0.0; G * G * G];
+        for (n, val) in v.iter_mut().enumerate() {
+            let c = |i: usize| -1.0 + 2.0 * i as f32 / (G - 1) as f32;
+            let (x, y, z) = (c(n % G), c((n / G) % G), c(n / (G * G)));
+            *val = if x * x + y * y + z * z < 0.5 {
+                0.9
+            } else {
+                0.05
+            };
+        }
+        v
+    }
+
+    fn depths() -> [f32; 40] {
+        let mut d = [0.0; 40];
+        DepthSamples::linspace(2.0, 6.0, &mut d).unwrap();
+        d
+    }
+
+    #[test]
+    fn ball_seen_by_its_own_render_beats_an_empty_guess() {
+        let vals = ball();
+        let grid = Grid::new(&vals, G).unwrap();
+        let d = depths();
+        let settings = RaySettings::with_defaults(DepthSamples::new(&d).unwrap());
+        let k = Intrinsics::new(8.0, 8.0, 4.0, 4.0, 8, 8).unwrap();
+        let pose = Pose::look_at(0.3, 0.2, 4.0);
+        let mut depth = [0.0; 64];
+        expected_images(&grid, &k, &pose, &settings, &mut depth, &mut []).unwrap();
+        let view = View {
+            intrinsics: k,
+            pose,
+            observation: Observation::Depth(&depth),
+        };
+        let good = loss(&grid, &view, &settings).unwrap();
+        let empty = [0.0f32; G * G * G];
+        let bad = loss(&Grid::new(&empty, G).unwrap(), &view, &settings).unwrap();
+        assert!(good < bad, "{good} vs {bad}");
+    }
+
+    #[test]
+    fn events_sum_to_one() {
+        let vals = ball();
+        let grid = Grid::new(&vals, G).unwrap();
+        let d = depths();
+        let settings = RaySettings::with_defaults(DepthSamples::new(&d).unwrap());
+        let mut q = [0.0; 41];
+        let pose = Pose::look_at(1.0, -0.2, 4.0);
+        event_probabilities(
+            &grid,
+            &Intrinsics::DEFAULT,
+            &pose,
+            &settings,
+            (16, 15),
+            &mut q,
+        )
+        .unwrap();
+        let s: f32 = q.iter().sum();
+        assert!((s - 1.0).abs() < 1e-5, "{s}");
+        assert!(q[40] < 0.5, "the central ray should hit the ball");
+    }
+
+    #[test]
+    fn gradient_accumulates_and_bad_inputs_are_errors() {
+        let vals = ball();
+        let grid = Grid::new(&vals, G).unwrap();
+        let d = depths();
+        let settings = RaySettings::with_defaults(DepthSamples::new(&d).unwrap());
+        let k = Intrinsics::new(8.0, 8.0, 4.0, 4.0, 8, 8).unwrap();
+        let mask = [1.0; 64];
+        let view = View {
+            intrinsics: k,
+            pose: Pose::look_at(0.0, 0.0, 4.0),
+            observation: Observation::Mask(&mask),
+        };
+        let mut g1 = [0.0; G * G * G];
+        let (l, _) = loss_and_gradient(&grid, &view, &settings, &mut g1).unwrap();
+        assert!((l - loss(&grid, &view, &settings).unwrap()).abs() < 1e-7);
+        let mut g2 = g1;
+        loss_and_gradient(&grid, &view, &settings, &mut g2).unwrap();
+        assert!(
+            g1.iter()
+                .zip(g2.iter())
+                .all(|(a, b)| (2.0 * a - b).abs() < 1e-6)
+        );
+        assert!(g1.iter().any(|&g| g != 0.0));
+
+        let short = [1.0; 63];
+        let bad = View {
+            observation: Observation::Mask(&short),
+            ..view
+        };
+        assert!(matches!(
+            loss(&grid, &bad, &settings),
+            Err(Error::BufferSize { .. })
+        ));
+        let nan = [f32::NAN; 64];
+        let bad = View {
+            observation: Observation::Depth(&nan),
+            ..view
+        };
+        assert!(matches!(
+            loss(&grid, &bad, &settings),
+            Err(Error::NonFinite { .. })
+        ));
+        let mut small = [0.0; 3];
+        assert!(loss_and_gradient(&grid, &view, &settings, &mut small).is_err());
+        let bad = View {
+            pose: Pose {
+                rotation: Quat::IDENTITY,
+                translation: Vec3::new(f32::INFINITY, 0.0, 0.0),
+            },
+            ..view
+        };
+        assert!(loss(&grid, &bad, &settings).is_err());
+        assert_eq!(
+            DepthSamples::new(&[]).unwrap_err(),
+            Error::EmptyDepthSamples
+        );
+        assert_eq!(
+            DepthSamples::new(&[1.0, 1.0]).unwrap_err(),
+            Error::UnsortedDepthSamples
+        );
+        assert!(RaySettings::new(DepthSamples::new(&d).unwrap(), 20.0, -1.0).is_err());
+    }
+}

@@ -1,0 +1,50 @@
+//! `mvc-infer`: single-image shape and pose prediction and the pose-differentiable
+//! ray-consistency loss of "Multi-view Consistency as Supervisory Signal for Learning Shape and
+//! Pose Prediction" (Tulsiani, Efros, Malik, CVPR 2018), for firmware and WebAssembly.
+//!
+//! `#![no_std]`, no allocation, no `unsafe`, no panics on any input: every fallible function
+//! returns [`Error`].
+//!
+//! The data flow, module by module:
+//! - [`geometry`]: the conventions (frames, pose, azimuth and elevation, pixels, quaternions);
+//! - [`grid`]: the voxel grid's layout and trilinear sampling;
+//! - [`consistency`]: how well an occupancy grid seen from a pose explains a depth or mask
+//!   image, with the exact gradient with respect to every voxel and the pose.
+//!
+//! # Example
+//! ```
+//! use mvc_infer::consistency::{self, DepthSamples, Observation, RaySettings, View};
+//! use mvc_infer::geometry::{Intrinsics, Pose};
+//! use mvc_infer::grid::Grid;
+//!
+//! let g = 32;
+//! let occupancy = vec![0.1f32; g * g * g]; // a faint fog filling the cube
+//! let grid = Grid::new(&occupancy, g)?;
+//! let mut buf = [0.0f32; 80];
+//! let settings = RaySettings::with_defaults(DepthSamples::linspace(2.0, 6.0, &mut buf)?);
+//! let mask = vec![0.0f32; 32 * 32]; // the camera saw nothing
+//! let view = View {
+//!     intrinsics: Intrinsics::DEFAULT,
+//!     pose: Pose::look_at(0.5, 0.2, 4.0),
+//!     observation: Observation::Mask(&mask),
+//! };
+//! let mut d_occupancy = vec![0.0f32; g * g * g];
+//! let (loss, d_pose) = consistency::loss_and_gradient(&grid, &view, &settings, &mut d_occupancy)?;
+//! assert!(loss > 0.0);
+//! // Emptying the fog lowers the loss: the gradient on occupancy is positive.
+//! assert!(d_occupancy.iter().all(|&d| d >= 0.0));
+//! let (d_azimuth, d_elevation) = d_pose.azimuth_elevation(0.5, 0.2);
+//! # let _ = (d_azimuth, d_elevation);
+//! # Ok::<(), mvc_infer::Error>(())
+//! ```
+#![no_std]
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+pub mod arch;
+pub mod consistency;
+pub mod error;
+pub mod geometry;
+pub mod grid;
+
+pub use error::Error;

@@ -1,0 +1,3 @@
+//! The `mvc` subcommands, one module each: the arguments (clap) and the function that runs them.
+
+pub mod consistency;

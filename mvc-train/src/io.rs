@@ -1,0 +1,392 @@
+//! File formats people open: NPY arrays, PNG images, JSON documents, and atomic writes. Every
+//! error names the file and says what is wrong with it.
+
+use std::fs::{self, File};
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use npyz::WriterBuilder;
+
+/// Depth PNGs store `round(depth * DEPTH_PNG_SCALE)` in 16 bits: millimetre-like steps of
+/// 0.001 grid units, up to 65.535 (the background depth 20 is 20000).
+pub const DEPTH_PNG_SCALE: f32 = 1000.0;
+
+/// An n-dimensional array of `f32` in C order, as read from or written to an NPY file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Array {
+    /// The shape, outermost axis first.
+    pub shape: Vec<usize>,
+    /// The values in C (row-major) order.
+    pub data: Vec<f32>,
+}
+
+/// Reads an NPY file of any real or boolean dtype (`f4`, `f8`, `u1`, `i1`, `u2`, `i2`, `i4`,
+/// `i8`, `b1`) into `f32`, C order.
+pub fn read_npy(path: &Path) -> Result<Array> {
+    let bytes = fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let npy = npyz::NpyFile::new(&bytes[..])
+        .with_context(|| format!("{}: not a valid NPY file", path.display()))?;
+    if npy.order() != npyz::Order::C {
+        bail!(
+            "{}: array is in Fortran order; save it in C order (numpy.ascontiguousarray)",
+            path.display()
+        );
+    }
+    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
+    let expected: usize = shape.iter().product();
+    let dtype = npy.dtype();
+    let descr = match &dtype {
+        npyz::DType::Plain(t) => t.to_string(),
+        other => bail!(
+            "{}: unsupported dtype {other:?}; expected a plain number type",
+            path.display()
+        ),
+    };
+    let bad =
+        |e: std::io::Error| anyhow::anyhow!("{}: cannot decode {descr} data: {e}", path.display());
+    let data: Vec<f32> = match descr.trim_start_matches(['<', '|', '=']) {
+        "f4" => npy.into_vec::<f32>().map_err(bad)?,
+        "f8" => npy
+            .into_vec::<f64>()
+            .map_err(bad)?
+            .into_iter()
+            .map(|v| v as f32)
+            .collect(),
+        "u1" => npy
+            .into_vec::<u8>()
+            .map_err(bad)?
+            .into_iter()
+            .map(f32::from)
+            .collect(),
+        "i1" => npy
+            .into_vec::<i8>()
+            .map_err(bad)?
+            .into_iter()
+            .map(f32::from)
+            .collect(),
+        "u2" => npy
+            .into_vec::<u16>()
+            .map_err(bad)?
+            .into_iter()
+            .map(f32::from)
+            .collect(),
+        "i2" => npy
+            .into_vec::<i16>()
+            .map_err(bad)?
+            .into_iter()
+            .map(f32::from)
+            .collect(),
+        "i4" => npy
+            .into_vec::<i32>()
+            .map_err(bad)?
+            .into_iter()
+            .map(|v| v as f32)
+            .collect(),
+        "i8" => npy
+            .into_vec::<i64>()
+            .map_err(bad)?
+            .into_iter()
+            .map(|v| v as f32)
+            .collect(),
+        "b1" => npy
+            .into_vec::<bool>()
+            .map_err(bad)?
+            .into_iter()
+            .map(|v| f32::from(u8::from(v)))
+            .collect(),
+        _ => bail!(
+            "{}: unsupported dtype '{descr}'; use float32, float64, (u)int8/16/32/64 or bool",
+            path.display()
+        ),
+    };
+    if data.len() != expected {
+        bail!(
+            "{}: shape {shape:?} needs {expected} values but the file holds {}",
+            path.display(),
+            data.len()
+        );
+    }
+    Ok(Array { shape, data })
+}
+
+/// Writes `data` with `shape` as a little-endian `float32` NPY file (C order), atomically.
+pub fn write_npy(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
+    let expected: usize = shape.iter().product();
+    if expected != data.len() {
+        bail!(
+            "{}: shape {shape:?} needs {expected} values, got {}",
+            path.display(),
+            data.len()
+        );
+    }
+    let mut buf = Vec::with_capacity(128 + 4 * data.len());
+    {
+        let shape: Vec<u64> = shape.iter().map(|&s| s as u64).collect();
+        let mut w = npyz::WriteOptions::new()
+            .default_dtype()
+            .shape(&shape)
+            .writer(&mut buf)
+            .begin_nd()
+            .with_context(|| format!("{}: cannot encode NPY", path.display()))?;
+        w.extend(data.iter().copied())
+            .with_context(|| format!("{}: cannot encode NPY", path.display()))?;
+        w.finish()
+            .with_context(|| format!("{}: cannot encode NPY", path.display()))?;
+    }
+    write_atomic(path, &buf)
+}
+
+/// An 8-bit image: `channels` interleaved values per pixel, rows top to bottom.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image8 {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// 1 (grey), 3 (RGB) or 4 (RGBA).
+    pub channels: usize,
+    /// `width * height * channels` values.
+    pub data: Vec<u8>,
+}
+
+/// A PNG image as read: 8 or 16 bits per channel.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PngImage {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Channels per pixel (1 grey, 2 grey + alpha, 3 RGB, 4 RGBA).
+    pub channels: usize,
+    /// Samples widened to 16 bits (an 8-bit sample `s` is `s`, not `257 s`), row-major.
+    pub data: Vec<u16>,
+    /// Bits per sample in the file (8 or 16).
+    pub bit_depth: u8,
+}
+
+/// Reads a PNG (grey, grey + alpha, RGB or RGBA; palettes expanded; 8 or 16 bits).
+pub fn read_png(path: &Path) -> Result<PngImage> {
+    let file = File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
+    let mut decoder = png::Decoder::new(BufReader::new(file));
+    decoder.set_transformations(png::Transformations::EXPAND);
+    let mut reader = decoder
+        .read_info()
+        .with_context(|| format!("{}: not a valid PNG", path.display()))?;
+    let mut buf = vec![0; reader.output_buffer_size().unwrap_or(0)];
+    let info = reader
+        .next_frame(&mut buf)
+        .with_context(|| format!("{}: truncated or corrupt PNG data", path.display()))?;
+    let (width, height) = (info.width as usize, info.height as usize);
+    let channels = info.color_type.samples();
+    let bytes = &buf[..info.buffer_size()];
+    let (data, bit_depth) = match info.bit_depth {
+        png::BitDepth::Sixteen => (
+            bytes
+                .chunks_exact(2)
+                .map(|c| u16::from_be_bytes([c[0], c[1]]))
+                .collect(),
+            16,
+        ),
+        png::BitDepth::Eight => (bytes.iter().map(|&b| u16::from(b)).collect(), 8),
+        other => bail!("{}: unsupported bit depth {other:?}", path.display()),
+    };
+    Ok(PngImage {
+        width,
+        height,
+        channels,
+        data,
+        bit_depth,
+    })
+}
+
+impl PngImage {
+    /// The image as 8-bit RGB (grey replicated, alpha composited on white).
+    pub fn to_rgb8(&self) -> Image8 {
+        let max = if self.bit_depth == 16 { 65535.0 } else { 255.0 };
+        let mut data = Vec::with_capacity(self.width * self.height * 3);
+        for px in self.data.chunks_exact(self.channels.max(1)) {
+            let f = |v: u16| f32::from(v) / max;
+            let (rgb, alpha) = match self.channels {
+                1 => ([f(px[0]); 3], 1.0),
+                2 => ([f(px[0]); 3], f(px[1])),
+                3 => ([f(px[0]), f(px[1]), f(px[2])], 1.0),
+                _ => ([f(px[0]), f(px[1]), f(px[2])], f(px[3])),
+            };
+            for c in rgb {
+                let v = c * alpha + (1.0 - alpha);
+                data.push((v * 255.0).round().clamp(0.0, 255.0) as u8);
+            }
+        }
+        Image8 {
+            width: self.width,
+            height: self.height,
+            channels: 3,
+            data,
+        }
+    }
+
+    /// The first channel (grey, or red) as values in [0, 1].
+    pub fn to_unit_grey(&self) -> Vec<f32> {
+        let max = if self.bit_depth == 16 { 65535.0 } else { 255.0 };
+        self.data
+            .chunks_exact(self.channels.max(1))
+            .map(|px| f32::from(px[0]) / max)
+            .collect()
+    }
+}
+
+/// Writes an 8-bit grey, RGB or RGBA image as PNG, atomically.
+pub fn write_png(path: &Path, image: &Image8) -> Result<()> {
+    let color = match image.channels {
+        1 => png::ColorType::Grayscale,
+        3 => png::ColorType::Rgb,
+        4 => png::ColorType::Rgba,
+        c => bail!("{}: cannot write an image of {c} channels", path.display()),
+    };
+    if image.data.len() != image.width * image.height * image.channels {
+        bail!("{}: image buffer has the wrong size", path.display());
+    }
+    encode_png(
+        path,
+        image.width,
+        image.height,
+        color,
+        png::BitDepth::Eight,
+        &image.data,
+    )
+}
+
+/// Writes a 16-bit greyscale PNG, atomically.
+pub fn write_png16(path: &Path, width: usize, height: usize, data: &[u16]) -> Result<()> {
+    if data.len() != width * height {
+        bail!("{}: image buffer has the wrong size", path.display());
+    }
+    let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_be_bytes()).collect();
+    encode_png(
+        path,
+        width,
+        height,
+        png::ColorType::Grayscale,
+        png::BitDepth::Sixteen,
+        &bytes,
+    )
+}
+
+fn encode_png(
+    path: &Path,
+    width: usize,
+    height: usize,
+    color: png::ColorType,
+    depth: png::BitDepth,
+    bytes: &[u8],
+) -> Result<()> {
+    let mut buf = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut buf, width as u32, height as u32);
+        enc.set_color(color);
+        enc.set_depth(depth);
+        let mut w = enc
+            .write_header()
+            .with_context(|| format!("{}: cannot encode PNG", path.display()))?;
+        w.write_image_data(bytes)
+            .with_context(|| format!("{}: cannot encode PNG", path.display()))?;
+    }
+    write_atomic(path, &buf)
+}
+
+/// Reads and parses a JSON document.
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let mut text = String::new();
+    File::open(path)
+        .and_then(|mut f| f.read_to_string(&mut text))
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    serde_json::from_str(&text)
+        .with_context(|| format!("{}: invalid JSON document", path.display()))
+}
+
+/// Writes a value as pretty JSON, atomically.
+pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
+    let mut text = serde_json::to_string_pretty(value)
+        .with_context(|| format!("{}: cannot encode JSON", path.display()))?;
+    text.push('\n');
+    write_atomic(path, text.as_bytes())
+}
+
+/// Writes `bytes` to `path` atomically: to a temporary file beside it, flushed and synced,
+/// then renamed over `path` (a reader sees the old file or the new one, never a mix).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    fs::create_dir_all(dir).with_context(|| format!("{}: cannot create folder", dir.display()))?;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp: PathBuf = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    let result = (|| -> std::io::Result<()> {
+        let mut f = BufWriter::new(File::create(&tmp)?);
+        f.write_all(bytes)?;
+        let f = f.into_inner().map_err(|e| e.into_error())?;
+        f.sync_all()?;
+        fs::rename(&tmp, path)?;
+        // Make the rename itself durable.
+        if let Ok(d) = File::open(dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    result.with_context(|| format!("{}: cannot write", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn npy_round_trip_and_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.npy");
+        write_npy(&p, &[2, 3], &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]).unwrap();
+        let a = read_npy(&p).unwrap();
+        assert_eq!(a.shape, vec![2, 3]);
+        assert_eq!(a.data[5], 6.0);
+        let bad = dir.path().join("bad.npy");
+        fs::write(&bad, b"\x93NUMPY garbage").unwrap();
+        let e = read_npy(&bad).unwrap_err().to_string();
+        assert!(e.contains("bad.npy"), "{e}");
+        let e = read_npy(&dir.path().join("missing.npy"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("missing.npy"), "{e}");
+    }
+
+    #[test]
+    fn png_round_trip_and_truncation() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.png");
+        let img = Image8 {
+            width: 4,
+            height: 2,
+            channels: 3,
+            data: (0..24).collect(),
+        };
+        write_png(&p, &img).unwrap();
+        let back = read_png(&p).unwrap().to_rgb8();
+        assert_eq!(back, img);
+        let p16 = dir.path().join("d.png");
+        write_png16(&p16, 2, 1, &[1000, 65535]).unwrap();
+        let d = read_png(&p16).unwrap();
+        assert_eq!((d.bit_depth, d.data.clone()), (16, vec![1000, 65535]));
+        let bytes = fs::read(&p).unwrap();
+        let cut = dir.path().join("cut.png");
+        fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+        let e = read_png(&cut).unwrap_err().to_string();
+        assert!(e.contains("cut.png"), "{e}");
+    }
+}

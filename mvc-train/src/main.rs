@@ -1,0 +1,29 @@
+//! The `mvc` command line: one subcommand per job (see `mvc --help`).
+
+use clap::{Parser, Subcommand};
+use mvc_train::commands;
+
+/// mvc: learn single-view shape and pose from multi-view consistency, and run it anywhere.
+#[derive(Debug, Parser)]
+#[command(name = "mvc", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Loss and gradients of a voxel grid and a pose against a depth or mask image.
+    Consistency(commands::consistency::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Consistency(a) => commands::consistency::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
