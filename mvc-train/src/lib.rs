@@ -4,3 +4,4 @@
 pub mod camera;
 pub mod commands;
 pub mod io;
+pub mod nn;

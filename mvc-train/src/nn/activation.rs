@@ -1,0 +1,111 @@
+//! Elementwise activations, applied in place, and their backward passes computed from the
+//! activation's *output* (so a network keeps one buffer per activation, not two).
+//!
+//! | activation | forward `a = f(y)` | derivative from the output |
+//! |---|---|---|
+//! | ReLU | `max(y, 0)` | `a > 0` |
+//! | LeakyReLU 0.2 | `y` if `y > 0`, else `0.2 y` | `1` if `a > 0`, else `0.2` |
+//! | occupancy | `(tanh(y) + 1) / 2` | `2 a (1 - a)` |
+//! | sigmoid | `1 / (1 + exp(-y))` | `a (1 - a)` |
+//! | tanh | `tanh(y)` | `1 - a^2` |
+//!
+//! At `y = 0` ReLU and LeakyReLU take the derivative of the `y <= 0` side (PyTorch's choice).
+
+use mvc_infer::arch::{Activation, LEAKY_SLOPE};
+
+/// Applies `act` to every value of `x` in place.
+pub fn activation_forward(act: Activation, x: &mut [f32]) {
+    match act {
+        Activation::Identity => {}
+        Activation::Relu => x.iter_mut().for_each(|v| *v = v.max(0.0)),
+        Activation::LeakyRelu => x.iter_mut().for_each(|v| {
+            if *v <= 0.0 {
+                *v *= LEAKY_SLOPE;
+            }
+        }),
+        Activation::Occupancy => x.iter_mut().for_each(|v| *v = 0.5 * (v.tanh() + 1.0)),
+        Activation::Sigmoid => x.iter_mut().for_each(|v| *v = sigmoid(*v)),
+        Activation::Tanh => x.iter_mut().for_each(|v| *v = v.tanh()),
+    }
+}
+
+/// The logistic function, computed without overflow for large `|y|`.
+pub fn sigmoid(y: f32) -> f32 {
+    if y >= 0.0 {
+        1.0 / (1.0 + (-y).exp())
+    } else {
+        let e = y.exp();
+        e / (1.0 + e)
+    }
+}
+
+/// Turns `d` from the gradient with respect to the activation's output into the gradient with
+/// respect to its input, in place: `d *= f'(y)`, with `f'` computed from `output = f(y)`.
+///
+/// # Panics
+/// If the slices' lengths differ.
+pub fn activation_backward(act: Activation, d: &mut [f32], output: &[f32]) {
+    assert_eq!(d.len(), output.len(), "activation_backward: lengths");
+    let it = d.iter_mut().zip(output);
+    match act {
+        Activation::Identity => {}
+        Activation::Relu => it.for_each(|(d, &a)| {
+            if a <= 0.0 {
+                *d = 0.0;
+            }
+        }),
+        Activation::LeakyRelu => it.for_each(|(d, &a)| {
+            if a <= 0.0 {
+                *d *= LEAKY_SLOPE;
+            }
+        }),
+        Activation::Occupancy => it.for_each(|(d, &a)| *d *= 2.0 * a * (1.0 - a)),
+        Activation::Sigmoid => it.for_each(|(d, &a)| *d *= a * (1.0 - a)),
+        Activation::Tanh => it.for_each(|(d, &a)| *d *= 1.0 - a * a),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ALL: [Activation; 6] = [
+        Activation::Identity,
+        Activation::Relu,
+        Activation::LeakyRelu,
+        Activation::Occupancy,
+        Activation::Sigmoid,
+        Activation::Tanh,
+    ];
+
+    #[test]
+    fn known_values() {
+        let mut x = [-1.0, 0.0, 2.0];
+        activation_forward(Activation::LeakyRelu, &mut x);
+        assert_eq!(x, [-0.2, 0.0, 2.0]);
+        let mut x = [0.0f32, 100.0, -100.0];
+        activation_forward(Activation::Occupancy, &mut x);
+        assert_eq!(x, [0.5, 1.0, 0.0]);
+        assert_eq!(sigmoid(-1000.0), 0.0);
+        assert_eq!(sigmoid(1000.0), 1.0);
+        assert!((sigmoid(0.3) - 1.0 / (1.0 + (-0.3f32).exp())).abs() < 1e-7);
+    }
+
+    #[test]
+    fn backward_matches_central_differences() {
+        for act in ALL {
+            for &y in &[-1.3f32, -0.4, 0.35, 1.7] {
+                let f = |v: f32| {
+                    let mut a = [v];
+                    activation_forward(act, &mut a);
+                    a[0]
+                };
+                let h = 1e-3;
+                let fd = (f(y + h) - f(y - h)) / (2.0 * h);
+                let mut d = [1.0];
+                activation_backward(act, &mut d, &[f(y)]);
+                assert!((d[0] - fd).abs() < 2e-3, "{act:?} at {y}: {} vs {fd}", d[0]);
+            }
+        }
+    }
+}

@@ -1,0 +1,202 @@
+//! Convolution 3x3 (2-D) and 3x3x3 (3-D), stride 1, padding 1, one image at a time, by
+//! im2col and one GEMM per slab of output planes.
+//!
+//! Shapes: input `(cin, depth, side, side)` (`depth = 1` for 2-D), output
+//! `(cout, depth, side, side)`, weight `(cout, cin, [3,] 3, 3)` = a row-major
+//! `(cout, cin kd 9)` matrix, bias `(cout,)`. With `X` the column matrix of a slab
+//! ([`crate::nn::im2col`]) and `W` the weight matrix:
+//! - forward: `out_slab = W X + b`
+//! - backward: 1. `db += sum over positions of dout`, 2. `dW += dout_slab X^T`,
+//!   3. `dX = W^T dout_slab`, `d_input += col2im(dX)`.
+//!
+//! A 3-D input is processed in slabs of whole planes so that `X` stays under
+//! [`SLAB_VALUES`] floats (in L2 cache); `X` is recomputed in the backward instead of kept.
+
+use super::Scratch;
+use super::gemm::{View, gemm};
+use super::im2col::{Patches, col2im_add, im2col};
+
+/// Upper bound on one slab's column matrix (floats), unless a single plane needs more.
+pub const SLAB_VALUES: usize = 1 << 17;
+
+/// One convolution's sizes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvShape {
+    /// Input channels.
+    pub cin: usize,
+    /// Output channels.
+    pub cout: usize,
+    /// Depth of input and output (1 for 2-D).
+    pub depth: usize,
+    /// Height and width of input and output.
+    pub side: usize,
+    /// Kernel depth: 1 (2-D, 3x3) or 3 (3-D, 3x3x3).
+    pub kernel_depth: usize,
+}
+
+impl ConvShape {
+    /// A 2-D 3x3 convolution on `size x size` images.
+    pub fn conv2d(cin: usize, cout: usize, size: usize) -> ConvShape {
+        ConvShape {
+            cin,
+            cout,
+            depth: 1,
+            side: size,
+            kernel_depth: 1,
+        }
+    }
+
+    /// A 3-D 3x3x3 convolution on `size^3` volumes.
+    pub fn conv3d(cin: usize, cout: usize, size: usize) -> ConvShape {
+        ConvShape {
+            cin,
+            cout,
+            depth: size,
+            side: size,
+            kernel_depth: 3,
+        }
+    }
+
+    /// Values per channel (input and output).
+    pub fn volume(&self) -> usize {
+        self.depth * self.side * self.side
+    }
+
+    /// Weight elements, `cout * cin * kd * 9`.
+    pub fn weight_len(&self) -> usize {
+        self.cout * self.cin * self.kernel_depth * 9
+    }
+
+    /// The slabs: `Patches` for consecutive ranges of output planes.
+    fn slabs(&self) -> impl Iterator<Item = Patches> + '_ {
+        let plane = self.side * self.side;
+        let rows = self.cin * self.kernel_depth * 9;
+        let per = (SLAB_VALUES / (rows * plane).max(1)).clamp(1, self.depth.max(1));
+        (0..self.depth).step_by(per).map(move |z0| Patches {
+            channels: self.cin,
+            depth: self.depth,
+            side: self.side,
+            kernel_depth: self.kernel_depth,
+            z0,
+            z1: (z0 + per).min(self.depth),
+        })
+    }
+
+    fn check(&self, input: usize, out: usize, weight: usize, bias: usize) {
+        assert!(
+            input == self.cin * self.volume()
+                && out == self.cout * self.volume()
+                && weight == self.weight_len()
+                && bias == self.cout,
+            "conv: slice lengths do not match {self:?}"
+        );
+    }
+}
+
+/// `out = conv(input, weight) + bias` for one image (see the module docs).
+///
+/// # Panics
+/// If a slice's length does not match `shape`.
+pub fn conv_forward(
+    out: &mut [f32],
+    input: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    shape: ConvShape,
+    scratch: &mut Scratch,
+) {
+    shape.check(input.len(), out.len(), weight.len(), bias.len());
+    let vol = shape.volume();
+    let plane = shape.side * shape.side;
+    for (row, &b) in out.chunks_exact_mut(vol.max(1)).zip(bias) {
+        row.fill(b);
+    }
+    let w = View::new(weight, shape.cout, shape.cin * shape.kernel_depth * 9);
+    for p in shape.slabs() {
+        let (cols, _) = scratch.two(p.rows() * p.cols(), 0);
+        im2col(cols, input, p);
+        gemm(
+            &mut out[p.z0 * plane..],
+            vol,
+            true,
+            w,
+            View::new(cols, p.rows(), p.cols()),
+        );
+    }
+}
+
+/// Backward pass for one image: `d_weight += ..`, `d_bias += ..` (accumulated), and, when
+/// given, `d_input` overwritten with the gradient with respect to the input.
+///
+/// # Panics
+/// If a slice's length does not match `shape`.
+#[allow(clippy::too_many_arguments)]
+pub fn conv_backward(
+    d_input: Option<&mut [f32]>,
+    d_weight: &mut [f32],
+    d_bias: &mut [f32],
+    d_out: &[f32],
+    input: &[f32],
+    weight: &[f32],
+    shape: ConvShape,
+    scratch: &mut Scratch,
+) {
+    shape.check(input.len(), d_out.len(), weight.len(), d_bias.len());
+    assert_eq!(d_weight.len(), weight.len(), "conv: d_weight length");
+    let vol = shape.volume();
+    let plane = shape.side * shape.side;
+    // 1. db += sum of dout over positions.
+    for (db, row) in d_bias.iter_mut().zip(d_out.chunks_exact(vol.max(1))) {
+        *db += row.iter().sum::<f32>();
+    }
+    let mut d_input = d_input;
+    if let Some(d) = d_input.as_deref_mut() {
+        assert_eq!(d.len(), input.len(), "conv: d_input length");
+        d.fill(0.0);
+    }
+    let k = shape.cin * shape.kernel_depth * 9;
+    let w = View::new(weight, shape.cout, k);
+    for p in shape.slabs() {
+        let len = p.rows() * p.cols();
+        let (cols, dcols) = scratch.two(len, if d_input.is_some() { len } else { 0 });
+        im2col(cols, input, p);
+        let dout = View::strided(&d_out[p.z0 * plane..], shape.cout, p.cols(), vol);
+        // 2. dW += dout X^T.
+        gemm(
+            d_weight,
+            k,
+            true,
+            dout,
+            View::new(cols, p.rows(), p.cols()).t(),
+        );
+        // 3. dX = W^T dout, scattered back.
+        if let Some(d) = d_input.as_deref_mut() {
+            gemm(dcols, p.cols(), false, w.t(), dout);
+            col2im_add(d, dcols, p);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn identity_kernel_copies_the_input_in_every_slab() {
+        // A 3-D conv whose only non-zero tap is the centre, weight 2, bias 1: out = 2 x + 1.
+        let shape = ConvShape::conv3d(1, 1, 4);
+        let x: Vec<f32> = (0..64).map(|i| i as f32).collect();
+        let mut w = vec![0.0; 27];
+        w[13] = 2.0;
+        let mut out = vec![0.0; 64];
+        conv_forward(&mut out, &x, &w, &[1.0], shape, &mut Scratch::default());
+        assert!(out.iter().zip(&x).all(|(o, x)| *o == 2.0 * x + 1.0));
+    }
+
+    #[test]
+    fn large_volumes_are_split_into_slabs() {
+        let shape = ConvShape::conv3d(8, 1, 32);
+        assert_eq!(shape.slabs().count(), 32);
+        assert_eq!(ConvShape::conv2d(3, 8, 64).slabs().count(), 1);
+    }
+}

@@ -1,0 +1,240 @@
+//! 3-D transposed convolution, kernel 4, stride 2, padding 1 (side `n` to `2n`), one image at
+//! a time, by one GEMM per slab of input planes and a scatter (col2vol).
+//!
+//! Shapes: input `(cin, n, n, n)`, output `(cout, 2n, 2n, 2n)`, weight `(cin, cout, 4, 4, 4)`
+//! (PyTorch's `ConvTranspose3d` layout) = a row-major `(cin, cout 64)` matrix `W`, bias
+//! `(cout,)`. Input voxel `i` (per axis) and tap `k` write output `o = 2 i - 1 + k`.
+//! With `x_slab` the `(cin, positions)` slab of the input:
+//! - forward: `C = W^T x_slab` (`(cout 64, positions)`), then `out[o] += C` (col2vol), `+ b`
+//! - backward: 1. `db += sum dout`, 2. `D = vol2col(dout)` (gather, same index map),
+//!   3. `dW += x_slab D^T`, 4. `d_input_slab = W D`.
+//!
+//! Slabs of input planes keep `C` and `D` under [`crate::nn::conv::SLAB_VALUES`] floats.
+
+use super::Scratch;
+use super::conv::SLAB_VALUES;
+use super::gemm::{View, gemm};
+
+/// One transposed convolution's sizes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvTransposeShape {
+    /// Input channels.
+    pub cin: usize,
+    /// Output channels.
+    pub cout: usize,
+    /// Input side `n` (the output side is `2 n`).
+    pub side: usize,
+}
+
+impl ConvTransposeShape {
+    /// Input values, `cin n^3`.
+    pub fn input_len(&self) -> usize {
+        self.cin * self.side.pow(3)
+    }
+
+    /// Output values, `cout (2n)^3`.
+    pub fn output_len(&self) -> usize {
+        self.cout * (2 * self.side).pow(3)
+    }
+
+    /// Weight elements, `cin cout 64`.
+    pub fn weight_len(&self) -> usize {
+        self.cin * self.cout * 64
+    }
+
+    fn slabs(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        let plane = self.side * self.side;
+        let per = (SLAB_VALUES / (self.cout * 64 * plane).max(1)).clamp(1, self.side.max(1));
+        (0..self.side)
+            .step_by(per)
+            .map(move |z0| (z0, (z0 + per).min(self.side)))
+    }
+}
+
+/// The output index `2 i - 1 + k` of input index `i` and tap `k`, if inside `0..2n`.
+fn target(i: usize, k: usize, n: usize) -> Option<usize> {
+    (2 * i + k).checked_sub(1).filter(|&o| o < 2 * n)
+}
+
+/// Walks the index map of one slab: for each column-matrix row `r` (tap `(co, kz, ky, kx)`),
+/// input row `(z, y)` of the slab and output row `(co, oz, oy)`, calls
+/// `f(col_offset, out_offset, kx)` with the offsets of those rows' first elements.
+fn for_each_row(
+    s: ConvTransposeShape,
+    z0: usize,
+    z1: usize,
+    mut f: impl FnMut(usize, usize, usize),
+) {
+    let (n, m) = (s.side, 2 * s.side);
+    let width = (z1 - z0) * n * n;
+    for co in 0..s.cout {
+        for kz in 0..4 {
+            for ky in 0..4 {
+                for kx in 0..4 {
+                    let r = ((co * 4 + kz) * 4 + ky) * 4 + kx;
+                    for z in z0..z1 {
+                        let Some(oz) = target(z, kz, n) else { continue };
+                        for y in 0..n {
+                            let Some(oy) = target(y, ky, n) else { continue };
+                            f(
+                                r * width + ((z - z0) * n + y) * n,
+                                ((co * m + oz) * m + oy) * m,
+                                kx,
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The input x-range `lo..hi` whose outputs `2x - 1 + kx` fall inside `0..2n`.
+fn x_range(kx: usize, n: usize) -> (usize, usize) {
+    (usize::from(kx == 0), if kx == 3 { n - 1 } else { n })
+}
+
+/// `out = conv_transpose(input, weight) + bias` for one image (see the module docs).
+///
+/// # Panics
+/// If a slice's length does not match `shape`.
+pub fn conv_transpose_forward(
+    out: &mut [f32],
+    input: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    shape: ConvTransposeShape,
+    scratch: &mut Scratch,
+) {
+    let s = shape;
+    assert!(
+        input.len() == s.input_len()
+            && out.len() == s.output_len()
+            && weight.len() == s.weight_len()
+            && bias.len() == s.cout
+    );
+    let (n, vol) = (s.side, s.side.pow(3));
+    for (row, &b) in out.chunks_exact_mut((8 * vol).max(1)).zip(bias) {
+        row.fill(b);
+    }
+    let w = View::new(weight, s.cin, s.cout * 64);
+    for (z0, z1) in s.slabs() {
+        let width = (z1 - z0) * n * n;
+        let (cols, _) = scratch.two(s.cout * 64 * width, 0);
+        gemm(
+            cols,
+            width,
+            false,
+            w.t(),
+            View::strided(&input[z0 * n * n..], s.cin, width, vol),
+        );
+        let cols: &[f32] = cols;
+        for_each_row(s, z0, z1, |c, o, kx| {
+            let (lo, hi) = x_range(kx, n);
+            for x in lo..hi {
+                out[o + 2 * x + kx - 1] += cols[c + x];
+            }
+        });
+    }
+}
+
+/// Backward pass for one image: `d_weight`, `d_bias` accumulated (`+=`); `d_input`, when
+/// given, overwritten.
+///
+/// # Panics
+/// If a slice's length does not match `shape`.
+#[allow(clippy::too_many_arguments)]
+pub fn conv_transpose_backward(
+    d_input: Option<&mut [f32]>,
+    d_weight: &mut [f32],
+    d_bias: &mut [f32],
+    d_out: &[f32],
+    input: &[f32],
+    weight: &[f32],
+    shape: ConvTransposeShape,
+    scratch: &mut Scratch,
+) {
+    let s = shape;
+    assert!(
+        input.len() == s.input_len()
+            && d_out.len() == s.output_len()
+            && weight.len() == s.weight_len()
+    );
+    assert!(
+        d_weight.len() == weight.len() && d_bias.len() == s.cout,
+        "conv_transpose: gradient lengths"
+    );
+    let (n, vol) = (s.side, s.side.pow(3));
+    // 1. db += sum of dout.
+    for (db, row) in d_bias.iter_mut().zip(d_out.chunks_exact((8 * vol).max(1))) {
+        *db += row.iter().sum::<f32>();
+    }
+    let mut d_input = d_input;
+    let w = View::new(weight, s.cin, s.cout * 64);
+    for (z0, z1) in s.slabs() {
+        let width = (z1 - z0) * n * n;
+        let (d, _) = scratch.two(s.cout * 64 * width, 0);
+        // 2. D = vol2col(dout).
+        for_each_row(s, z0, z1, |c, o, kx| {
+            let (lo, hi) = x_range(kx, n);
+            let row = &mut d[c..c + n];
+            row[..lo].fill(0.0);
+            row[hi..].fill(0.0);
+            for x in lo..hi {
+                row[x] = d_out[o + 2 * x + kx - 1];
+            }
+        });
+        // Rows of taps that fall outside in z or y were skipped: zero them.
+        zero_unvisited(d, s, z0, z1);
+        let dv = View::new(d, s.cout * 64, width);
+        let x_slab = View::strided(&input[z0 * n * n..], s.cin, width, vol);
+        // 3. dW += x_slab D^T.
+        gemm(d_weight, s.cout * 64, true, x_slab, dv.t());
+        // 4. d_input_slab = W D.
+        if let Some(di) = d_input.as_deref_mut() {
+            assert_eq!(di.len(), input.len(), "conv_transpose: d_input length");
+            gemm(&mut di[z0 * n * n..], vol, false, w, dv);
+        }
+    }
+}
+
+/// Zeroes the column-matrix rows (of `n` values) that [`for_each_row`] does not visit: those
+/// whose tap maps the input plane or row outside the output.
+fn zero_unvisited(d: &mut [f32], s: ConvTransposeShape, z0: usize, z1: usize) {
+    let n = s.side;
+    let width = (z1 - z0) * n * n;
+    for r in 0..s.cout * 64 {
+        let (kz, ky) = ((r / 16) % 4, (r / 4) % 4);
+        for z in z0..z1 {
+            for y in 0..n {
+                if target(z, kz, n).is_none() || target(y, ky, n).is_none() {
+                    let c = r * width + ((z - z0) * n + y) * n;
+                    d[c..c + n].fill(0.0);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One input voxel of value 1 with all weights 1 writes 1 to each output it reaches: the
+    /// 4 taps per axis minus those falling off the border.
+    #[test]
+    fn a_single_voxel_spreads_over_its_taps() {
+        let s = ConvTransposeShape {
+            cin: 1,
+            cout: 1,
+            side: 2,
+        };
+        let mut x = vec![0.0; 8];
+        x[0] = 1.0; // voxel (0, 0, 0): outputs -1..=2 per axis, 0..=2 inside.
+        let mut out = vec![0.0; 64];
+        conv_transpose_forward(&mut out, &x, &[1.0; 64], &[0.5], s, &mut Scratch::default());
+        let ones = out.iter().filter(|&&v| v == 1.5).count();
+        assert_eq!(ones, 27);
+        assert_eq!(out.iter().filter(|&&v| v == 0.5).count(), 64 - 27);
+    }
+}

@@ -1,0 +1,62 @@
+//! Neural-network layers as explicit forward/backward pairs (llm.c style, no dynamic graph),
+//! on `f32` slices in PyTorch layouts, every matrix product through faer ([`gemm`]).
+//!
+//! Conventions shared by every layer:
+//! - activations are C-order `(batch, channels, [depth,] height, width)`; 3-D `(D, H, W)` is
+//!   the grid's `[z][y][x]` ([`mvc_infer::grid`]); weights are PyTorch's: conv
+//!   `(cout, cin, k, k[, k])`, transposed conv `(cin, cout, 4, 4, 4)`, linear `(out, in)`.
+//! - a backward **overwrites** the gradient with respect to its input and **accumulates**
+//!   (`+=`) into parameter gradients, so a caller zeroes parameter gradients once per step.
+//! - convolutions work on one image (the networks split the batch over threads); linear,
+//!   batch norm and softmax take the whole batch.
+//! - shape mismatches are programming errors and panic (the networks check their inputs and
+//!   return errors before calling layers).
+//!
+//! Every backward is checked against central finite differences of an `f64` reference in
+//! `mvc-ref/tests/layers.rs`.
+
+pub mod activation;
+pub mod batchnorm;
+pub mod conv;
+pub mod conv_transpose;
+pub mod gemm;
+pub mod im2col;
+pub mod linear;
+pub mod maxpool;
+pub mod softmax;
+
+pub use activation::{activation_backward, activation_forward, sigmoid};
+pub use batchnorm::{
+    BN_EPS, BN_MOMENTUM, BnSaved, BnShape, Mode, batchnorm_backward, batchnorm_forward,
+};
+pub use conv::{ConvShape, conv_backward, conv_forward};
+pub use conv_transpose::{ConvTransposeShape, conv_transpose_backward, conv_transpose_forward};
+pub use linear::{LinearShape, linear_backward, linear_forward};
+pub use maxpool::{maxpool2_backward, maxpool2_forward};
+pub use softmax::{softmax_backward, softmax_forward};
+
+/// Reusable work buffers for the im2col-based layers (one per thread), so that a training step
+/// allocates nothing once warmed up.
+#[derive(Clone, Debug, Default)]
+pub struct Scratch {
+    a: Vec<f32>,
+    b: Vec<f32>,
+}
+
+impl Scratch {
+    /// Empty buffers (they grow on first use).
+    pub fn new() -> Scratch {
+        Scratch::default()
+    }
+
+    /// Two disjoint buffers of at least `a` and `b` values (contents unspecified).
+    pub(crate) fn two(&mut self, a: usize, b: usize) -> (&mut [f32], &mut [f32]) {
+        if self.a.len() < a {
+            self.a.resize(a, 0.0);
+        }
+        if self.b.len() < b {
+            self.b.resize(b, 0.0);
+        }
+        (&mut self.a[..a], &mut self.b[..b])
+    }
+}
