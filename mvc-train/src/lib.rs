@@ -4,4 +4,6 @@
 pub mod camera;
 pub mod commands;
 pub mod io;
+pub mod nets;
 pub mod nn;
+pub mod optim;

@@ -14,6 +14,7 @@
 //! Backward (train), with `xhat = (x - mean) rstd`, sums over the channel's `n` values:
 //! 1. `dbeta += sum dy`, 2. `dgamma += sum dy xhat`,
 //! 3. `dx = gamma rstd (dy - sum(dy) / n - xhat sum(dy xhat) / n)`.
+//!
 //! Backward (eval): statistics are constants, so `dx = gamma rstd dy`.
 
 use rayon::prelude::*;

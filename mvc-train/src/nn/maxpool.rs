@@ -33,7 +33,11 @@ fn windows(input: &[f32], side: usize, mut f: impl FnMut(usize, [usize; 4], [f32
 /// # Panics
 /// If `side` is odd or the lengths do not match `planes` planes.
 pub fn maxpool2_forward(out: &mut [f32], input: &[f32], planes: usize, side: usize) {
-    assert!(side % 2 == 0 && input.len() == planes * side * side && out.len() * 4 == input.len());
+    assert!(
+        side.is_multiple_of(2)
+            && input.len() == planes * side * side
+            && out.len() * 4 == input.len()
+    );
     windows(input, side, |o, _, w| out[o] = w[argmax(w)]);
 }
 
@@ -48,7 +52,11 @@ pub fn maxpool2_backward(
     planes: usize,
     side: usize,
 ) {
-    assert!(side % 2 == 0 && input.len() == planes * side * side && d_input.len() == input.len());
+    assert!(
+        side.is_multiple_of(2)
+            && input.len() == planes * side * side
+            && d_input.len() == input.len()
+    );
     assert_eq!(
         d_out.len() * 4,
         input.len(),

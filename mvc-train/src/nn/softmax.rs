@@ -9,7 +9,10 @@
 /// If the lengths differ or are not a multiple of `k`.
 pub fn softmax_forward(probabilities: &mut [f32], logits: &[f32], k: usize) {
     assert_eq!(probabilities.len(), logits.len(), "softmax: lengths");
-    assert!(k > 0 && logits.len() % k == 0, "softmax: rows of {k}");
+    assert!(
+        k > 0 && logits.len().is_multiple_of(k),
+        "softmax: rows of {k}"
+    );
     for (p, z) in probabilities
         .chunks_exact_mut(k)
         .zip(logits.chunks_exact(k))
@@ -37,7 +40,10 @@ pub fn softmax_backward(
     k: usize,
 ) {
     assert!(d_logits.len() == d_probabilities.len() && d_logits.len() == probabilities.len());
-    assert!(k > 0 && d_logits.len() % k == 0, "softmax: rows of {k}");
+    assert!(
+        k > 0 && d_logits.len().is_multiple_of(k),
+        "softmax: rows of {k}"
+    );
     for ((dz, dp), p) in d_logits
         .chunks_exact_mut(k)
         .zip(d_probabilities.chunks_exact(k))
