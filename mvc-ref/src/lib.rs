@@ -1,1 +1,4 @@
 //! placeholder-free lib, filled below
+
+/// Naive `f64` references of the trainer's layers.
+pub mod layers;

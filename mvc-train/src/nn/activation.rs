@@ -18,11 +18,9 @@ pub fn activation_forward(act: Activation, x: &mut [f32]) {
     match act {
         Activation::Identity => {}
         Activation::Relu => x.iter_mut().for_each(|v| *v = v.max(0.0)),
-        Activation::LeakyRelu => x.iter_mut().for_each(|v| {
-            if *v <= 0.0 {
-                *v *= LEAKY_SLOPE;
-            }
-        }),
+        Activation::LeakyRelu => x
+            .iter_mut()
+            .for_each(|v| *v *= if *v > 0.0 { 1.0 } else { LEAKY_SLOPE }),
         Activation::Occupancy => x.iter_mut().for_each(|v| *v = 0.5 * (v.tanh() + 1.0)),
         Activation::Sigmoid => x.iter_mut().for_each(|v| *v = sigmoid(*v)),
         Activation::Tanh => x.iter_mut().for_each(|v| *v = v.tanh()),
@@ -49,16 +47,11 @@ pub fn activation_backward(act: Activation, d: &mut [f32], output: &[f32]) {
     let it = d.iter_mut().zip(output);
     match act {
         Activation::Identity => {}
-        Activation::Relu => it.for_each(|(d, &a)| {
-            if a <= 0.0 {
-                *d = 0.0;
-            }
-        }),
-        Activation::LeakyRelu => it.for_each(|(d, &a)| {
-            if a <= 0.0 {
-                *d *= LEAKY_SLOPE;
-            }
-        }),
+        // Selects, not branches: these loops vectorise.
+        Activation::Relu => it.for_each(|(d, &a)| *d = if a > 0.0 { *d } else { 0.0 }),
+        Activation::LeakyRelu => {
+            it.for_each(|(d, &a)| *d *= if a > 0.0 { 1.0 } else { LEAKY_SLOPE })
+        }
         Activation::Occupancy => it.for_each(|(d, &a)| *d *= 2.0 * a * (1.0 - a)),
         Activation::Sigmoid => it.for_each(|(d, &a)| *d *= a * (1.0 - a)),
         Activation::Tanh => it.for_each(|(d, &a)| *d *= 1.0 - a * a),

@@ -56,32 +56,29 @@ fn target(i: usize, k: usize, n: usize) -> Option<usize> {
     (2 * i + k).checked_sub(1).filter(|&o| o < 2 * n)
 }
 
-/// Walks the index map of one slab: for each column-matrix row `r` (tap `(co, kz, ky, kx)`),
-/// input row `(z, y)` of the slab and output row `(co, oz, oy)`, calls
-/// `f(col_offset, out_offset, kx)` with the offsets of those rows' first elements.
+/// Walks the index map of one slab: for each tap `(co, kz, ky)`, input row `(z, y)` of the
+/// slab, calls `f(c, o)` with `c` the offset of that row in the column matrix for `kx = 0`
+/// (the rows of `kx = 1, 2, 3` follow, `width` apart) and `o` the offset of output row
+/// `(co, 2z - 1 + kz, 2y - 1 + ky)`, or `None` where that row is outside the output.
 fn for_each_row(
     s: ConvTransposeShape,
     z0: usize,
     z1: usize,
-    mut f: impl FnMut(usize, usize, usize),
+    mut f: impl FnMut(usize, Option<usize>),
 ) {
     let (n, m) = (s.side, 2 * s.side);
     let width = (z1 - z0) * n * n;
     for co in 0..s.cout {
         for kz in 0..4 {
             for ky in 0..4 {
-                for kx in 0..4 {
-                    let r = ((co * 4 + kz) * 4 + ky) * 4 + kx;
-                    for z in z0..z1 {
-                        let Some(oz) = target(z, kz, n) else { continue };
-                        for y in 0..n {
-                            let Some(oy) = target(y, ky, n) else { continue };
-                            f(
-                                r * width + ((z - z0) * n + y) * n,
-                                ((co * m + oz) * m + oy) * m,
-                                kx,
-                            );
-                        }
+                let r = ((co * 4 + kz) * 4 + ky) * 4;
+                for z in z0..z1 {
+                    let oz = target(z, kz, n);
+                    for y in 0..n {
+                        let o = oz
+                            .zip(target(y, ky, n))
+                            .map(|(oz, oy)| ((co * m + oz) * m + oy) * m);
+                        f(r * width + ((z - z0) * n + y) * n, o);
                     }
                 }
             }
@@ -89,9 +86,47 @@ fn for_each_row(
     }
 }
 
-/// The input x-range `lo..hi` whose outputs `2x - 1 + kx` fall inside `0..2n`.
-fn x_range(kx: usize, n: usize) -> (usize, usize) {
-    (usize::from(kx == 0), if kx == 3 { n - 1 } else { n })
+/// The four column-matrix rows `c + kx width .. + n` for `kx = 0..4`.
+fn four_rows(buf: &mut [f32], c: usize, width: usize, n: usize) -> [&mut [f32]; 4] {
+    let (_, rest) = buf.split_at_mut(c);
+    let (r0, rest) = rest.split_at_mut(width);
+    let (r1, rest) = rest.split_at_mut(width);
+    let (r2, r3) = rest.split_at_mut(width);
+    [&mut r0[..n], &mut r1[..n], &mut r2[..n], &mut r3[..n]]
+}
+
+/// Adds the four `kx` rows `c0..c3` into an output row of `2n`: `out[2x - 1 + kx] += c_kx[x]`,
+/// i.e. `out[2m] += c1[m] + c3[m - 1]` and `out[2m + 1] += c2[m] + c0[m + 1]`.
+fn scatter_row(out: &mut [f32], c: [&[f32]; 4]) {
+    let [c0, c1, c2, c3] = c;
+    let n = c1.len();
+    for ((o, &a), &b) in out.chunks_exact_mut(2).zip(c1).zip(c2) {
+        o[0] += a;
+        o[1] += b;
+    }
+    for ((o, &a), &b) in out[1..2 * n - 1].chunks_exact_mut(2).zip(&c0[1..]).zip(c3) {
+        o[0] += a;
+        o[1] += b;
+    }
+}
+
+/// The adjoint of [`scatter_row`]: `c_kx[x] = d[2x - 1 + kx]`, 0 outside.
+fn gather_row(c: [&mut [f32]; 4], d: &[f32]) {
+    let n = c[1].len();
+    let [c0, c1, c2, c3] = c;
+    c0[0] = 0.0;
+    c3[n - 1] = 0.0;
+    for x in 0..n {
+        let (e, o) = (d[2 * x], d[2 * x + 1]);
+        c1[x] = e;
+        c2[x] = o;
+        if x + 1 < n {
+            c0[x + 1] = o;
+        }
+        if x >= 1 {
+            c3[x - 1] = e;
+        }
+    }
 }
 
 /// `out = conv_transpose(input, weight) + bias` for one image (see the module docs).
@@ -129,10 +164,10 @@ pub fn conv_transpose_forward(
             View::strided(&input[z0 * n * n..], s.cin, width, vol),
         );
         let cols: &[f32] = cols;
-        for_each_row(s, z0, z1, |c, o, kx| {
-            let (lo, hi) = x_range(kx, n);
-            for x in lo..hi {
-                out[o + 2 * x + kx - 1] += cols[c + x];
+        for_each_row(s, z0, z1, |c, o| {
+            if let Some(o) = o {
+                let row = |k: usize| &cols[c + k * width..c + k * width + n];
+                scatter_row(&mut out[o..o + 2 * n], [row(0), row(1), row(2), row(3)]);
             }
         });
     }
@@ -175,17 +210,13 @@ pub fn conv_transpose_backward(
         let width = (z1 - z0) * n * n;
         let (d, _) = scratch.two(s.cout * 64 * width, 0);
         // 2. D = vol2col(dout).
-        for_each_row(s, z0, z1, |c, o, kx| {
-            let (lo, hi) = x_range(kx, n);
-            let row = &mut d[c..c + n];
-            row[..lo].fill(0.0);
-            row[hi..].fill(0.0);
-            for x in lo..hi {
-                row[x] = d_out[o + 2 * x + kx - 1];
+        for_each_row(s, z0, z1, |c, o| {
+            let rows = four_rows(d, c, width, n);
+            match o {
+                Some(o) => gather_row(rows, &d_out[o..o + 2 * n]),
+                None => rows.into_iter().for_each(|r| r.fill(0.0)),
             }
         });
-        // Rows of taps that fall outside in z or y were skipped: zero them.
-        zero_unvisited(d, s, z0, z1);
         let dv = View::new(d, s.cout * 64, width);
         let x_slab = View::strided(&input[z0 * n * n..], s.cin, width, vol);
         // 3. dW += x_slab D^T.
@@ -194,24 +225,6 @@ pub fn conv_transpose_backward(
         if let Some(di) = d_input.as_deref_mut() {
             assert_eq!(di.len(), input.len(), "conv_transpose: d_input length");
             gemm(&mut di[z0 * n * n..], vol, false, w, dv);
-        }
-    }
-}
-
-/// Zeroes the column-matrix rows (of `n` values) that [`for_each_row`] does not visit: those
-/// whose tap maps the input plane or row outside the output.
-fn zero_unvisited(d: &mut [f32], s: ConvTransposeShape, z0: usize, z1: usize) {
-    let n = s.side;
-    let width = (z1 - z0) * n * n;
-    for r in 0..s.cout * 64 {
-        let (kz, ky) = ((r / 16) % 4, (r / 4) % 4);
-        for z in z0..z1 {
-            for y in 0..n {
-                if target(z, kz, n).is_none() || target(y, ky, n).is_none() {
-                    let c = r * width + ((z - z0) * n + y) * n;
-                    d[c..c + n].fill(0.0);
-                }
-            }
         }
     }
 }
