@@ -104,5 +104,43 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// The choice behind `mvc_train::nn::gemm` (SPEC section 10): two products of one of these
+/// networks' per-image shapes, either one per core (`rayon::join`, `Par::Seq` each: what the
+/// networks do with their batch shards) or one after the other with `Par::rayon(2)` inside.
+fn gemm_par(c: &mut Criterion) {
+    use faer::linalg::matmul::matmul;
+    use faer::{Accum, MatMut, MatRef, Par};
+    let product =
+        |d: &mut [f32], a: &[f32], b: &[f32], (m, k, n): (usize, usize, usize), par: Par| {
+            let dst = MatMut::from_column_major_slice_mut(d, n, m).transpose_mut();
+            let lhs = MatRef::from_row_major_slice(a, m, k);
+            let rhs = MatRef::from_row_major_slice(b, k, n);
+            matmul(dst, Accum::Replace, lhs, rhs, 1.0, par);
+        };
+    let mut g = c.benchmark_group("gemm_par");
+    g.sample_size(30);
+    // (M, K, N): last transposed conv's forward slab, its d_input, the first 2-D conv.
+    for shape @ (m, k, n) in [(512, 16, 1024), (16, 512, 1024), (8, 27, 4096)] {
+        let (a, b) = (values(m * k, 5, 1.0, -0.5), values(k * n, 6, 1.0, -0.5));
+        let (mut d1, mut d2) = (vec![0.0f32; m * n], vec![0.0f32; m * n]);
+        g.throughput(Throughput::Elements((4 * m * k * n) as u64));
+        g.bench_function(format!("{m}x{k}x{n}/seq_one_per_core"), |bch| {
+            bch.iter(|| {
+                rayon::join(
+                    || product(&mut d1, &a, &b, shape, Par::Seq),
+                    || product(&mut d2, &a, &b, shape, Par::Seq),
+                );
+            })
+        });
+        g.bench_function(format!("{m}x{k}x{n}/rayon2_inside"), |bch| {
+            bch.iter(|| {
+                product(&mut d1, &a, &b, shape, Par::rayon(2));
+                product(&mut d2, &a, &b, shape, Par::rayon(2));
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench, gemm_par);
 criterion_main!(benches);

@@ -412,18 +412,34 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(6))]
+    #![proptest_config(ProptestConfig::with_cases(3))]
 
-    /// Shapes large enough that the 3-D convolution works in several slabs (one plane each:
-    /// 8 x 27 rows x 20^2 columns exceeds the slab budget), forward against the direct
-    /// convolution and backward at 24 random coordinates per tensor. Few cases: each is a
-    /// 3.5 M multiply-add reference run per difference.
+    /// Shapes large enough that the 3-D convolution works in several slabs, forward against
+    /// the direct convolution and backward at 24 random coordinates per tensor: 8 -> 1 or 2
+    /// channels run the adjoint form (27 or 54 rows x 20^2 columns, several planes a slab).
+    /// Few cases: each difference is a 3.5-7 M multiply-add reference run.
     #[test]
-    fn conv3d_in_slabs_matches_reference(
+    fn conv3d_adjoint_in_slabs_matches_reference(
         c in conv_case(8..=8, 1..=2, 20..=20, 3),
         coords in prop::collection::vec(0usize..1_000_000, 24),
     ) {
         let (s, x, w, b, _) = &c;
+        let mut out = vec![f32::NAN; s.cout * s.volume()];
+        conv_forward(&mut out, x, w, b, *s, &mut Scratch::new());
+        check_forward(&out, &conv_ref(*s, &f64s(x), &f64s(w), &f64s(b)), 27 * s.cin)?;
+        check_conv_backward(&c, Some(&coords))?;
+    }
+
+    /// The plain form in several slabs: 8 -> 9 channels, 216 rows x 18^2 columns exceed the
+    /// slab budget, one plane a slab; 8 coordinates per tensor (each difference is an 11 M
+    /// multiply-add reference run).
+    #[test]
+    fn conv3d_plain_in_slabs_matches_reference(
+        c in conv_case(8..=8, 9..=9, 18..=18, 3),
+        coords in prop::collection::vec(0usize..1_000_000, 8),
+    ) {
+        let (s, x, w, b, _) = &c;
+        prop_assert!(!s.adjoint());
         let mut out = vec![f32::NAN; s.cout * s.volume()];
         conv_forward(&mut out, x, w, b, *s, &mut Scratch::new());
         check_forward(&out, &conv_ref(*s, &f64s(x), &f64s(w), &f64s(b)), 27 * s.cin)?;

@@ -9,8 +9,19 @@
 //! - backward: 1. `db += sum over positions of dout`, 2. `dW += dout_slab X^T`,
 //!   3. `dX = W^T dout_slab`, `d_input += col2im(dX)`.
 //!
-//! A 3-D input is processed in slabs of whole planes so that `X` stays under
-//! [`SLAB_VALUES`] floats (in L2 cache); `X` is recomputed in the backward instead of kept.
+//! When `cout < cin` (the decoder's last layer, 8 -> 1 channels) the layer runs in its
+//! *adjoint form*, whose column matrices have `cout kd 9` rows instead of `cin kd 9` (27 instead
+//! of 216 there): with `F` the weight permuted to `(cout kd 9, cin)` with flipped taps,
+//! `F[co, u][ci] = W[co][ci][last - u]` (a flipped tap reads at the opposite offset),
+//! - forward: `T = F x` (`(cout kd 9, positions)`), `out = b + col2im(T)`
+//! - backward: `E = im2col(dout)`, `d_input = F^T E`, `dF += E x^T` (permuted back into `dW`).
+//!
+//! The adjoint form is the same sums as the plain one; measured on the paper's last layer
+//! (8 images, forward + backward) it was the difference between ~40 ms and (see the report in
+//! `crate::nets`) a few ms, because im2col and col2im there are memory passes over 8x fewer rows.
+//!
+//! A 3-D input is processed in slabs of whole planes so that the column matrices stay under
+//! [`SLAB_VALUES`] floats (in L2 cache); they are recomputed in the backward instead of kept.
 
 use super::Scratch;
 use super::gemm::{View, gemm};
@@ -70,16 +81,39 @@ impl ConvShape {
     /// The slabs: `Patches` for consecutive ranges of output planes.
     fn slabs(&self) -> impl Iterator<Item = Patches> + '_ {
         let plane = self.side * self.side;
-        let rows = self.cin * self.kernel_depth * 9;
+        let channels = if self.adjoint() { self.cout } else { self.cin };
+        let rows = channels * self.kernel_depth * 9;
         let per = (SLAB_VALUES / (rows * plane).max(1)).clamp(1, self.depth.max(1));
         (0..self.depth).step_by(per).map(move |z0| Patches {
-            channels: self.cin,
+            channels,
             depth: self.depth,
             side: self.side,
             kernel_depth: self.kernel_depth,
             z0,
             z1: (z0 + per).min(self.depth),
         })
+    }
+
+    /// Whether the layer runs in its adjoint form (see the module docs).
+    pub fn adjoint(&self) -> bool {
+        self.cout < self.cin
+    }
+
+    /// Taps per channel pair, `kd 9`.
+    fn taps(&self) -> usize {
+        self.kernel_depth * 9
+    }
+
+    /// `F[co taps + u][ci] = W[co][ci][taps - 1 - u]` into `f` (`(cout taps, cin)`).
+    fn flipped(&self, weight: &[f32], f: &mut [f32]) {
+        let t = self.taps();
+        for co in 0..self.cout {
+            for ci in 0..self.cin {
+                for u in 0..t {
+                    f[(co * t + u) * self.cin + ci] = weight[(co * self.cin + ci) * t + t - 1 - u];
+                }
+            }
+        }
     }
 
     fn check(&self, input: usize, out: usize, weight: usize, bias: usize) {
@@ -110,6 +144,17 @@ pub fn conv_forward(
     let plane = shape.side * shape.side;
     for (row, &b) in out.chunks_exact_mut(vol.max(1)).zip(bias) {
         row.fill(b);
+    }
+    if shape.adjoint() {
+        let (cin, t) = (shape.cin, shape.taps());
+        for p in shape.slabs() {
+            let (f, cols, _) = scratch.three(shape.weight_len(), p.rows() * p.cols(), 0);
+            shape.flipped(weight, f);
+            let x = View::strided(&input[p.z0 * plane..], cin, p.cols(), vol);
+            gemm(cols, p.cols(), false, View::new(f, shape.cout * t, cin), x);
+            col2im_add(out, cols, p);
+        }
+        return;
     }
     let w = View::new(weight, shape.cout, shape.cin * shape.kernel_depth * 9);
     for p in shape.slabs() {
@@ -149,6 +194,10 @@ pub fn conv_backward(
     for (db, row) in d_bias.iter_mut().zip(d_out.chunks_exact(vol.max(1))) {
         *db += row.iter().sum::<f32>();
     }
+    if shape.adjoint() {
+        conv_backward_adjoint(d_input, d_weight, d_out, input, weight, shape, scratch);
+        return;
+    }
     let mut d_input = d_input;
     if let Some(d) = d_input.as_deref_mut() {
         assert_eq!(d.len(), input.len(), "conv: d_input length");
@@ -177,6 +226,52 @@ pub fn conv_backward(
     }
 }
 
+/// The backward of the adjoint form (after the bias gradient): `E = im2col(dout)`,
+/// `d_input = F^T E`, `dF += E x^T`, then `dW[co][ci][taps - 1 - u] += dF[co, u][ci]`.
+fn conv_backward_adjoint(
+    d_input: Option<&mut [f32]>,
+    d_weight: &mut [f32],
+    d_out: &[f32],
+    input: &[f32],
+    weight: &[f32],
+    shape: ConvShape,
+    scratch: &mut Scratch,
+) {
+    let (cin, cout, t) = (shape.cin, shape.cout, shape.taps());
+    let (vol, plane) = (shape.volume(), shape.side * shape.side);
+    let mut d_input = d_input;
+    let wl = shape.weight_len();
+    for (i, p) in shape.slabs().enumerate() {
+        let (fd, e, _) = scratch.three(2 * wl, p.rows() * p.cols(), 0);
+        let (f, df) = fd.split_at_mut(wl);
+        shape.flipped(weight, f);
+        im2col(e, d_out, p);
+        let ev = View::new(e, cout * t, p.cols());
+        let x = View::strided(&input[p.z0 * plane..], cin, p.cols(), vol);
+        gemm(df, cin, i > 0, ev, x.t());
+        if let Some(d) = d_input.as_deref_mut() {
+            assert_eq!(d.len(), input.len(), "conv: d_input length");
+            gemm(
+                &mut d[p.z0 * plane..],
+                vol,
+                false,
+                View::new(f, cout * t, cin).t(),
+                ev,
+            );
+        }
+    }
+    // The slabs' dF accumulated in scratch (first slab replaced it): add it into dW.
+    let (fd, _, _) = scratch.three(2 * wl, 0, 0);
+    let df = &fd[wl..];
+    for co in 0..cout {
+        for ci in 0..cin {
+            for u in 0..t {
+                d_weight[(co * cin + ci) * t + t - 1 - u] += df[(co * t + u) * cin + ci];
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -196,7 +291,9 @@ mod tests {
     #[test]
     fn large_volumes_are_split_into_slabs() {
         let shape = ConvShape::conv3d(8, 1, 32);
-        assert_eq!(shape.slabs().count(), 32);
+        assert!(shape.adjoint());
+        assert_eq!(shape.slabs().count(), 8); // 27 x 4 planes of 1024 per slab.
+        assert_eq!(ConvShape::conv3d(16, 17, 32).slabs().count(), 32);
         assert_eq!(ConvShape::conv2d(3, 8, 64).slabs().count(), 1);
     }
 }

@@ -41,6 +41,7 @@ pub use softmax::{softmax_backward, softmax_forward};
 pub struct Scratch {
     a: Vec<f32>,
     b: Vec<f32>,
+    c: Vec<f32>,
 }
 
 impl Scratch {
@@ -58,5 +59,20 @@ impl Scratch {
             self.b.resize(b, 0.0);
         }
         (&mut self.a[..a], &mut self.b[..b])
+    }
+
+    /// Three disjoint buffers of at least `a`, `b` and `c` values (contents unspecified).
+    pub(crate) fn three(
+        &mut self,
+        a: usize,
+        b: usize,
+        c: usize,
+    ) -> (&mut [f32], &mut [f32], &mut [f32]) {
+        for (v, n) in [(&mut self.a, a), (&mut self.b, b), (&mut self.c, c)] {
+            if v.len() < n {
+                v.resize(n, 0.0);
+            }
+        }
+        (&mut self.a[..a], &mut self.b[..b], &mut self.c[..c])
     }
 }
