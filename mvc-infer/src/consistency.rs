@@ -17,12 +17,15 @@
 //!
 //! # The exact gradient
 //!
-//! With `C_k` the expected cost of a ray that has reached sample `k`,
-//! `C_{N+1} = psi_{N+1}` and `C_k = psi_k + x_k (C_{k+1} - psi_k)`, the gradient is
-//! `dL_p / dx_k = w_p P_{k-1} (C_{k+1} - psi_k)`: one forward sweep (the `P`) and one backward
-//! sweep (the `C`), with no division. (The original code divided `sum_{i>=k} (psi_{i+1} - psi_i)
-//! P_i` by `x_k` clamped to 1e-8, which is wrong where a sample is fully occupied.) The `C_k` are
-//! convex combinations of costs, so the sweep is also free of cancellation.
+//! Writing `L_p = w_p (psi_1 + sum_{i=1}^N P_i (psi_{i+1} - psi_i))`, the gradient is
+//! `dL_p / dx_k = w_p P_{k-1} S_k` with `S_N = psi_{N+1} - psi_N` and
+//! `S_k = (psi_{k+1} - psi_k) + x_{k+1} S_{k+1}`: one forward sweep (the `P`) and one backward
+//! sweep (the `S`), with no division. (The original code divided `sum_{i>=k} (psi_{i+1} - psi_i)
+//! P_i` by `x_k` clamped to 1e-8, which is wrong where a sample is fully occupied.) `S_k` is
+//! the expected cost of continuing past sample `k` minus the cost of stopping there; summing
+//! cost differences keeps it accurate in `f32` where both costs are nearly equal (for a mask
+//! every difference but the last is 0 and `S_k` is a plain product; subtracting the two
+//! expected costs instead loses most digits when the ray is almost surely blocked later).
 //!
 //! Then `dL/do_i = -dL/dx_i`; the trilinear weights scatter it to the 8 corners, and the
 //! trilinear spatial gradient gives `g_i = dL/dp_i`, whence `dL/dt = -R^T sum_i g_i` and
@@ -375,15 +378,19 @@ fn sweep<const GRAD: bool>(
             if !GRAD {
                 continue;
             }
-            // Backward: C = psi_{N+1}; dL/dx_k = P_{k-1} (C_{k+1} - psi_k).
+            // Backward: S_k = (psi_{k+1} - psi_k) + x_{k+1} S_{k+1}; dL/dx_k = P_{k-1} S_k.
+            // Past the last visited sample every x is 1, so the ray escapes from there.
             let coef = cost.weight / npix;
-            let mut c_next = cost.escape;
+            let mut s = match visited.last() {
+                Some(&d) => cost.escape - cost.at(d),
+                None => 0.0,
+            };
             let (mut g_sum, mut gd_sum) = (Vec3::ZERO, Vec3::ZERO);
             for (n, &d) in visited.iter().enumerate().rev() {
-                let psi = cost.at(d);
-                let dx = ps[n] * (c_next - psi);
-                c_next = psi + xs[n] * (c_next - psi);
-                let d_occ = -dx * coef;
+                let d_occ = -ps[n] * s * coef;
+                if n > 0 {
+                    s = (cost.at(d) - cost.at(visited[n - 1])) + xs[n] * s;
+                }
                 if d_occ == 0.0 {
                     continue;
                 }

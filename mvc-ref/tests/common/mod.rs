@@ -267,6 +267,34 @@ impl Case {
     }
 }
 
+impl Case {
+    /// How much f32 rounding of the sample positions can perturb the gradients, relatively:
+    /// the largest, over rays, of `sum_j 4e-6 / x_j` over the samples with `0 < x_j < 1`. A
+    /// sample position carries ~2e-6 cells of error in f32, so its occupancy (slope at most 1
+    /// per cell) carries ~2e-6 absolute, which is a relative error of 2e-6 / x_j in the
+    /// emptiness and in every transmittance product through it; an exact 0 (all corners
+    /// exactly 1) stays exact. Near-full occupancy makes the gradient itself ill-conditioned in
+    /// the positions; the gradient tests widen their relative tolerance by this amount.
+    pub fn conditioning(&self) -> f64 {
+        let view = self.ref_view();
+        let settings = self.ref_settings();
+        let vox = self.ref_voxels();
+        let grid = r::Grid {
+            values: &vox,
+            size: self.g,
+        };
+        let mut worst = 0.0f64;
+        for v in 0..self.height {
+            for u in 0..self.width {
+                let x = r::emptiness(&grid, &view, &settings, u, v);
+                let k: f64 = x.iter().filter(|&&x| x > 0.0 && x < 1.0).map(|x| 4e-6 / x).sum();
+                worst = worst.max(k);
+            }
+        }
+        worst
+    }
+}
+
 /// `|a - b| <= rtol |b| + atol` for every element, with a message naming the worst element.
 pub fn assert_close(
     what: &str,
