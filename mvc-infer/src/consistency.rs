@@ -41,9 +41,9 @@ use crate::error::{Error, Input, check_finite, check_len};
 use crate::geometry::{Intrinsics, Mat3, Pose, Vec3};
 use crate::grid::{Grid, corner_weights, interpolate};
 
-/// The largest number of depth samples per ray (the per-ray sweep keeps two values per sample
-/// on the stack: 2 KiB).
-pub const MAX_DEPTH_SAMPLES: usize = 256;
+/// The largest number of depth samples per ray (the per-ray sweep keeps a 44-byte record per
+/// sample on the stack: 5.5 KiB).
+pub const MAX_DEPTH_SAMPLES: usize = 128;
 /// The default depth range of the samples (grid units): the object at distance 4 spans [3, 5].
 pub const DEFAULT_DEPTH_RANGE: (f32, f32) = (2.0, 6.0);
 /// The default number of depth samples per ray (the paper's N = 80; the original code used 81).
@@ -345,9 +345,8 @@ fn sweep<const GRAD: bool>(
         rot: Mat3::ZERO,
         sum_g: Vec3::ZERO,
     };
-    // Per-ray scratch: emptiness and transmittance before each visited sample.
-    let mut xs = [0.0f32; MAX_DEPTH_SAMPLES];
-    let mut ps = [0.0f32; MAX_DEPTH_SAMPLES];
+    // Per-ray scratch: what the backward sweep needs of each visited sample.
+    let mut records = [Record::EMPTY; MAX_DEPTH_SAMPLES];
     for v in 0..k.height {
         for u in 0..k.width {
             let index = v * k.width + u;
@@ -361,14 +360,32 @@ fn sweep<const GRAD: bool>(
             let mut trans = 1.0f32;
             let mut lp = 0.0f32;
             for (n, &d) in visited.iter().enumerate() {
-                let o = match grid.locate(origin + dir * d) {
-                    Some(cell) => interpolate(&grid.corner_values(&cell), cell.frac).0,
-                    None => 0.0,
+                let (o, rec) = match grid.locate(origin + dir * d) {
+                    Some(cell) => {
+                        let (o, dg) = interpolate(&grid.corner_values(&cell), cell.frac);
+                        (
+                            o,
+                            Record {
+                                cell: Some(cell),
+                                dg,
+                                x: 1.0 - o,
+                                trans,
+                            },
+                        )
+                    }
+                    None => (
+                        0.0,
+                        Record {
+                            trans,
+                            ..Record::EMPTY
+                        },
+                    ),
                 };
                 lp += trans * o * cost.at(d);
                 if GRAD {
-                    xs[n] = 1.0 - o;
-                    ps[n] = trans;
+                    if let Some(slot) = records.get_mut(n) {
+                        *slot = rec;
+                    }
                 }
                 trans *= 1.0 - o;
             }
@@ -386,20 +403,16 @@ fn sweep<const GRAD: bool>(
                 None => 0.0,
             };
             let (mut g_sum, mut gd_sum) = (Vec3::ZERO, Vec3::ZERO);
-            for (n, &d) in visited.iter().enumerate().rev() {
-                let d_occ = -ps[n] * s * coef;
+            for (n, (&d, rec)) in visited.iter().zip(records.iter()).enumerate().rev() {
+                let d_occ = -rec.trans * s * coef;
                 if n > 0 {
-                    s = (cost.at(d) - cost.at(visited[n - 1])) + xs[n] * s;
+                    s = (cost.at(d) - cost.at(visited[n - 1])) + rec.x * s;
                 }
-                if d_occ == 0.0 {
-                    continue;
-                }
-                let Some(cell) = grid.locate(origin + dir * d) else {
+                let Some(cell) = rec.cell else {
                     continue;
                 };
-                let (_, dg) = interpolate(&grid.corner_values(&cell), cell.frac);
                 scatter(grid, &cell, d_occ, grid_grad);
-                let g = dg * (d_occ * scale);
+                let g = rec.dg * (d_occ * scale);
                 g_sum += g;
                 gd_sum += g * d;
             }
@@ -409,6 +422,28 @@ fn sweep<const GRAD: bool>(
     }
     totals.loss /= npix;
     totals
+}
+
+/// What the forward sweep keeps of one visited sample for the backward sweep.
+#[derive(Clone, Copy)]
+struct Record {
+    /// The sample's cell, `None` if all its corners are outside.
+    cell: Option<crate::grid::Cell>,
+    /// Spatial gradient of the occupancy, per cell.
+    dg: Vec3,
+    /// Emptiness `x_k`.
+    x: f32,
+    /// Transmittance before the sample, `P_{k-1}`.
+    trans: f32,
+}
+
+impl Record {
+    const EMPTY: Record = Record {
+        cell: None,
+        dg: Vec3::ZERO,
+        x: 1.0,
+        trans: 0.0,
+    };
 }
 
 /// Adds `d_occ` times the trilinear weights of `cell` to the gradient buffer.

@@ -113,10 +113,18 @@ impl<'a> Grid<'a> {
         if !g.iter().all(|&v| v > -1.0 && v < hi + 1.0) {
             return None;
         }
-        let fl = g.map(libm::floorf);
+        // Floor by truncation (the values are in (-1, G), so `as i32` is exact and in range).
+        let fl = g.map(|v| {
+            let t = v as i32;
+            t - i32::from(v < t as f32)
+        });
         Some(Cell {
-            base: fl.map(|v| v as i32),
-            frac: [g[0] - fl[0], g[1] - fl[1], g[2] - fl[2]],
+            base: fl,
+            frac: [
+                g[0] - fl[0] as f32,
+                g[1] - fl[1] as f32,
+                g[2] - fl[2] as f32,
+            ],
         })
     }
 

@@ -287,7 +287,11 @@ impl Case {
         for v in 0..self.height {
             for u in 0..self.width {
                 let x = r::emptiness(&grid, &view, &settings, u, v);
-                let k: f64 = x.iter().filter(|&&x| x > 0.0 && x < 1.0).map(|x| 4e-6 / x).sum();
+                let k: f64 = x
+                    .iter()
+                    .filter(|&&x| x > 0.0 && x < 1.0)
+                    .map(|x| 4e-6 / x)
+                    .sum();
                 worst = worst.max(k);
             }
         }
