@@ -382,10 +382,8 @@ fn sweep<const GRAD: bool>(
                     ),
                 };
                 lp += trans * o * cost.at(d);
-                if GRAD {
-                    if let Some(slot) = records.get_mut(n) {
-                        *slot = rec;
-                    }
+                if let (true, Some(slot)) = (GRAD, records.get_mut(n)) {
+                    *slot = rec;
                 }
                 trans *= 1.0 - o;
             }

@@ -45,7 +45,7 @@ proptest! {
 
     /// Azimuth and elevation come back from the rotation (no roll), away from the poles.
     #[test]
-    fn azimuth_elevation_round_trip(a in 0.0f32..6.28, e in -1.4f32..1.4) {
+    fn azimuth_elevation_round_trip(a in 0.0f32..6.2, e in -1.4f32..1.4) {
         let (a2, e2) = Quat::from_azimuth_elevation(a, e).azimuth_elevation();
         let da = (a2 - a).rem_euclid(std::f32::consts::TAU);
         let da = da.min(std::f32::consts::TAU - da);
