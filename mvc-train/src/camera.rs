@@ -1,6 +1,6 @@
 //! The camera JSON file: intrinsics, and optionally a pose. This is the format of the
 //! `--camera` argument of `mvc consistency` and of the dataset's `camera_k.json` (which holds
-//! intrinsics only; true poses are kept apart for evaluation). See `docs/FORMATS.md`.
+//! intrinsics only; true poses are kept apart for evaluation). See `docs/CONVENTIONS.md`.
 //!
 //! ```json
 //! {
