@@ -498,6 +498,24 @@ pub fn azimuth_elevation_gradient(azimuth: f32, elevation: f32, d_rotation: &Mat
     (d_rotation.inner(&d_az), d_rotation.inner(&d_el))
 }
 
+/// The derivatives of [`Quat::from_azimuth_elevation`]'s components `[w, x, y, z]` with
+/// respect to the azimuth and to the elevation (radians): `(dq/da, dq/de)`. With them a
+/// gradient on the quaternion (e.g. from a pose prior that looks at quaternions) chains into
+/// azimuth and elevation.
+pub fn azimuth_elevation_quaternion_jacobian(azimuth: f32, elevation: f32) -> ([f32; 4], [f32; 4]) {
+    let (sa, ca) = (libm::sinf(azimuth * 0.5), libm::cosf(azimuth * 0.5));
+    let (se, ce) = (libm::sinf(elevation * 0.5), libm::cosf(elevation * 0.5));
+    (
+        [
+            -0.5 * sa * se,
+            -0.5 * sa * ce,
+            0.5 * ca * se,
+            -0.5 * ca * ce,
+        ],
+        [0.5 * ca * ce, -0.5 * ca * se, 0.5 * sa * ce, 0.5 * sa * se],
+    )
+}
+
 /// Pinhole camera intrinsics for an image of `width` x `height` pixels (see the module docs for
 /// the pixel convention).
 #[derive(Clone, Copy, Debug, PartialEq)]

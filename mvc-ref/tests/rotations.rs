@@ -65,6 +65,20 @@ proptest! {
         prop_assert!(same.angle_to(&na_back) < 1e-3);
     }
 
+    /// The quaternion's Jacobian in azimuth and elevation against central differences (f64
+    /// differences of f32 evaluations, step 1e-3: truncation ~1e-7, rounding ~1e-4).
+    #[test]
+    fn quaternion_jacobian_matches_finite_differences(a in 0.0f32..6.2, e in -1.4f32..1.4) {
+        let (da, de) = mvc_infer::geometry::azimuth_elevation_quaternion_jacobian(a, e);
+        let h = 1e-3f32;
+        let q = |a: f32, e: f32| Quat::from_azimuth_elevation(a, e).to_array();
+        for i in 0..4 {
+            let fa = (q(a + h, e)[i] - q(a - h, e)[i]) / (2.0 * h);
+            let fe = (q(a, e + h)[i] - q(a, e - h)[i]) / (2.0 * h);
+            prop_assert!((fa - da[i]).abs() < 2e-4 && (fe - de[i]).abs() < 2e-4, "{} {} {} {}", fa, da[i], fe, de[i]);
+        }
+    }
+
     /// Composition: `R(a b) = R(a) R(b)` as nalgebra composes, and geodesic angles agree.
     #[test]
     fn composition_and_angles_match_nalgebra(p in quat(), q in quat()) {

@@ -2,5 +2,6 @@
 //! and loading, the trainer, evaluation, export, and the `mvc` command line.
 
 pub mod camera;
+pub mod checkpoint;
 pub mod commands;
 pub mod io;
