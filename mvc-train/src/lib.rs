@@ -5,3 +5,4 @@ pub mod camera;
 pub mod checkpoint;
 pub mod commands;
 pub mod io;
+pub mod train;

@@ -1,0 +1,144 @@
+//! The training settings (the `mvc train` flags), saved with every run and checkpoint.
+
+use clap::ValueEnum;
+use mvc_infer::arch::NetConfig;
+use serde::{Deserialize, Serialize};
+
+/// What supervises the training: the settings of the paper's Table 1.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Supervision {
+    /// 3-D supervision: the shape network against ground-truth voxels (cross-entropy).
+    #[value(name = "3d")]
+    #[serde(rename = "3d")]
+    ThreeD,
+    /// Multi-view with ground-truth pose: the consistency loss under the true poses for the
+    /// shape network; the pose network regresses the true rotation separately.
+    GtPose,
+    /// Multi-view, rotation unknown, translation known (objects at the origin).
+    NoRot,
+    /// Multi-view, rotation and translation unknown (objects randomly translated).
+    NoRotTrans,
+}
+
+impl Supervision {
+    /// Whether the pose network predicts a translation.
+    pub fn predicts_translation(self) -> bool {
+        self == Supervision::NoRotTrans
+    }
+
+    /// Whether the shape and pose networks learn jointly from the consistency loss alone.
+    pub fn is_unsupervised(self) -> bool {
+        matches!(self, Supervision::NoRot | Supervision::NoRotTrans)
+    }
+}
+
+/// The observation the consistency loss checks against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ObsKind {
+    /// Depth images.
+    Depth,
+    /// Foreground masks.
+    Mask,
+}
+
+/// Network sizes by name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum NetSize {
+    /// The paper's sizes ([`NetConfig::PAPER`]).
+    Paper,
+    /// A small network for tests and quick runs ([`NetConfig::SMALL`]).
+    Small,
+}
+
+/// Every setting of a training run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Network sizes.
+    pub net: NetSize,
+    /// Supervision setting.
+    pub supervision: Supervision,
+    /// Observation kind.
+    pub obs: ObsKind,
+    /// Instances per batch (one shape image each).
+    pub batch: usize,
+    /// Verification views per instance (pose images and observations).
+    pub views: usize,
+    /// Adam learning rate of the shape and pose networks.
+    pub lr: f32,
+    /// Adam beta1.
+    pub beta1: f32,
+    /// Adam beta2.
+    pub beta2: f32,
+    /// Adam learning rate of the pose prior's discriminator.
+    pub disc_lr: f32,
+    /// Weight of the adversarial pose prior in the pose network's loss (0 disables it).
+    pub prior_weight: f32,
+    /// Elevation range of the prior's "real" poses, degrees (azimuth is uniform in [0, 360)).
+    pub prior_elevation_deg: (f32, f32),
+    /// Drop the prior after this many iterations (the paper's wrong-prior experiment).
+    pub drop_prior_after: Option<usize>,
+    /// Momentum of the REINFORCE baseline.
+    pub baseline_momentum: f32,
+    /// Depth samples per ray.
+    pub depth_samples: usize,
+    /// Nearest and farthest depth sample.
+    pub depth_range: (f32, f32),
+    /// Depth of background pixels.
+    pub background_depth: f32,
+    /// Weight of background pixels in the consistency loss.
+    pub background_weight: f32,
+    /// Seed of the initialisation and of every random choice.
+    pub seed: u64,
+    /// Iterations to train.
+    pub iters: usize,
+    /// Write a checkpoint every this many iterations (and at the end).
+    pub checkpoint_every: usize,
+}
+
+impl TrainConfig {
+    /// The defaults of the paper (and of its original code where the paper is silent).
+    pub fn new(supervision: Supervision, obs: ObsKind) -> TrainConfig {
+        TrainConfig {
+            net: NetSize::Paper,
+            supervision,
+            obs,
+            batch: 8,
+            views: 3,
+            lr: 1e-4,
+            beta1: 0.9,
+            beta2: 0.999,
+            disc_lr: 1e-4,
+            prior_weight: 1.0,
+            prior_elevation_deg: mvc_infer::geometry::ELEVATION_RANGE_DEG,
+            drop_prior_after: None,
+            baseline_momentum: 0.95,
+            depth_samples: mvc_infer::consistency::DEFAULT_DEPTH_SAMPLE_COUNT,
+            depth_range: mvc_infer::consistency::DEFAULT_DEPTH_RANGE,
+            background_depth: mvc_infer::consistency::DEFAULT_BACKGROUND_DEPTH,
+            background_weight: mvc_infer::consistency::DEFAULT_BACKGROUND_WEIGHT,
+            seed: 0,
+            iters: 10_000,
+            checkpoint_every: 1000,
+        }
+    }
+
+    /// The networks' sizes for this run (the translation head only where it is unknown).
+    pub fn net_config(&self) -> NetConfig {
+        let base = match self.net {
+            NetSize::Paper => NetConfig::PAPER,
+            NetSize::Small => NetConfig::SMALL,
+        };
+        NetConfig {
+            predict_translation: self.supervision.predicts_translation(),
+            ..base
+        }
+    }
+
+    /// Whether the prior is active at iteration `it`.
+    pub fn prior_active(&self, it: usize) -> bool {
+        self.prior_weight > 0.0 && self.drop_prior_after.is_none_or(|n| it < n)
+    }
+}

@@ -1,0 +1,6 @@
+//! Training the shape and pose networks (SPEC section 5).
+
+pub mod config;
+pub mod hypotheses;
+pub mod prior;
+pub mod rng;
