@@ -5,4 +5,5 @@ pub mod camera;
 pub mod checkpoint;
 pub mod commands;
 pub mod io;
+pub mod plot;
 pub mod train;

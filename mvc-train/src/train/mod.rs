@@ -4,3 +4,4 @@ pub mod config;
 pub mod hypotheses;
 pub mod prior;
 pub mod rng;
+pub mod views;
