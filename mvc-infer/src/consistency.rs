@@ -17,12 +17,15 @@
 //!
 //! # The exact gradient
 //!
-//! With `C_k` the expected cost of a ray that has reached sample `k`,
-//! `C_{N+1} = psi_{N+1}` and `C_k = psi_k + x_k (C_{k+1} - psi_k)`, the gradient is
-//! `dL_p / dx_k = w_p P_{k-1} (C_{k+1} - psi_k)`: one forward sweep (the `P`) and one backward
-//! sweep (the `C`), with no division. (The original code divided `sum_{i>=k} (psi_{i+1} - psi_i)
-//! P_i` by `x_k` clamped to 1e-8, which is wrong where a sample is fully occupied.) The `C_k` are
-//! convex combinations of costs, so the sweep is also free of cancellation.
+//! Writing `L_p = w_p (psi_1 + sum_{i=1}^N P_i (psi_{i+1} - psi_i))`, the gradient is
+//! `dL_p / dx_k = w_p P_{k-1} S_k` with `S_N = psi_{N+1} - psi_N` and
+//! `S_k = (psi_{k+1} - psi_k) + x_{k+1} S_{k+1}`: one forward sweep (the `P`) and one backward
+//! sweep (the `S`), with no division. (The original code divided `sum_{i>=k} (psi_{i+1} - psi_i)
+//! P_i` by `x_k` clamped to 1e-8, which is wrong where a sample is fully occupied.) `S_k` is
+//! the expected cost of continuing past sample `k` minus the cost of stopping there; summing
+//! cost differences keeps it accurate in `f32` where both costs are nearly equal (for a mask
+//! every difference but the last is 0 and `S_k` is a plain product; subtracting the two
+//! expected costs instead loses most digits when the ray is almost surely blocked later).
 //!
 //! Then `dL/do_i = -dL/dx_i`; the trilinear weights scatter it to the 8 corners, and the
 //! trilinear spatial gradient gives `g_i = dL/dp_i`, whence `dL/dt = -R^T sum_i g_i` and
@@ -38,9 +41,9 @@ use crate::error::{Error, Input, check_finite, check_len};
 use crate::geometry::{Intrinsics, Mat3, Pose, Vec3};
 use crate::grid::{Grid, corner_weights, interpolate};
 
-/// The largest number of depth samples per ray (the per-ray sweep keeps two values per sample
-/// on the stack: 2 KiB).
-pub const MAX_DEPTH_SAMPLES: usize = 256;
+/// The largest number of depth samples per ray (the per-ray sweep keeps a 44-byte record per
+/// sample on the stack: 5.5 KiB).
+pub const MAX_DEPTH_SAMPLES: usize = 128;
 /// The default depth range of the samples (grid units): the object at distance 4 spans [3, 5].
 pub const DEFAULT_DEPTH_RANGE: (f32, f32) = (2.0, 6.0);
 /// The default number of depth samples per ray (the paper's N = 80; the original code used 81).
@@ -342,9 +345,8 @@ fn sweep<const GRAD: bool>(
         rot: Mat3::ZERO,
         sum_g: Vec3::ZERO,
     };
-    // Per-ray scratch: emptiness and transmittance before each visited sample.
-    let mut xs = [0.0f32; MAX_DEPTH_SAMPLES];
-    let mut ps = [0.0f32; MAX_DEPTH_SAMPLES];
+    // Per-ray scratch: what the backward sweep needs of each visited sample.
+    let mut records = [Record::EMPTY; MAX_DEPTH_SAMPLES];
     for v in 0..k.height {
         for u in 0..k.width {
             let index = v * k.width + u;
@@ -358,14 +360,30 @@ fn sweep<const GRAD: bool>(
             let mut trans = 1.0f32;
             let mut lp = 0.0f32;
             for (n, &d) in visited.iter().enumerate() {
-                let o = match grid.locate(origin + dir * d) {
-                    Some(cell) => interpolate(&grid.corner_values(&cell), cell.frac).0,
-                    None => 0.0,
+                let (o, rec) = match grid.locate(origin + dir * d) {
+                    Some(cell) => {
+                        let (o, dg) = interpolate(&grid.corner_values(&cell), cell.frac);
+                        (
+                            o,
+                            Record {
+                                cell: Some(cell),
+                                dg,
+                                x: 1.0 - o,
+                                trans,
+                            },
+                        )
+                    }
+                    None => (
+                        0.0,
+                        Record {
+                            trans,
+                            ..Record::EMPTY
+                        },
+                    ),
                 };
                 lp += trans * o * cost.at(d);
-                if GRAD {
-                    xs[n] = 1.0 - o;
-                    ps[n] = trans;
+                if let (true, Some(slot)) = (GRAD, records.get_mut(n)) {
+                    *slot = rec;
                 }
                 trans *= 1.0 - o;
             }
@@ -375,24 +393,24 @@ fn sweep<const GRAD: bool>(
             if !GRAD {
                 continue;
             }
-            // Backward: C = psi_{N+1}; dL/dx_k = P_{k-1} (C_{k+1} - psi_k).
+            // Backward: S_k = (psi_{k+1} - psi_k) + x_{k+1} S_{k+1}; dL/dx_k = P_{k-1} S_k.
+            // Past the last visited sample every x is 1, so the ray escapes from there.
             let coef = cost.weight / npix;
-            let mut c_next = cost.escape;
+            let mut s = match visited.last() {
+                Some(&d) => cost.escape - cost.at(d),
+                None => 0.0,
+            };
             let (mut g_sum, mut gd_sum) = (Vec3::ZERO, Vec3::ZERO);
-            for (n, &d) in visited.iter().enumerate().rev() {
-                let psi = cost.at(d);
-                let dx = ps[n] * (c_next - psi);
-                c_next = psi + xs[n] * (c_next - psi);
-                let d_occ = -dx * coef;
-                if d_occ == 0.0 {
-                    continue;
+            for (n, (&d, rec)) in visited.iter().zip(records.iter()).enumerate().rev() {
+                let d_occ = -rec.trans * s * coef;
+                if n > 0 {
+                    s = (cost.at(d) - cost.at(visited[n - 1])) + rec.x * s;
                 }
-                let Some(cell) = grid.locate(origin + dir * d) else {
+                let Some(cell) = rec.cell else {
                     continue;
                 };
-                let (_, dg) = interpolate(&grid.corner_values(&cell), cell.frac);
                 scatter(grid, &cell, d_occ, grid_grad);
-                let g = dg * (d_occ * scale);
+                let g = rec.dg * (d_occ * scale);
                 g_sum += g;
                 gd_sum += g * d;
             }
@@ -402,6 +420,28 @@ fn sweep<const GRAD: bool>(
     }
     totals.loss /= npix;
     totals
+}
+
+/// What the forward sweep keeps of one visited sample for the backward sweep.
+#[derive(Clone, Copy)]
+struct Record {
+    /// The sample's cell, `None` if all its corners are outside.
+    cell: Option<crate::grid::Cell>,
+    /// Spatial gradient of the occupancy, per cell.
+    dg: Vec3,
+    /// Emptiness `x_k`.
+    x: f32,
+    /// Transmittance before the sample, `P_{k-1}`.
+    trans: f32,
+}
+
+impl Record {
+    const EMPTY: Record = Record {
+        cell: None,
+        dg: Vec3::ZERO,
+        x: 1.0,
+        trans: 0.0,
+    };
 }
 
 /// Adds `d_occ` times the trilinear weights of `cell` to the gradient buffer.

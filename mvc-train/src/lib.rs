@@ -2,8 +2,11 @@
 //! and loading, the trainer, evaluation, export, and the `mvc` command line.
 
 pub mod camera;
+pub mod checkpoint;
 pub mod commands;
 pub mod io;
 pub mod nets;
 pub mod nn;
 pub mod optim;
+pub mod plot;
+pub mod train;

@@ -279,7 +279,10 @@ fn shape_network_gradient_matches_a_directional_difference() {
 }
 
 /// As the shape network's test (same tolerance argument), through the four heads and the
-/// softmax.
+/// softmax, in [`Mode::Eval`] (BatchNorm with running statistics, whose backward is the
+/// other branch): the tiny pose net in training mode, with BatchNorm over 4 images of 5-6
+/// features, is too rough a function for a 5% check (its difference quotients still move by
+/// 3% between h = 5e-4 and 2.5e-4).
 #[test]
 fn pose_network_gradient_matches_a_directional_difference() {
     let x = images(4, 32, 6);
@@ -292,7 +295,7 @@ fn pose_network_gradient_matches_a_directional_difference() {
             + 10.0 * dot(o.probabilities, &rp)
             + 10.0 * dot(o.translation.unwrap(), &rt)
     };
-    net.forward(&x, 4, Mode::Train).unwrap();
+    net.forward(&x, 4, Mode::Eval).unwrap();
     let rp10: Vec<f32> = rp.iter().map(|v| 10.0 * v).collect();
     let rt10: Vec<f32> = rt.iter().map(|v| 10.0 * v).collect();
     net.backward(PoseGrad {
@@ -312,7 +315,7 @@ fn pose_network_gradient_matches_a_directional_difference() {
     let mut loss = |s: f32| {
         let p: Vec<f32> = p0.iter().zip(&v).map(|(p, v)| p + s * v).collect();
         net.weights_mut().params_mut().copy_from_slice(&p);
-        loss_of(net.forward(&x, 4, Mode::Train).unwrap())
+        loss_of(net.forward(&x, 4, Mode::Eval).unwrap())
     };
     let fd = (loss(h) - loss(-h)) / (2.0 * f64::from(h));
     assert!(

@@ -1,0 +1,7 @@
+//! Training the shape and pose networks (SPEC section 5).
+
+pub mod config;
+pub mod hypotheses;
+pub mod prior;
+pub mod rng;
+pub mod views;
