@@ -124,6 +124,19 @@ fn within(coords: Option<&[usize]>, len: usize) -> Option<Vec<usize>> {
     coords.map(|c| c.iter().map(|i| i % len).collect())
 }
 
+/// Forward against the direct convolution, then the backward at `coords`.
+fn check_conv_all(c: &Case<ConvShape>, coords: Option<&[usize]>) -> Result<(), TestCaseError> {
+    let (s, x, w, b, _) = c;
+    let mut out = vec![f32::NAN; s.cout * s.volume()];
+    conv_forward(&mut out, x, w, b, *s, &mut Scratch::new());
+    check_forward(
+        &out,
+        &conv_ref(*s, &f64s(x), &f64s(w), &f64s(b)),
+        27 * s.cin,
+    )?;
+    check_conv_backward(c, coords)
+}
+
 fn check_conv_backward(c: &Case<ConvShape>, coords: Option<&[usize]>) -> Result<(), TestCaseError> {
     let (s, x, w, b, rr) = c;
     let s = *s;
@@ -423,11 +436,7 @@ proptest! {
         c in conv_case(8..=8, 1..=2, 20..=20, 3),
         coords in prop::collection::vec(0usize..1_000_000, 24),
     ) {
-        let (s, x, w, b, _) = &c;
-        let mut out = vec![f32::NAN; s.cout * s.volume()];
-        conv_forward(&mut out, x, w, b, *s, &mut Scratch::new());
-        check_forward(&out, &conv_ref(*s, &f64s(x), &f64s(w), &f64s(b)), 27 * s.cin)?;
-        check_conv_backward(&c, Some(&coords))?;
+        check_conv_all(&c, Some(&coords))?;
     }
 
     /// The plain form in several slabs: 8 -> 9 channels, 216 rows x 18^2 columns exceed the
@@ -438,12 +447,8 @@ proptest! {
         c in conv_case(8..=8, 9..=9, 18..=18, 3),
         coords in prop::collection::vec(0usize..1_000_000, 8),
     ) {
-        let (s, x, w, b, _) = &c;
-        prop_assert!(!s.adjoint());
-        let mut out = vec![f32::NAN; s.cout * s.volume()];
-        conv_forward(&mut out, x, w, b, *s, &mut Scratch::new());
-        check_forward(&out, &conv_ref(*s, &f64s(x), &f64s(w), &f64s(b)), 27 * s.cin)?;
-        check_conv_backward(&c, Some(&coords))?;
+        prop_assert!(!c.0.adjoint());
+        check_conv_all(&c, Some(&coords))?;
     }
 
     /// The transposed convolution in several slabs (8 x 64 rows x 12^2 columns per input

@@ -259,23 +259,14 @@ fn shape_network_gradient_matches_a_directional_difference() {
     let r = pattern(3 * 32 * 32 * 32, 9);
     net.forward(&x, 3, Mode::Train).unwrap();
     net.backward(&r).unwrap();
-    let v: Vec<f32> = pattern(net.weights().len(), 4)
-        .iter()
-        .map(|p| 0.02 * p)
-        .collect();
-    let analytic = dot(net.weights().grads(), &v);
-    let p0 = net.weights().params().to_vec();
-    let h = 2.5e-4f32;
-    let mut loss = |s: f32| {
-        let p: Vec<f32> = p0.iter().zip(&v).map(|(p, v)| p + s * v).collect();
-        net.weights_mut().params_mut().copy_from_slice(&p);
-        dot(net.forward(&x, 3, Mode::Train).unwrap(), &r)
-    };
-    let fd = (loss(h) - loss(-h)) / (2.0 * f64::from(h));
-    assert!(
-        (analytic - fd).abs() <= 0.05 * analytic.abs().max(fd.abs()) + 5e-3,
-        "analytic {analytic}, fd {fd}"
+    let (g, p) = (
+        net.weights().grads().to_vec(),
+        net.weights().params().to_vec(),
     );
+    check_directional(&g, &p, 4, |p| {
+        net.weights_mut().params_mut().copy_from_slice(p);
+        dot(net.forward(&x, 3, Mode::Train).unwrap(), &r)
+    });
 }
 
 /// As the shape network's test (same tolerance argument), through the four heads and the
@@ -305,19 +296,35 @@ fn pose_network_gradient_matches_a_directional_difference() {
         translation: Some(&rt10),
     })
     .unwrap();
-    let v: Vec<f32> = pattern(net.weights().len(), 8)
+    let (g, p) = (
+        net.weights().grads().to_vec(),
+        net.weights().params().to_vec(),
+    );
+    check_directional(&g, &p, 8, |p| {
+        net.weights_mut().params_mut().copy_from_slice(p);
+        loss_of(net.forward(&x, 4, Mode::Eval).unwrap())
+    });
+}
+
+/// `<grads, v>` against `(L(p + h v) - L(p - h v)) / 2h`, `h = 2.5e-4`, for a pseudo-random
+/// direction `v` of 0.02-scale entries (the tolerance argument is above).
+fn check_directional(
+    grads: &[f32],
+    params: &[f32],
+    seed: u32,
+    mut loss_at: impl FnMut(&[f32]) -> f64,
+) {
+    let v: Vec<f32> = pattern(params.len(), seed)
         .iter()
         .map(|p| 0.02 * p)
         .collect();
-    let analytic = dot(net.weights().grads(), &v);
-    let p0 = net.weights().params().to_vec();
+    let analytic = dot(grads, &v);
     let h = 2.5e-4f32;
-    let mut loss = |s: f32| {
-        let p: Vec<f32> = p0.iter().zip(&v).map(|(p, v)| p + s * v).collect();
-        net.weights_mut().params_mut().copy_from_slice(&p);
-        loss_of(net.forward(&x, 4, Mode::Eval).unwrap())
+    let mut at = |s: f32| {
+        let p: Vec<f32> = params.iter().zip(&v).map(|(p, v)| p + s * v).collect();
+        loss_at(&p)
     };
-    let fd = (loss(h) - loss(-h)) / (2.0 * f64::from(h));
+    let fd = (at(h) - at(-h)) / (2.0 * f64::from(h));
     assert!(
         (analytic - fd).abs() <= 0.05 * analytic.abs().max(fd.abs()) + 5e-3,
         "analytic {analytic}, fd {fd}"
