@@ -16,9 +16,10 @@
 //! - forward: `T = F x` (`(cout kd 9, positions)`), `out = b + col2im(T)`
 //! - backward: `E = im2col(dout)`, `d_input = F^T E`, `dF += E x^T` (permuted back into `dW`).
 //!
-//! The adjoint form is the same sums as the plain one; measured on the paper's last layer
-//! (8 images, forward + backward) it was the difference between ~40 ms and (see the report in
-//! `crate::nets`) a few ms, because im2col and col2im there are memory passes over 8x fewer rows.
+//! The adjoint form computes the same sums as the plain one. On the paper's networks it took
+//! one training step's networks (`cargo bench --bench nets -- nets/step`, shared machine)
+//! from about 161 ms to about 69 ms: the plain form's im2col/col2im of 216 rows and its
+//! 1-row products were a quarter of the step (`perf record`).
 //!
 //! A 3-D input is processed in slabs of whole planes so that the column matrices stay under
 //! [`SLAB_VALUES`] floats (in L2 cache); they are recomputed in the backward instead of kept.

@@ -4,14 +4,14 @@
 //! Why views and never `faer::Mat`: `Mat` pads its columns and leaves the padding
 //! uninitialised; leftover subnormals there made one 8-row product 5-6x slower (SPEC section 10).
 //!
-//! Why always [`Par::Seq`]: on these networks' per-image shapes (1-30 MFLOP each) `Par::rayon(2)`
-//! inside a product is slower than one sequential product per core; the networks use both
-//! cores by splitting the batch into fixed shards instead (see `crate::nets`). Measured on this
-//! machine with `cargo bench --bench nets` (shape net, 8 images, forward + backward):
-//! batch split with `Par::Seq` products 2 threads vs 1 thread is the comparison reported in
-//! `crate::nets`; a product run with `Par::rayon(2)` on the largest decoder shape
-//! (`512 x 4096 x 16`) took longer than the same product with `Par::Seq` (see the unit test
-//! `par_seq_is_deterministic` for the determinism half of that choice).
+//! Why always [`Par::Seq`]: on these networks' per-image shapes (1-30 MFLOP each) threads
+//! inside one product gain nothing, so the networks use both cores by splitting the batch
+//! into fixed shards instead (`crate::nets`), one sequential product per core. Measured with
+//! `cargo bench --bench nets -- gemm_par` (two products, `rayon::join` of `Par::Seq` vs. one
+//! after the other with `Par::rayon(2)`; the machine shared, load average about 4, medians):
+//! `512x16x1024` (last transposed conv, forward slab) 523 us vs 608 us; `16x512x1024` (its
+//! input gradient) 669 us vs 672 us; `8x27x4096` (first conv) 98 us vs 89 us. Splitting the
+//! batch is as fast or faster, and it keeps results independent of the thread count.
 //!
 //! A sequential faer product is deterministic: the same shapes, strides and inputs give
 //! bit-identical results on the same machine.
