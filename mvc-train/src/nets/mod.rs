@@ -41,12 +41,14 @@
 //! `stack.rs`), so the same seed and inputs give bit-identical outputs and gradients whatever
 //! the rayon thread count. Both networks are `Send` and `Sync`.
 
+mod discriminator;
 mod pose;
 mod shape;
 mod stack;
 mod table;
 mod weights;
 
+pub use discriminator::Discriminator;
 pub use pose::{PoseGrad, PoseNet, PoseOutput, head_name};
 pub use shape::ShapeNet;
 pub use stack::SHARDS;
