@@ -15,12 +15,15 @@ struct Cli {
 enum Command {
     /// Loss and gradients of a voxel grid and a pose against a depth or mask image.
     Consistency(commands::consistency::Args),
+    /// Make and inspect datasets: synth, meshes, photos, preview.
+    Data(commands::data::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Consistency(a) => commands::consistency::run(a),
+        Command::Data(a) => commands::data::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

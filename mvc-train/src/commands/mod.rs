@@ -1,3 +1,4 @@
 //! The `mvc` subcommands, one module each: the arguments (clap) and the function that runs them.
 
 pub mod consistency;
+pub mod data;

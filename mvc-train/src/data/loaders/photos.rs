@@ -1,0 +1,400 @@
+//! Pose-free multi-view photo sets made into training data (`mvc data photos`), the paper's
+//! "online products" setting: no poses, no depth, no voxels.
+//!
+//! Input: one folder per instance, each with two or more images (`.png`, `.jpg`, `.jpeg`) and a
+//! mask per image: `<stem>_mask.png`, or `masks/<stem>.png`, or else the image's own alpha
+//! channel (grey masks: 0 background, 255 object, soft values allowed). Optional
+//! `intrinsics.json` (in the instance folder, or at the set's root for all) gives the images'
+//! pinhole intrinsics in the format of [`IntrinsicsJson`].
+//!
+//! Each view is cropped to a square centred on the mask's bounding box, whose longer side fills
+//! [`FILL`] of the crop (as the benchmark's objects do at distance 4), padded with white where
+//! the crop leaves the photo, and resampled (4 x 4 samples per output pixel, bilinear) to 64x64
+//! RGB composited on white with the mask and a 32x32 mask. The observation intrinsics follow the
+//! crop exactly from the given intrinsics (`f' = f * 32 / S`, `c' = (c - crop origin) * 32 / S`
+//! for a crop of side `S`); without `intrinsics.json` they are [`Intrinsics::DEFAULT`] (the
+//! crop is taken as a view with the benchmark's 43.6 degree field of view, centred on the
+//! object).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use indicatif::ProgressBar;
+use mvc_infer::geometry::Intrinsics;
+use rayon::prelude::*;
+
+use crate::camera::IntrinsicsJson;
+use crate::data::dataset::{
+    self, DepthFormat, Instance, LoadSummary, Meta, Skipped, Split, ViewData,
+};
+use crate::data::synth::{self, ViewConfig, WriteSummary};
+use crate::io;
+
+/// Fraction of the crop's side that the mask's bounding box's longer side fills.
+pub const FILL: f32 = 0.55;
+/// Samples per output pixel and axis when resampling.
+const SAMPLES: usize = 4;
+
+/// A decoded photo as linear-in-bytes floats in [0, 1]: RGB and a mask.
+struct Photo {
+    width: usize,
+    height: usize,
+    /// `(H, W, 3)`.
+    rgb: Vec<f32>,
+    /// `(H, W)`, 1 object.
+    mask: Vec<f32>,
+}
+
+fn is_image(p: &Path) -> bool {
+    p.extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .is_some_and(|e| e == "png" || e == "jpg" || e == "jpeg")
+}
+
+fn decode(path: &Path) -> Result<image::DynamicImage> {
+    image::ImageReader::open(path)
+        .with_context(|| format!("{}: cannot open", path.display()))?
+        .with_guessed_format()
+        .with_context(|| format!("{}: cannot read", path.display()))?
+        .decode()
+        .with_context(|| format!("{}: truncated or corrupt image", path.display()))
+}
+
+/// Reads an image and its mask (a mask file, or the image's alpha channel).
+fn read_photo(image_path: &Path) -> Result<Photo> {
+    let img = decode(image_path)?;
+    let (width, height) = (img.width() as usize, img.height() as usize);
+    let has_alpha = img.color().has_alpha();
+    let rgba = img.to_rgba8();
+    let rgb: Vec<f32> = rgba
+        .pixels()
+        .flat_map(|p| [p[0], p[1], p[2]].map(|c| f32::from(c) / 255.0))
+        .collect();
+    let stem = image_path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let dir = image_path.parent().unwrap_or(Path::new("."));
+    let candidates = [
+        dir.join(format!("{stem}_mask.png")),
+        dir.join("masks").join(format!("{stem}.png")),
+    ];
+    let mask = if let Some(mp) = candidates.iter().find(|p| p.exists()) {
+        let m = decode(mp)?.to_luma8();
+        if (m.width() as usize, m.height() as usize) != (width, height) {
+            bail!(
+                "{}: mask is {}x{} but its image {} is {width}x{height}",
+                mp.display(),
+                m.width(),
+                m.height(),
+                image_path.display()
+            );
+        }
+        m.pixels().map(|p| f32::from(p[0]) / 255.0).collect()
+    } else if has_alpha {
+        rgba.pixels().map(|p| f32::from(p[3]) / 255.0).collect()
+    } else {
+        bail!(
+            "{}: no mask ({} or masks/{stem}.png) and no alpha channel",
+            image_path.display(),
+            candidates[0].display()
+        );
+    };
+    Ok(Photo {
+        width,
+        height,
+        rgb,
+        mask,
+    })
+}
+
+impl Photo {
+    /// Bilinear sample at continuous pixel coordinates (centres at k + 0.5): RGB and mask,
+    /// white and 0 outside the photo.
+    fn sample(&self, x: f32, y: f32) -> ([f32; 3], f32) {
+        let (fx, fy) = (x - 0.5, y - 0.5);
+        let (x0, y0) = (fx.floor(), fy.floor());
+        let (tx, ty) = (fx - x0, fy - y0);
+        let mut rgb = [0.0f32; 3];
+        let mut m = 0.0f32;
+        for (dy, wy) in [(0, 1.0 - ty), (1, ty)] {
+            for (dx, wx) in [(0, 1.0 - tx), (1, tx)] {
+                let (px, py) = (x0 as i64 + dx, y0 as i64 + dy);
+                let w = wx * wy;
+                if px < 0 || py < 0 || px >= self.width as i64 || py >= self.height as i64 {
+                    rgb.iter_mut().for_each(|c| *c += w);
+                    continue;
+                }
+                let i = py as usize * self.width + px as usize;
+                for (c, v) in rgb.iter_mut().zip(&self.rgb[i * 3..i * 3 + 3]) {
+                    *c += w * v;
+                }
+                m += w * self.mask[i];
+            }
+        }
+        (rgb, m)
+    }
+
+    /// The square crop `(x0, y0, side)` around the mask's bounding box.
+    fn crop(&self) -> Option<(f32, f32, f32)> {
+        let (mut lo, mut hi) = ([usize::MAX; 2], [0usize; 2]);
+        for y in 0..self.height {
+            for x in 0..self.width {
+                if self.mask[y * self.width + x] >= 0.5 {
+                    lo = [lo[0].min(x), lo[1].min(y)];
+                    hi = [hi[0].max(x + 1), hi[1].max(y + 1)];
+                }
+            }
+        }
+        if lo[0] == usize::MAX {
+            return None;
+        }
+        let side = (hi[0] - lo[0]).max(hi[1] - lo[1]) as f32 / FILL;
+        let cx = (lo[0] + hi[0]) as f32 * 0.5;
+        let cy = (lo[1] + hi[1]) as f32 * 0.5;
+        Some((cx - side * 0.5, cy - side * 0.5, side))
+    }
+
+    /// Resamples the crop to `size x size`: RGB composited on white, and the mask.
+    fn resample(&self, crop: (f32, f32, f32), size: usize) -> (Vec<f32>, Vec<f32>) {
+        let (x0, y0, side) = crop;
+        let step = side / size as f32;
+        let mut rgb = vec![0.0f32; size * size * 3];
+        let mut mask = vec![0.0f32; size * size];
+        let w = 1.0 / (SAMPLES * SAMPLES) as f32;
+        for v in 0..size {
+            for u in 0..size {
+                let i = v * size + u;
+                for sy in 0..SAMPLES {
+                    for sx in 0..SAMPLES {
+                        let x = x0 + (u as f32 + (sx as f32 + 0.5) / SAMPLES as f32) * step;
+                        let y = y0 + (v as f32 + (sy as f32 + 0.5) / SAMPLES as f32) * step;
+                        let (c, m) = self.sample(x, y);
+                        for ch in 0..3 {
+                            rgb[i * 3 + ch] += w * (m * c[ch] + (1.0 - m));
+                        }
+                        mask[i] += w * m;
+                    }
+                }
+            }
+        }
+        (rgb, mask)
+    }
+}
+
+/// The images of an instance folder, sorted (masks excluded).
+fn images_in(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for e in
+        std::fs::read_dir(dir).with_context(|| format!("{}: cannot read folder", dir.display()))?
+    {
+        let p = e
+            .with_context(|| format!("{}: cannot read folder", dir.display()))?
+            .path();
+        let stem = p
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if p.is_file() && is_image(&p) && !stem.ends_with("_mask") {
+            out.push(p);
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// Reads `intrinsics.json` from the instance folder or the set's root, if present.
+fn intrinsics_for(instance_dir: &Path, root: &Path) -> Result<Option<Intrinsics>> {
+    for p in [
+        instance_dir.join("intrinsics.json"),
+        root.join("intrinsics.json"),
+    ] {
+        if p.exists() {
+            let j: IntrinsicsJson = io::read_json(&p)?;
+            return Ok(Some(j.to_intrinsics(&p)?));
+        }
+    }
+    Ok(None)
+}
+
+/// Makes one instance from a photo folder.
+///
+/// # Errors
+/// An error naming the bad file or folder: fewer than 2 usable images, an unreadable image,
+/// a missing, mismatched or empty mask.
+pub fn read_instance(
+    dir: &Path,
+    root: &Path,
+    name: &str,
+    split: Split,
+    view: &ViewConfig,
+) -> Result<Instance> {
+    let images = images_in(dir)?;
+    if images.len() < 2 {
+        bail!(
+            "{}: needs at least 2 images with masks, found {}",
+            dir.display(),
+            images.len()
+        );
+    }
+    let k_in = intrinsics_for(dir, root)?;
+    let obs = view.intrinsics.width;
+    let rgb_size = view.rgb_intrinsics().width;
+    let mut views = Vec::new();
+    for path in &images {
+        let photo = read_photo(path)?;
+        if let Some(k) = &k_in
+            && (k.width, k.height) != (photo.width, photo.height)
+        {
+            bail!(
+                "{}: image is {}x{} but intrinsics.json says {}x{}",
+                path.display(),
+                photo.width,
+                photo.height,
+                k.width,
+                k.height
+            );
+        }
+        let crop = photo
+            .crop()
+            .with_context(|| format!("{}: the mask is empty (no pixel >= 0.5)", path.display()))?;
+        let (rgb, _) = photo.resample(crop, rgb_size);
+        let (_, mask) = photo.resample(crop, obs);
+        let intrinsics = match &k_in {
+            Some(k) => {
+                let s = obs as f32 / crop.2;
+                Intrinsics::new(
+                    k.fu * s,
+                    k.fv * s,
+                    (k.u0 - crop.0) * s,
+                    (k.v0 - crop.1) * s,
+                    obs,
+                    obs,
+                )
+                .map_err(|e| {
+                    anyhow::anyhow!("{}: intrinsics after cropping: {e}", path.display())
+                })?
+            }
+            None => view.intrinsics,
+        };
+        views.push(ViewData {
+            rgb: rgb
+                .iter()
+                .map(|&c| (c * 255.0).round().clamp(0.0, 255.0) as u8)
+                .collect(),
+            depth: None,
+            mask,
+            intrinsics,
+            true_pose: None,
+        });
+    }
+    Ok(Instance {
+        name: name.to_string(),
+        split,
+        views,
+        voxels: None,
+    })
+}
+
+/// Converts the photo set in `input` (one folder per instance) into a dataset in `out`, in
+/// parallel, ticking `progress` once per instance. Bad instances are skipped and listed.
+///
+/// # Errors
+/// An input folder without instance folders, no instance converted, or an output file that
+/// cannot be written.
+pub fn convert(
+    input: &Path,
+    out: &Path,
+    category: Option<&str>,
+    seed: u64,
+    progress: &ProgressBar,
+) -> Result<(WriteSummary, LoadSummary)> {
+    let start = Instant::now();
+    let view = ViewConfig::default();
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(input)
+        .with_context(|| format!("{}: cannot read folder", input.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.is_dir()
+                && !p
+                    .file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with('.'))
+        })
+        .collect();
+    dirs.sort();
+    if dirs.is_empty() {
+        bail!(
+            "{}: no instance folders (one folder of images and masks per object)",
+            input.display()
+        );
+    }
+    let splits = dataset::assign_splits(dirs.len(), seed);
+    progress.set_length(dirs.len() as u64);
+    let results: Vec<Result<(String, Split, usize), Skipped>> = dirs
+        .par_iter()
+        .enumerate()
+        .map(|(i, d)| {
+            let name: String = d
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let r = read_instance(d, input, &name, splits[i], &view).and_then(|inst| {
+                dataset::write_instance(out, &inst, DepthFormat::Png, view.grid_size)
+                    .map(|()| inst.views.len())
+            });
+            progress.inc(1);
+            match r {
+                Ok(n) => Ok((name, splits[i], n)),
+                Err(e) => Err(Skipped {
+                    path: d.clone(),
+                    reason: format!("{e:#}"),
+                }),
+            }
+        })
+        .collect();
+    let mut summary = LoadSummary::default();
+    let mut names = Vec::new();
+    for r in results {
+        match r {
+            Ok((name, split, n)) => {
+                summary.views += n;
+                names.push((name, split));
+            }
+            Err(s) => summary.skipped.push(s),
+        }
+    }
+    if names.is_empty() {
+        let why = summary
+            .skipped
+            .first()
+            .map(|s| s.reason.clone())
+            .unwrap_or_default();
+        bail!(
+            "{}: none of the {} instances could be converted (first error: {why})",
+            input.display(),
+            dirs.len()
+        );
+    }
+    summary.instances = names.len();
+    let (split_record, split_counts) = synth::splits_of(&names);
+    let category = category.map(str::to_string).unwrap_or_else(|| {
+        input.file_name().map_or_else(
+            || "photos".to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        )
+    });
+    let meta = Meta {
+        splits: split_record,
+        generator: None,
+        ..view.meta("photos", &category, seed)
+    };
+    io::write_json(&out.join("dataset.json"), &meta)?;
+    let w = WriteSummary {
+        instances: names.len(),
+        views: summary.views,
+        split_counts,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    Ok((w, summary))
+}

@@ -1,0 +1,19 @@
+//! The data pipeline: the built-in multi-view benchmark (procedural chairs, cars and
+//! airplanes), the voxelizer and renderer that turn a mesh into ground truth and views, the
+//! dataset layout on disk (`docs/DATA.md`), and loaders for real data (mesh folders,
+//! ShapeNet layouts, pose-free photo sets).
+//!
+//! The flow: [`procedural`] or [`loaders::meshes`] make a [`mesh::Mesh`]; [`voxelize`] gives its
+//! ground-truth occupancy; [`render`] draws its RGB, depth and mask from the cameras drawn by
+//! [`synth`]; [`dataset`] writes and reads the result; [`preview`] draws a contact sheet.
+
+pub mod dataset;
+pub mod loaders;
+pub mod mesh;
+pub mod preview;
+pub mod primitives;
+pub mod procedural;
+pub mod render;
+pub mod rng;
+pub mod synth;
+pub mod voxelize;
