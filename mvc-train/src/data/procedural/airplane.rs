@@ -8,7 +8,7 @@ use mvc_infer::geometry::Vec3;
 
 use super::{jittered, paint, pick_colour};
 use crate::data::mesh::Mesh;
-use crate::data::primitives::{Cap, cylinder, loft, orient_ring, superellipse_ring};
+use crate::data::primitives::{Cap, basis, cuboid, cylinder, loft, orient_ring, superellipse_ring};
 use crate::data::rng::{Rng, chance, index, uniform};
 
 const HULL: [[f32; 3]; 5] = [
@@ -330,17 +330,34 @@ pub fn build(rng: &mut Rng) -> Mesh {
         }
         1 => {
             // Propellers: at the nose, or one nacelle per wing.
-            let blade = radius * uniform(rng, 1.6, 2.6);
+            let blade = radius * uniform(rng, 1.3, 2.0);
+            let blades = 2 + index(rng, 3);
+            let phase = uniform(rng, 0.0, 1.0);
             let hub_at = |m: &mut Mesh, c: Vec3| {
+                // A spinner and thin blades in the plane facing forward.
                 cylinder(
                     m,
                     engine,
-                    c - Vec3::new(0.0, 0.0, 0.01),
-                    c + Vec3::new(0.0, 0.0, 0.01),
-                    blade,
-                    blade,
-                    20,
+                    c - Vec3::new(0.0, 0.0, 0.03),
+                    c + Vec3::new(0.0, 0.0, 0.02),
+                    blade * 0.18,
+                    blade * 0.08,
+                    12,
                 );
+                for k in 0..blades {
+                    let a = std::f32::consts::TAU * (k as f32 + phase) / blades as f32;
+                    let (sa, ca) = a.sin_cos();
+                    let dir = Vec3::new(ca, sa, 0.0);
+                    let side = Vec3::new(-sa, ca, 0.0);
+                    let r = basis(dir, side);
+                    cuboid(
+                        m,
+                        engine,
+                        c + dir * (blade * 0.5),
+                        Vec3::new(blade * 0.5, blade * 0.07, 0.006),
+                        &r,
+                    );
+                }
             };
             if chance(rng, 0.5) {
                 hub_at(&mut m, Vec3::new(0.0, 0.0, half_len - 0.02));

@@ -82,12 +82,12 @@ pub fn build(rng: &mut Rng) -> Mesh {
     let style = index(rng, 6);
     let (hl, hw) = (1.0, uniform(rng, 0.37, 0.47));
     let (clear, belt, roof_h, hood, deck) = match style {
-        0 => (0.1, 0.42, 0.72, 0.55, 0.45),  // sedan
-        1 => (0.1, 0.42, 0.74, 0.5, 0.12),   // hatchback
-        2 => (0.18, 0.55, 0.92, 0.45, 0.1),  // SUV
-        3 => (0.18, 0.52, 0.9, 0.5, 0.85),   // pickup (long bed)
-        4 => (0.07, 0.32, 0.55, 0.75, 0.35), // sports car
-        _ => (0.12, 0.5, 1.05, 0.25, 0.05),  // van
+        0 => (0.1, 0.45, 0.7, 0.55, 0.45),   // sedan
+        1 => (0.1, 0.45, 0.72, 0.5, 0.12),   // hatchback
+        2 => (0.18, 0.58, 0.88, 0.45, 0.1),  // SUV
+        3 => (0.18, 0.55, 0.86, 0.5, 0.85),  // pickup (long bed)
+        4 => (0.07, 0.34, 0.54, 0.75, 0.35), // sports car
+        _ => (0.12, 0.55, 0.98, 0.25, 0.05), // van
     };
     let j = |rng: &mut Rng, v: f32, f: f32| v * uniform(rng, 1.0 - f, 1.0 + f);
     let clear = j(rng, clear, 0.2);
@@ -96,7 +96,7 @@ pub fn build(rng: &mut Rng) -> Mesh {
     let hood = j(rng, hood, 0.15).min(0.9);
     let deck = j(rng, deck, 0.25).min(0.9);
     let nose_drop = uniform(rng, 0.05, 0.15);
-    let wheel_r = uniform(rng, 0.15, 0.2) * if style == 2 || style == 3 { 1.2 } else { 1.0 };
+    let wheel_r = uniform(rng, 0.16, 0.21) * if style == 2 || style == 3 { 1.2 } else { 1.0 };
     let wheel_w = uniform(rng, 0.1, 0.16);
 
     // Body: the side profile's top line, rounded at both ends.
@@ -162,6 +162,38 @@ pub fn build(rng: &mut Rng) -> Mesh {
                 roof,
                 Vec3::new(-cw * 0.97, roof_h - 0.01, r0),
                 Vec3::new(cw * 0.97, roof_h + 0.025, r1),
+            );
+        }
+        // Pillars in the body colour frame the windows: A along the windshield, B in the
+        // middle, C along the rear window.
+        let pr = 0.018;
+        for sx in [-1.0, 1.0] {
+            let x = sx * cw * 0.97;
+            let p = |y: f32, z: f32| Vec3::new(x, y, z);
+            cylinder(
+                &mut m,
+                roof,
+                p(belt, z_front - 0.01),
+                p(roof_h, z_front - ws),
+                pr,
+                pr,
+                6,
+            );
+            cylinder(
+                &mut m,
+                roof,
+                p(belt, z_back + 0.01),
+                p(roof_h, z_back + rw),
+                pr,
+                pr,
+                6,
+            );
+            let zb = (r0 + r1) * 0.5 + uniform(rng, -0.05, 0.05);
+            aabb(
+                &mut m,
+                roof,
+                Vec3::new(x - 0.012, belt - 0.01, zb - 0.025),
+                Vec3::new(x + 0.012, roof_h, zb + 0.025),
             );
         }
         if style == 2 && chance(rng, 0.4) {
