@@ -2,6 +2,9 @@
 //! and loading, the trainer, evaluation, export, and the `mvc` command line.
 
 pub mod camera;
+pub mod checkpoint;
 pub mod commands;
 pub mod data;
 pub mod io;
+pub mod plot;
+pub mod train;

@@ -6,7 +6,10 @@
 //! loss agree, each view's third and fourth tiles show the same silhouette and shading.
 
 use anyhow::{Result, bail};
-use mvc_infer::consistency::{self, DepthSamples, RaySettings};
+use mvc_infer::consistency::{
+    self, DEFAULT_DEPTH_RANGE, DEFAULT_DEPTH_SAMPLE_COUNT, DepthSamples, MAX_DEPTH_SAMPLES,
+    RaySettings,
+};
 use mvc_infer::geometry::{Intrinsics, Pose};
 use mvc_infer::grid::Grid;
 
@@ -68,8 +71,10 @@ fn depth_grey(d: f32) -> [u8; 3] {
 /// The expected depth of the voxels seen from `pose` with camera `k` (the loss's own rays).
 fn voxel_depth(voxels: &[f32], g: usize, k: &Intrinsics, pose: &Pose) -> Result<Vec<f32>> {
     let grid = Grid::new(voxels, g).map_err(|e| anyhow::anyhow!("voxels: {e}"))?;
-    let mut buf = vec![0.0f32; 160];
-    let depths = DepthSamples::linspace(1.5, 6.5, &mut buf).map_err(|e| anyhow::anyhow!("{e}"))?;
+    // Twice the loss's default sampling (within its limit) for a smoother picture.
+    let mut buf = vec![0.0f32; (2 * DEFAULT_DEPTH_SAMPLE_COUNT).min(MAX_DEPTH_SAMPLES)];
+    let (near, far) = DEFAULT_DEPTH_RANGE;
+    let depths = DepthSamples::linspace(near, far, &mut buf).map_err(|e| anyhow::anyhow!("{e}"))?;
     let settings = RaySettings::with_defaults(depths);
     let mut out = vec![0.0f32; k.pixels()];
     consistency::expected_images(&grid, k, pose, &settings, &mut out, &mut [])

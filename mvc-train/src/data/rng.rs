@@ -2,7 +2,7 @@
 //! stream seeded from the user's seed and the item's index, so a dataset is the same file for
 //! file whatever the number of threads and the order in which they run.
 
-use rand::{Rng as _, SeedableRng};
+use rand::{RngExt as _, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// The generator used throughout the data pipeline.
