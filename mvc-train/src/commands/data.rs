@@ -12,11 +12,11 @@ use clap::{Args as ClapArgs, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use mvc_infer::geometry::ELEVATION_RANGE_DEG;
 
-use crate::data::dataset::{Dataset, DepthFormat, LoadSummary, Split};
+use crate::data::dataset::{Dataset, DepthFormat, LoadSummary, Split, WriteSummary};
 use crate::data::loaders::{meshes, photos};
 use crate::data::preview;
 use crate::data::procedural::Category;
-use crate::data::synth::{self, DEFAULT_TRANSLATION, SynthConfig, ViewConfig, WriteSummary};
+use crate::data::synth::{self, DEFAULT_TRANSLATION, SynthConfig, ViewConfig};
 use crate::io;
 
 /// Arguments of `mvc data`.
@@ -179,6 +179,17 @@ fn print_skipped(s: &LoadSummary) {
     }
 }
 
+/// Prints a conversion's skipped inputs (stderr) and its summary lines.
+fn print_converted((w, s): (WriteSummary, LoadSummary), out: &std::path::Path, what: &str) {
+    print_skipped(&s);
+    print_written(&w, out);
+    println!(
+        "skipped {} of {} {what}",
+        s.skipped.len(),
+        s.skipped.len() + w.instances
+    );
+}
+
 /// Runs `mvc data`.
 pub fn run(args: &Args) -> Result<()> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -227,14 +238,7 @@ fn run_command(cmd: &DataCommand) -> Result<()> {
             let bar = progress_bar(0, "meshes");
             let r = meshes::convert(input, out, &cfg, &bar);
             bar.finish_and_clear();
-            let (w, s) = r?;
-            print_skipped(&s);
-            print_written(&w, out);
-            println!(
-                "skipped {} of {} meshes",
-                s.skipped.len(),
-                s.skipped.len() + w.instances
-            );
+            print_converted(r?, out, "meshes");
         }
         DataCommand::Photos {
             input,
@@ -245,14 +249,7 @@ fn run_command(cmd: &DataCommand) -> Result<()> {
             let bar = progress_bar(0, "photos");
             let r = photos::convert(input, out, category.as_deref(), *seed, &bar);
             bar.finish_and_clear();
-            let (w, s) = r?;
-            print_skipped(&s);
-            print_written(&w, out);
-            println!(
-                "skipped {} of {} instances",
-                s.skipped.len(),
-                s.skipped.len() + w.instances
-            );
+            print_converted(r?, out, "instances");
         }
         DataCommand::Preview {
             dir,

@@ -17,6 +17,7 @@
 use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use mvc_infer::geometry::{Intrinsics, Pose};
@@ -230,6 +231,94 @@ impl fmt::Display for LoadSummary {
         }
         Ok(())
     }
+}
+
+/// What a dataset writer made.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WriteSummary {
+    /// Instances written.
+    pub instances: usize,
+    /// Views written.
+    pub views: usize,
+    /// Instances in the train, validation and test splits.
+    pub split_counts: [usize; 3],
+    /// Wall time, seconds.
+    pub seconds: f64,
+}
+
+/// The splits record of `names` with their splits, and the count of each.
+pub fn splits_of(names: &[(String, Split)]) -> (Splits, [usize; 3]) {
+    let mut splits = Splits::default();
+    let mut counts = [0; 3];
+    for (n, s) in names {
+        splits.push(*s, n.clone());
+        counts[*s as usize] += 1;
+    }
+    (splits, counts)
+}
+
+/// Writes `dataset.json` (`meta` with the splits of `names`) after the instances, and returns
+/// the summary of the whole write, timed from `start`.
+///
+/// # Errors
+/// When the file cannot be written.
+pub fn finish(
+    out: &Path,
+    mut meta: Meta,
+    names: &[(String, Split)],
+    views: usize,
+    start: Instant,
+) -> Result<WriteSummary> {
+    let (splits, split_counts) = splits_of(names);
+    meta.splits = splits;
+    io::write_json(&out.join("dataset.json"), &meta)?;
+    Ok(WriteSummary {
+        instances: names.len(),
+        views,
+        split_counts,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// One input of a conversion: its instance name, split and number of views, or why it was
+/// skipped.
+pub type Converted = Result<(String, Split, usize), Skipped>;
+
+/// Gathers the results of converting `total` inputs of `input` (called `what`, e.g. "meshes"):
+/// the converted instances with their splits, and the summary of what was loaded and skipped.
+///
+/// # Errors
+/// When no input was converted (the error quotes the first skip).
+pub fn gather(
+    results: Vec<Converted>,
+    input: &Path,
+    what: &str,
+) -> Result<(Vec<(String, Split)>, LoadSummary)> {
+    let total = results.len();
+    let mut summary = LoadSummary::default();
+    let mut names = Vec::new();
+    for r in results {
+        match r {
+            Ok((name, split, views)) => {
+                summary.instances += 1;
+                summary.views += views;
+                names.push((name, split));
+            }
+            Err(s) => summary.skipped.push(s),
+        }
+    }
+    if names.is_empty() {
+        let why = summary
+            .skipped
+            .first()
+            .map(|s| s.reason.clone())
+            .unwrap_or_default();
+        bail!(
+            "{}: none of the {total} {what} could be converted (first error: {why})",
+            input.display()
+        );
+    }
+    Ok((names, summary))
 }
 
 /// The path of view `k`'s file `stem_k.ext` in `dir`.

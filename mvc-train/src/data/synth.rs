@@ -19,7 +19,9 @@ use mvc_infer::consistency::DEFAULT_BACKGROUND_DEPTH;
 use mvc_infer::geometry::{DEFAULT_DISTANCE, ELEVATION_RANGE_DEG, Intrinsics, Pose, Vec3};
 use rayon::prelude::*;
 
-use super::dataset::{self, DepthFormat, Generator, Instance, Meta, Split, Splits, ViewData};
+use super::dataset::{
+    self, DepthFormat, Generator, Instance, Meta, Split, Splits, ViewData, WriteSummary,
+};
 use super::mesh::{Mesh, unit};
 use super::procedural::Category;
 use super::render::{self, Light};
@@ -263,30 +265,6 @@ pub fn instance(cfg: &SynthConfig, index: usize, split: Split) -> Result<SynthIn
     Ok(SynthInstance { instance, mesh })
 }
 
-/// What a dataset writer made.
-#[derive(Clone, Debug, PartialEq)]
-pub struct WriteSummary {
-    /// Instances written.
-    pub instances: usize,
-    /// Views written.
-    pub views: usize,
-    /// Instances in the train, validation and test splits.
-    pub split_counts: [usize; 3],
-    /// Wall time, seconds.
-    pub seconds: f64,
-}
-
-/// The splits record of `names` with their splits, and the count of each.
-pub fn splits_of(names: &[(String, Split)]) -> (Splits, [usize; 3]) {
-    let mut splits = Splits::default();
-    let mut counts = [0; 3];
-    for (n, s) in names {
-        splits.push(*s, n.clone());
-        counts[*s as usize] += 1;
-    }
-    (splits, counts)
-}
-
 /// Generates the benchmark into `out` (one folder per instance, then `dataset.json`), in
 /// parallel on rayon's pool, ticking `progress` once per instance.
 ///
@@ -320,14 +298,6 @@ pub fn write_dataset(
     let names: Vec<(String, Split)> = (0..cfg.instances)
         .map(|i| (cfg.name(i), splits[i]))
         .collect();
-    let (splits, split_counts) = splits_of(&names);
-    let mut meta = cfg.view.meta("synth", cfg.category.name(), cfg.seed);
-    meta.splits = splits;
-    io::write_json(&out.join("dataset.json"), &meta)?;
-    Ok(WriteSummary {
-        instances: cfg.instances,
-        views: cfg.instances * cfg.view.views,
-        split_counts,
-        seconds: start.elapsed().as_secs_f64(),
-    })
+    let meta = cfg.view.meta("synth", cfg.category.name(), cfg.seed);
+    dataset::finish(out, meta, &names, cfg.instances * cfg.view.views, start)
 }

@@ -14,11 +14,11 @@ use mvc_infer::geometry::{Mat3, Vec3};
 use rayon::prelude::*;
 
 use super::{obj, off, ply, stl};
-use crate::data::dataset::{self, LoadSummary, Skipped, Split};
+use crate::data::dataset::WriteSummary;
+use crate::data::dataset::{self, Converted, LoadSummary, Skipped};
 use crate::data::mesh::Mesh;
 use crate::data::rng::{self, Purpose};
-use crate::data::synth::{self, ViewConfig, WriteSummary};
-use crate::io;
+use crate::data::synth::{self, ViewConfig};
 
 /// Which axis of a source points up.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
@@ -215,7 +215,7 @@ pub fn convert(
     let sources = discover(input)?;
     let splits = dataset::assign_splits(sources.len(), cfg.seed);
     progress.set_length(sources.len() as u64);
-    let results: Vec<Result<(String, Split), Skipped>> = sources
+    let results: Vec<Converted> = sources
         .par_iter()
         .enumerate()
         .map(|(i, src)| {
@@ -230,7 +230,7 @@ pub fn convert(
             })();
             progress.inc(1);
             match r {
-                Ok(()) => Ok((src.name.clone(), splits[i])),
+                Ok(()) => Ok((src.name.clone(), splits[i], cfg.view.views)),
                 Err(e) => Err(Skipped {
                     path: src.path.clone(),
                     reason: format!("{e:#}"),
@@ -238,28 +238,7 @@ pub fn convert(
             }
         })
         .collect();
-    let mut summary = LoadSummary::default();
-    let mut names = Vec::new();
-    for r in results {
-        match r {
-            Ok(n) => names.push(n),
-            Err(s) => summary.skipped.push(s),
-        }
-    }
-    if names.is_empty() {
-        let why = summary
-            .skipped
-            .first()
-            .map(|s| s.reason.clone())
-            .unwrap_or_default();
-        bail!(
-            "{}: none of the {} meshes could be converted (first error: {why})",
-            input.display(),
-            sources.len()
-        );
-    }
-    summary.instances = names.len();
-    summary.views = names.len() * cfg.view.views;
+    let (names, summary) = dataset::gather(results, input, "meshes")?;
     let category = cfg.category.clone().unwrap_or_else(|| {
         let synsets: Vec<&str> = sources.iter().filter_map(|s| s.synset.as_deref()).collect();
         match synsets.first() {
@@ -272,7 +251,6 @@ pub fn convert(
             ),
         }
     });
-    let (split_record, split_counts) = synth::splits_of(&names);
     let mut meta = cfg.view.meta("meshes", &category, cfg.seed);
     if let Some(g) = &mut meta.generator {
         g.extra.insert("input".into(), input.display().to_string());
@@ -280,13 +258,6 @@ pub fn convert(
             .insert("up".into(), format!("{:?}", cfg.up).to_lowercase());
         g.extra.insert("yaw_deg".into(), cfg.yaw_deg.to_string());
     }
-    meta.splits = split_record;
-    io::write_json(&out.join("dataset.json"), &meta)?;
-    let w = WriteSummary {
-        instances: names.len(),
-        views: summary.views,
-        split_counts,
-        seconds: start.elapsed().as_secs_f64(),
-    };
+    let w = dataset::finish(out, meta, &names, summary.views, start)?;
     Ok((w, summary))
 }

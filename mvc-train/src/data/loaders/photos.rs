@@ -25,10 +25,11 @@ use mvc_infer::geometry::Intrinsics;
 use rayon::prelude::*;
 
 use crate::camera::IntrinsicsJson;
+use crate::data::dataset::WriteSummary;
 use crate::data::dataset::{
-    self, DepthFormat, Instance, LoadSummary, Meta, Skipped, Split, ViewData,
+    self, Converted, DepthFormat, Instance, LoadSummary, Meta, Skipped, Split, ViewData,
 };
-use crate::data::synth::{self, ViewConfig, WriteSummary};
+use crate::data::synth::ViewConfig;
 use crate::io;
 
 /// Fraction of the crop's side that the mask's bounding box's longer side fills.
@@ -331,7 +332,7 @@ pub fn convert(
     }
     let splits = dataset::assign_splits(dirs.len(), seed);
     progress.set_length(dirs.len() as u64);
-    let results: Vec<Result<(String, Split, usize), Skipped>> = dirs
+    let results: Vec<Converted> = dirs
         .par_iter()
         .enumerate()
         .map(|(i, d)| {
@@ -353,31 +354,7 @@ pub fn convert(
             }
         })
         .collect();
-    let mut summary = LoadSummary::default();
-    let mut names = Vec::new();
-    for r in results {
-        match r {
-            Ok((name, split, n)) => {
-                summary.views += n;
-                names.push((name, split));
-            }
-            Err(s) => summary.skipped.push(s),
-        }
-    }
-    if names.is_empty() {
-        let why = summary
-            .skipped
-            .first()
-            .map(|s| s.reason.clone())
-            .unwrap_or_default();
-        bail!(
-            "{}: none of the {} instances could be converted (first error: {why})",
-            input.display(),
-            dirs.len()
-        );
-    }
-    summary.instances = names.len();
-    let (split_record, split_counts) = synth::splits_of(&names);
+    let (names, summary) = dataset::gather(results, input, "instances")?;
     let category = category.map(str::to_string).unwrap_or_else(|| {
         input.file_name().map_or_else(
             || "photos".to_string(),
@@ -385,16 +362,9 @@ pub fn convert(
         )
     });
     let meta = Meta {
-        splits: split_record,
         generator: None,
         ..view.meta("photos", &category, seed)
     };
-    io::write_json(&out.join("dataset.json"), &meta)?;
-    let w = WriteSummary {
-        instances: names.len(),
-        views: summary.views,
-        split_counts,
-        seconds: start.elapsed().as_secs_f64(),
-    };
+    let w = dataset::finish(out, meta, &names, summary.views, start)?;
     Ok((w, summary))
 }
