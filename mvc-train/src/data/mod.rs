@@ -3,11 +3,15 @@
 //! dataset layout on disk (`docs/DATA.md`), and loaders for real data (mesh folders,
 //! ShapeNet layouts, pose-free photo sets).
 //!
-//! The flow: [`procedural`] or [`loaders::meshes`] make a [`mesh::Mesh`]; [`voxelize`] gives its
-//! ground-truth occupancy; [`render`] draws its RGB, depth and mask from the cameras drawn by
-//! [`synth`]; [`dataset`] writes and reads the result; [`preview`] draws a contact sheet.
+//! The flow: [`procedural`] (from [`primitives`], seeded by [`rng`]) or [`loaders::meshes`] make
+//! a [`mesh::Mesh`]; [`voxelize`] (with [`surface`]) gives its ground-truth occupancy; [`render`]
+//! draws its RGB, depth and mask from the cameras drawn by [`synth`]; [`dataset`] holds the
+//! result in memory and describes the layout on disk, which [`instance_files`] writes and reads
+//! and [`summary`] reports; [`loaders::photos`] makes the same from photo sets; [`preview`]
+//! draws a contact sheet.
 
 pub mod dataset;
+pub mod instance_files;
 pub mod loaders;
 pub mod mesh;
 pub mod preview;
@@ -15,5 +19,7 @@ pub mod primitives;
 pub mod procedural;
 pub mod render;
 pub mod rng;
+pub mod summary;
+pub mod surface;
 pub mod synth;
 pub mod voxelize;

@@ -6,6 +6,7 @@
 pub mod meshes;
 pub mod obj;
 pub mod off;
+mod photo;
 pub mod photos;
 pub mod ply;
 pub mod stl;

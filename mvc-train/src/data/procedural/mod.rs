@@ -7,6 +7,7 @@
 //! the one of [`mvc_infer::geometry`]: y up, the object's front facing +z (a chair's seat edge,
 //! a car's and an airplane's nose), so the camera at azimuth 0 sees the front.
 
+mod airfoil;
 pub mod airplane;
 pub mod car;
 pub mod chair;
