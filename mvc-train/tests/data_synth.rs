@@ -115,6 +115,20 @@ fn what_is_loaded_is_what_was_generated() {
         }
         let (val, _) = Dataset::load(tmp.path(), Some(Split::Val)).unwrap();
         assert_eq!(val.instances.len(), 1);
+        // The in-memory benchmark is the same set.
+        let mem = synth::dataset(&cfg).unwrap();
+        assert_eq!(mem.meta, data.meta);
+        let names = |d: &Dataset| {
+            d.instances
+                .iter()
+                .map(|i| (i.name.clone(), i.split))
+                .collect::<Vec<_>>()
+        };
+        let mut a = names(&mem);
+        let mut b = names(&data);
+        a.sort();
+        b.sort();
+        assert_eq!(a, b);
     }
 }
 

@@ -151,7 +151,7 @@ pub enum DataCommand {
 pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
     let bar = ProgressBar::new(len);
     if let Ok(style) = ProgressStyle::with_template(
-        "{prefix:>8} [{bar:40.cyan/blue}] {pos}/{len} {per_sec} elapsed {elapsed_precise} ETA {eta_precise}",
+        "{prefix:>8} [{bar:40.cyan/blue}] {pos}/{len} elapsed {elapsed_precise} ETA {eta_precise}",
     ) {
         bar.set_style(style.progress_chars("=> "));
     }

@@ -265,6 +265,27 @@ pub fn instance(cfg: &SynthConfig, index: usize, split: Split) -> Result<SynthIn
     Ok(SynthInstance { instance, mesh })
 }
 
+/// The whole benchmark `cfg` in memory (no files), generated in parallel: the same instances,
+/// splits and `meta` that [`write_dataset`] writes and [`dataset::Dataset::load`] reads back.
+///
+/// # Errors
+/// Bad settings.
+pub fn dataset(cfg: &SynthConfig) -> Result<dataset::Dataset> {
+    cfg.view.validate()?;
+    let splits = dataset::assign_splits(cfg.instances, cfg.seed);
+    let instances = (0..cfg.instances)
+        .into_par_iter()
+        .map(|i| instance(cfg, i, splits[i]).map(|s| s.instance))
+        .collect::<Result<Vec<Instance>>>()?;
+    let names: Vec<(String, Split)> = instances
+        .iter()
+        .map(|i| (i.name.clone(), i.split))
+        .collect();
+    let mut meta = cfg.view.meta("synth", cfg.category.name(), cfg.seed);
+    meta.splits = dataset::splits_of(&names).0;
+    Ok(dataset::Dataset { meta, instances })
+}
+
 /// Generates the benchmark into `out` (one folder per instance, then `dataset.json`), in
 /// parallel on rayon's pool, ticking `progress` once per instance.
 ///
