@@ -3,30 +3,16 @@
 //! a truncated PNG, an empty folder. The real meshes are in `data_real_meshes.rs`.
 
 use std::fs;
-use std::path::{Path, PathBuf};
 
+mod common;
+
+use common::{fixtures, occupied, small_view};
 use indicatif::ProgressBar;
 use mvc_train::data::dataset::Dataset;
 use mvc_train::data::loaders::meshes::{self, ConvertConfig, UpAxis};
 use mvc_train::data::procedural::Category;
-use mvc_train::data::synth::{self, SynthConfig, ViewConfig};
+use mvc_train::data::synth::{self, SynthConfig};
 use mvc_train::data::voxelize::voxelize;
-
-fn fixtures() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures")
-}
-
-fn occupied(v: &[f32]) -> usize {
-    v.iter().filter(|&&x| x == 1.0).count()
-}
-
-fn small_view() -> ViewConfig {
-    ViewConfig {
-        views: 2,
-        supersample: 2,
-        ..ViewConfig::default()
-    }
-}
 
 #[test]
 fn every_fixture_format_loads_as_a_closed_solid() {

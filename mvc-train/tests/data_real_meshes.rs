@@ -2,42 +2,16 @@
 //! place, never copied; each test prints that it skipped where the folder is absent).
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
+mod common;
+
+use common::{occupied, real_meshes, small_view};
 use indicatif::ProgressBar;
 use mvc_train::data::dataset::{Dataset, Split};
 use mvc_train::data::loaders::meshes::{self, ConvertConfig, UpAxis};
 use mvc_train::data::mesh::Mesh;
-use mvc_train::data::synth::ViewConfig;
 use mvc_train::data::voxelize::voxelize;
-
-/// The shared real meshes: `$MVC_MESHES`, else `<workspace>/../shared/data/meshes`.
-fn real_meshes() -> Option<PathBuf> {
-    let dir = std::env::var_os("MVC_MESHES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/meshes"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        println!(
-            "skipped: no real meshes at {} (set MVC_MESHES)",
-            dir.display()
-        );
-        None
-    }
-}
-
-fn occupied(v: &[f32]) -> usize {
-    v.iter().filter(|&&x| x == 1.0).count()
-}
-
-fn small_view() -> ViewConfig {
-    ViewConfig {
-        views: 2,
-        supersample: 2,
-        ..ViewConfig::default()
-    }
-}
 
 /// The real meshes load, orient and voxelize into plausible solids; the chair's voxels agree
 /// with the binvox file published with it.
