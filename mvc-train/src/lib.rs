@@ -4,6 +4,7 @@
 pub mod camera;
 pub mod checkpoint;
 pub mod commands;
+pub mod data;
 pub mod io;
 pub mod nets;
 pub mod nn;
