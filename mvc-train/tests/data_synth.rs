@@ -108,9 +108,14 @@ fn what_is_loaded_is_what_was_generated() {
                 let (dp, mp) = (d.true_pose.unwrap(), m.true_pose.unwrap());
                 assert!(dp.rotation.angle_to(mp.rotation) < 1e-3);
                 assert!((dp.translation - mp.translation).norm() < 1e-5);
-                // Translated: the object is off (0, 0, 4) by at most 0.2 per axis.
+                // Training objects are off (0, 0, 4) by at most 0.2 per axis; validation and
+                // test objects stay at the origin.
                 let off = mp.translation - Vec3::new(0.0, 0.0, 4.0);
-                assert!(off.to_array().iter().all(|c| c.abs() <= 0.2) && off.norm() > 0.0);
+                if inst.split == Split::Train {
+                    assert!(off.to_array().iter().all(|c| c.abs() <= 0.2) && off.norm() > 0.0);
+                } else {
+                    assert_eq!(off.norm(), 0.0, "{} is not centred", inst.name);
+                }
             }
         }
         let (val, _) = Dataset::load(tmp.path(), Some(Split::Val)).unwrap();

@@ -185,6 +185,9 @@ pub fn render_view(mesh: &Mesh, pose: &Pose, light: &Light, cfg: &ViewConfig) ->
 }
 
 /// Voxelizes `mesh` and renders `cfg.views` views drawn from `rng`: a complete instance.
+/// Random translations apply to training instances only: validation and test instances are
+/// rendered at the origin, so that every supervision setting is evaluated on the same views
+/// (as the paper does).
 pub fn render_instance(
     name: String,
     split: Split,
@@ -192,6 +195,16 @@ pub fn render_instance(
     rng: &mut Rng,
     cfg: &ViewConfig,
 ) -> Instance {
+    let centred;
+    let cfg = if split == Split::Train || cfg.translation_range == 0.0 {
+        cfg
+    } else {
+        centred = ViewConfig {
+            translation_range: 0.0,
+            ..cfg.clone()
+        };
+        &centred
+    };
     let views = (0..cfg.views)
         .map(|_| {
             let (pose, light) = sample_view(rng, cfg);

@@ -48,7 +48,7 @@ mod stack;
 mod table;
 mod weights;
 
-pub use discriminator::Discriminator;
+pub use discriminator::{Discriminator, softplus};
 pub use pose::{PoseGrad, PoseNet, PoseOutput, head_name};
 pub use shape::ShapeNet;
 pub use stack::SHARDS;
