@@ -6,6 +6,7 @@ pub mod checkpoint;
 pub mod commands;
 pub mod data;
 pub mod io;
+pub mod metrics;
 pub mod nets;
 pub mod nn;
 pub mod optim;

@@ -17,6 +17,8 @@ enum Command {
     Consistency(commands::consistency::Args),
     /// Make and inspect datasets: synth, meshes, photos, preview.
     Data(commands::data::Args),
+    /// Train the shape and pose networks on a dataset.
+    Train(commands::train::Args),
 }
 
 fn main() {
@@ -24,6 +26,7 @@ fn main() {
     let result = match &cli.command {
         Command::Consistency(a) => commands::consistency::run(a),
         Command::Data(a) => commands::data::run(a),
+        Command::Train(a) => commands::train::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -76,7 +76,7 @@ impl Discriminator {
     /// If the input is not a whole number of quaternions.
     pub fn forward(&mut self, quaternions: &[f32]) -> Result<&[f32]> {
         ensure!(
-            quaternions.len() % 4 == 0,
+            quaternions.len().is_multiple_of(4),
             "discriminator: {} values are not whole quaternions",
             quaternions.len()
         );

@@ -1,7 +1,10 @@
 //! Training the shape and pose networks (SPEC section 5).
 
+pub mod batch;
 pub mod config;
 pub mod hypotheses;
 pub mod prior;
 pub mod rng;
+pub mod run;
+pub mod trainer;
 pub mod views;

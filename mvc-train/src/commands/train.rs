@@ -1,0 +1,128 @@
+//! `mvc train`: trains the shape and pose networks on a dataset folder (see `docs/TRAINING.md`).
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+use clap::Args as ClapArgs;
+
+use crate::train::config::{NetSize, ObsKind, Supervision, TrainConfig};
+use crate::train::run;
+
+/// Arguments of `mvc train`.
+#[derive(Clone, Debug, ClapArgs)]
+pub struct Args {
+    /// Dataset folder (made by `mvc data ...`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Observation the consistency loss checks against.
+    #[arg(long, value_enum, default_value = "depth")]
+    pub obs: ObsKind,
+    /// Supervision setting (the paper's Table 1).
+    #[arg(long, value_enum, default_value = "no-rot")]
+    pub supervision: Supervision,
+    /// Iterations to train to (with --resume: the new total).
+    #[arg(long, default_value_t = 10_000)]
+    pub iters: usize,
+    /// Run folder (checkpoints, log, plot, weights).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Network sizes.
+    #[arg(long, value_enum, default_value = "paper")]
+    pub config: NetSize,
+    /// Verification views per instance.
+    #[arg(long, default_value_t = 3)]
+    pub views: usize,
+    /// Instances per batch.
+    #[arg(long, default_value_t = 8)]
+    pub batch: usize,
+    /// Continue the run in --out from its checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// Seed of the initialisation and of every random choice.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Adam learning rate of both networks.
+    #[arg(long, default_value_t = 1e-4)]
+    pub lr: f32,
+    /// Write a checkpoint every this many iterations.
+    #[arg(long, default_value_t = 1000)]
+    pub checkpoint_every: usize,
+    /// Weight of the adversarial pose prior (0 disables it).
+    #[arg(long, default_value_t = 1.0)]
+    pub prior_weight: f32,
+    /// Elevation range of the prior, degrees, as MIN,MAX.
+    #[arg(long, default_value = "-20,40", value_parser = parse_range)]
+    pub prior_elevation: (f32, f32),
+    /// Drop the prior after this many iterations.
+    #[arg(long)]
+    pub drop_prior_after: Option<usize>,
+    /// Weight of background pixels in the consistency loss (1 = unweighted).
+    #[arg(long, default_value_t = mvc_infer::consistency::DEFAULT_BACKGROUND_WEIGHT)]
+    pub background_weight: f32,
+    /// Depth samples per ray.
+    #[arg(long, default_value_t = mvc_infer::consistency::DEFAULT_DEPTH_SAMPLE_COUNT)]
+    pub samples: usize,
+    /// Hide the progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn parse_range(s: &str) -> Result<(f32, f32), String> {
+    let (a, b) = s.split_once(',').ok_or("expected MIN,MAX")?;
+    let a: f32 = a.trim().parse().map_err(|e| format!("{e}"))?;
+    let b: f32 = b.trim().parse().map_err(|e| format!("{e}"))?;
+    if a < b {
+        Ok((a, b))
+    } else {
+        Err("MIN must be below MAX".into())
+    }
+}
+
+impl Args {
+    /// The training settings these flags describe.
+    pub fn config(&self) -> TrainConfig {
+        TrainConfig {
+            net: self.config,
+            batch: self.batch,
+            views: self.views,
+            lr: self.lr,
+            prior_weight: self.prior_weight,
+            prior_elevation_deg: self.prior_elevation,
+            drop_prior_after: self.drop_prior_after,
+            background_weight: self.background_weight,
+            depth_samples: self.samples,
+            seed: self.seed,
+            iters: self.iters,
+            checkpoint_every: self.checkpoint_every,
+            ..TrainConfig::new(self.supervision, self.obs)
+        }
+    }
+}
+
+/// Runs `mvc train`.
+pub fn run(args: &Args) -> Result<()> {
+    let outcome = run::run(
+        args.config(),
+        &args.data,
+        &args.out,
+        args.resume,
+        !args.quiet,
+    )?;
+    let last = outcome
+        .last
+        .map_or(String::from("-"), |s| format!("{:.4}", s.total));
+    if outcome.interrupted {
+        bail!(
+            "interrupted at iteration {}; resume with --resume (checkpoint in {})",
+            outcome.iterations,
+            args.out.display()
+        );
+    }
+    println!(
+        "trained {} iterations in {:.1} s; last loss {last}; run in {}",
+        outcome.iterations,
+        outcome.seconds,
+        args.out.display()
+    );
+    Ok(())
+}

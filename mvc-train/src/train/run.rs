@@ -1,0 +1,331 @@
+//! A training run on disk: the loop around [`Trainer::step`] with checkpoints, resume, Ctrl-C,
+//! a CSV log, a progress bar, the curves plot and the weights exported as safetensors.
+//!
+//! The run folder holds `run.json` (settings and data folder), `checkpoint.safetensors` (the
+//! whole state, every `checkpoint_every` iterations, at the end and on Ctrl-C, written
+//! atomically), `log.csv` (one row per iteration), `curves.png` and `weights.safetensors` (both
+//! networks' tensors with PyTorch-style names, `shape.encoder.0.conv.weight`, ...).
+
+use std::fs::{self, File};
+use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use anyhow::{Context, Result, anyhow, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::{Deserialize, Serialize};
+
+use super::batch::TrainSet;
+use super::config::TrainConfig;
+use super::trainer::{StepStats, Trainer};
+use crate::checkpoint::{self, Checkpoint, Tensor};
+use crate::data::dataset::{Dataset, Split};
+use crate::io;
+use crate::plot::{self, Series};
+
+/// File names inside a run folder.
+pub const CHECKPOINT: &str = "checkpoint.safetensors";
+/// The CSV log.
+pub const LOG: &str = "log.csv";
+/// The run's settings.
+pub const RUN_JSON: &str = "run.json";
+/// The exported weights.
+pub const WEIGHTS: &str = "weights.safetensors";
+/// The curves plot.
+pub const CURVES: &str = "curves.png";
+
+const HEADER: &str = "iteration,total,consistency,prior,discriminator,entropy,supervised,seconds";
+
+/// What `run.json` holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    /// The dataset folder trained on.
+    pub data: PathBuf,
+    /// The settings.
+    pub config: TrainConfig,
+}
+
+/// How a run ended.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Outcome {
+    /// Iterations done in total (including before a resume).
+    pub iterations: usize,
+    /// Whether Ctrl-C stopped it.
+    pub interrupted: bool,
+    /// The last step's statistics.
+    pub last: Option<StepStats>,
+    /// Wall time of this invocation, seconds.
+    pub seconds: f64,
+}
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// Installs the Ctrl-C handler once per process (it only raises a flag the loop checks).
+fn watch_ctrl_c() {
+    static INSTALLED: OnceLock<()> = OnceLock::new();
+    INSTALLED.get_or_init(|| {
+        if let Err(e) = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst)) {
+            eprintln!("warning: cannot watch Ctrl-C ({e}); interrupting will lose progress since the last checkpoint");
+        }
+    });
+}
+
+/// Trains `config` on the dataset in `data`, in the run folder `out` (created; with `resume`,
+/// continued from its checkpoint up to `config.iters`).
+///
+/// # Errors
+/// Bad data or settings, a run folder that exists without `resume` (or is missing with it), a
+/// non-finite loss (the last good checkpoint stays on disk), or an I/O failure.
+pub fn run(
+    config: TrainConfig,
+    data: &Path,
+    out: &Path,
+    resume: bool,
+    show_progress: bool,
+) -> Result<Outcome> {
+    let start = Instant::now();
+    let ck_path = out.join(CHECKPOINT);
+    let mut trainer = if resume {
+        let ck = checkpoint::load(&ck_path)?;
+        let mut t = Trainer::from_checkpoint(&ck, &ck_path)?;
+        let mut want = config.clone();
+        want.iters = t.config().iters;
+        if &want != t.config() {
+            bail!(
+                "{}: the checkpoint was made with other settings; resume takes only --iters (saved: {:?})",
+                ck_path.display(),
+                t.config()
+            );
+        }
+        t.set_iters(config.iters);
+        t
+    } else {
+        if ck_path.exists() {
+            bail!(
+                "{}: a run is already there; pass --resume to continue it, or choose another --out",
+                out.display()
+            );
+        }
+        fs::create_dir_all(out)
+            .with_context(|| format!("{}: cannot create folder", out.display()))?;
+        Trainer::new(config.clone())?
+    };
+    io::write_json(
+        &out.join(RUN_JSON),
+        &RunInfo {
+            data: data.to_path_buf(),
+            config: trainer.config().clone(),
+        },
+    )?;
+    let (dataset, summary) = Dataset::load(data, Some(Split::Train))?;
+    if !summary.skipped.is_empty() {
+        eprintln!("{summary}");
+    }
+    let set = TrainSet::new(&dataset, trainer.config(), &data.display().to_string())?;
+    let mut log = open_log(&out.join(LOG), trainer.iteration())?;
+
+    let total = trainer.config().iters;
+    let bar = if show_progress {
+        ProgressBar::new(total as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} {per_sec} ETA {eta} {msg}",
+        )
+        .map_err(|e| anyhow!("{e}"))?
+        .progress_chars("=> "),
+    );
+    bar.set_position(trainer.iteration() as u64);
+    watch_ctrl_c();
+    INTERRUPTED.store(false, Ordering::SeqCst);
+    let every = trainer.config().checkpoint_every.max(1);
+    let mut last = None;
+    let mut interrupted = false;
+    while trainer.iteration() < total {
+        let stats = match trainer.step(&set) {
+            Ok(s) => s,
+            Err(e) => {
+                bar.abandon();
+                log.flush().ok();
+                return Err(e.context(format!(
+                    "training stopped; the last good checkpoint is {}",
+                    ck_path.display()
+                )));
+            }
+        };
+        writeln!(
+            log,
+            "{},{},{},{},{},{},{},{:.3}",
+            stats.iteration,
+            stats.total,
+            stats.consistency,
+            stats.prior,
+            stats.discriminator,
+            stats.entropy,
+            stats.supervised,
+            start.elapsed().as_secs_f64()
+        )
+        .with_context(|| format!("{}: cannot write", out.join(LOG).display()))?;
+        last = Some(stats);
+        bar.set_position(trainer.iteration() as u64);
+        bar.set_message(format!("loss {:.4}", stats.total));
+        let done = trainer.iteration();
+        interrupted = INTERRUPTED.load(Ordering::SeqCst);
+        if done % every == 0 || done == total || interrupted {
+            log.flush()
+                .with_context(|| format!("{}: cannot write", out.join(LOG).display()))?;
+            checkpoint::save(&ck_path, &trainer.checkpoint()?)?;
+        }
+        if interrupted {
+            bar.abandon_with_message(format!(
+                "interrupted; checkpoint at iteration {done} in {}",
+                ck_path.display()
+            ));
+            break;
+        }
+    }
+    log.flush().ok();
+    if trainer.iteration() >= total && !interrupted {
+        bar.finish_with_message(format!("loss {:.4}", last.map_or(f32::NAN, |s| s.total)));
+        // A resume with nothing left to do still leaves a complete run folder.
+        checkpoint::save(&ck_path, &trainer.checkpoint()?)?;
+        export_weights(&trainer, &out.join(WEIGHTS))?;
+        plot_log(&out.join(LOG), &out.join(CURVES))?;
+    }
+    Ok(Outcome {
+        iterations: trainer.iteration(),
+        interrupted,
+        last,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Opens the CSV log to append after iteration `done - 1`: rows past it (written after the
+/// checkpoint a resume starts from) are dropped.
+fn open_log(path: &Path, done: usize) -> Result<BufWriter<File>> {
+    let mut kept = vec![HEADER.to_string()];
+    if done > 0 {
+        let f = File::open(path)
+            .with_context(|| format!("{}: cannot read the log to resume", path.display()))?;
+        for line in BufReader::new(f).lines().skip(1) {
+            let line = line.with_context(|| format!("{}: cannot read", path.display()))?;
+            let it: usize = line
+                .split(',')
+                .next()
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| anyhow!("{}: bad row `{line}`", path.display()))?;
+            if it < done {
+                kept.push(line);
+            }
+        }
+    }
+    let mut text = kept.join("\n");
+    text.push('\n');
+    io::write_atomic(path, text.as_bytes())?;
+    let f = fs::OpenOptions::new()
+        .append(true)
+        .open(path)
+        .with_context(|| format!("{}: cannot open", path.display()))?;
+    Ok(BufWriter::new(f))
+}
+
+/// Both networks' tensors with PyTorch-style names (`shape.` and `pose.` prefixes), as
+/// safetensors.
+pub fn export_weights(trainer: &Trainer, path: &Path) -> Result<()> {
+    let mut tensors = Vec::new();
+    for (prefix, w) in [
+        ("shape", trainer.shape_net().weights()),
+        ("pose", trainer.pose_net().weights()),
+    ] {
+        for (spec, data) in w.named() {
+            tensors.push(Tensor {
+                name: format!("{prefix}.{}", spec.name),
+                shape: spec.shape.clone(),
+                data: data.to_vec(),
+            });
+        }
+    }
+    let meta = serde_json::json!({ "config": trainer.config(), "iteration": trainer.iteration() });
+    checkpoint::save(path, &Checkpoint { meta, tensors })
+}
+
+/// One column of the log: its name and its `(iteration, value)` points.
+pub type Column = (String, Vec<(f32, f32)>);
+
+/// The log's rows as columns.
+pub fn read_log(path: &Path) -> Result<Vec<Column>> {
+    let text =
+        fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let mut lines = text.lines();
+    let names: Vec<String> = lines
+        .next()
+        .ok_or_else(|| anyhow!("{}: empty log", path.display()))?
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let mut cols: Vec<Vec<(f32, f32)>> = vec![Vec::new(); names.len()];
+    for line in lines {
+        let v: Vec<f32> = line
+            .split(',')
+            .map(|x| x.parse().unwrap_or(f32::NAN))
+            .collect();
+        let x = v.first().copied().unwrap_or(f32::NAN);
+        for (c, &y) in cols.iter_mut().zip(&v) {
+            c.push((x, y));
+        }
+    }
+    Ok(names.into_iter().zip(cols).collect())
+}
+
+/// Smooths a curve with a centred running mean over `w` points (noisy per-batch losses).
+fn smooth(points: &[(f32, f32)], w: usize) -> Vec<(f32, f32)> {
+    let h = w / 2;
+    (0..points.len())
+        .map(|i| {
+            let s = &points[i.saturating_sub(h)..(i + h + 1).min(points.len())];
+            (
+                points[i].0,
+                s.iter().map(|p| p.1).sum::<f32>() / s.len() as f32,
+            )
+        })
+        .collect()
+}
+
+/// Plots the log's curves (smoothed over about 1% of the run) to a PNG.
+pub fn plot_log(log: &Path, png: &Path) -> Result<()> {
+    let cols = read_log(log)?;
+    let get = |name: &str| {
+        cols.iter()
+            .find(|c| c.0 == name)
+            .map(|c| c.1.clone())
+            .unwrap_or_default()
+    };
+    let n = get("total").len();
+    let w = (n / 100).max(1);
+    let series = |name: &'static str| Series {
+        label: name,
+        points: smooth(&get(name), w),
+    };
+    let active = |name: &str| get(name).iter().any(|p| p.1 != 0.0);
+    let mut panels = vec![("loss", vec![series("total"), series("consistency")])];
+    if active("supervised") {
+        panels.push(("supervised loss", vec![series("supervised")]));
+    }
+    if active("prior") {
+        panels.push(("prior", vec![series("prior"), series("discriminator")]));
+    }
+    if active("entropy") {
+        panels.push(("entropy (nats)", vec![series("entropy")]));
+    }
+    plot::line_panels(
+        png,
+        "training curves",
+        "iteration",
+        &panels,
+        (900, 250 * panels.len() as u32 + 50),
+    )
+}

@@ -1,0 +1,647 @@
+//! One training step (SPEC section 5), for every supervision setting:
+//!
+//! - **no-rot / no-rot-trans** (the paper's method): the shape network sees one view of each of
+//!   the batch's instances, the pose network its verification views; each pose image samples a
+//!   hypothesis from its predicted distribution; the consistency loss of (shape, sampled pose,
+//!   observation) trains the shape network, the chosen hypothesis' azimuth and elevation (and
+//!   the translation, when predicted) through its exact pose gradient, and the hypothesis
+//!   probabilities through REINFORCE with the loss plus the prior loss as the cost. The
+//!   adversarial prior adds `BCE(D(q), real)` on the chosen rotations; the discriminator takes
+//!   one Adam step on prior samples against those rotations, each quaternion's sign flipped at
+//!   random.
+//! - **gt-pose**: the consistency loss under the true poses trains the shape network; the pose
+//!   network regresses the true rotation: `sum_k p_k min(|q_k - q|^2, |q_k + q|^2)`, the
+//!   expected squared quaternion distance under its own hypothesis probabilities.
+//! - **3d**: the shape network against the ground-truth voxels, binary cross-entropy.
+//!
+//! Every random draw comes from the run's one generator in a fixed order, and every parallel
+//! part reduces in a fixed order, so a step's results depend only on the state and the data.
+
+use anyhow::{Context, Result, anyhow, bail, ensure};
+use mvc_infer::consistency::{DepthSamples, Observation, RaySettings, View};
+use mvc_infer::geometry::{
+    DEFAULT_DISTANCE, Pose, Quat, Vec3, azimuth_elevation_quaternion_jacobian,
+};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::batch::{self, Batch, TrainSet};
+use super::config::{ObsKind, Supervision, TrainConfig};
+use super::hypotheses::{self, Baseline};
+use super::prior;
+use super::rng::{self, RngState};
+use super::views::{self, ShapeViews};
+use crate::checkpoint::{Checkpoint, Tensor};
+use crate::nets::{Discriminator, PoseGrad, PoseNet, ShapeNet, softplus};
+use crate::nn::Mode;
+use crate::optim::Adam;
+
+/// Losses and statistics of one step (means over the batch).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StepStats {
+    /// The iteration this step was (0-based).
+    pub iteration: usize,
+    /// What the networks minimised: consistency + weighted prior, or the supervised losses.
+    pub total: f32,
+    /// Mean consistency loss of the verification views.
+    pub consistency: f32,
+    /// Mean generator loss of the prior, `-log D(q)` (unweighted; 0 when inactive).
+    pub prior: f32,
+    /// The discriminator's loss (0 when inactive).
+    pub discriminator: f32,
+    /// Mean entropy of the hypothesis distributions, nats.
+    pub entropy: f32,
+    /// gt-pose: the pose network's regression loss; 3d: the voxel cross-entropy.
+    pub supervised: f32,
+}
+
+/// The trainer's state other than tensors, as stored in checkpoints.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct Meta {
+    format: String,
+    version: u32,
+    config: TrainConfig,
+    iteration: usize,
+    baseline: Baseline,
+    rng: RngState,
+    adam_steps: [u64; 3],
+}
+
+const FORMAT: &str = "mvc-checkpoint";
+const VERSION: u32 = 1;
+
+/// The networks, their optimisers and everything else a run carries from step to step.
+pub struct Trainer {
+    config: TrainConfig,
+    shape: ShapeNet,
+    pose: PoseNet,
+    disc: Discriminator,
+    shape_opt: Adam,
+    pose_opt: Adam,
+    disc_opt: Adam,
+    baseline: Baseline,
+    rng: ChaCha8Rng,
+    iteration: usize,
+    depths: Vec<f32>,
+}
+
+fn adam(n: usize, lr: f32, cfg: &TrainConfig) -> Adam {
+    Adam {
+        beta1: cfg.beta1,
+        beta2: cfg.beta2,
+        ..Adam::with_lr(n, lr)
+    }
+}
+
+impl Trainer {
+    /// Fresh networks and optimisers for `config`, all seeded from `config.seed`.
+    ///
+    /// # Errors
+    /// If the settings are invalid.
+    pub fn new(config: TrainConfig) -> Result<Trainer> {
+        ensure!(
+            config.batch >= 2,
+            "--batch must be at least 2 (BatchNorm needs it)"
+        );
+        ensure!(config.views >= 1, "--views must be at least 1");
+        ensure!(
+            config.depth_samples >= 2 && config.depth_range.0 < config.depth_range.1,
+            "depth samples: need at least 2 and near < far"
+        );
+        let net = config.net_config();
+        let s = config.seed.wrapping_mul(4);
+        let shape = ShapeNet::new(&net, s.wrapping_add(1))?;
+        let pose = PoseNet::new(&net, s.wrapping_add(2))?;
+        let disc = Discriminator::new(s.wrapping_add(3));
+        let mut depths = vec![0.0; config.depth_samples];
+        DepthSamples::linspace(config.depth_range.0, config.depth_range.1, &mut depths)
+            .map_err(|e| anyhow!("depth samples: {e}"))?;
+        RaySettings::new(
+            DepthSamples::new(&depths).map_err(|e| anyhow!("depth samples: {e}"))?,
+            config.background_depth,
+            config.background_weight,
+        )
+        .map_err(|e| anyhow!("--background-depth/--background-weight: {e}"))?;
+        Ok(Trainer {
+            shape_opt: adam(shape.weights().len(), config.lr, &config),
+            pose_opt: adam(pose.weights().len(), config.lr, &config),
+            disc_opt: adam(disc.weights().len(), config.disc_lr, &config),
+            baseline: Baseline::new(config.baseline_momentum),
+            rng: rng::seeded(s),
+            iteration: 0,
+            config,
+            shape,
+            pose,
+            disc,
+            depths,
+        })
+    }
+
+    /// The run's settings.
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// Steps taken so far.
+    pub fn iteration(&self) -> usize {
+        self.iteration
+    }
+
+    /// The shape network.
+    pub fn shape_net(&self) -> &ShapeNet {
+        &self.shape
+    }
+
+    /// The shape network, mutable (evaluation runs forwards on it).
+    pub fn shape_net_mut(&mut self) -> &mut ShapeNet {
+        &mut self.shape
+    }
+
+    /// The pose network.
+    pub fn pose_net(&self) -> &PoseNet {
+        &self.pose
+    }
+
+    /// The pose network, mutable.
+    pub fn pose_net_mut(&mut self) -> &mut PoseNet {
+        &mut self.pose
+    }
+
+    /// Replaces the iteration count to train to (for `--resume` with a new `--iters`).
+    pub fn set_iters(&mut self, iters: usize) {
+        self.config.iters = iters;
+    }
+
+    fn settings(&self) -> Result<RaySettings<'_>> {
+        let d = DepthSamples::new(&self.depths).map_err(|e| anyhow!("depth samples: {e}"))?;
+        RaySettings::new(
+            d,
+            self.config.background_depth,
+            self.config.background_weight,
+        )
+        .map_err(|e| anyhow!("ray settings: {e}"))
+    }
+
+    /// One training step on a batch drawn from `set`.
+    ///
+    /// # Errors
+    /// If a loss or gradient is not finite (the networks are then left as they were before
+    /// the step's updates), or the data are inconsistent.
+    pub fn step(&mut self, set: &TrainSet<'_>) -> Result<StepStats> {
+        let it = self.iteration;
+        let batch = batch::draw(set, self.config.batch, self.config.views, &mut self.rng);
+        let stats = match self.config.supervision {
+            Supervision::ThreeD => self.step_3d(set, &batch)?,
+            _ => self.step_multiview(set, &batch)?,
+        };
+        for (name, v) in [
+            ("total", stats.total),
+            ("consistency", stats.consistency),
+            ("prior", stats.prior),
+            ("discriminator", stats.discriminator),
+            ("supervised", stats.supervised),
+        ] {
+            if !v.is_finite() {
+                bail!("non-finite {name} loss ({v}) at iteration {it}");
+            }
+        }
+        let (p, g) = self.shape.weights_mut().params_and_grads();
+        self.shape_opt
+            .step(p, g)
+            .with_context(|| format!("shape network update at iteration {it}"))?;
+        if self.config.supervision != Supervision::ThreeD {
+            let (p, g) = self.pose.weights_mut().params_and_grads();
+            self.pose_opt
+                .step(p, g)
+                .with_context(|| format!("pose network update at iteration {it}"))?;
+        }
+        self.iteration += 1;
+        Ok(StepStats {
+            iteration: it,
+            ..stats
+        })
+    }
+
+    /// The shape images of a batch, `(B, 3, S, S)`.
+    fn shape_images(set: &TrainSet<'_>, batch: &Batch) -> Vec<f32> {
+        let mut images = Vec::new();
+        for &(i, v) in &batch.shapes {
+            batch::push_chw(&mut images, &set.instances[i].views[v]);
+        }
+        images
+    }
+
+    fn step_3d(&mut self, set: &TrainSet<'_>, batch: &Batch) -> Result<StepStats> {
+        let images = Self::shape_images(set, batch);
+        let b = batch.shapes.len();
+        self.shape.weights_mut().zero_grad();
+        let occ = self.shape.forward(&images, b, Mode::Train)?;
+        let n = occ.len() / b;
+        let mut d_occ = vec![0.0f32; occ.len()];
+        let mut ce = 0.0f64;
+        for (slot, &(i, _)) in batch.shapes.iter().enumerate() {
+            let truth = set.instances[i]
+                .voxels
+                .as_ref()
+                .ok_or_else(|| anyhow!("instance {} has no voxels", set.instances[i].name))?;
+            ensure!(
+                truth.len() == n,
+                "instance {}: voxels of the wrong size",
+                set.instances[i].name
+            );
+            let range = slot * n..(slot + 1) * n;
+            for ((d, &o), &y) in d_occ[range.clone()].iter_mut().zip(&occ[range]).zip(truth) {
+                // Binary cross-entropy, with the prediction kept off 0 and 1.
+                let o = o.clamp(1e-7, 1.0 - 1e-7);
+                ce -= f64::from(y * o.ln() + (1.0 - y) * (1.0 - o).ln());
+                *d = (-y / o + (1.0 - y) / (1.0 - o)) / (b * n) as f32;
+            }
+        }
+        self.shape.backward(&d_occ)?;
+        let ce = (ce / (b * n) as f64) as f32;
+        Ok(StepStats {
+            total: ce,
+            supervised: ce,
+            ..StepStats::default()
+        })
+    }
+
+    fn step_multiview(&mut self, set: &TrainSet<'_>, batch: &Batch) -> Result<StepStats> {
+        let cfg = self.config.clone();
+        let gt = cfg.supervision == Supervision::GtPose;
+        let b = batch.shapes.len();
+        let j_total = batch.views.len();
+        let scale = 1.0 / j_total as f32;
+        let g3 = self.shape.output_len();
+
+        // Forward both networks.
+        let shape_images = Self::shape_images(set, batch);
+        let mut pose_images = Vec::with_capacity(j_total * shape_images.len() / b);
+        for &(slot, v) in &batch.views {
+            batch::push_chw(
+                &mut pose_images,
+                &set.instances[batch.shapes[slot].0].views[v],
+            );
+        }
+        self.shape.weights_mut().zero_grad();
+        self.pose.weights_mut().zero_grad();
+        let occ = self.shape.forward(&shape_images, b, Mode::Train)?.to_vec();
+        let out = self.pose.forward(&pose_images, j_total, Mode::Train)?;
+        let k = out.probabilities.len() / j_total;
+        let (az, el, probs) = (
+            out.azimuth.to_vec(),
+            out.elevation.to_vec(),
+            out.probabilities.to_vec(),
+        );
+        let trans = out.translation.map(<[f32]>::to_vec);
+
+        // The pose of each verification view: sampled hypothesis, or the truth for gt-pose.
+        let mut chosen = vec![0usize; j_total];
+        let mut poses = Vec::with_capacity(j_total);
+        for j in 0..j_total {
+            let (slot, v) = batch.views[j];
+            let view = &set.instances[batch.shapes[slot].0].views[v];
+            let pose = if gt {
+                view.true_pose
+                    .ok_or_else(|| anyhow!("a gt-pose view has no true pose"))?
+            } else {
+                let c = hypotheses::sample(&probs[j * k..(j + 1) * k], &mut self.rng);
+                chosen[j] = c;
+                let translation = match &trans {
+                    Some(t) => Vec3::new(t[3 * j], t[3 * j + 1], t[3 * j + 2]),
+                    None => Vec3::new(0.0, 0.0, DEFAULT_DISTANCE),
+                };
+                Pose {
+                    rotation: Quat::from_azimuth_elevation(az[j * k + c], el[j * k + c]),
+                    translation,
+                }
+            };
+            poses.push(pose);
+        }
+
+        // Consistency of every shape with its views, in parallel over shapes.
+        let settings = self.settings()?;
+        let shapes: Vec<ShapeViews<'_>> = (0..b)
+            .map(|slot| ShapeViews {
+                occupancy: &occ[slot * g3..(slot + 1) * g3],
+                views: batch
+                    .views
+                    .iter()
+                    .zip(&poses)
+                    .filter(|((s, _), _)| *s == slot)
+                    .map(|(&(_, v), pose)| {
+                        let view = &set.instances[batch.shapes[slot].0].views[v];
+                        View {
+                            intrinsics: view.intrinsics,
+                            pose: *pose,
+                            observation: match set.obs {
+                                ObsKind::Depth => {
+                                    Observation::Depth(view.depth.as_deref().unwrap_or(&[]))
+                                }
+                                ObsKind::Mask => Observation::Mask(&view.mask),
+                            },
+                        }
+                    })
+                    .collect(),
+            })
+            .collect();
+        let results = views::evaluate(&shapes, self.shape.config().grid_size(), &settings)?;
+        let mut losses = Vec::with_capacity(j_total);
+        let mut pose_grads = Vec::with_capacity(j_total);
+        let mut d_occ = vec![0.0f32; occ.len()];
+        for (slot, r) in results.into_iter().enumerate() {
+            losses.extend_from_slice(&r.losses);
+            pose_grads.extend(r.pose_grads);
+            for (d, g) in d_occ[slot * g3..(slot + 1) * g3]
+                .iter_mut()
+                .zip(&r.d_occupancy)
+            {
+                *d = g * scale;
+            }
+        }
+        // `losses` and `pose_grads` follow `batch.views`, which is grouped by slot in order.
+        self.shape.backward(&d_occ)?;
+        let consistency = losses.iter().sum::<f32>() * scale;
+
+        let mut d_az = vec![0.0f32; j_total * k];
+        let mut d_el = vec![0.0f32; j_total * k];
+        let mut d_prob = vec![0.0f32; j_total * k];
+        let mut d_trans = trans.as_ref().map(|_| vec![0.0f32; j_total * 3]);
+        let mut stats = StepStats {
+            consistency,
+            entropy: (0..j_total)
+                .map(|j| hypotheses::entropy(&probs[j * k..(j + 1) * k]))
+                .sum::<f32>()
+                * scale,
+            ..StepStats::default()
+        };
+
+        if gt {
+            stats.supervised = self.pose_regression(
+                &poses,
+                &az,
+                &el,
+                &probs,
+                k,
+                scale,
+                &mut d_az,
+                &mut d_el,
+                &mut d_prob,
+            );
+            stats.total = consistency + stats.supervised;
+        } else {
+            for j in 0..j_total {
+                let c = j * k + chosen[j];
+                let (da, de) = pose_grads[j].azimuth_elevation(az[c], el[c]);
+                d_az[c] += da * scale;
+                d_el[c] += de * scale;
+                if let Some(dt) = d_trans.as_mut() {
+                    let g = pose_grads[j].translation.to_array();
+                    dt[3 * j..3 * j + 3]
+                        .iter_mut()
+                        .zip(g)
+                        .for_each(|(d, g)| *d = g * scale);
+                }
+            }
+            let prior_on = cfg.prior_active(self.iteration);
+            let mut rewards = losses.clone();
+            if prior_on {
+                let fakes: Vec<[f32; 4]> = (0..j_total)
+                    .map(|j| {
+                        Quat::from_azimuth_elevation(az[j * k + chosen[j]], el[j * k + chosen[j]])
+                            .to_array()
+                    })
+                    .collect();
+                let (generator, disc) =
+                    self.prior_step(&fakes, &az, &el, &chosen, k, scale, &mut d_az, &mut d_el)?;
+                for (r, g) in rewards.iter_mut().zip(&generator) {
+                    *r += cfg.prior_weight * g;
+                }
+                stats.prior = generator.iter().sum::<f32>() * scale;
+                stats.discriminator = disc;
+            }
+            stats.total = consistency
+                + if prior_on {
+                    cfg.prior_weight * stats.prior
+                } else {
+                    0.0
+                };
+            // REINFORCE on the chosen hypotheses' probabilities.
+            let advantages = self.baseline.advantages(&rewards);
+            for j in 0..j_total {
+                let c = j * k + chosen[j];
+                d_prob[c] = advantages[j] / probs[c].max(1e-20) * scale;
+            }
+        }
+        self.pose.backward(PoseGrad {
+            azimuth: &d_az,
+            elevation: &d_el,
+            probabilities: &d_prob,
+            translation: d_trans.as_deref(),
+        })?;
+        Ok(stats)
+    }
+
+    /// gt-pose: the expected squared quaternion distance to the truth; fills the gradients and
+    /// returns the mean loss.
+    #[allow(clippy::too_many_arguments)]
+    fn pose_regression(
+        &self,
+        truth: &[Pose],
+        az: &[f32],
+        el: &[f32],
+        probs: &[f32],
+        k: usize,
+        scale: f32,
+        d_az: &mut [f32],
+        d_el: &mut [f32],
+        d_prob: &mut [f32],
+    ) -> f32 {
+        let mut total = 0.0;
+        for (j, pose) in truth.iter().enumerate() {
+            let t = pose.rotation.to_array();
+            for h in 0..k {
+                let i = j * k + h;
+                let q = Quat::from_azimuth_elevation(az[i], el[i]).to_array();
+                let plus: f32 = (0..4).map(|c| (q[c] - t[c]).powi(2)).sum();
+                let minus: f32 = (0..4).map(|c| (q[c] + t[c]).powi(2)).sum();
+                let (e, sign) = if plus <= minus {
+                    (plus, 1.0)
+                } else {
+                    (minus, -1.0)
+                };
+                total += probs[i] * e;
+                d_prob[i] += e * scale;
+                let (ja, je) = azimuth_elevation_quaternion_jacobian(az[i], el[i]);
+                for c in 0..4 {
+                    let dq = probs[i] * 2.0 * (q[c] - sign * t[c]) * scale;
+                    d_az[i] += dq * ja[c];
+                    d_el[i] += dq * je[c];
+                }
+            }
+        }
+        total * scale
+    }
+
+    /// The adversarial prior: the generator loss `-log D(q)` of each chosen rotation (its
+    /// gradient added to `d_az`, `d_el`), then one discriminator step; returns the per-image
+    /// generator losses (unweighted) and the discriminator's loss.
+    #[allow(clippy::too_many_arguments)]
+    fn prior_step(
+        &mut self,
+        fakes: &[[f32; 4]],
+        az: &[f32],
+        el: &[f32],
+        chosen: &[usize],
+        k: usize,
+        scale: f32,
+        d_az: &mut [f32],
+        d_el: &mut [f32],
+    ) -> Result<(Vec<f32>, f32)> {
+        let n = fakes.len();
+        let w = self.config.prior_weight;
+        let mut flipped = Vec::with_capacity(4 * n);
+        let mut signs = Vec::with_capacity(n);
+        for q in fakes {
+            let mut q = *q;
+            signs.push(prior::random_sign(&mut q, &mut self.rng));
+            flipped.extend_from_slice(&q);
+        }
+        // Generator: -log sigmoid(z) = softplus(-z); d/dz = sigmoid(z) - 1.
+        let z = self.disc.forward(&flipped)?.to_vec();
+        let generator: Vec<f32> = z.iter().map(|&z| softplus(-z)).collect();
+        let dz: Vec<f32> = z.iter().map(|&z| w * (sigmoid(z) - 1.0) * scale).collect();
+        let dq = self.disc.backward(&dz)?;
+        for j in 0..n {
+            let i = j * k + chosen[j];
+            let (ja, je) = azimuth_elevation_quaternion_jacobian(az[i], el[i]);
+            for c in 0..4 {
+                let g = signs[j] * dq[4 * j + c];
+                d_az[i] += g * ja[c];
+                d_el[i] += g * je[c];
+            }
+        }
+        // Discriminator: real prior samples against the (fixed) chosen rotations.
+        self.disc.weights_mut().zero_grad();
+        let mut both = Vec::with_capacity(8 * n);
+        for _ in 0..n {
+            let mut q = prior::sample_prior(self.config.prior_elevation_deg, &mut self.rng);
+            prior::random_sign(&mut q, &mut self.rng);
+            both.extend_from_slice(&q);
+        }
+        both.extend_from_slice(&flipped);
+        let z = self.disc.forward(&both)?.to_vec();
+        let inv = 1.0 / n as f32;
+        let mut loss = 0.0;
+        let dz: Vec<f32> = z
+            .iter()
+            .enumerate()
+            .map(|(i, &z)| {
+                if i < n {
+                    loss += softplus(-z) * inv;
+                    (sigmoid(z) - 1.0) * inv
+                } else {
+                    loss += softplus(z) * inv;
+                    sigmoid(z) * inv
+                }
+            })
+            .collect();
+        self.disc.backward(&dz)?;
+        let (p, g) = self.disc.weights_mut().params_and_grads();
+        self.disc_opt.step(p, g).context("discriminator update")?;
+        self.disc.weights_mut().zero_grad();
+        Ok((generator, loss))
+    }
+
+    /// The full state as a checkpoint.
+    pub fn checkpoint(&self) -> Result<Checkpoint> {
+        let meta = Meta {
+            format: FORMAT.into(),
+            version: VERSION,
+            config: self.config.clone(),
+            iteration: self.iteration,
+            baseline: self.baseline,
+            rng: rng::state(&self.rng),
+            adam_steps: [self.shape_opt.step, self.pose_opt.step, self.disc_opt.step],
+        };
+        let flat = |name: &str, data: &[f32]| Tensor {
+            name: name.into(),
+            shape: vec![data.len()],
+            data: data.to_vec(),
+        };
+        let sw = self.shape.weights();
+        let pw = self.pose.weights();
+        let dw = self.disc.weights();
+        Ok(Checkpoint {
+            meta: serde_json::to_value(meta)?,
+            tensors: vec![
+                flat("shape.params", sw.params()),
+                flat("shape.stats", sw.stats()),
+                flat("shape.adam.m", &self.shape_opt.m),
+                flat("shape.adam.v", &self.shape_opt.v),
+                flat("pose.params", pw.params()),
+                flat("pose.stats", pw.stats()),
+                flat("pose.adam.m", &self.pose_opt.m),
+                flat("pose.adam.v", &self.pose_opt.v),
+                flat("disc.params", dw.params()),
+                flat("disc.adam.m", &self.disc_opt.m),
+                flat("disc.adam.v", &self.disc_opt.v),
+            ],
+        })
+    }
+
+    /// A trainer in the state of a checkpoint read from `source`.
+    ///
+    /// # Errors
+    /// If the checkpoint is not a trainer's, or its tensors do not fit its settings (every
+    /// message names `source`).
+    pub fn from_checkpoint(ck: &Checkpoint, source: &std::path::Path) -> Result<Trainer> {
+        let bad = |what: String| anyhow!("{}: {what}", source.display());
+        let meta: Meta = serde_json::from_value(ck.meta.clone())
+            .map_err(|e| bad(format!("not a training checkpoint: {e}")))?;
+        if meta.format != FORMAT || meta.version > VERSION {
+            return Err(bad(format!(
+                "unsupported checkpoint {} v{}",
+                meta.format, meta.version
+            )));
+        }
+        let mut t = Trainer::new(meta.config.clone()).map_err(|e| bad(format!("{e:#}")))?;
+        let get = |name: &str| ck.tensor(name, source).map(|t| t.data.clone());
+        t.shape
+            .weights_mut()
+            .load(&get("shape.params")?, &get("shape.stats")?)
+            .map_err(|e| bad(format!("shape network: {e:#}")))?;
+        t.pose
+            .weights_mut()
+            .load(&get("pose.params")?, &get("pose.stats")?)
+            .map_err(|e| bad(format!("pose network: {e:#}")))?;
+        t.disc
+            .weights_mut()
+            .load(&get("disc.params")?, &[])
+            .map_err(|e| bad(format!("discriminator: {e:#}")))?;
+        for (opt, name, step) in [
+            (&mut t.shape_opt, "shape", meta.adam_steps[0]),
+            (&mut t.pose_opt, "pose", meta.adam_steps[1]),
+            (&mut t.disc_opt, "disc", meta.adam_steps[2]),
+        ] {
+            let (m, v) = (
+                get(&format!("{name}.adam.m"))?,
+                get(&format!("{name}.adam.v"))?,
+            );
+            if m.len() != opt.m.len() || v.len() != opt.v.len() {
+                return Err(bad(format!("{name} optimiser state has the wrong size")));
+            }
+            opt.m = m;
+            opt.v = v;
+            opt.step = step;
+        }
+        t.baseline = meta.baseline;
+        t.rng = rng::restore(&meta.rng).map_err(|e| bad(format!("{e:#}")))?;
+        t.iteration = meta.iteration;
+        Ok(t)
+    }
+}
+
+fn sigmoid(z: f32) -> f32 {
+    1.0 / (1.0 + (-z).exp())
+}
