@@ -5,6 +5,7 @@ pub mod camera;
 pub mod checkpoint;
 pub mod commands;
 pub mod data;
+pub mod eval;
 pub mod io;
 pub mod metrics;
 pub mod nets;

@@ -19,6 +19,8 @@ enum Command {
     Data(commands::data::Args),
     /// Train the shape and pose networks on a dataset.
     Train(commands::train::Args),
+    /// Score a training run on a dataset split as the paper does.
+    Eval(commands::eval::Args),
 }
 
 fn main() {
@@ -27,6 +29,7 @@ fn main() {
         Command::Consistency(a) => commands::consistency::run(a),
         Command::Data(a) => commands::data::run(a),
         Command::Train(a) => commands::train::run(a),
+        Command::Eval(a) => commands::eval::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -2,4 +2,5 @@
 
 pub mod consistency;
 pub mod data;
+pub mod eval;
 pub mod train;

@@ -1,0 +1,81 @@
+//! `mvc eval`: scores a training run (or a `.mvc` blob) on a dataset split as the paper does;
+//! writes `metrics.json` and `report.md`.
+
+use std::path::PathBuf;
+
+use anyhow::{Result, anyhow};
+use clap::Args as ClapArgs;
+
+use crate::data::dataset::{Meta, Split};
+use crate::eval::predict::{CheckpointPredictor, Predictor};
+use crate::eval::report;
+use crate::eval::score::{self, AlignMode, EvalOptions, Metrics};
+use crate::io;
+use crate::train::config::Supervision;
+use crate::train::run::{RUN_JSON, RunInfo};
+
+/// Arguments of `mvc eval`.
+#[derive(Clone, Debug, ClapArgs)]
+pub struct Args {
+    /// Training run folder.
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Dataset folder (default: the one the run trained on).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Split to score.
+    #[arg(long, value_enum, default_value = "test")]
+    pub split: Split,
+    /// Frame alignment (default: search, except for runs trained in the true frame: 3d, gt-pose).
+    #[arg(long, value_enum)]
+    pub align: Option<AlignMode>,
+    /// Output folder (default: RUN/eval-SPLIT).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Scores a run; returns the metrics and writes them with the report.
+pub fn evaluate_run(args: &Args) -> Result<Metrics> {
+    let info: RunInfo = io::read_json(&args.run.join(RUN_JSON))?;
+    let data = args.data.clone().unwrap_or_else(|| info.data.clone());
+    let mut predictor = CheckpointPredictor::open(&args.run)?;
+    let sup = info.config.supervision;
+    let supervised_frame = matches!(sup, Supervision::ThreeD | Supervision::GtPose);
+    let opts = EvalOptions {
+        split: args.split,
+        align: args.align.unwrap_or(if supervised_frame {
+            AlignMode::None
+        } else {
+            AlignMode::Search
+        }),
+        score_pose: sup != Supervision::ThreeD,
+        ..EvalOptions::default()
+    };
+    let metrics = score::evaluate(&mut predictor as &mut dyn Predictor, &data, &opts)?;
+    let meta: Meta = io::read_json(&data.join("dataset.json"))?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        args.run
+            .join(format!("eval-{:?}", args.split).to_lowercase())
+    });
+    std::fs::create_dir_all(&out)
+        .map_err(|e| anyhow!("{}: cannot create folder: {e}", out.display()))?;
+    io::write_json(&out.join("metrics.json"), &metrics)?;
+    let md = report::markdown(&metrics, Some((sup, info.config.obs)), &meta.category);
+    io::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    Ok(metrics)
+}
+
+/// Runs `mvc eval`.
+pub fn run(args: &Args) -> Result<()> {
+    let m = evaluate_run(args)?;
+    println!(
+        "IoU {:.3} (threshold {:.2}); Acc_pi/6 {}; median rotation error {} deg; {} images",
+        m.iou,
+        m.threshold,
+        m.acc_pi_6.map_or("-".into(), |v| format!("{v:.3}")),
+        m.median_rotation_error_deg
+            .map_or("-".into(), |v| format!("{v:.1}")),
+        m.images
+    );
+    Ok(())
+}
