@@ -87,7 +87,8 @@ pub struct Alignment {
 /// their ground-truth voxels.
 pub fn find_alignment(preds: &[Vec<f32>], truths: &[Vec<f32>], g: usize) -> Alignment {
     let identity_score = score(preds, truths, g, &Quat::IDENTITY);
-    let (small_p, small_t): (Vec<Vec<f32>>, Vec<Vec<f32>>) = if g % 2 == 0 && g >= 8 {
+    let halve = g.is_multiple_of(2) && g >= 8;
+    let (small_p, small_t): (Vec<Vec<f32>>, Vec<Vec<f32>>) = if halve {
         (
             preds.iter().map(|p| downsample(p, g)).collect(),
             truths.iter().map(|t| downsample(t, g)).collect(),
@@ -95,7 +96,7 @@ pub fn find_alignment(preds: &[Vec<f32>], truths: &[Vec<f32>], g: usize) -> Alig
     } else {
         (preds.to_vec(), truths.to_vec())
     };
-    let gs = if g % 2 == 0 && g >= 8 { g / 2 } else { g };
+    let gs = if halve { g / 2 } else { g };
     let mut rng = crate::train::rng::seeded(0x5eed);
     let mut candidates: Vec<Quat> = vec![Quat::IDENTITY];
     candidates.extend((0..4000).map(|_| uniform_rotation(&mut rng)));
