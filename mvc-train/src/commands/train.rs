@@ -44,6 +44,9 @@ pub struct Args {
     /// Adam learning rate of both networks.
     #[arg(long, default_value_t = 1e-4)]
     pub lr: f32,
+    /// Adam learning rate of the prior's discriminator (default: --lr, the paper's ratio).
+    #[arg(long)]
+    pub disc_lr: Option<f32>,
     /// Write a checkpoint every this many iterations.
     #[arg(long, default_value_t = 1000)]
     pub checkpoint_every: usize,
@@ -86,6 +89,7 @@ impl Args {
             batch: self.batch,
             views: self.views,
             lr: self.lr,
+            disc_lr: self.disc_lr.unwrap_or(self.lr),
             prior_weight: self.prior_weight,
             prior_elevation_deg: self.prior_elevation,
             drop_prior_after: self.drop_prior_after,
