@@ -21,6 +21,8 @@ enum Command {
     Train(commands::train::Args),
     /// Score a training run on a dataset split as the paper does.
     Eval(commands::eval::Args),
+    /// The paper's Table 1 on the built-in benchmark (every supervision setting x observation).
+    Table1(commands::table1::Args),
 }
 
 fn main() {
@@ -30,6 +32,7 @@ fn main() {
         Command::Data(a) => commands::data::run(a),
         Command::Train(a) => commands::train::run(a),
         Command::Eval(a) => commands::eval::run(a),
+        Command::Table1(a) => commands::table1::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

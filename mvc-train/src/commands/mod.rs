@@ -3,4 +3,5 @@
 pub mod consistency;
 pub mod data;
 pub mod eval;
+pub mod table1;
 pub mod train;

@@ -1,0 +1,231 @@
+//! `mvc table1`: the paper's Table 1 on the built-in benchmark: the supervision settings (3d,
+//! gt-pose, no-rot, no-rot-trans) times the observations (mask, depth) for one category, each
+//! trained and evaluated as `mvc train` and `mvc eval` do, written as a table beside the paper's
+//! numbers (`table1.md`, `table1.json`). Resumable: finished cells are kept, unfinished ones
+//! continue from their checkpoints.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Result;
+use clap::Args as ClapArgs;
+use indicatif::ProgressBar;
+use serde::{Deserialize, Serialize};
+
+use crate::commands::eval as eval_cmd;
+use crate::data::dataset::Split;
+use crate::data::procedural::Category;
+use crate::data::synth::{self, DEFAULT_TRANSLATION, SynthConfig};
+use crate::eval::paper;
+use crate::io;
+use crate::train::config::{NetSize, ObsKind, Supervision, TrainConfig};
+use crate::train::run;
+
+/// Arguments of `mvc table1`.
+#[derive(Clone, Debug, ClapArgs)]
+pub struct Args {
+    /// The object category.
+    #[arg(long, value_enum, default_value = "car")]
+    pub category: Category,
+    /// Training iterations per cell.
+    #[arg(long, default_value_t = 10_000)]
+    pub iters: usize,
+    /// Instances of the generated benchmark.
+    #[arg(long, default_value_t = 1000)]
+    pub instances: usize,
+    /// Seed of the data and of every run.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Learning rate of every run.
+    #[arg(long, default_value_t = 1e-4)]
+    pub lr: f32,
+    /// Network sizes.
+    #[arg(long, value_enum, default_value = "paper")]
+    pub config: NetSize,
+    /// Output folder (data, runs, table).
+    #[arg(long, default_value = "table1")]
+    pub out: PathBuf,
+    /// Hide the progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// One row of the table: a setting and observation, our scores and the run's cost.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    /// Supervision setting.
+    pub supervision: Supervision,
+    /// Observation.
+    pub obs: ObsKind,
+    /// Iterations trained.
+    pub iterations: usize,
+    /// Training wall time, seconds (summed over resumed invocations).
+    pub train_seconds: f64,
+    /// Test IoU.
+    pub iou: f32,
+    /// Test Acc_pi/6.
+    pub acc_pi_6: Option<f32>,
+    /// Test median rotation error, degrees.
+    pub median_rotation_error_deg: Option<f32>,
+    /// Test mean translation error.
+    pub mean_translation_error: Option<f32>,
+}
+
+/// The cells, in the paper's column order (3-D supervision has one column; it is trained on
+/// the voxels, with no observation).
+pub const CELLS: [(Supervision, ObsKind); 7] = [
+    (Supervision::ThreeD, ObsKind::Depth),
+    (Supervision::GtPose, ObsKind::Mask),
+    (Supervision::GtPose, ObsKind::Depth),
+    (Supervision::NoRot, ObsKind::Mask),
+    (Supervision::NoRot, ObsKind::Depth),
+    (Supervision::NoRotTrans, ObsKind::Mask),
+    (Supervision::NoRotTrans, ObsKind::Depth),
+];
+
+/// A cell's folder name.
+pub fn cell_name(sup: Supervision, obs: ObsKind) -> String {
+    let s = serde_json::to_value(sup)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default();
+    if sup == Supervision::ThreeD {
+        s
+    } else {
+        format!("{s}-{obs:?}").to_lowercase()
+    }
+}
+
+fn ensure_data(cfg: &SynthConfig, dir: &Path, quiet: bool) -> Result<()> {
+    if dir.join("dataset.json").exists() {
+        return Ok(());
+    }
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(cfg.instances as u64)
+    };
+    synth::write_dataset(cfg, dir, &bar)?;
+    bar.finish_and_clear();
+    Ok(())
+}
+
+/// Runs (or continues) every cell, then writes the table.
+pub fn run(args: &Args) -> Result<()> {
+    let out = &args.out;
+    let base = SynthConfig::new(args.category, args.instances, args.seed);
+    let mut translated = base.clone();
+    translated.view.translation_range = DEFAULT_TRANSLATION;
+    let (centred_dir, translated_dir) = (out.join("data"), out.join("data-translated"));
+    ensure_data(&base, &centred_dir, args.quiet)?;
+    ensure_data(&translated, &translated_dir, args.quiet)?;
+    let mut cells = Vec::new();
+    for (sup, obs) in CELLS {
+        let name = cell_name(sup, obs);
+        let dir = out.join("runs").join(&name);
+        let record = dir.join("table1-cell.json");
+        let data = if sup == Supervision::NoRotTrans {
+            &translated_dir
+        } else {
+            &centred_dir
+        };
+        let mut cell: Option<Cell> = io::read_json(&record).ok();
+        if cell.as_ref().is_some_and(|c| c.iterations >= args.iters) {
+            println!("{name}: done");
+            cells.extend(cell);
+            continue;
+        }
+        let cfg = TrainConfig {
+            net: args.config,
+            lr: args.lr,
+            disc_lr: args.lr,
+            seed: args.seed,
+            iters: args.iters,
+            ..TrainConfig::new(sup, obs)
+        };
+        println!(
+            "{name}: training {} iterations on {}",
+            args.iters,
+            data.display()
+        );
+        let resume = dir.join(run::CHECKPOINT).exists();
+        let start = Instant::now();
+        let outcome = run::run(cfg, data, &dir, resume, !args.quiet)?;
+        let seconds =
+            cell.as_ref().map_or(0.0, |c| c.train_seconds) + start.elapsed().as_secs_f64();
+        if outcome.interrupted {
+            anyhow::bail!("interrupted in {name}; run the same command again to continue");
+        }
+        let m = eval_cmd::evaluate_run(&eval_cmd::Args {
+            run: dir.clone(),
+            data: None,
+            split: Split::Test,
+            align: None,
+            out: None,
+        })?;
+        let c = Cell {
+            supervision: sup,
+            obs,
+            iterations: outcome.iterations,
+            train_seconds: seconds,
+            iou: m.iou,
+            acc_pi_6: m.acc_pi_6,
+            median_rotation_error_deg: m.median_rotation_error_deg,
+            mean_translation_error: m.mean_translation_error,
+        };
+        io::write_json(&record, &c)?;
+        println!(
+            "{name}: IoU {:.3}, Acc_pi/6 {:?}, median {:?}",
+            c.iou, c.acc_pi_6, c.median_rotation_error_deg
+        );
+        cell = Some(c);
+        cells.extend(cell);
+    }
+    io::write_json(&out.join("table1.json"), &cells)?;
+    let md = markdown(&cells, args);
+    io::write_atomic(&out.join("table1.md"), md.as_bytes())?;
+    println!("{md}");
+    Ok(())
+}
+
+/// The paper's name of a setting.
+fn label(sup: Supervision) -> &'static str {
+    match sup {
+        Supervision::ThreeD => "3-D supervision",
+        Supervision::GtPose => "multi-view + GT pose",
+        Supervision::NoRot => "multi-view, no rotation",
+        Supervision::NoRotTrans => "multi-view, no rotation, no translation",
+    }
+}
+
+/// The table as Markdown, ours beside the paper's.
+pub fn markdown(cells: &[Cell], args: &Args) -> String {
+    let cat = args.category.name();
+    let f = |v: Option<f32>, d: usize| v.map_or("-".to_string(), |v| format!("{v:.d$}"));
+    let mut s = format!(
+        "Table 1 on the built-in benchmark, category **{cat}** ({} instances, 5 views each, seed {}; {} iterations per cell at lr {}, `--config {:?}`).\n\n",
+        args.instances, args.seed, args.iters, args.lr, args.config
+    );
+    s.push_str("| setting | obs | IoU (ours) | IoU (paper) | Acc_pi/6 (ours) | Acc_pi/6 (paper) | median err deg (ours) | median err (paper) | train time |\n|---|---|---|---|---|---|---|---|---|\n");
+    for c in cells {
+        let p = paper::cell(cat, c.supervision, c.obs);
+        let pp = p.and_then(|p| p.pose);
+        s.push_str(&format!(
+            "| {} | {} | {:.3} | {} | {} | {} | {} | {} | {:.0} min |\n",
+            label(c.supervision),
+            if c.supervision == Supervision::ThreeD {
+                "-".to_string()
+            } else {
+                format!("{:?}", c.obs).to_lowercase()
+            },
+            c.iou,
+            f(p.map(|p| p.iou), 2),
+            f(c.acc_pi_6, 3),
+            f(pp.map(|x| x.0), 2),
+            f(c.median_rotation_error_deg, 1),
+            f(pp.map(|x| x.1), 1),
+            c.train_seconds / 60.0
+        ));
+    }
+    s
+}
