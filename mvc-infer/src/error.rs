@@ -26,6 +26,12 @@ pub enum Input {
     Translation,
     /// A scalar setting (background depth, background weight, step size...).
     Setting,
+    /// The input RGB image of a network.
+    Image,
+    /// The caller's scratch arena.
+    Arena,
+    /// A network output buffer (occupancy grid).
+    Prediction,
 }
 
 impl fmt::Display for Input {
@@ -41,6 +47,9 @@ impl fmt::Display for Input {
             Input::Rotation => "rotation",
             Input::Translation => "translation",
             Input::Setting => "setting",
+            Input::Image => "input image",
+            Input::Arena => "scratch arena",
+            Input::Prediction => "prediction buffer",
         })
     }
 }
@@ -83,6 +92,50 @@ pub enum Error {
     },
     /// A setting is outside its valid range (e.g. a negative background weight).
     InvalidSetting,
+    /// A model blob does not start with the `.mvc` magic bytes.
+    BadMagic,
+    /// A model blob has a format version this crate does not read.
+    UnsupportedVersion {
+        /// The version in the blob.
+        version: u16,
+    },
+    /// A model blob is shorter than its header says, or a length field does not fit the blob.
+    Truncated {
+        /// The length the header implies, bytes (saturated).
+        needed: usize,
+        /// The blob's length, bytes.
+        actual: usize,
+    },
+    /// The CRC-32 stored at the end of a model blob does not match its contents.
+    ChecksumMismatch {
+        /// The stored checksum.
+        stored: u32,
+        /// The checksum of the bytes.
+        computed: u32,
+    },
+    /// A model blob's fixed header is inconsistent (unknown precision, a misplaced payload,
+    /// nonzero reserved bytes, too many tensors).
+    InvalidHeader,
+    /// A model blob's architecture config is invalid (a size out of range, a bad float...).
+    InvalidConfig,
+    /// A model blob's tensor table entry `index` is malformed (unknown role or type, wrong
+    /// size, misaligned, overlapping, outside the payload, or with invalid values).
+    InvalidTensor {
+        /// Index of the entry in the tensor table.
+        index: usize,
+    },
+    /// A layer of a model blob lacks a tensor it needs, or has one twice.
+    MissingTensor {
+        /// Which network (0 shape, 1 pose).
+        net: u8,
+        /// Layer index in that network (255 for the network's input tensors).
+        layer: u8,
+        /// Role code of the tensor (see `model::format::Role`).
+        role: u8,
+    },
+    /// The model holds weights of another precision than the entry point needs (an f32 blob
+    /// given to the int8 path or the reverse).
+    WrongPrecision,
 }
 
 impl fmt::Display for Error {
@@ -111,6 +164,32 @@ impl fmt::Display for Error {
                 write!(f, "grid of {size} cells a side, at least 2 needed")
             }
             Error::InvalidSetting => f.write_str("a setting is outside its valid range"),
+            Error::BadMagic => f.write_str("not an .mvc model (bad magic bytes)"),
+            Error::UnsupportedVersion { version } => {
+                write!(f, ".mvc format version {version} is not supported")
+            }
+            Error::Truncated { needed, actual } => {
+                write!(
+                    f,
+                    "model blob has {actual} bytes, its header needs {needed}"
+                )
+            }
+            Error::ChecksumMismatch { stored, computed } => write!(
+                f,
+                "model blob checksum mismatch: stored {stored:#010x}, computed {computed:#010x}"
+            ),
+            Error::InvalidHeader => f.write_str("model blob header is inconsistent"),
+            Error::InvalidConfig => f.write_str("model blob holds an invalid architecture config"),
+            Error::InvalidTensor { index } => {
+                write!(f, "model tensor table entry {index} is invalid")
+            }
+            Error::MissingTensor { net, layer, role } => write!(
+                f,
+                "model lacks (or repeats) tensor role {role} of network {net} layer {layer}"
+            ),
+            Error::WrongPrecision => {
+                f.write_str("model precision (f32 or int8) does not match the entry point")
+            }
         }
     }
 }

@@ -41,10 +41,20 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+#[cfg(test)]
+extern crate std;
+
 pub mod arch;
+pub mod arena;
 pub mod consistency;
 pub mod error;
+pub mod forward;
 pub mod geometry;
 pub mod grid;
+pub mod kernels;
+mod math;
+pub mod model;
+pub mod pose;
+pub mod shape;
 
 pub use error::Error;

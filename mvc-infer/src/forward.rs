@@ -1,0 +1,561 @@
+//! The layer walk shared by both precisions: convolutions plane by plane, dense layers, max
+//! pooling, and the streamed decoder tail (the last two transposed convolutions and the
+//! occupancy convolution, one z-slice at a time through rings of three slices). Which numbers
+//! are computed is the business of an [`Exec`] (f32 or int8); where they live is the
+//! [`crate::arena::Plan`]'s.
+
+use crate::arch::{Activation, Op};
+use crate::arena::{Plan, block_rows};
+use crate::error::{Error, Input};
+use crate::kernels::f32::F32Layer;
+use crate::kernels::int8::{Int8Layer, Requant, stage};
+use crate::kernels::{self, Runs};
+use crate::model::format::NET_LEVEL;
+use crate::model::{LayerLayout, Model, Net, Precision, Role, is_final, layer_layout};
+
+/// Sees every layer's output as it is computed: after the activation for hidden layers,
+/// before the output function for final layers (the occupancy conv's and the pose heads'
+/// pre-activations). `offset` is where `values` start in the layer's whole output (the
+/// streamed layers report one slice at a time). Layouts are those of
+/// [`crate::model::layout`]; int8 values are `q - zero point` (final layers: the 16-bit
+/// pre-activation), to be multiplied by the layer's [`Role::OutputScale`].
+pub trait Observer {
+    /// An f32 layer output.
+    fn f32(&mut self, net: Net, layer: usize, offset: usize, values: &[f32]) {
+        let _ = (net, layer, offset, values);
+    }
+    /// An int8 layer output.
+    fn int8(&mut self, net: Net, layer: usize, offset: usize, values: &[i16]) {
+        let _ = (net, layer, offset, values);
+    }
+}
+
+/// An [`Observer`] that ignores everything.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoObserver;
+
+impl Observer for NoObserver {}
+
+/// How one layer computes an output position, for one precision.
+pub(crate) trait Exec<'a>: Sized {
+    /// The activation element.
+    type A: Copy + Default + PartialOrd;
+    /// The layer `index` of `net`.
+    fn new(model: &Model<'a>, net: Net, index: usize) -> Result<Self, Error>;
+    /// Weight-row blocks the layer is computed in.
+    fn blocks(&self) -> usize;
+    /// Stages block `block`'s weights.
+    fn prepare(&self, block: usize, stage: &mut [i16]);
+    /// Computes block `block`'s channels of one position.
+    fn position(
+        &self,
+        block: usize,
+        stage: &[i16],
+        planes: &[&[Self::A]; 3],
+        runs: &[kernels::Run],
+        out: &mut [Self::A],
+    );
+    /// Reports an output to an observer.
+    fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[Self::A]);
+}
+
+/// The f32 [`Exec`].
+pub(crate) struct F32Exec<'a>(pub F32Layer<'a>);
+
+impl<'a> Exec<'a> for F32Exec<'a> {
+    type A = f32;
+    fn new(model: &Model<'a>, net: Net, index: usize) -> Result<Self, Error> {
+        if model.precision() != Precision::F32 {
+            return Err(Error::WrongPrecision);
+        }
+        let l = layer_layout(model.config(), net, index).ok_or(Error::InvalidConfig)?;
+        Ok(F32Exec(F32Layer {
+            weight: model.require(net, index, Role::Weight)?,
+            bias: model.require(net, index, Role::Bias)?,
+            activation: l.layer.activation,
+            final_layer: is_final(net, index, model.config()),
+        }))
+    }
+    fn blocks(&self) -> usize {
+        1
+    }
+    fn prepare(&self, _: usize, _: &mut [i16]) {}
+    fn position(
+        &self,
+        _: usize,
+        _: &[i16],
+        planes: &[&[f32]; 3],
+        runs: &[kernels::Run],
+        out: &mut [f32],
+    ) {
+        self.0.position(planes, runs, out);
+    }
+    fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[f32]) {
+        obs.f32(net, layer, offset, values);
+    }
+}
+
+/// The int8 [`Exec`].
+pub(crate) struct Int8Exec<'a> {
+    weight: crate::model::Tensor<'a>,
+    layout: LayerLayout,
+    block_rows: usize,
+    requant: Requant<'a>,
+}
+
+impl<'a> Exec<'a> for Int8Exec<'a> {
+    type A = i16;
+    fn new(model: &Model<'a>, net: Net, index: usize) -> Result<Self, Error> {
+        if model.precision() != Precision::Int8 {
+            return Err(Error::WrongPrecision);
+        }
+        let layout = layer_layout(model.config(), net, index).ok_or(Error::InvalidConfig)?;
+        let final_layer = is_final(net, index, model.config());
+        let negative = if layout.layer.activation == Activation::LeakyRelu && !final_layer {
+            Some((
+                model.require(net, index, Role::NegMultiplier)?,
+                model.require(net, index, Role::NegShift)?,
+            ))
+        } else {
+            None
+        };
+        let zero_point = if final_layer {
+            0
+        } else {
+            model.require(net, index, Role::OutputZeroPoint)?.i32_at(0)
+        };
+        Ok(Int8Exec {
+            weight: model.require(net, index, Role::Weight)?,
+            layout,
+            block_rows: block_rows(&layout).max(1),
+            requant: Requant {
+                bias: model.require(net, index, Role::Bias)?,
+                multiplier: model.require(net, index, Role::Multiplier)?,
+                shift: model.require(net, index, Role::Shift)?,
+                negative,
+                zero_point,
+                activation: layout.layer.activation,
+                final_layer,
+            },
+        })
+    }
+    fn blocks(&self) -> usize {
+        self.layout.rows.div_ceil(self.block_rows)
+    }
+    fn prepare(&self, block: usize, stage_buf: &mut [i16]) {
+        let r0 = block * self.block_rows;
+        let r1 = (r0 + self.block_rows).min(self.layout.rows);
+        stage(&self.weight, r0, r1, stage_buf);
+    }
+    fn position(
+        &self,
+        block: usize,
+        staged: &[i16],
+        planes: &[&[i16]; 3],
+        runs: &[kernels::Run],
+        out: &mut [i16],
+    ) {
+        let r0 = block * self.block_rows;
+        let layer = Int8Layer {
+            staged,
+            r0,
+            r1: (r0 + self.block_rows).min(self.layout.rows),
+            rows: self.layout.rows,
+            reduction: self.layout.reduction,
+            requant: self.requant,
+        };
+        layer.position(planes, runs, out);
+    }
+    fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[i16]) {
+        obs.int8(net, layer, offset, values);
+    }
+}
+
+fn out_at<A>(out: &mut [A], pos: usize, cp: usize) -> &mut [A] {
+    out.get_mut(pos * cp..(pos + 1) * cp).unwrap_or(&mut [])
+}
+
+/// The channels (padded) of a layer's input and output.
+fn channels(op: Op) -> (usize, usize) {
+    use crate::model::layout::padded;
+    match op {
+        Op::Conv2d { cin, cout, .. }
+        | Op::ConvTranspose3d { cin, cout, .. }
+        | Op::Conv3d { cin, cout, .. } => (padded(cin), padded(cout)),
+        Op::MaxPool2d { channels, .. } => (padded(channels), padded(channels)),
+        Op::Dense { .. } => (0, 0),
+    }
+}
+
+/// One whole non-streamed layer from `input` into `out`.
+pub(crate) fn layer<'a, E: Exec<'a>>(
+    e: &E,
+    l: &LayerLayout,
+    input: &[E::A],
+    out: &mut [E::A],
+    stage_buf: &mut [i16],
+) {
+    let (cin, cout) = channels(l.layer.op);
+    match l.layer.op {
+        Op::MaxPool2d { size, .. } => kernels::maxpool2d(input, size, cin, out),
+        Op::Dense { .. } => {
+            let runs = Runs::dense(l.reduction);
+            for b in 0..e.blocks() {
+                e.prepare(b, stage_buf);
+                e.position(b, stage_buf, &[input, &[], &[]], runs.as_slice(), out);
+            }
+        }
+        Op::Conv2d { size, .. } => {
+            let row = size * cin;
+            for b in 0..e.blocks() {
+                e.prepare(b, stage_buf);
+                for y in 0..size {
+                    let get = |iy: isize| {
+                        (iy >= 0 && (iy as usize) < size)
+                            .then(|| input.get(iy as usize * row..(iy as usize + 1) * row))
+                            .flatten()
+                    };
+                    let rows = [get(y as isize - 1), get(y as isize), get(y as isize + 1)];
+                    let valid = rows.map(|r| r.is_some());
+                    let planes = rows.map(|r| r.unwrap_or(&[]));
+                    for x in 0..size {
+                        let runs = kernels::conv2d_runs(x, size, cin, valid);
+                        e.position(
+                            b,
+                            stage_buf,
+                            &planes,
+                            runs.as_slice(),
+                            out_at(out, y * size + x, cout),
+                        );
+                    }
+                }
+            }
+        }
+        Op::ConvTranspose3d { size, .. } => {
+            let slice = size * size * cin;
+            let out_plane = 4 * size * size * cout;
+            for b in 0..e.blocks() {
+                e.prepare(b, stage_buf);
+                for oz in 0..2 * size {
+                    let idx = kernels::transposed_planes(oz, size);
+                    let planes = idx.map(|i| i.and_then(|i| input.get(i * slice..(i + 1) * slice)));
+                    let o = out
+                        .get_mut(oz * out_plane..(oz + 1) * out_plane)
+                        .unwrap_or(&mut []);
+                    transposed_plane(e, b, stage_buf, planes, oz, size, cin, cout, o);
+                }
+            }
+        }
+        Op::Conv3d { size, .. } => {
+            let slice = size * size * cin;
+            let out_plane = l.output_len / size.max(1);
+            for b in 0..e.blocks() {
+                e.prepare(b, stage_buf);
+                for z in 0..size {
+                    let get = |iz: isize| {
+                        (iz >= 0 && (iz as usize) < size)
+                            .then(|| input.get(iz as usize * slice..(iz as usize + 1) * slice))
+                            .flatten()
+                    };
+                    let planes = [get(z as isize - 1), get(z as isize), get(z as isize + 1)];
+                    let o = out
+                        .get_mut(z * out_plane..(z + 1) * out_plane)
+                        .unwrap_or(&mut []);
+                    conv3d_plane(
+                        e,
+                        b,
+                        stage_buf,
+                        planes,
+                        size,
+                        cin,
+                        out_plane / (size * size).max(1),
+                        o,
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// One output slice (block `b`) of a transposed convolution from its two input slices.
+#[allow(clippy::too_many_arguments)]
+fn transposed_plane<'a, E: Exec<'a>>(
+    e: &E,
+    b: usize,
+    stage_buf: &[i16],
+    planes: [Option<&[E::A]>; 2],
+    oz: usize,
+    size: usize,
+    cin: usize,
+    cout: usize,
+    out: &mut [E::A],
+) {
+    let valid = planes.map(|p| p.is_some());
+    let p = [planes[0].unwrap_or(&[]), planes[1].unwrap_or(&[]), &[]];
+    let side = 2 * size;
+    for oy in 0..side {
+        for ox in 0..side {
+            let runs = kernels::transposed_runs(oz % 2, oy, ox, size, cin, valid);
+            e.position(
+                b,
+                stage_buf,
+                &p,
+                runs.as_slice(),
+                out_at(out, oy * side + ox, cout),
+            );
+        }
+    }
+}
+
+/// One output slice (block `b`) of a 3x3x3 convolution from input slices `z - 1, z, z + 1`.
+#[allow(clippy::too_many_arguments)]
+fn conv3d_plane<'a, E: Exec<'a>>(
+    e: &E,
+    b: usize,
+    stage_buf: &[i16],
+    planes: [Option<&[E::A]>; 3],
+    size: usize,
+    cin: usize,
+    cout: usize,
+    out: &mut [E::A],
+) {
+    let valid = planes.map(|p| p.is_some());
+    let p = planes.map(|p| p.unwrap_or(&[]));
+    for y in 0..size {
+        for x in 0..size {
+            let runs = kernels::conv3d_runs(y, x, size, cin, valid);
+            e.position(
+                b,
+                stage_buf,
+                &p,
+                runs.as_slice(),
+                out_at(out, y * size + x, cout),
+            );
+        }
+    }
+}
+
+/// Splits the arena into the plan's regions: (B, A, stage).
+fn regions<'x, A>(arena: &'x mut [A], plan: &Plan) -> (&'x mut [A], &'x mut [A], &'x mut [A]) {
+    let (b, rest) = arena.split_at_mut(plan.a.min(arena.len()));
+    let a_len = plan.stage.saturating_sub(plan.a).min(rest.len());
+    let (a, rest) = rest.split_at_mut(a_len);
+    (b, a, rest)
+}
+
+/// Runs the non-streamed layers `0..end` of `net` on the converted input already in buffer A,
+/// reporting to `obs`; returns whether the last output is in A. The pose heads (layers from
+/// `heads_from`) all read the feature and write side by side.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn walk<'a, E: Exec<'a>>(
+    model: &Model<'a>,
+    net: Net,
+    end: usize,
+    heads_from: usize,
+    plan: &Plan,
+    arena: &mut [E::A],
+    stage16: &mut [i16],
+    obs: &mut dyn Observer,
+) -> Result<bool, Error> {
+    let actual = arena.len();
+    let (b_buf, a_buf, _) = regions(arena, plan);
+    let plan = &Plan {
+        total: actual,
+        ..*plan
+    };
+    let mut in_a = true;
+    let mut head_offset = 0;
+    for i in 0..end {
+        let l = layer_layout(model.config(), net, i).ok_or(Error::InvalidConfig)?;
+        let (src, dst) = if in_a {
+            (&*a_buf, &mut *b_buf)
+        } else {
+            (&*b_buf, &mut *a_buf)
+        };
+        let src = src.get(..l.input_len).ok_or(arena_error(plan))?;
+        let dst = if i >= heads_from {
+            let d = dst.get_mut(head_offset..head_offset + l.output_len);
+            head_offset += l.output_len;
+            d
+        } else {
+            dst.get_mut(..l.output_len)
+        }
+        .ok_or(arena_error(plan))?;
+        if let Op::MaxPool2d { channels, size } = l.layer.op {
+            kernels::maxpool2d(src, size, crate::model::layout::padded(channels), dst);
+        } else {
+            let e = E::new(model, net, i)?;
+            layer(&e, &l, src, dst, stage16);
+        }
+        E::observe(obs, net, i, 0, dst);
+        if i < heads_from {
+            in_a = !in_a;
+        }
+    }
+    Ok(in_a)
+}
+
+/// The error of an arena region that does not fit (`plan.total` holds the arena's length).
+pub(crate) fn arena_error(plan: &Plan) -> Error {
+    Error::BufferSize {
+        input: Input::Arena,
+        expected: plan.stage + plan.stage_len,
+        actual: plan.total,
+    }
+}
+
+/// Checks the arena's length against the plan.
+///
+/// # Errors
+/// [`Error::BufferSize`] for a short arena.
+pub(crate) fn check_arena(len: usize, plan: &Plan) -> Result<(), Error> {
+    if len < plan.total {
+        Err(Error::BufferSize {
+            input: Input::Arena,
+            expected: plan.total,
+            actual: len,
+        })
+    } else {
+        Ok(())
+    }
+}
+
+/// Disjoint mutable regions `(offset, len)` of `arena`, or `None` if two overlap or one
+/// does not fit.
+pub(crate) fn carve<'x, A, const N: usize>(
+    mut arena: &'x mut [A],
+    regions: [(usize, usize); N],
+) -> Option<[&'x mut [A]; N]> {
+    let mut order: [usize; N] = core::array::from_fn(|i| i);
+    order.sort_unstable_by_key(|&i| regions[i].0);
+    let mut out: [&'x mut [A]; N] = core::array::from_fn(|_| Default::default());
+    let mut pos = 0;
+    for &i in &order {
+        let (off, len) = regions[i];
+        let gap = off.checked_sub(pos)?;
+        let tmp = core::mem::take(&mut arena);
+        let (_, rest) = tmp.split_at_mut_checked(gap)?;
+        let (r, rest) = rest.split_at_mut_checked(len)?;
+        out[i] = r;
+        arena = rest;
+        pos = off + len;
+    }
+    Some(out)
+}
+
+/// The streamed tail of the shape network: its last three layers (two transposed convs and
+/// the occupancy conv) one z-slice at a time. The chain's input is in buffer A (`in_a`) or B.
+/// Each occupancy pre-activation slice goes to `sink(z, slice)`; it is written into
+/// `final_out`'s slice `z` when `final_out` is not empty, else into the arena's slice region.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
+    model: &Model<'a>,
+    plan: &Plan,
+    arena: &mut [E::A],
+    in_a: bool,
+    stage16: &mut [i16],
+    obs: &mut dyn Observer,
+    final_out: &mut [E::A],
+    mut sink: F,
+) -> Result<(), Error> {
+    let config = model.config();
+    let n = config.net.shape_layers().len();
+    let bad = Error::InvalidConfig;
+    let (Some(n3), Some(n2), Some(n1)) = (n.checked_sub(3), n.checked_sub(2), n.checked_sub(1))
+    else {
+        return Err(bad);
+    };
+    let lay = |i| layer_layout(config, Net::Shape, i).ok_or(bad);
+    let (la, lb, lc) = (lay(n3)?, lay(n2)?, lay(n1)?);
+    let (
+        Op::ConvTranspose3d { size: s1, .. },
+        Op::ConvTranspose3d { size: s2, .. },
+        Op::Conv3d { size: g, .. },
+    ) = (la.layer.op, lb.layer.op, lc.layer.op)
+    else {
+        return Err(bad);
+    };
+    let (cin1, cout1) = channels(la.layer.op);
+    let (cin2, cout2) = channels(lb.layer.op);
+    let (cin3, _) = channels(lc.layer.op);
+    let (ta, tb, tc) = (
+        E::new(model, Net::Shape, n3)?,
+        E::new(model, Net::Shape, n2)?,
+        E::new(model, Net::Shape, n1)?,
+    );
+    let [p0, p1, p2] = plan.ring_planes;
+    let in_off = if in_a { plan.a } else { 0 };
+    let total = arena.len();
+    let err = arena_error(&Plan { total, ..*plan });
+    let [input, ring0, ring1, plane] = carve(
+        arena,
+        [
+            (in_off, la.input_len),
+            (plan.rings[0], 3 * p0),
+            (plan.rings[1], 3 * p1),
+            (
+                plan.rings[2],
+                plan.ring_planes[2].min(if final_out.is_empty() { p2 } else { 0 }),
+            ),
+        ],
+    )
+    .ok_or(err)?;
+    let slice_in = s1 * s1 * cin1;
+    let (mut made0, mut made1) = (0usize, 0usize);
+    for z in 0..g {
+        let need1 = (z + 1).min(g - 1);
+        while made1 <= need1 {
+            let oz1 = made1;
+            let idx1 = kernels::transposed_planes(oz1, s2);
+            if let Some(need0) = idx1.iter().flatten().max().copied() {
+                while made0 <= need0 {
+                    let oz0 = made0;
+                    let idx0 = kernels::transposed_planes(oz0, s1);
+                    let planes =
+                        idx0.map(|i| i.and_then(|i| input.get(i * slice_in..(i + 1) * slice_in)));
+                    let slot = ring0
+                        .get_mut((oz0 % 3) * p0..(oz0 % 3 + 1) * p0)
+                        .ok_or(err)?;
+                    for b in 0..ta.blocks() {
+                        ta.prepare(b, stage16);
+                        transposed_plane(&ta, b, stage16, planes, oz0, s1, cin1, cout1, slot);
+                    }
+                    E::observe(obs, Net::Shape, n3, oz0 * p0, slot);
+                    made0 += 1;
+                }
+            }
+            let planes = idx1.map(|i| i.and_then(|i| ring0.get((i % 3) * p0..(i % 3 + 1) * p0)));
+            let slot = ring1
+                .get_mut((oz1 % 3) * p1..(oz1 % 3 + 1) * p1)
+                .ok_or(err)?;
+            for b in 0..tb.blocks() {
+                tb.prepare(b, stage16);
+                transposed_plane(&tb, b, stage16, planes, oz1, s2, cin2, cout2, slot);
+            }
+            E::observe(obs, Net::Shape, n2, oz1 * p1, slot);
+            made1 += 1;
+        }
+        let get = |iz: isize| {
+            (iz >= 0 && (iz as usize) < g)
+                .then(|| ring1.get((iz as usize % 3) * p1..(iz as usize % 3 + 1) * p1))
+                .flatten()
+        };
+        let planes = [get(z as isize - 1), get(z as isize), get(z as isize + 1)];
+        let out = if final_out.is_empty() {
+            plane.get_mut(..p2)
+        } else {
+            final_out.get_mut(z * p2..(z + 1) * p2)
+        }
+        .ok_or(err)?;
+        for b in 0..tc.blocks() {
+            tc.prepare(b, stage16);
+            conv3d_plane(&tc, b, stage16, planes, g, cin3, lc.rows, out);
+        }
+        E::observe(obs, Net::Shape, n1, z * p2, out);
+        sink(z, out);
+    }
+    Ok(())
+}
+
+/// The network-level input tensors' layer index.
+pub(crate) const INPUT_LAYER: usize = NET_LEVEL as usize;

@@ -1,0 +1,236 @@
+//! The layer kernels, f32 and int8, over channels-last activations (see
+//! [`crate::model::layout`]).
+//!
+//! Every convolution is computed one output *plane* at a time (a row of a 2-D map, a z-slice
+//! of a volume) from at most three input planes, so the decoder's last layers can stream
+//! through a ring of slices ([`crate::arena`]). For one output position the reduction is a
+//! handful of contiguous [`Run`]s: the input values of one tap row (`dx` taps times all
+//! channels are adjacent in channels-last order) against the matching stretch of the weight
+//! row. The microkernels in [`dot`] reduce runs; [`f32`] and [`int8`] add the bias, the
+//! requantization and the activation; [`lut`] reads the int8 path's output nonlinearities.
+
+pub mod dot;
+pub mod f32;
+pub mod int8;
+pub mod lut;
+
+/// Most runs one output position reduces (a 3x3x3 convolution: one per `(dz, dy)`).
+pub const MAX_RUNS: usize = 9;
+
+/// One contiguous stretch of a reduction.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Run {
+    /// Which of the (up to three) input planes.
+    pub plane: usize,
+    /// Offset of the first value in that plane.
+    pub input: usize,
+    /// Offset of the first weight in the weight row.
+    pub weight: usize,
+    /// Number of values.
+    pub len: usize,
+}
+
+/// The runs of one output position.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Runs {
+    runs: [Run; MAX_RUNS],
+    count: usize,
+}
+
+impl Runs {
+    fn push(&mut self, r: Run) {
+        if let Some(slot) = self.runs.get_mut(self.count) {
+            *slot = r;
+            self.count += 1;
+        }
+    }
+
+    /// The runs.
+    pub fn as_slice(&self) -> &[Run] {
+        self.runs.get(..self.count).unwrap_or(&[])
+    }
+
+    /// One run over a whole dense input.
+    pub fn dense(len: usize) -> Runs {
+        let mut r = Runs::default();
+        r.push(Run {
+            plane: 0,
+            input: 0,
+            weight: 0,
+            len,
+        });
+        r
+    }
+}
+
+/// The clipped range `[lo, hi]` of `centre + offsets` inside `0..size`, with the first
+/// offset's index into the tap list. `first` is the input index of tap 0.
+#[inline]
+fn clip(first: isize, taps: usize, size: usize) -> Option<(usize, usize, usize)> {
+    let lo = first.max(0);
+    let hi = (first + taps as isize - 1).min(size as isize - 1);
+    (lo <= hi).then(|| (lo as usize, hi as usize, (lo - first) as usize))
+}
+
+/// The runs of output pixel `x` of a 3x3 convolution (padding 1) on rows of `size` pixels of
+/// `cp` channels; planes 0, 1, 2 are input rows `y - 1, y, y + 1` (the caller passes an
+/// empty plane for a row outside the map, and `valid[k]` says which exist).
+pub fn conv2d_runs(x: usize, size: usize, cp: usize, valid: [bool; 3]) -> Runs {
+    let mut r = Runs::default();
+    if let Some((lo, hi, tap0)) = clip(x as isize - 1, 3, size) {
+        for (dy, &ok) in valid.iter().enumerate() {
+            if ok {
+                r.push(Run {
+                    plane: dy,
+                    input: lo * cp,
+                    weight: (dy * 3 + tap0) * cp,
+                    len: (hi - lo + 1) * cp,
+                });
+            }
+        }
+    }
+    r
+}
+
+/// The runs of output voxel `(y, x)` of a 3x3x3 convolution (padding 1) on slices of
+/// `size x size` voxels of `cp` channels; planes 0, 1, 2 are input slices `z - 1, z, z + 1`.
+pub fn conv3d_runs(y: usize, x: usize, size: usize, cp: usize, valid: [bool; 3]) -> Runs {
+    let mut r = Runs::default();
+    let Some((lo, hi, tap0)) = clip(x as isize - 1, 3, size) else {
+        return r;
+    };
+    for (dz, &ok) in valid.iter().enumerate() {
+        if !ok {
+            continue;
+        }
+        for dy in 0..3 {
+            let iy = y as isize + dy as isize - 1;
+            if iy < 0 || iy >= size as isize {
+                continue;
+            }
+            r.push(Run {
+                plane: dz,
+                input: (iy as usize * size + lo) * cp,
+                weight: ((dz * 3 + dy) * 3 + tap0) * cp,
+                len: (hi - lo + 1) * cp,
+            });
+        }
+    }
+    r
+}
+
+/// The input slices a transposed convolution (kernel 4, stride 2, pad 1) reads for output
+/// slice `oz`: `m + pz + j - 1` for `j` in 0, 1 (`oz = 2 m + pz`), `None` outside `0..size`.
+pub fn transposed_planes(oz: usize, size: usize) -> [Option<usize>; 2] {
+    let (m, p) = (oz / 2, oz % 2);
+    [0, 1].map(|j| {
+        let i = m as isize + p as isize + j as isize - 1;
+        (i >= 0 && i < size as isize).then_some(i as usize)
+    })
+}
+
+/// The runs of output voxel `(oy, ox)` of output slice parity `pz` of a transposed
+/// convolution from slices of `size x size` voxels of `cp` channels; planes 0, 1 are the two
+/// input slices of [`transposed_planes`] (`valid` says which exist).
+pub fn transposed_runs(
+    pz: usize,
+    oy: usize,
+    ox: usize,
+    size: usize,
+    cp: usize,
+    valid: [bool; 2],
+) -> Runs {
+    let mut r = Runs::default();
+    let (my, py) = (oy / 2, oy % 2);
+    let (mx, px) = (ox / 2, ox % 2);
+    let parity = pz * 4 + py * 2 + px;
+    let Some((lo, hi, jx0)) = clip(mx as isize + px as isize - 1, 2, size) else {
+        return r;
+    };
+    for (jz, &ok) in valid.iter().enumerate() {
+        if !ok {
+            continue;
+        }
+        for jy in 0..2 {
+            let iy = my as isize + py as isize + jy as isize - 1;
+            if iy < 0 || iy >= size as isize {
+                continue;
+            }
+            r.push(Run {
+                plane: jz,
+                input: (iy as usize * size + lo) * cp,
+                weight: (parity * 8 + jz * 4 + jy * 2 + jx0) * cp,
+                len: (hi - lo + 1) * cp,
+            });
+        }
+    }
+    r
+}
+
+/// 2x2 max pooling, stride 2, of a `(size, size, cp)` map into `(size / 2, size / 2, cp)`.
+/// Values beyond either buffer are skipped.
+pub fn maxpool2d<T: Copy + PartialOrd>(input: &[T], size: usize, cp: usize, out: &mut [T]) {
+    let half = size / 2;
+    for (i, o) in out.iter_mut().enumerate().take(half * half * cp) {
+        let (pix, c) = (i / cp, i % cp);
+        let (y, x) = (2 * (pix / half), 2 * (pix % half));
+        let at = |yy: usize, xx: usize| input.get((yy * size + xx) * cp + c).copied();
+        let mut m = match at(y, x) {
+            Some(v) => v,
+            None => continue,
+        };
+        for v in [at(y, x + 1), at(y + 1, x), at(y + 1, x + 1)]
+            .into_iter()
+            .flatten()
+        {
+            if v > m {
+                m = v;
+            }
+        }
+        *o = m;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runs_clip_at_borders() {
+        let r = conv2d_runs(0, 5, 4, [false, true, true]);
+        assert_eq!(r.as_slice().len(), 2);
+        assert_eq!(
+            r.as_slice()[0],
+            Run {
+                plane: 1,
+                input: 0,
+                weight: 16,
+                len: 8
+            }
+        );
+        let r = conv3d_runs(2, 4, 5, 2, [true; 3]);
+        assert_eq!(r.as_slice().len(), 9);
+        assert!(r.as_slice().iter().all(|r| r.len == 4));
+        assert_eq!(transposed_planes(0, 4), [None, Some(0)]);
+        assert_eq!(transposed_planes(7, 4), [Some(3), None]);
+        let r = transposed_runs(1, 0, 7, 4, 2, [true, false]);
+        // oy = 0 (py 0): input rows -1 (skipped), 0; ox = 7 (px 1, mx 3): inputs 3, 4 -> 3.
+        assert_eq!(
+            r.as_slice(),
+            &[Run {
+                plane: 0,
+                input: 6,
+                weight: (5 * 8 + 2) * 2,
+                len: 2
+            }]
+        );
+        let mut out = [0i16; 4];
+        maxpool2d(
+            &[1i16, 5, 2, 3, 0, 0, 9, 1, 4, 4, 4, 4, 4, 4, 4, 4],
+            2,
+            4,
+            &mut out,
+        );
+        assert_eq!(out, [4, 5, 9, 4]);
+    }
+}

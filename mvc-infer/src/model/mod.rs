@@ -1,0 +1,290 @@
+//! The `.mvc` weights format: parse and validate a blob, then read its tensors in place.
+//!
+//! [`Model::parse`] takes the blob as `&[u8]` (so `include_bytes!` works), copies nothing,
+//! checks the CRC-32, the config, and every tensor table entry against the layer lists of
+//! [`crate::arch`] (role, type, shape, offset, alignment, overlap, value ranges), and returns
+//! a typed [`Error`] for each failure. It does not panic and its loops are bounded by the
+//! blob's length and [`format::MAX_TENSORS`]. The byte layout is in [`format`] and
+//! `docs/FORMAT.md`; the kernel layout of the weights in [`layout`].
+//!
+//! ```
+//! use mvc_infer::model::Model;
+//! assert_eq!(Model::parse(b"not a model").unwrap_err(), mvc_infer::Error::Truncated {
+//!     needed: mvc_infer::model::format::TABLE_OFFSET + 4, actual: 11 });
+//! ```
+
+pub mod config;
+mod crc;
+pub mod format;
+pub mod layout;
+mod validate;
+
+pub use config::ModelConfig;
+pub use crc::{crc32, update as crc32_update};
+pub use format::{DType, Role};
+pub use layout::LayerLayout;
+
+use crate::arch::{Activation, Layer, MAX_LAYERS};
+use crate::error::Error;
+use format::{ENTRY_LEN, NET_LEVEL, ROLE_COUNT, TABLE_OFFSET, TensorEntry};
+
+/// The numeric precision of a blob's weights (one per blob).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Precision {
+    /// f32 weights and activations.
+    F32,
+    /// int8 weights (per output channel, symmetric) and activations (per tensor,
+    /// asymmetric), int32 biases, fixed-point requantization.
+    Int8,
+}
+
+impl Precision {
+    /// The header code.
+    pub const fn code(self) -> u16 {
+        match self {
+            Precision::F32 => 0,
+            Precision::Int8 => 1,
+        }
+    }
+}
+
+/// Which of the two networks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Net {
+    /// The shape network `f_s`.
+    Shape,
+    /// The pose network `f_p` (encoder layers, then the heads).
+    Pose,
+}
+
+impl Net {
+    /// The tensor table code.
+    pub const fn code(self) -> u8 {
+        match self {
+            Net::Shape => 0,
+            Net::Pose => 1,
+        }
+    }
+}
+
+/// Slots per network in the tensor index: layers, pose heads, and the network level.
+const SLOTS_PER_NET: usize = MAX_LAYERS + 4 + 1;
+/// "No tensor" in the index.
+const NONE: u16 = u16::MAX;
+
+/// A validated view of a tensor's bytes in the blob.
+#[derive(Clone, Copy, Debug)]
+pub struct Tensor<'a> {
+    /// Element type.
+    pub dtype: DType,
+    /// Rows.
+    pub rows: usize,
+    /// Columns.
+    pub cols: usize,
+    /// The little-endian elements, `rows * cols * dtype.size()` bytes.
+    pub bytes: &'a [u8],
+}
+
+impl<'a> Tensor<'a> {
+    /// The bytes of row `r` (empty if out of range).
+    pub fn row(&self, r: usize) -> &'a [u8] {
+        let w = self.cols * self.dtype.size();
+        self.bytes.get(r * w..(r + 1) * w).unwrap_or(&[])
+    }
+
+    fn word(&self, i: usize) -> [u8; 4] {
+        match self.bytes.get(4 * i..4 * i + 4) {
+            Some(s) => [s[0], s[1], s[2], s[3]],
+            None => [0; 4],
+        }
+    }
+
+    fn half(&self, i: usize) -> [u8; 2] {
+        match self.bytes.get(2 * i..2 * i + 2) {
+            Some(s) => [s[0], s[1]],
+            None => [0; 2],
+        }
+    }
+
+    /// Element `i` of an f32 tensor (0 out of range).
+    pub fn f32_at(&self, i: usize) -> f32 {
+        f32::from_le_bytes(self.word(i))
+    }
+
+    /// Element `i` of an i32 tensor (0 out of range).
+    pub fn i32_at(&self, i: usize) -> i32 {
+        i32::from_le_bytes(self.word(i))
+    }
+
+    /// Element `i` of an i16 tensor (0 out of range).
+    pub fn i16_at(&self, i: usize) -> i16 {
+        i16::from_le_bytes(self.half(i))
+    }
+
+    /// Element `i` of a u16 tensor (0 out of range).
+    pub fn u16_at(&self, i: usize) -> u16 {
+        u16::from_le_bytes(self.half(i))
+    }
+}
+
+/// A parsed, validated model: the config and an index of its tensors into the blob.
+#[derive(Clone, Debug)]
+pub struct Model<'a> {
+    bytes: &'a [u8],
+    config: ModelConfig,
+    precision: Precision,
+    /// Tensor table index per (network slot, role slot), or [`NONE`].
+    index: [[u16; ROLE_COUNT]; 2 * SLOTS_PER_NET],
+}
+
+impl<'a> Model<'a> {
+    /// Parses and validates a blob.
+    ///
+    /// # Errors
+    /// [`Error::Truncated`], [`Error::BadMagic`], [`Error::UnsupportedVersion`],
+    /// [`Error::ChecksumMismatch`], [`Error::InvalidConfig`], [`Error::InvalidTensor`] or
+    /// [`Error::MissingTensor`]: see `docs/FORMAT.md` for what each check is.
+    pub fn parse(bytes: &'a [u8]) -> Result<Model<'a>, Error> {
+        validate::parse(bytes)
+    }
+
+    /// The config the blob carries.
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// The precision of the weights.
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+
+    /// The blob.
+    pub fn bytes(&self) -> &'a [u8] {
+        self.bytes
+    }
+
+    /// The shape network's layers (from the config).
+    pub fn shape_layers(&self) -> heapless::Vec<Layer, MAX_LAYERS> {
+        self.config.net.shape_layers()
+    }
+
+    /// The pose network's layers: the encoder, then the heads as dense layers.
+    pub fn pose_layers(&self) -> heapless::Vec<Layer, { MAX_LAYERS + 4 }> {
+        pose_list(&self.config)
+    }
+
+    /// The tensor of `role` for layer `layer` of `net` (`layer` [`format::NET_LEVEL`] for the
+    /// network's input tensors), if the blob has one.
+    pub fn tensor(&self, net: Net, layer: usize, role: Role) -> Option<Tensor<'a>> {
+        let slot = slot(net.code(), layer)?;
+        let i = *self.index.get(slot)?.get(role.slot())?;
+        if i == NONE {
+            return None;
+        }
+        let at = TABLE_OFFSET + usize::from(i) * ENTRY_LEN;
+        let e = TensorEntry::from_bytes(self.bytes.get(at..)?)?;
+        let dtype = DType::from_code(e.dtype)?;
+        let start = e.offset as usize;
+        let bytes = self.bytes.get(start..start.checked_add(e.len as usize)?)?;
+        Some(Tensor {
+            dtype,
+            rows: e.dims[0] as usize,
+            cols: e.dims[1] as usize,
+            bytes,
+        })
+    }
+
+    /// As [`Model::tensor`], with an [`Error::MissingTensor`] when absent.
+    ///
+    /// # Errors
+    /// [`Error::MissingTensor`] (never for a tensor [`Model::parse`] requires).
+    pub fn require(&self, net: Net, layer: usize, role: Role) -> Result<Tensor<'a>, Error> {
+        self.tensor(net, layer, role).ok_or(Error::MissingTensor {
+            net: net.code(),
+            layer: layer.min(255) as u8,
+            role: role as u8,
+        })
+    }
+}
+
+/// The pose network's layers as one list: the encoder, then the heads.
+pub(crate) fn pose_list(config: &ModelConfig) -> heapless::Vec<Layer, { MAX_LAYERS + 4 }> {
+    let mut list = heapless::Vec::new();
+    for l in config.net.pose_layers() {
+        let _ = list.push(l);
+    }
+    for (_, l) in config.net.pose_heads() {
+        let _ = list.push(l);
+    }
+    list
+}
+
+/// The kernel layout of layer `index` of `net` (pose: encoder layers, then the heads).
+pub fn layer_layout(config: &ModelConfig, net: Net, index: usize) -> Option<LayerLayout> {
+    match net {
+        Net::Shape => LayerLayout::of(&config.net.shape_layers(), index),
+        Net::Pose => {
+            let list = pose_list(config);
+            let encoder = config.net.pose_layers().len();
+            if index < encoder {
+                LayerLayout::of(&list, index)
+            } else {
+                list.get(index).map(|l| LayerLayout::head(*l))
+            }
+        }
+    }
+}
+
+/// Whether a layer ends its network with a nonlinearity read through a table (int8: it
+/// requantizes to 16 bits and has a [`Role::Table`]).
+pub fn is_final(net: Net, index: usize, config: &ModelConfig) -> bool {
+    match net {
+        Net::Shape => index + 1 == config.net.shape_layers().len(),
+        Net::Pose => index >= config.net.pose_layers().len(),
+    }
+}
+
+/// The index slot of a (network code, layer) pair.
+fn slot(net: u8, layer: usize) -> Option<usize> {
+    let l = if layer == usize::from(NET_LEVEL) {
+        SLOTS_PER_NET - 1
+    } else if layer < SLOTS_PER_NET - 1 {
+        layer
+    } else {
+        return None;
+    };
+    (net < 2).then_some(usize::from(net) * SLOTS_PER_NET + l)
+}
+
+/// The roles a layer needs, for a precision.
+pub(crate) fn required_roles(
+    layer: &Layer,
+    final_layer: bool,
+    precision: Precision,
+) -> heapless::Vec<Role, ROLE_COUNT> {
+    let mut r = heapless::Vec::new();
+    if matches!(layer.op, crate::arch::Op::MaxPool2d { .. }) {
+        return r;
+    }
+    let mut add = |role| {
+        let _ = r.push(role);
+    };
+    add(Role::Weight);
+    add(Role::Bias);
+    if precision == Precision::Int8 {
+        add(Role::WeightScale);
+        add(Role::Multiplier);
+        add(Role::Shift);
+        if layer.activation == Activation::LeakyRelu && !final_layer {
+            add(Role::NegMultiplier);
+            add(Role::NegShift);
+        }
+        add(Role::OutputScale);
+        if final_layer {
+            add(Role::Table);
+        } else {
+            add(Role::OutputZeroPoint);
+        }
+    }
+    r
+}
