@@ -3,4 +3,5 @@
 
 pub mod camera;
 pub mod commands;
+pub mod export;
 pub mod io;
