@@ -1,1 +1,3 @@
 //! placeholder-free lib, filled below
+
+pub mod nets;

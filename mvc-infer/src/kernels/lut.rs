@@ -47,6 +47,6 @@ pub fn softmax_q16(exp_table: &Tensor<'_>, logits: &[i16], out: &mut [u16]) {
     }
     let sum = sum.max(1);
     for o in out.iter_mut().take(logits.len()) {
-        *o = ((u32::from(*o) * 65535 + sum / 2) / sum).min(65535) as u16;
+        *o = ((u64::from(*o) * 65535 + u64::from(sum / 2)) / u64::from(sum)).min(65535) as u16;
     }
 }
