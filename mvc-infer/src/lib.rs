@@ -47,6 +47,7 @@ extern crate std;
 pub mod arch;
 pub mod arena;
 pub mod consistency;
+pub mod consistency_fixed;
 pub mod error;
 pub mod forward;
 pub mod geometry;
@@ -55,6 +56,7 @@ pub mod kernels;
 mod math;
 pub mod model;
 pub mod pose;
+pub mod refine;
 pub mod shape;
 
 pub use error::Error;

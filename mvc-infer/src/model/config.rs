@@ -175,7 +175,8 @@ impl ModelConfig {
 
     /// Checks every field: the network sizes ([`NetConfig::is_valid`], with at most 64
     /// hypotheses), finite floats, nonzero focal lengths, an image of 1 to 4096 pixels a side,
-    /// `near < far`, 1 to [`MAX_DEPTH_SAMPLES`] depth samples, a non-negative background weight.
+    /// `near < far`, 1 to [`MAX_DEPTH_SAMPLES`] depth samples, a background weight with a clear
+    /// sign bit (`>= +0`).
     ///
     /// # Errors
     /// [`Error::InvalidConfig`].
@@ -208,8 +209,7 @@ impl ModelConfig {
             && (1..=4096).contains(&k.height)
             && order_key(self.depth_near) < order_key(self.depth_far)
             && (1..=MAX_DEPTH_SAMPLES).contains(&self.depth_count)
-            && (self.background_weight.to_bits() >> 31 == 0
-                || self.background_weight.to_bits() << 1 == 0);
+            && self.background_weight.to_bits() >> 31 == 0;
         if ok {
             Ok(())
         } else {
