@@ -5,3 +5,4 @@ pub mod camera;
 pub mod commands;
 pub mod export;
 pub mod io;
+pub mod render_voxels;

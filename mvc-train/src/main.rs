@@ -15,12 +15,18 @@ struct Cli {
 enum Command {
     /// Loss and gradients of a voxel grid and a pose against a depth or mask image.
     Consistency(commands::consistency::Args),
+    /// Write a .mvc model blob (f32 or int8) and its quantization report.
+    Export(commands::export::Args),
+    /// Run a .mvc model on an image: voxels, pose, a render; score and refine against an observation.
+    Infer(commands::infer::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Consistency(a) => commands::consistency::run(a),
+        Command::Export(a) => commands::export::run(a),
+        Command::Infer(a) => commands::infer::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -1,3 +1,5 @@
 //! The `mvc` subcommands, one module each: the arguments (clap) and the function that runs them.
 
 pub mod consistency;
+pub mod export;
+pub mod infer;

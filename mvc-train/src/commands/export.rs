@@ -1,0 +1,157 @@
+//! `mvc export`: writes a `.mvc` model blob (f32 or int8) and its quantization report
+//! (`<out>.report.json`). The networks come from `--random-init SEED` (randomly initialised,
+//! for tests, benches and firmware builds); int8 activations are calibrated on the PNG images
+//! of `--calibration DIR`, or on deterministic synthetic images when none is given.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args as ClapArgs, ValueEnum};
+use mvc_infer::arch::NetConfig;
+use mvc_infer::model::{ModelConfig, Net};
+
+use crate::export::{self, FloatNet, Format};
+use crate::io;
+
+/// The precision to write.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum FormatArg {
+    /// int8 weights and activations.
+    Int8,
+    /// f32 weights.
+    F32,
+}
+
+/// Network sizes for `--random-init`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SizeArg {
+    /// The paper's sizes.
+    Paper,
+    /// `NetConfig::SMALL`.
+    Small,
+    /// The smallest valid network (32x32 images, 2 channels everywhere): fuzzing and tests.
+    Tiny,
+}
+
+/// The smallest network of the family (images of 32 pixels, 2 channels per layer).
+pub const TINY: NetConfig = NetConfig {
+    image_size: 32,
+    encoder_channels: [2, 2, 2, 2, 2],
+    feature_sizes: [4, 4],
+    decoder_channels: [2, 2, 2, 2, 2],
+    hypotheses: 2,
+    ..NetConfig::PAPER
+};
+
+/// Arguments of `mvc export`.
+#[derive(Clone, Debug, ClapArgs)]
+pub struct Args {
+    /// Export randomly initialised networks made from this seed.
+    #[arg(long)]
+    pub random_init: u64,
+    /// Network sizes of the random networks.
+    #[arg(long, value_enum, default_value_t = SizeArg::Paper)]
+    pub size: SizeArg,
+    /// The pose network also predicts a translation.
+    #[arg(long)]
+    pub predict_translation: bool,
+    /// int8 or f32.
+    #[arg(long, value_enum)]
+    pub format: FormatArg,
+    /// The blob to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Folder of PNG images (the config's image size, RGB) to calibrate int8 activations on.
+    #[arg(long)]
+    pub calibration: Option<PathBuf>,
+    /// Number of synthetic calibration images when no folder is given.
+    #[arg(long, default_value_t = 16)]
+    pub calibration_count: usize,
+}
+
+/// Reads every PNG of a folder as interleaved RGB8 of `size x size` pixels, in name order.
+pub fn read_images(dir: &Path, size: usize) -> Result<Vec<Vec<u8>>> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot list folder", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
+        .collect();
+    paths.sort();
+    if paths.is_empty() {
+        bail!("{}: no PNG images", dir.display());
+    }
+    paths.iter().map(|p| read_rgb(p, size)).collect()
+}
+
+/// Reads one PNG as interleaved RGB8 of `size x size` pixels.
+pub fn read_rgb(path: &Path, size: usize) -> Result<Vec<u8>> {
+    let img = io::read_png(path)?.to_rgb8();
+    if (img.width, img.height) != (size, size) {
+        bail!(
+            "{}: image is {}x{}, the model needs {size}x{size}",
+            path.display(),
+            img.width,
+            img.height
+        );
+    }
+    Ok(img.data)
+}
+
+/// Writes a blob and its report from networks and calibration images.
+pub fn write(
+    config: &ModelConfig,
+    nets: (&FloatNet, &FloatNet),
+    format: Format,
+    images: &[Vec<u8>],
+    out: &Path,
+) -> Result<()> {
+    let (blob, report) = export::write_model(config, nets.0, nets.1, format, images)?;
+    io::write_atomic(out, &blob)?;
+    let report_path = PathBuf::from(format!("{}.report.json", out.display()));
+    io::write_json(&report_path, &report)?;
+    println!(
+        "wrote {} ({} bytes) and {}",
+        out.display(),
+        blob.len(),
+        report_path.display()
+    );
+    if let Some(a) = &report.agreement {
+        println!(
+            "int8 vs f32 on {} calibration images: mean IoU {:.4} (min {:.4}), median rotation error {:.2} deg, {:.0}% within 5 deg",
+            a.images,
+            a.mean_iou,
+            a.min_iou,
+            a.median_rotation_error_deg,
+            100.0 * a.fraction_within_5_deg
+        );
+    }
+    Ok(())
+}
+
+/// Runs `mvc export`.
+pub fn run(args: &Args) -> Result<()> {
+    let net = match args.size {
+        SizeArg::Paper => NetConfig::PAPER,
+        SizeArg::Small => NetConfig::SMALL,
+        SizeArg::Tiny => TINY,
+    };
+    let config = ModelConfig::new(NetConfig {
+        predict_translation: args.predict_translation,
+        ..net
+    });
+    let shape = export::random_net(&config, Net::Shape, args.random_init);
+    let pose = export::random_net(&config, Net::Pose, args.random_init);
+    let images = match &args.calibration {
+        Some(dir) => read_images(dir, net.image_size)?,
+        None => export::synthetic_images(
+            net.image_size,
+            args.calibration_count.max(1),
+            args.random_init,
+        ),
+    };
+    let format = match args.format {
+        FormatArg::Int8 => Format::Int8,
+        FormatArg::F32 => Format::F32,
+    };
+    write(&config, (&shape, &pose), format, &images, &args.out)
+}
