@@ -97,7 +97,7 @@ impl NetConfig {
     /// Checks that the sizes make a valid network.
     pub fn is_valid(&self) -> bool {
         self.image_size >= 1 << ENCODER_BLOCKS
-            && self.image_size % (1 << ENCODER_BLOCKS) == 0
+            && self.image_size.is_multiple_of(1 << ENCODER_BLOCKS)
             && self.image_size <= 4096
             && self
                 .encoder_channels

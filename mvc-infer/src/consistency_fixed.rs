@@ -115,10 +115,9 @@ impl FixedView {
         ]
         .iter()
         .all(|v| v.is_finite() && v.x.abs() < 200.0 && v.y.abs() < 200.0 && v.z.abs() < 200.0);
-        if !ok
-            || !(settings.background_depth().abs() < 30000.0)
-            || !(settings.background_weight() < 30000.0)
-        {
+        let in_range =
+            settings.background_depth().abs() < 30000.0 && settings.background_weight() < 30000.0;
+        if !ok || !in_range {
             return Err(Error::InvalidSetting);
         }
         Ok(FixedView {

@@ -235,9 +235,9 @@ mod tests {
             },
         )
         .unwrap();
-        let depth: Vec<f32> = (0..32 * 32)
+        let depth: Vec<f32> = (0..32 * 32i32)
             .map(|i| {
-                if ((i % 32) as i32 - 16).pow(2) + ((i / 32) as i32 - 16).pow(2) < 60 {
+                if (i % 32 - 16).pow(2) + (i / 32 - 16).pow(2) < 60 {
                     4.0
                 } else {
                     20.0

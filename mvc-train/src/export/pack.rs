@@ -72,13 +72,13 @@ pub fn check_net(config: &ModelConfig, net: Net, float: &FloatNet) -> Result<()>
             (Some(bn), true) => {
                 let c = l.out_channels();
                 let lens = [bn.gamma.len(), bn.beta.len(), bn.mean.len(), bn.var.len()];
-                if lens.iter().any(|&n| n != c) || !(bn.eps > 0.0) {
+                if lens.iter().any(|&n| n != c) || bn.eps.is_nan() || bn.eps <= 0.0 {
                     bail!(
                         "{net:?} layer {i}: BatchNorm needs {c} values per parameter and eps > 0, got {lens:?}, eps {}",
                         bn.eps
                     );
                 }
-                if bn.var.iter().any(|&v| !(v >= 0.0)) {
+                if bn.var.iter().any(|&v| v.is_nan() || v < 0.0) {
                     bail!("{net:?} layer {i}: BatchNorm running variance must be >= 0");
                 }
             }

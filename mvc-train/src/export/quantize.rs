@@ -38,7 +38,7 @@ pub fn asymmetric(lo: f64, hi: f64) -> ActQuant {
 /// `m = M 2^-n` with `M` in `[2^30, 2^31)` and `n` in `1..=62` (a multiplier too small for
 /// that is rounded at `n = 62`, possibly to 0; one too large is clamped).
 pub fn multiplier(m: f64) -> (i32, i32) {
-    if !(m > 0.0) {
+    if m.is_nan() || m <= 0.0 {
         return (0, 31);
     }
     // m = f 2^e, f in [0.5, 1).
