@@ -10,6 +10,7 @@ use crate::error::{Error, Input};
 use crate::kernels::f32::F32Layer;
 use crate::kernels::int8::{Int8Layer, Requant, stage};
 use crate::kernels::{self, Runs};
+
 use crate::model::format::NET_LEVEL;
 use crate::model::{LayerLayout, Model, Net, Precision, Role, is_final, layer_layout};
 
@@ -46,13 +47,14 @@ pub(crate) trait Exec<'a>: Sized {
     fn blocks(&self) -> usize;
     /// Stages block `block`'s weights.
     fn prepare(&self, block: usize, stage: &mut [i16]);
-    /// Computes block `block`'s channels of one position.
+    /// Computes block `block`'s channels of one position from its patch (weight columns
+    /// `offset..offset + patch.len()`).
     fn position(
         &self,
         block: usize,
         stage: &[i16],
-        planes: &[&[Self::A]; 3],
-        runs: &[kernels::Run],
+        patch: &[Self::A],
+        offset: usize,
         out: &mut [Self::A],
     );
     /// Reports an output to an observer.
@@ -80,15 +82,8 @@ impl<'a> Exec<'a> for F32Exec<'a> {
         1
     }
     fn prepare(&self, _: usize, _: &mut [i16]) {}
-    fn position(
-        &self,
-        _: usize,
-        _: &[i16],
-        planes: &[&[f32]; 3],
-        runs: &[kernels::Run],
-        out: &mut [f32],
-    ) {
-        self.0.position(planes, runs, out);
+    fn position(&self, _: usize, _: &[i16], patch: &[f32], offset: usize, out: &mut [f32]) {
+        self.0.position(patch, offset, out);
     }
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[f32]) {
         obs.f32(net, layer, offset, values);
@@ -151,8 +146,8 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         &self,
         block: usize,
         staged: &[i16],
-        planes: &[&[i16]; 3],
-        runs: &[kernels::Run],
+        patch: &[i16],
+        offset: usize,
         out: &mut [i16],
     ) {
         let r0 = block * self.block_rows;
@@ -164,7 +159,7 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             reduction: self.layout.reduction,
             requant: self.requant,
         };
-        layer.position(planes, runs, out);
+        layer.position(patch, offset, out);
     }
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[i16]) {
         obs.int8(net, layer, offset, values);
@@ -187,28 +182,53 @@ fn channels(op: Op) -> (usize, usize) {
     }
 }
 
+/// The per-call scratch of the layer walk: the int8 weight stage and the patch.
+pub(crate) struct Scratch<'x, A> {
+    /// Staged weights (empty for f32).
+    pub stage: &'x mut [i16],
+    /// One position's gathered reduction.
+    pub patch: &'x mut [A],
+}
+
+/// Gathers one position's runs into the patch and computes it.
+#[allow(clippy::too_many_arguments)]
+fn conv_position<'a, E: Exec<'a>>(
+    e: &E,
+    b: usize,
+    s: &mut Scratch<'_, E::A>,
+    planes: &[&[E::A]; 3],
+    runs: &Runs,
+    base: usize,
+    len: usize,
+    out: &mut [E::A],
+) {
+    let patch = s.patch.get_mut(..len).unwrap_or(&mut []);
+    runs.gather(planes, base, patch);
+    e.position(b, s.stage, patch, base, out);
+}
+
 /// One whole non-streamed layer from `input` into `out`.
 pub(crate) fn layer<'a, E: Exec<'a>>(
     e: &E,
     l: &LayerLayout,
     input: &[E::A],
     out: &mut [E::A],
-    stage_buf: &mut [i16],
+    s: &mut Scratch<'_, E::A>,
 ) {
     let (cin, cout) = channels(l.layer.op);
     match l.layer.op {
         Op::MaxPool2d { size, .. } => kernels::maxpool2d(input, size, cin, out),
         Op::Dense { .. } => {
-            let runs = Runs::dense(l.reduction);
+            let x = input.get(..l.reduction).unwrap_or(input);
             for b in 0..e.blocks() {
-                e.prepare(b, stage_buf);
-                e.position(b, stage_buf, &[input, &[], &[]], runs.as_slice(), out);
+                e.prepare(b, s.stage);
+                e.position(b, s.stage, x, 0, out);
             }
         }
         Op::Conv2d { size, .. } => {
             let row = size * cin;
             for b in 0..e.blocks() {
-                e.prepare(b, stage_buf);
+                e.prepare(b, s.stage);
                 for y in 0..size {
                     let get = |iy: isize| {
                         (iy >= 0 && (iy as usize) < size)
@@ -220,13 +240,8 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
                     let planes = rows.map(|r| r.unwrap_or(&[]));
                     for x in 0..size {
                         let runs = kernels::conv2d_runs(x, size, cin, valid);
-                        e.position(
-                            b,
-                            stage_buf,
-                            &planes,
-                            runs.as_slice(),
-                            out_at(out, y * size + x, cout),
-                        );
+                        let o = out_at(out, y * size + x, cout);
+                        conv_position(e, b, s, &planes, &runs, 0, 9 * cin, o);
                     }
                 }
             }
@@ -235,14 +250,14 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
             let slice = size * size * cin;
             let out_plane = 4 * size * size * cout;
             for b in 0..e.blocks() {
-                e.prepare(b, stage_buf);
+                e.prepare(b, s.stage);
                 for oz in 0..2 * size {
                     let idx = kernels::transposed_planes(oz, size);
                     let planes = idx.map(|i| i.and_then(|i| input.get(i * slice..(i + 1) * slice)));
                     let o = out
                         .get_mut(oz * out_plane..(oz + 1) * out_plane)
                         .unwrap_or(&mut []);
-                    transposed_plane(e, b, stage_buf, planes, oz, size, cin, cout, o);
+                    transposed_plane(e, b, s, planes, oz, size, cin, cout, o);
                 }
             }
         }
@@ -250,7 +265,7 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
             let slice = size * size * cin;
             let out_plane = l.output_len / size.max(1);
             for b in 0..e.blocks() {
-                e.prepare(b, stage_buf);
+                e.prepare(b, s.stage);
                 for z in 0..size {
                     let get = |iz: isize| {
                         (iz >= 0 && (iz as usize) < size)
@@ -261,16 +276,8 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
                     let o = out
                         .get_mut(z * out_plane..(z + 1) * out_plane)
                         .unwrap_or(&mut []);
-                    conv3d_plane(
-                        e,
-                        b,
-                        stage_buf,
-                        planes,
-                        size,
-                        cin,
-                        out_plane / (size * size).max(1),
-                        o,
-                    );
+                    let c = out_plane / (size * size).max(1);
+                    conv3d_plane(e, b, s, planes, size, cin, c, o);
                 }
             }
         }
@@ -282,7 +289,7 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
 fn transposed_plane<'a, E: Exec<'a>>(
     e: &E,
     b: usize,
-    stage_buf: &[i16],
+    s: &mut Scratch<'_, E::A>,
     planes: [Option<&[E::A]>; 2],
     oz: usize,
     size: usize,
@@ -296,13 +303,9 @@ fn transposed_plane<'a, E: Exec<'a>>(
     for oy in 0..side {
         for ox in 0..side {
             let runs = kernels::transposed_runs(oz % 2, oy, ox, size, cin, valid);
-            e.position(
-                b,
-                stage_buf,
-                &p,
-                runs.as_slice(),
-                out_at(out, oy * side + ox, cout),
-            );
+            let parity = (oz % 2) * 4 + (oy % 2) * 2 + ox % 2;
+            let o = out_at(out, oy * side + ox, cout);
+            conv_position(e, b, s, &p, &runs, parity * 8 * cin, 8 * cin, o);
         }
     }
 }
@@ -312,7 +315,7 @@ fn transposed_plane<'a, E: Exec<'a>>(
 fn conv3d_plane<'a, E: Exec<'a>>(
     e: &E,
     b: usize,
-    stage_buf: &[i16],
+    s: &mut Scratch<'_, E::A>,
     planes: [Option<&[E::A]>; 3],
     size: usize,
     cin: usize,
@@ -324,11 +327,14 @@ fn conv3d_plane<'a, E: Exec<'a>>(
     for y in 0..size {
         for x in 0..size {
             let runs = kernels::conv3d_runs(y, x, size, cin, valid);
-            e.position(
+            conv_position(
+                e,
                 b,
-                stage_buf,
+                s,
                 &p,
-                runs.as_slice(),
+                &runs,
+                0,
+                27 * cin,
                 out_at(out, y * size + x, cout),
             );
         }
@@ -354,7 +360,7 @@ pub(crate) fn walk<'a, E: Exec<'a>>(
     heads_from: usize,
     plan: &Plan,
     arena: &mut [E::A],
-    stage16: &mut [i16],
+    s: &mut Scratch<'_, E::A>,
     obs: &mut dyn Observer,
 ) -> Result<bool, Error> {
     let actual = arena.len();
@@ -385,7 +391,7 @@ pub(crate) fn walk<'a, E: Exec<'a>>(
             kernels::maxpool2d(src, size, crate::model::layout::padded(channels), dst);
         } else {
             let e = E::new(model, net, i)?;
-            layer(&e, &l, src, dst, stage16);
+            layer(&e, &l, src, dst, s);
         }
         E::observe(obs, net, i, 0, dst);
         if i < heads_from {
@@ -402,6 +408,17 @@ pub(crate) fn arena_error(plan: &Plan) -> Error {
         expected: plan.stage + plan.stage_len,
         actual: plan.total,
     }
+}
+
+/// Splits an arena into the plan's (activations, stage, patch) regions.
+pub(crate) fn split<'x, A>(
+    arena: &'x mut [A],
+    plan: &Plan,
+) -> (&'x mut [A], &'x mut [A], &'x mut [A]) {
+    let (main, rest) = arena.split_at_mut(plan.stage.min(arena.len()));
+    let (stage, rest) = rest.split_at_mut(plan.stage_len.min(rest.len()));
+    let (patch, _) = rest.split_at_mut(plan.patch_len.min(rest.len()));
+    (main, stage, patch)
 }
 
 /// Checks the arena's length against the plan.
@@ -453,7 +470,7 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
     plan: &Plan,
     arena: &mut [E::A],
     in_a: bool,
-    stage16: &mut [i16],
+    s: &mut Scratch<'_, E::A>,
     obs: &mut dyn Observer,
     final_out: &mut [E::A],
     mut sink: F,
@@ -517,8 +534,8 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
                         .get_mut((oz0 % 3) * p0..(oz0 % 3 + 1) * p0)
                         .ok_or(err)?;
                     for b in 0..ta.blocks() {
-                        ta.prepare(b, stage16);
-                        transposed_plane(&ta, b, stage16, planes, oz0, s1, cin1, cout1, slot);
+                        ta.prepare(b, s.stage);
+                        transposed_plane(&ta, b, s, planes, oz0, s1, cin1, cout1, slot);
                     }
                     E::observe(obs, Net::Shape, n3, oz0 * p0, slot);
                     made0 += 1;
@@ -529,8 +546,8 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
                 .get_mut((oz1 % 3) * p1..(oz1 % 3 + 1) * p1)
                 .ok_or(err)?;
             for b in 0..tb.blocks() {
-                tb.prepare(b, stage16);
-                transposed_plane(&tb, b, stage16, planes, oz1, s2, cin2, cout2, slot);
+                tb.prepare(b, s.stage);
+                transposed_plane(&tb, b, s, planes, oz1, s2, cin2, cout2, slot);
             }
             E::observe(obs, Net::Shape, n2, oz1 * p1, slot);
             made1 += 1;
@@ -548,8 +565,8 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
         }
         .ok_or(err)?;
         for b in 0..tc.blocks() {
-            tc.prepare(b, stage16);
-            conv3d_plane(&tc, b, stage16, planes, g, cin3, lc.rows, out);
+            tc.prepare(b, s.stage);
+            conv3d_plane(&tc, b, s, planes, g, cin3, lc.rows, out);
         }
         E::observe(obs, Net::Shape, n1, z * p2, out);
         sink(z, out);

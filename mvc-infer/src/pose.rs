@@ -22,7 +22,7 @@ use core::f32::consts::TAU;
 use crate::arch::{PoseHead, TRANSLATION_RANGE};
 use crate::arena::plan;
 use crate::error::Error;
-use crate::forward::{self, F32Exec, Int8Exec, NoObserver, Observer};
+use crate::forward::{self, F32Exec, Int8Exec, NoObserver, Observer, Scratch};
 use crate::geometry::{DEFAULT_DISTANCE, Pose, Quat, Vec3};
 use crate::kernels::{f32::output, lut};
 use crate::model::{Model, ModelConfig, Net, Precision, Role, layer_layout};
@@ -199,12 +199,17 @@ pub fn predict_f32_observed(
     forward::check_arena(arena.len(), &p)?;
     let encoder = c.net.pose_layers().len();
     let total = encoder + c.net.pose_heads().len();
+    let (arena, _, patch) = forward::split(arena, &p);
     input_f32(
         model,
         image,
         arena.get_mut(p.a..).ok_or(forward::arena_error(&p))?,
     )?;
-    let in_a = forward::walk::<F32Exec>(model, Net::Pose, total, encoder, &p, arena, &mut [], obs)?;
+    let mut s = Scratch {
+        stage: &mut [],
+        patch,
+    };
+    let in_a = forward::walk::<F32Exec>(model, Net::Pose, total, encoder, &p, arena, &mut s, obs)?;
     let base = if in_a { 0 } else { p.a };
     let k = c.net.hypotheses;
     let (mut az, mut el, mut logits, mut trans) = (&[][..], &[][..], &[][..], None);
@@ -282,14 +287,15 @@ pub fn predict_int8_observed(
     forward::check_arena(arena.len(), &p)?;
     let encoder = c.net.pose_layers().len();
     let total = encoder + c.net.pose_heads().len();
-    let (main, stage) = arena.split_at_mut(p.stage.min(arena.len()));
+    let (main, stage, patch) = forward::split(arena, &p);
     input_int8(
         model,
         Net::Pose,
         image,
         main.get_mut(p.a..).ok_or(forward::arena_error(&p))?,
     )?;
-    let in_a = forward::walk::<Int8Exec>(model, Net::Pose, total, encoder, &p, main, stage, obs)?;
+    let mut s = Scratch { stage, patch };
+    let in_a = forward::walk::<Int8Exec>(model, Net::Pose, total, encoder, &p, main, &mut s, obs)?;
     let base = if in_a { 0 } else { p.a };
     let k = c.net.hypotheses.min(MAX_HYPOTHESES);
     let mut az = [0u16; MAX_HYPOTHESES];

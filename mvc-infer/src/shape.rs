@@ -16,7 +16,7 @@
 use crate::arch::Activation;
 use crate::arena::plan;
 use crate::error::{Error, Input, check_len};
-use crate::forward::{self, F32Exec, INPUT_LAYER, Int8Exec, NoObserver, Observer};
+use crate::forward::{self, F32Exec, INPUT_LAYER, Int8Exec, NoObserver, Observer, Scratch};
 use crate::kernels::{f32::output, lut};
 use crate::model::{Model, Net, Precision, Role};
 
@@ -93,32 +93,20 @@ pub fn predict_f32_observed(
     let p = plan(model.config(), Precision::F32, Net::Shape);
     forward::check_arena(arena.len(), &p)?;
     let n = model.config().net.shape_layers().len();
-    let a = arena.get_mut(p.a..).ok_or(forward::arena_error(&p))?;
+    let (main, _, patch) = forward::split(arena, &p);
+    let a = main.get_mut(p.a..).ok_or(forward::arena_error(&p))?;
     input_f32(model, image, a)?;
-    let in_a = forward::walk::<F32Exec>(
-        model,
-        Net::Shape,
-        n - 3,
-        usize::MAX,
-        &p,
-        arena,
-        &mut [],
-        obs,
-    )?;
-    forward::stream_tail::<F32Exec, _>(
-        model,
-        &p,
-        arena,
-        in_a,
-        &mut [],
-        obs,
-        occupancy,
-        |_, slice| {
-            for v in slice.iter_mut() {
-                *v = output(Activation::Occupancy, *v);
-            }
-        },
-    )
+    let mut s = Scratch {
+        stage: &mut [],
+        patch,
+    };
+    let in_a =
+        forward::walk::<F32Exec>(model, Net::Shape, n - 3, usize::MAX, &p, main, &mut s, obs)?;
+    forward::stream_tail::<F32Exec, _>(model, &p, main, in_a, &mut s, obs, occupancy, |_, slice| {
+        for v in slice.iter_mut() {
+            *v = output(Activation::Occupancy, *v);
+        }
+    })
 }
 
 /// The occupancy grid of an image from an int8 model, as bytes (`255` = 1), with integer
@@ -151,13 +139,14 @@ pub fn predict_int8_observed(
     forward::check_arena(arena.len(), &p)?;
     let n = model.config().net.shape_layers().len();
     let table = model.require(Net::Shape, n - 1, Role::Table)?;
-    let (main, stage) = arena.split_at_mut(p.stage.min(arena.len()));
+    let (main, stage, patch) = forward::split(arena, &p);
     let a = main.get_mut(p.a..).ok_or(forward::arena_error(&p))?;
     input_int8(model, Net::Shape, image, a)?;
+    let mut s = Scratch { stage, patch };
     let in_a =
-        forward::walk::<Int8Exec>(model, Net::Shape, n - 3, usize::MAX, &p, main, stage, obs)?;
+        forward::walk::<Int8Exec>(model, Net::Shape, n - 3, usize::MAX, &p, main, &mut s, obs)?;
     let plane = g * g;
-    forward::stream_tail::<Int8Exec, _>(model, &p, main, in_a, stage, obs, &mut [], |z, slice| {
+    forward::stream_tail::<Int8Exec, _>(model, &p, main, in_a, &mut s, obs, &mut [], |z, slice| {
         let out = occupancy
             .get_mut(z * plane..(z + 1) * plane)
             .unwrap_or(&mut []);

@@ -78,10 +78,20 @@ fn values(n: usize, seed: u64) -> Vec<f32> {
         .collect()
 }
 
-/// A layer over `planes` (the kernel's input planes) at one position through runs.
-fn at(layer: &F32Layer<'_>, planes: [&[f32]; 3], runs: &kernels::Runs, cout: usize) -> Vec<f32> {
+/// A layer over `planes` (the kernel's input planes) at one position: its runs gathered into
+/// a patch of `len` values against weight columns from `base`.
+fn at(
+    layer: &F32Layer<'_>,
+    planes: [&[f32]; 3],
+    runs: &kernels::Runs,
+    base: usize,
+    len: usize,
+    cout: usize,
+) -> Vec<f32> {
     let mut out = vec![0.0f32; padded(cout)];
-    layer.position(&planes, runs.as_slice(), &mut out);
+    let mut patch = vec![0.0f32; len];
+    runs.gather(&planes, base, &mut patch);
+    layer.position(&patch, base, &mut out);
     out.truncate(cout);
     out
 }
@@ -146,7 +156,7 @@ fn convolutions_through_runs_match_direct_convolutions() {
             for x in 0..size {
                 let planes = [row(y as isize - 1), row(y as isize), row(y as isize + 1)];
                 let runs = kernels::conv2d_runs(x, size, cp, planes.map(|p| !p.is_empty()));
-                let got = at(&t2, planes, &runs, cout);
+                let got = at(&t2, planes, &runs, 0, 9 * cp, cout);
                 for co in 0..cout {
                     let mut want = f64::from(bias[co]);
                     for ci in 0..cin {
@@ -200,7 +210,15 @@ fn convolutions_through_runs_match_direct_convolutions() {
                         cp,
                         idx.map(|i| i.is_some()),
                     );
-                    let got = at(&tt, [planes[0], planes[1], &[]], &runs, cout);
+                    let parity = (oz % 2) * 4 + (oy % 2) * 2 + ox % 2;
+                    let got = at(
+                        &tt,
+                        [planes[0], planes[1], &[]],
+                        &runs,
+                        parity * 8 * cp,
+                        8 * cp,
+                        cout,
+                    );
                     for co in 0..cout {
                         let mut want = f64::from(bias[co]);
                         for ci in 0..cin {
@@ -263,7 +281,7 @@ fn convolutions_through_runs_match_direct_convolutions() {
             for y in 0..size {
                 for x in 0..size {
                     let runs = kernels::conv3d_runs(y, x, size, cp, planes.map(|p| !p.is_empty()));
-                    let got = at(&t3, planes, &runs, cout);
+                    let got = at(&t3, planes, &runs, 0, 27 * cp, cout);
                     for co in 0..cout {
                         let mut want = f64::from(bias[co]);
                         for ci in 0..cin {

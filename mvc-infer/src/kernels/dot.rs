@@ -5,14 +5,11 @@
 //!   it is computed alone or in a block of four (and on every target: the f32 path is
 //!   bit-identical between host and device).
 //! - int8: activations and staged weights as `i16` (zero points already removed), summed in
-//!   `i32` over pairs: `acc += a[2i] w[2i] + a[2i+1] w[2i+1]`. On Cortex-M4 LLVM turns that
-//!   single-accumulator loop into `SMLAD` (two multiply-adds per instruction); on x86 into
-//!   `pmaddwd`, where blocks of four rows share each activation load. Integer sums are exact,
-//!   so the blocking changes no result. Runs always have an even length (channels are padded
-//!   to even).
-
-/// Partial-sum lanes of the f32 dot product.
-const LANES: usize = 4;
+//!   `i32`. On 32-bit Arm over pairs, `acc += a[2i] w[2i] + a[2i+1] w[2i+1]`, a
+//!   single-accumulator loop that LLVM turns into `SMLAD` (two multiply-adds per instruction,
+//!   Cortex-M4); elsewhere as a plain reduction (x86: `pmaddwd`). Integer sums are exact, so
+//!   the loop shape changes no result. Patches always have an even length (channels are
+//!   padded to even).
 
 #[inline(always)]
 fn w32(b: &[u8], i: usize) -> f32 {
@@ -22,101 +19,79 @@ fn w32(b: &[u8], i: usize) -> f32 {
     }
 }
 
+/// `acc[l] += x[l] * y[l]` for four lanes, `y` as little-endian bytes.
 #[inline(always)]
-fn lanes_sum(acc: [f32; LANES]) -> f32 {
-    (acc[0] + acc[2]) + (acc[1] + acc[3])
+fn chunk4(acc: &mut [f32; 4], x: &[f32], y: &[u8]) {
+    for ((a, &xl), c) in acc.iter_mut().zip(x).zip(y.chunks_exact(4)) {
+        *a += xl * f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+    }
 }
 
 /// `sum_i a[i] * w[i]` with `w` as little-endian f32 bytes (`4 a.len()` of them; missing
-/// weights read as 0).
-#[inline]
+/// weights read as 0). Eight partial sums (two groups of four lanes), added as
+/// `(v0 + v1) + (v2 + v3)` with `v = p + q`: that order is what LLVM packs into 4-wide
+/// vectors (others give 2-wide ones). Never inlined: inlined side by side, LLVM packs lanes
+/// across rows instead, with a transpose per step.
+#[inline(never)]
 pub fn dot_f32(a: &[f32], w: &[u8]) -> f32 {
-    let mut acc = [0.0f32; LANES];
-    let n = a.len() / LANES * LANES;
+    let (mut p, mut q) = ([0.0f32; 4], [0.0f32; 4]);
+    let n = a.len() / 8 * 8;
     let (head, tail) = a.split_at(n);
     let wh = w.get(..4 * n).unwrap_or(&[]);
-    for (x, y) in head.chunks_exact(LANES).zip(wh.chunks_exact(4 * LANES)) {
-        for l in 0..LANES {
-            acc[l] += x[l] * w32(y, l);
-        }
+    for (x, y) in head.chunks_exact(8).zip(wh.chunks_exact(32)) {
+        // In range: the chunks have exactly 8 values and 32 bytes.
+        chunk4(&mut p, &x[..4], &y[..16]);
+        chunk4(&mut q, &x[4..], &y[16..]);
     }
-    let mut s = lanes_sum(acc);
+    let v: [f32; 4] = core::array::from_fn(|l| p[l] + q[l]);
+    let mut s = (v[0] + v[1]) + (v[2] + v[3]);
     for (i, &x) in tail.iter().enumerate() {
         s += x * w32(w, n + i);
     }
     s
 }
 
-/// Four rows at once: `[dot_f32(a, w[0]), ..., dot_f32(a, w[3])]`, bit for bit.
+/// Four rows: `[dot_f32(a, w[0]), ..., dot_f32(a, w[3])]`. (Fusing the rows into one loop
+/// lets LLVM's SLP vectorizer pack lanes across rows, with a transpose per step: slower.)
 #[inline]
 pub fn dot4_f32(a: &[f32], w: [&[u8]; 4]) -> [f32; 4] {
-    let n = a.len() / LANES * LANES;
-    let (head, tail) = a.split_at(n);
-    let full = w.iter().all(|r| r.len() >= 4 * a.len());
-    if !full {
-        return w.map(|r| dot_f32(a, r));
-    }
-    let mut acc = [[0.0f32; LANES]; 4];
-    let rows = w.map(|r| r.get(..4 * n).unwrap_or(&[]));
-    let it = head
-        .chunks_exact(LANES)
-        .zip(rows[0].chunks_exact(4 * LANES))
-        .zip(rows[1].chunks_exact(4 * LANES))
-        .zip(rows[2].chunks_exact(4 * LANES))
-        .zip(rows[3].chunks_exact(4 * LANES));
-    for ((((x, y0), y1), y2), y3) in it {
-        for l in 0..LANES {
-            acc[0][l] += x[l] * w32(y0, l);
-            acc[1][l] += x[l] * w32(y1, l);
-            acc[2][l] += x[l] * w32(y2, l);
-            acc[3][l] += x[l] * w32(y3, l);
-        }
-    }
-    let mut s = acc.map(lanes_sum);
-    for (i, &x) in tail.iter().enumerate() {
-        for (sk, r) in s.iter_mut().zip(w.iter()) {
-            *sk += x * w32(r, n + i);
-        }
-    }
-    s
+    w.map(|r| dot_f32(a, r))
 }
 
-/// `sum_i a[i] * w[i]` over 16-bit pairs, in `i32` (wrapping; the parser bounds reductions
-/// so that it never wraps). Extra values of the longer slice are ignored.
+/// `sum_i a[i] * w[i]` in `i32` (wrapping; the parser bounds reductions so that it never
+/// wraps). Extra values of the longer slice are ignored.
+///
+/// On 32-bit Arm the loop is written over 16-bit pairs, the pattern LLVM turns into `SMLAD`;
+/// elsewhere as a plain reduction, which x86 vectorizes into `pmaddwd`.
 #[inline]
 pub fn dot_i16(a: &[i16], w: &[i16]) -> i32 {
     let mut acc = 0i32;
-    for (x, y) in a.chunks_exact(2).zip(w.chunks_exact(2)) {
-        let p = i32::from(x[0]) * i32::from(y[0]) + i32::from(x[1]) * i32::from(y[1]);
-        acc = acc.wrapping_add(p);
+    #[cfg(target_arch = "arm")]
+    {
+        for (x, y) in a.chunks_exact(2).zip(w.chunks_exact(2)) {
+            let p = i32::from(x[0]) * i32::from(y[0]) + i32::from(x[1]) * i32::from(y[1]);
+            acc = acc.wrapping_add(p);
+        }
+        if a.len() % 2 == 1 && w.len() >= a.len() {
+            if let (Some(&x), Some(&y)) = (a.last(), w.get(a.len() - 1)) {
+                acc = acc.wrapping_add(i32::from(x) * i32::from(y));
+            }
+        }
+    }
+    #[cfg(not(target_arch = "arm"))]
+    {
+        for (&x, &y) in a.iter().zip(w.iter()) {
+            acc = acc.wrapping_add(i32::from(x) * i32::from(y));
+        }
     }
     acc
 }
 
-/// Four rows at once: `[dot_i16(a, w[0]), ..., dot_i16(a, w[3])]` (exactly).
+/// Four rows: `[dot_i16(a, w[0]), ..., dot_i16(a, w[3])]`. (Blocking the rows to share the
+/// activation loads defeats both LLVM patterns above, so each row is its own loop.)
 #[inline]
 pub fn dot4_i16(a: &[i16], w: [&[i16]; 4]) -> [i32; 4] {
-    #[cfg(target_arch = "arm")]
-    {
-        // One accumulator per loop keeps LLVM's SMLAD pattern (it needs single-use loads).
-        w.map(|r| dot_i16(a, r))
-    }
-    #[cfg(not(target_arch = "arm"))]
-    {
-        let n = w.iter().fold(a.len(), |n, r| n.min(r.len()));
-        let (a, w) = (
-            a.get(..n).unwrap_or(&[]),
-            w.map(|r| r.get(..n).unwrap_or(&[])),
-        );
-        let mut acc = [0i32; 4];
-        for i in 0..n {
-            let x = i32::from(a[i]);
-            for (k, r) in w.iter().enumerate() {
-                acc[k] = acc[k].wrapping_add(x * i32::from(r[i]));
-            }
-        }
-        acc
-    }
+    w.map(|r| dot_i16(a, r))
 }
 
 #[cfg(test)]

@@ -5,7 +5,6 @@
 //! points apply the output function ([`output`]) after an observer has seen it, so the f32
 //! and int8 paths expose the same quantity per layer.
 
-use super::Run;
 use super::dot::{dot_f32, dot4_f32};
 use crate::arch::{Activation, LEAKY_SLOPE};
 use crate::model::Tensor;
@@ -51,38 +50,30 @@ pub fn output(activation: Activation, x: f32) -> f32 {
 }
 
 impl F32Layer<'_> {
-    /// Computes every output channel of one position into `out` (padding channels set to 0).
-    pub fn position(&self, planes: &[&[f32]; 3], runs: &[Run], out: &mut [f32]) {
+    /// Computes every output channel of one position from its patch (the reduction's input
+    /// values, against weight columns `offset..offset + patch.len()`) into `out` (padding
+    /// channels set to 0).
+    pub fn position(&self, patch: &[f32], offset: usize, out: &mut [f32]) {
         let rows = self.weight.rows;
+        let w = |r: usize| {
+            let row = self.weight.row(r.min(rows.saturating_sub(1)));
+            row.get(4 * offset..).unwrap_or(&[])
+        };
         let mut r = 0;
         while r < rows {
             let n = (rows - r).min(4);
-            let mut acc = [0.0f32; 4];
-            for (k, a) in acc.iter_mut().enumerate().take(n) {
-                *a = self.bias.f32_at(r + k);
-            }
-            for run in runs {
-                let a = planes
-                    .get(run.plane)
-                    .and_then(|p| p.get(run.input..run.input + run.len))
-                    .unwrap_or(&[]);
-                let w = |k: usize| {
-                    let row = self.weight.row((r + k).min(rows - 1));
-                    row.get(4 * run.weight..).unwrap_or(&[])
-                };
-                if n == 4 {
-                    let d = dot4_f32(a, [w(0), w(1), w(2), w(3)]);
-                    for k in 0..4 {
-                        acc[k] += d[k];
-                    }
-                } else {
-                    for (k, s) in acc.iter_mut().enumerate().take(n) {
-                        *s += dot_f32(a, w(k));
-                    }
+            let d = if n == 4 {
+                dot4_f32(patch, [w(r), w(r + 1), w(r + 2), w(r + 3)])
+            } else {
+                let mut d = [0.0f32; 4];
+                for (k, v) in d.iter_mut().enumerate().take(n) {
+                    *v = dot_f32(patch, w(r + k));
                 }
-            }
-            for (k, &s) in acc.iter().enumerate().take(n) {
+                d
+            };
+            for (k, &s) in d.iter().enumerate().take(n) {
                 if let Some(o) = out.get_mut(r + k) {
+                    let s = self.bias.f32_at(r + k) + s;
                     *o = if self.final_layer {
                         s
                     } else {

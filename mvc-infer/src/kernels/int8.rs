@@ -10,7 +10,6 @@
 //! writes `clamp(round(acc M_c / 2^n_c), -32768, 32767)`, the input of its table
 //! ([`super::lut`]).
 
-use super::Run;
 use super::dot::{dot_i16, dot4_i16};
 use crate::arch::Activation;
 use crate::model::Tensor;
@@ -93,39 +92,29 @@ pub struct Int8Layer<'a, 's> {
 }
 
 impl Int8Layer<'_, '_> {
-    /// Computes channels `r0..r1` of one position into `out` (and zeroes the padding
-    /// channels when the block holds the last row).
-    pub fn position(&self, planes: &[&[i16]; 3], runs: &[Run], out: &mut [i16]) {
+    /// Computes channels `r0..r1` of one position from its patch (against weight columns
+    /// `offset..offset + patch.len()`) into `out` (and zeroes the padding channels when the
+    /// block holds the last row).
+    pub fn position(&self, patch: &[i16], offset: usize, out: &mut [i16]) {
         let red = self.reduction;
-        let row = |r: usize, off: usize| {
-            let at = (r - self.r0) * red + off;
-            self.staged.get(at..).unwrap_or(&[])
+        let len = patch.len();
+        let row = |r: usize| {
+            let at = (r - self.r0) * red + offset;
+            self.staged.get(at..at + len).unwrap_or(&[])
         };
         let mut r = self.r0;
         while r < self.r1 {
             let n = (self.r1 - r).min(4);
-            let mut acc = [0i32; 4];
-            for run in runs {
-                let a = planes
-                    .get(run.plane)
-                    .and_then(|p| p.get(run.input..run.input + run.len))
-                    .unwrap_or(&[]);
-                if n == 4 {
-                    let w = [0, 1, 2, 3].map(|k| {
-                        let s = row(r + k, run.weight);
-                        s.get(..run.len).unwrap_or(s)
-                    });
-                    let d = dot4_i16(a, w);
-                    for k in 0..4 {
-                        acc[k] = acc[k].wrapping_add(d[k]);
-                    }
-                } else {
-                    for (k, s) in acc.iter_mut().enumerate().take(n) {
-                        *s = s.wrapping_add(dot_i16(a, row(r + k, run.weight)));
-                    }
+            let d = if n == 4 {
+                dot4_i16(patch, [row(r), row(r + 1), row(r + 2), row(r + 3)])
+            } else {
+                let mut d = [0i32; 4];
+                for (k, v) in d.iter_mut().enumerate().take(n) {
+                    *v = dot_i16(patch, row(r + k));
                 }
-            }
-            for (k, &s) in acc.iter().enumerate().take(n) {
+                d
+            };
+            for (k, &s) in d.iter().enumerate().take(n) {
                 if let Some(o) = out.get_mut(r + k) {
                     *o = self.requant.apply(r + k, s);
                 }

@@ -6,7 +6,9 @@
 //! through a ring of slices ([`crate::arena`]). For one output position the reduction is a
 //! handful of contiguous [`Run`]s: the input values of one tap row (`dx` taps times all
 //! channels are adjacent in channels-last order) against the matching stretch of the weight
-//! row. The microkernels in [`dot`] reduce runs; [`f32`] and [`int8`] add the bias, the
+//! row. [`Runs::gather`] copies them into one contiguous patch (zero where a tap falls
+//! outside the input), so each output channel is a single long dot product. The microkernels
+//! in [`dot`] reduce patches; [`f32`] and [`int8`] add the bias, the
 //! requantization and the activation; [`lut`] reads the int8 path's output nonlinearities.
 
 pub mod dot;
@@ -48,6 +50,22 @@ impl Runs {
     /// The runs.
     pub fn as_slice(&self) -> &[Run] {
         self.runs.get(..self.count).unwrap_or(&[])
+    }
+
+    /// Copies the runs' input values into `patch` (`patch[run.weight - base..]`), zero
+    /// elsewhere: the position's whole reduction as one contiguous vector, to be multiplied
+    /// with weight row columns `base..base + patch.len()`.
+    pub fn gather<T: Copy + Default>(&self, planes: &[&[T]; 3], base: usize, patch: &mut [T]) {
+        patch.iter_mut().for_each(|v| *v = T::default());
+        for run in self.as_slice() {
+            let src = planes
+                .get(run.plane)
+                .and_then(|p| p.get(run.input..run.input + run.len));
+            let at = run.weight.wrapping_sub(base);
+            if let (Some(src), Some(dst)) = (src, patch.get_mut(at..at.wrapping_add(run.len))) {
+                dst.copy_from_slice(src);
+            }
+        }
     }
 
     /// One run over a whole dense input.
