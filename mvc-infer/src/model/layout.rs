@@ -58,15 +58,7 @@ impl LayerLayout {
         let prev = index.checked_sub(1).and_then(|i| layers.get(i));
         let next = layers.get(index + 1);
         let last = next.is_none();
-        let mut l = LayerLayout {
-            layer,
-            rows: 0,
-            reduction: 0,
-            input_len: 0,
-            output_len: 0,
-            flatten: None,
-            reshape: None,
-        };
+        let mut l = LayerLayout::empty(layer);
         match layer.op {
             Op::Conv2d { cin, cout, size } => {
                 l.rows = cout;
@@ -119,7 +111,12 @@ impl LayerLayout {
     pub fn head(layer: Layer) -> LayerLayout {
         let one = [layer];
         // A one-layer list always has index 0.
-        LayerLayout::of(&one, 0).unwrap_or(LayerLayout {
+        LayerLayout::of(&one, 0).unwrap_or(LayerLayout::empty(layer))
+    }
+
+    /// A layout with no sizes yet.
+    const fn empty(layer: Layer) -> LayerLayout {
+        LayerLayout {
             layer,
             rows: 0,
             reduction: 0,
@@ -127,7 +124,7 @@ impl LayerLayout {
             output_len: 0,
             flatten: None,
             reshape: None,
-        })
+        }
     }
 
     /// Where the stored weight `(row, col)` comes from in the trainer's flat weight tensor
