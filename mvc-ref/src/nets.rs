@@ -1,10 +1,13 @@
 //! A plain f64 forward pass of both networks, straight from the PyTorch semantics and
 //! layouts (channel-major tensors, BatchNorm in evaluation form, no folding, no repacking):
-//! the reference that `mvc-infer`'s f32 kernels are checked against.
+//! the reference that `mvc-infer`'s f32 kernels are checked against, built from the layer
+//! references of [`crate::layers`].
 
 use mvc_infer::arch::{
     Activation, DECODER_START, LEAKY_SLOPE, Layer, NetConfig, Op, PoseHead, TRANSLATION_RANGE,
 };
+
+use crate::layers;
 
 /// BatchNorm parameters (evaluation form).
 #[derive(Clone, Debug)]
@@ -46,128 +49,6 @@ pub struct RefPose {
     pub translation: [f64; 3],
 }
 
-fn conv2d(x: &[f64], cin: usize, cout: usize, s: usize, w: &[f64], b: &[f64]) -> Vec<f64> {
-    let mut y = vec![0.0; cout * s * s];
-    for co in 0..cout {
-        for oy in 0..s {
-            for ox in 0..s {
-                let mut acc = b[co];
-                for ci in 0..cin {
-                    for ky in 0..3 {
-                        for kx in 0..3 {
-                            let (iy, ix) =
-                                (oy as isize + ky as isize - 1, ox as isize + kx as isize - 1);
-                            if iy < 0 || ix < 0 || iy >= s as isize || ix >= s as isize {
-                                continue;
-                            }
-                            acc += w[((co * cin + ci) * 3 + ky) * 3 + kx]
-                                * x[(ci * s + iy as usize) * s + ix as usize];
-                        }
-                    }
-                }
-                y[(co * s + oy) * s + ox] = acc;
-            }
-        }
-    }
-    y
-}
-
-fn conv3d(x: &[f64], cin: usize, cout: usize, s: usize, w: &[f64], b: &[f64]) -> Vec<f64> {
-    let mut y = vec![0.0; cout * s * s * s];
-    let inside = |v: isize| v >= 0 && v < s as isize;
-    for co in 0..cout {
-        for oz in 0..s {
-            for oy in 0..s {
-                for ox in 0..s {
-                    let mut acc = b[co];
-                    for ci in 0..cin {
-                        for k in 0..27 {
-                            let (kz, ky, kx) = (k / 9, (k / 3) % 3, k % 3);
-                            let (iz, iy, ix) = (
-                                oz as isize + kz as isize - 1,
-                                oy as isize + ky as isize - 1,
-                                ox as isize + kx as isize - 1,
-                            );
-                            if inside(iz) && inside(iy) && inside(ix) {
-                                let xi =
-                                    ((ci * s + iz as usize) * s + iy as usize) * s + ix as usize;
-                                acc += w[(co * cin + ci) * 27 + k] * x[xi];
-                            }
-                        }
-                    }
-                    y[((co * s + oz) * s + oy) * s + ox] = acc;
-                }
-            }
-        }
-    }
-    y
-}
-
-/// PyTorch `ConvTranspose3d(kernel 4, stride 2, padding 1)`: `out[o] += in[i] w[k]` with
-/// `o = 2 i - 1 + k`.
-fn conv_transpose3d(
-    x: &[f64],
-    cin: usize,
-    cout: usize,
-    s: usize,
-    w: &[f64],
-    b: &[f64],
-) -> Vec<f64> {
-    let so = 2 * s;
-    let mut y = vec![0.0; cout * so * so * so];
-    for co in 0..cout {
-        for v in y[co * so * so * so..(co + 1) * so * so * so].iter_mut() {
-            *v = b[co];
-        }
-    }
-    for ci in 0..cin {
-        for iz in 0..s {
-            for iy in 0..s {
-                for ix in 0..s {
-                    let xv = x[((ci * s + iz) * s + iy) * s + ix];
-                    for co in 0..cout {
-                        for k in 0..64 {
-                            let (kz, ky, kx) = (k / 16, (k / 4) % 4, k % 4);
-                            let (oz, oy, ox) = (
-                                2 * iz as isize - 1 + kz as isize,
-                                2 * iy as isize - 1 + ky as isize,
-                                2 * ix as isize - 1 + kx as isize,
-                            );
-                            let inside = |v: isize| v >= 0 && v < so as isize;
-                            if inside(oz) && inside(oy) && inside(ox) {
-                                let yi =
-                                    ((co * so + oz as usize) * so + oy as usize) * so + ox as usize;
-                                y[yi] += xv * w[(ci * cout + co) * 64 + k];
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-    y
-}
-
-fn dense(x: &[f64], inputs: usize, outputs: usize, w: &[f64], b: &[f64]) -> Vec<f64> {
-    (0..outputs)
-        .map(|o| b[o] + (0..inputs).map(|i| w[o * inputs + i] * x[i]).sum::<f64>())
-        .collect()
-}
-
-fn maxpool(x: &[f64], c: usize, s: usize) -> Vec<f64> {
-    let h = s / 2;
-    let mut y = vec![0.0; c * h * h];
-    for ch in 0..c {
-        for oy in 0..h {
-            for ox in 0..h {
-                let at = |dy: usize, dx: usize| x[(ch * s + 2 * oy + dy) * s + 2 * ox + dx];
-                y[(ch * h + oy) * h + ox] = at(0, 0).max(at(0, 1)).max(at(1, 0)).max(at(1, 1));
-            }
-        }
-    }
-    y
-}
-
 fn activate(a: Activation, x: f64) -> f64 {
     match a {
         Activation::Identity => x,
@@ -188,22 +69,25 @@ fn activate(a: Activation, x: f64) -> f64 {
 /// One layer of the arch (max pooling takes no parameters: `p` is ignored).
 fn layer(l: &Layer, p: Option<&RefLayer>, x: &[f64]) -> Vec<f64> {
     let mut y = match (l.op, p) {
-        (Op::MaxPool2d { channels, size }, _) => return maxpool(x, channels, size),
-        (Op::Conv2d { cin, cout, size }, Some(p)) => conv2d(x, cin, cout, size, &p.weight, &p.bias),
-        (Op::Conv3d { cin, cout, size }, Some(p)) => conv3d(x, cin, cout, size, &p.weight, &p.bias),
-        (Op::ConvTranspose3d { cin, cout, size }, Some(p)) => {
-            conv_transpose3d(x, cin, cout, size, &p.weight, &p.bias)
+        (Op::MaxPool2d { channels, size }, _) => return layers::maxpool2(x, channels, size),
+        (Op::Conv2d { cin, cout, size }, Some(p)) => {
+            layers::conv(x, &p.weight, &p.bias, cin, cout, 1, size, 1)
         }
-        (Op::Dense { inputs, outputs }, Some(p)) => dense(x, inputs, outputs, &p.weight, &p.bias),
+        (Op::Conv3d { cin, cout, size }, Some(p)) => {
+            layers::conv(x, &p.weight, &p.bias, cin, cout, size, size, 3)
+        }
+        (Op::ConvTranspose3d { cin, cout, size }, Some(p)) => {
+            layers::conv_transpose(x, &p.weight, &p.bias, cin, cout, size)
+        }
+        (Op::Dense { inputs, outputs }, Some(p)) => {
+            layers::linear(x, &p.weight, &p.bias, inputs, outputs)
+        }
         _ => return x.to_vec(),
     };
     if let Some(bn) = p.and_then(|p| p.bn.as_ref()) {
         let c = l.out_channels();
-        let per = y.len() / c;
-        for (i, v) in y.iter_mut().enumerate() {
-            let ch = i / per;
-            *v = bn.gamma[ch] * (*v - bn.mean[ch]) / (bn.var[ch] + bn.eps).sqrt() + bn.beta[ch];
-        }
+        let running = Some((&bn.mean[..], &bn.var[..]));
+        y = layers::batchnorm(&y, &bn.gamma, &bn.beta, c, y.len() / c, running, bn.eps);
     }
     y.iter().map(|&v| activate(l.activation, v)).collect()
 }
@@ -271,12 +155,7 @@ pub fn pose(config: &NetConfig, params: &[RefLayer], x: Vec<f64>) -> RefPose {
                     })
                     .collect();
             }
-            PoseHead::Logits => {
-                let m = y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                let e: Vec<f64> = y.iter().map(|v| (v - m).exp()).collect();
-                let s: f64 = e.iter().sum();
-                out.probability = e.iter().map(|v| v / s).collect();
-            }
+            PoseHead::Logits => out.probability = layers::softmax(&y, k),
             PoseHead::Translation => {
                 let r = f64::from(TRANSLATION_RANGE);
                 out.translation = [r * y[0], r * y[1], 4.0 + r * y[2]];

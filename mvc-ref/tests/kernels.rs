@@ -226,7 +226,7 @@ fn convolutions_through_runs_match_direct_convolutions() {
                                 for iy in 0..size {
                                     for ix in 0..size {
                                         let k =
-                                            |o: usize, i: usize| (o as isize + 1 - 2 * i as isize);
+                                            |o: usize, i: usize| o as isize + 1 - 2 * i as isize;
                                         let (kz, ky, kx) = (k(oz, iz), k(oy, iy), k(ox, ix));
                                         if [kz, ky, kx].iter().all(|&v| (0..4).contains(&v)) {
                                             let wi = ((ci * cout + co) * 4 + kz as usize) * 16

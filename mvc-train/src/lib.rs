@@ -2,7 +2,14 @@
 //! and loading, the trainer, evaluation, export, and the `mvc` command line.
 
 pub mod camera;
+pub mod checkpoint;
 pub mod commands;
+pub mod data;
 pub mod export;
 pub mod io;
+pub mod nets;
+pub mod nn;
+pub mod optim;
+pub mod plot;
 pub mod render_voxels;
+pub mod train;

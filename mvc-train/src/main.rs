@@ -19,6 +19,8 @@ enum Command {
     Export(commands::export::Args),
     /// Run a .mvc model on an image: voxels, pose, a render; score and refine against an observation.
     Infer(commands::infer::Args),
+    /// Make and inspect datasets: synth, meshes, photos, preview.
+    Data(commands::data::Args),
 }
 
 fn main() {
@@ -27,6 +29,7 @@ fn main() {
         Command::Consistency(a) => commands::consistency::run(a),
         Command::Export(a) => commands::export::run(a),
         Command::Infer(a) => commands::infer::run(a),
+        Command::Data(a) => commands::data::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

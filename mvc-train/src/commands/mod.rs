@@ -1,5 +1,6 @@
 //! The `mvc` subcommands, one module each: the arguments (clap) and the function that runs them.
 
 pub mod consistency;
+pub mod data;
 pub mod export;
 pub mod infer;
