@@ -19,31 +19,31 @@ fn w32(b: &[u8], i: usize) -> f32 {
     }
 }
 
-/// `acc[l] += x[l] * y[l]` for four lanes, `y` as little-endian bytes.
-#[inline(always)]
-fn chunk4(acc: &mut [f32; 4], x: &[f32], y: &[u8]) {
-    for ((a, &xl), c) in acc.iter_mut().zip(x).zip(y.chunks_exact(4)) {
-        *a += xl * f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+/// The eight partial sums of `a . w` over whole chunks of 8, folded to four lanes
+/// (`lane l` + `lane l + 4`). Kept out of line and free of the final horizontal sum: seen
+/// together with it (or side by side with other rows), LLVM's SLP vectorizer packs the
+/// lanes with a shuffle per step; alone it emits plain 4-wide loads, multiplies and adds.
+#[inline(never)]
+fn lanes_f32(a: &[f32], w: &[u8]) -> [f32; 4] {
+    let (mut p, mut q) = ([0.0f32; 4], [0.0f32; 4]);
+    for (x, y) in a.chunks_exact(8).zip(w.chunks_exact(32)) {
+        // In range: the chunks hold exactly 8 values and 32 bytes.
+        for l in 0..4 {
+            p[l] += x[l] * f32::from_le_bytes([y[4 * l], y[4 * l + 1], y[4 * l + 2], y[4 * l + 3]]);
+            q[l] += x[l + 4]
+                * f32::from_le_bytes([y[16 + 4 * l], y[17 + 4 * l], y[18 + 4 * l], y[19 + 4 * l]]);
+        }
     }
+    core::array::from_fn(|l| p[l] + q[l])
 }
 
 /// `sum_i a[i] * w[i]` with `w` as little-endian f32 bytes (`4 a.len()` of them; missing
-/// weights read as 0). Eight partial sums (two groups of four lanes), added as
-/// `(v0 + v1) + (v2 + v3)` with `v = p + q`: that order is what LLVM packs into 4-wide
-/// vectors (others give 2-wide ones). Never inlined: inlined side by side, LLVM packs lanes
-/// across rows instead, with a transpose per step.
-#[inline(never)]
+/// weights read as 0): eight partial sums, added in a fixed order, then the tail.
+#[inline]
 pub fn dot_f32(a: &[f32], w: &[u8]) -> f32 {
-    let (mut p, mut q) = ([0.0f32; 4], [0.0f32; 4]);
     let n = a.len() / 8 * 8;
     let (head, tail) = a.split_at(n);
-    let wh = w.get(..4 * n).unwrap_or(&[]);
-    for (x, y) in head.chunks_exact(8).zip(wh.chunks_exact(32)) {
-        // In range: the chunks have exactly 8 values and 32 bytes.
-        chunk4(&mut p, &x[..4], &y[..16]);
-        chunk4(&mut q, &x[4..], &y[16..]);
-    }
-    let v: [f32; 4] = core::array::from_fn(|l| p[l] + q[l]);
+    let v = lanes_f32(head, w.get(..4 * n).unwrap_or(&[]));
     let mut s = (v[0] + v[1]) + (v[2] + v[3]);
     for (i, &x) in tail.iter().enumerate() {
         s += x * w32(w, n + i);
@@ -61,13 +61,18 @@ pub fn dot4_f32(a: &[f32], w: [&[u8]; 4]) -> [f32; 4] {
 /// `sum_i a[i] * w[i]` in `i32` (wrapping; the parser bounds reductions so that it never
 /// wraps). Extra values of the longer slice are ignored.
 ///
-/// On 32-bit Arm the loop is written over 16-bit pairs, the pattern LLVM turns into `SMLAD`;
-/// elsewhere as a plain reduction, which x86 vectorizes into `pmaddwd`.
-#[inline]
+/// On 32-bit Arm the loop is written over 16-bit pairs into one accumulator, the pattern
+/// LLVM turns into `SMLAD` (two multiply-adds per instruction); elsewhere as a plain
+/// reduction, which x86 vectorizes with `pmaddwd`. On Arm it is never inlined: inlined side
+/// by side for several rows, the shared activation loads would defeat the SMLAD pattern.
+#[cfg_attr(target_arch = "arm", inline(never))]
+#[cfg_attr(not(target_arch = "arm"), inline)]
 pub fn dot_i16(a: &[i16], w: &[i16]) -> i32 {
     let mut acc = 0i32;
     #[cfg(target_arch = "arm")]
     {
+        // One accumulator over pairs: LLVM unrolls it by four, one SMLAD per two products
+        // (more accumulators spill registers on Cortex-M4).
         for (x, y) in a.chunks_exact(2).zip(w.chunks_exact(2)) {
             let p = i32::from(x[0]) * i32::from(y[0]) + i32::from(x[1]) * i32::from(y[1]);
             acc = acc.wrapping_add(p);
