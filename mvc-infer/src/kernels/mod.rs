@@ -56,7 +56,12 @@ impl Runs {
     /// elsewhere: the position's whole reduction as one contiguous vector, to be multiplied
     /// with weight row columns `base..base + patch.len()`.
     pub fn gather<T: Copy + Default>(&self, planes: &[&[T]; 3], base: usize, patch: &mut [T]) {
-        patch.iter_mut().for_each(|v| *v = T::default());
+        // Runs never overlap, so they cover the patch exactly when their lengths add up to it
+        // (every interior position): only border positions need zeroing.
+        let covered: usize = self.as_slice().iter().map(|r| r.len).sum();
+        if covered != patch.len() {
+            patch.iter_mut().for_each(|v| *v = T::default());
+        }
         for run in self.as_slice() {
             let src = planes
                 .get(run.plane)
