@@ -9,7 +9,15 @@
 //! - [`geometry`]: the conventions (frames, pose, azimuth and elevation, pixels, quaternions);
 //! - [`grid`]: the voxel grid's layout and trilinear sampling;
 //! - [`consistency`]: how well an occupancy grid seen from a pose explains a depth or mask
-//!   image, with the exact gradient with respect to every voxel and the pose.
+//!   image, with the exact gradient with respect to every voxel and the pose;
+//!   [`consistency_fixed`]: the same score in fixed point, for devices without an FPU;
+//! - [`arch`]: the two networks' layer lists; [`model`]: the `.mvc` weights format (parse,
+//!   validate, read tensors in place); [`kernels`]: the f32 and int8 layer kernels;
+//!   [`forward`] and [`arena`]: the layer walk inside one caller-provided arena;
+//! - [`shape`] and [`pose`]: the entry points (image to occupancy, image to pose hypotheses);
+//!   [`refine`]: pose refinement by gradient steps on the consistency loss.
+//!
+//! `docs/INFERENCE.md` has the API in one page, the arena sizes, the accuracy and the speed.
 //!
 //! # Example
 //! ```
