@@ -1,7 +1,7 @@
 //! The layer walk shared by both precisions: convolutions plane by plane, dense layers, max
 //! pooling, and the streamed decoder tail (the last two transposed convolutions and the
 //! occupancy convolution, one z-slice at a time through rings of three slices). Which numbers
-//! are computed is the business of an [`Exec`] (f32 or int8); where they live is the
+//! are computed is the business of an `Exec` (f32 or int8); where they live is the
 //! [`crate::arena::Plan`]'s.
 
 use crate::arch::{Activation, Op};

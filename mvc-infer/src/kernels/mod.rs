@@ -8,7 +8,7 @@
 //! channels are adjacent in channels-last order) against the matching stretch of the weight
 //! row. [`Runs::gather`] copies them into one contiguous patch (zero where a tap falls
 //! outside the input), so each output channel is a single long dot product. The microkernels
-//! in [`dot`] reduce patches; [`f32`] and [`int8`] add the bias, the
+//! in [`dot`] reduce patches; [`f32`](mod@f32) and [`int8`] add the bias, the
 //! requantization and the activation; [`lut`] reads the int8 path's output nonlinearities.
 
 pub mod dot;
