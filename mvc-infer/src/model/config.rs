@@ -174,7 +174,7 @@ impl ModelConfig {
     }
 
     /// Checks every field: the network sizes ([`NetConfig::is_valid`], with at most 64
-    /// hypotheses), finite floats, nonzero focal lengths, an image of 1 to 4096 pixels a side,
+    /// hypotheses, and every layer's activation and weight count below `2^31`), finite floats, nonzero focal lengths, an image of 1 to 4096 pixels a side,
     /// `near < far`, 1 to [`MAX_DEPTH_SAMPLES`] depth samples, a background weight with a clear
     /// sign bit (`>= +0`).
     ///
@@ -202,6 +202,7 @@ impl ModelConfig {
             self.input_offset[2],
         ];
         let ok = n.is_valid()
+            && sizes_fit(n)
             && floats.iter().all(|v| finite(*v))
             && magnitude_at_least(k.fu, 1e-30)
             && magnitude_at_least(k.fv, 1e-30)
@@ -240,6 +241,38 @@ impl ModelConfig {
         let depths = self.depth_samples(buf)?;
         consistency::RaySettings::new(depths, self.background_depth, self.background_weight)
     }
+}
+
+/// Whether every activation and weight count of both networks (padding included) is below
+/// `2^31`, so that the layouts' `usize` arithmetic cannot overflow on 32-bit targets.
+fn sizes_fit(n: &NetConfig) -> bool {
+    use crate::arch::Op;
+    let fits = |factors: &[usize]| {
+        factors
+            .iter()
+            .try_fold(1u64, |acc, &f| acc.checked_mul(f as u64 + 1))
+            .is_some_and(|v| v < 1 << 31)
+    };
+    let layers = n.shape_layers();
+    let pose = n.pose_layers();
+    let heads = n.pose_heads();
+    layers
+        .iter()
+        .chain(pose.iter())
+        .chain(heads.iter().map(|(_, l)| l))
+        .all(|l| match l.op {
+            Op::Conv2d { cin, cout, size } => {
+                fits(&[size, size, cin.max(cout)]) && fits(&[cin, cout, 9])
+            }
+            Op::MaxPool2d { channels, size } => fits(&[size, size, channels]),
+            Op::Dense { inputs, outputs } => fits(&[inputs, outputs]),
+            Op::ConvTranspose3d { cin, cout, size } => {
+                fits(&[2 * size, 2 * size, 2 * size, cin.max(cout)]) && fits(&[cin, cout, 64])
+            }
+            Op::Conv3d { cin, cout, size } => {
+                fits(&[size, size, size, cin.max(cout)]) && fits(&[cin, cout, 27])
+            }
+        })
 }
 
 /// Whether `v` is finite, from its bits.
@@ -289,6 +322,14 @@ mod tests {
         assert_eq!(bad.validate(), Err(Error::InvalidConfig));
         assert!(order_key(-1.0) < order_key(-0.0) && order_key(-0.0) < order_key(0.0));
         assert!(order_key(0.5) < order_key(2.0) && order_key(-3.0) < order_key(-2.0));
+        let mut bad = c;
+        bad.net.image_size = 4096;
+        bad.net.encoder_channels = [4096; 5];
+        assert!(
+            bad.net.is_valid(),
+            "valid sizes, but too large for 32-bit layouts"
+        );
+        assert_eq!(bad.validate(), Err(Error::InvalidConfig));
         let mut buf = [0.0; 80];
         let s = c.ray_settings(&mut buf).unwrap();
         assert_eq!(s.depths().len(), 80);
