@@ -54,6 +54,26 @@ proptest! {
     }
 }
 
+/// An f32 layer of packed weights and biases, no activation (its pre-activation out).
+fn identity_layer<'a>(l: &LayerLayout, weight: &'a [u8], bias: &'a [u8]) -> F32Layer<'a> {
+    F32Layer {
+        weight: Tensor {
+            dtype: DType::F32,
+            rows: l.rows,
+            cols: l.reduction,
+            bytes: weight,
+        },
+        bias: Tensor {
+            dtype: DType::F32,
+            rows: l.rows,
+            cols: 1,
+            bytes: bias,
+        },
+        activation: Activation::Identity,
+        final_layer: true,
+    }
+}
+
 /// Packs PyTorch-layout weights into the kernel layout of `layout`.
 fn pack(layout: &LayerLayout, torch: &[f32]) -> Vec<u8> {
     let mut out = Vec::new();
@@ -129,22 +149,7 @@ fn convolutions_through_runs_match_direct_convolutions() {
         let w2 = values(cout * cin * 9, 7);
         let mut p2 = Vec::new();
         let l2 = make(Op::Conv2d { cin, cout, size }, &w2, &mut p2);
-        let t2 = F32Layer {
-            weight: Tensor {
-                dtype: DType::F32,
-                rows: l2.rows,
-                cols: l2.reduction,
-                bytes: &p2,
-            },
-            bias: Tensor {
-                dtype: DType::F32,
-                rows: cout,
-                cols: 1,
-                bytes: &bias_b,
-            },
-            activation: Activation::Identity,
-            final_layer: true,
-        };
+        let t2 = identity_layer(&l2, &p2, &bias_b);
         let row = |y: isize| -> &[f32] {
             if y < 0 || y >= size as isize {
                 &[]
@@ -180,22 +185,7 @@ fn convolutions_through_runs_match_direct_convolutions() {
         let wt = values(cin * cout * 64, 9);
         let mut pt = Vec::new();
         let lt = make(Op::ConvTranspose3d { cin, cout, size }, &wt, &mut pt);
-        let tt = F32Layer {
-            weight: Tensor {
-                dtype: DType::F32,
-                rows: lt.rows,
-                cols: lt.reduction,
-                bytes: &pt,
-            },
-            bias: Tensor {
-                dtype: DType::F32,
-                rows: cout,
-                cols: 1,
-                bytes: &bias_b,
-            },
-            activation: Activation::Identity,
-            final_layer: true,
-        };
+        let tt = identity_layer(&lt, &pt, &bias_b);
         let so = 2 * size;
         for oz in 0..so {
             let idx = kernels::transposed_planes(oz, size);
@@ -253,22 +243,7 @@ fn convolutions_through_runs_match_direct_convolutions() {
         let w3 = values(cout * cin * 27, 11);
         let mut p3 = Vec::new();
         let l3 = make(Op::Conv3d { cin, cout, size }, &w3, &mut p3);
-        let t3 = F32Layer {
-            weight: Tensor {
-                dtype: DType::F32,
-                rows: l3.rows,
-                cols: l3.reduction,
-                bytes: &p3,
-            },
-            bias: Tensor {
-                dtype: DType::F32,
-                rows: cout,
-                cols: 1,
-                bytes: &bias_b,
-            },
-            activation: Activation::Identity,
-            final_layer: true,
-        };
+        let t3 = identity_layer(&l3, &p3, &bias_b);
         for z in 0..size {
             let get = |iz: isize| {
                 if iz < 0 || iz >= size as isize {
