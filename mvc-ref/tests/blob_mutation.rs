@@ -137,3 +137,34 @@ fn the_unmutated_blobs_run() {
         check(b).unwrap();
     }
 }
+
+/// The fuzz targets embed `fuzz/seeds/tiny-*.mvc`: they must parse with this crate's parser,
+/// and `mvc export` must still make them byte for byte (so they can be regenerated when the
+/// format changes: the commands are in `docs/INFERENCE.md`).
+#[test]
+fn committed_fuzz_seed_blobs_parse_and_are_reproducible() {
+    use mvc_train::commands::export::{self as cmd, FormatArg, SizeArg};
+    let seeds = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/seeds");
+    let dir = std::env::temp_dir().join(format!("mvc-seeds-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, seed, format, translation) in [
+        ("tiny-int8.mvc", 1, FormatArg::Int8, false),
+        ("tiny-f32.mvc", 2, FormatArg::F32, true),
+    ] {
+        let committed = std::fs::read(seeds.join(name)).unwrap();
+        Model::parse(&committed).unwrap();
+        let out = dir.join(name);
+        cmd::run(&cmd::Args {
+            random_init: seed,
+            size: SizeArg::Tiny,
+            predict_translation: translation,
+            format,
+            out: out.clone(),
+            calibration: None,
+            calibration_count: 4,
+        })
+        .unwrap();
+        assert!(std::fs::read(&out).unwrap() == committed, "{name} differs from what mvc export makes");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
