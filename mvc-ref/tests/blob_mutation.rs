@@ -164,7 +164,10 @@ fn committed_fuzz_seed_blobs_parse_and_are_reproducible() {
             calibration_count: 4,
         })
         .unwrap();
-        assert!(std::fs::read(&out).unwrap() == committed, "{name} differs from what mvc export makes");
+        assert!(
+            std::fs::read(&out).unwrap() == committed,
+            "{name} differs from what mvc export makes"
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
