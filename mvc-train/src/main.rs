@@ -21,6 +21,10 @@ enum Command {
     Infer(commands::infer::Args),
     /// Make and inspect datasets: synth, meshes, photos, preview.
     Data(commands::data::Args),
+    /// Train the shape and pose networks on a dataset.
+    Train(commands::train::Args),
+    /// Score a training run on a dataset split as the paper does.
+    Eval(commands::eval::Args),
 }
 
 fn main() {
@@ -30,6 +34,8 @@ fn main() {
         Command::Export(a) => commands::export::run(a),
         Command::Infer(a) => commands::infer::run(a),
         Command::Data(a) => commands::data::run(a),
+        Command::Train(a) => commands::train::run(a),
+        Command::Eval(a) => commands::eval::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

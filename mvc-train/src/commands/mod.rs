@@ -2,5 +2,7 @@
 
 pub mod consistency;
 pub mod data;
+pub mod eval;
 pub mod export;
 pub mod infer;
+pub mod train;

@@ -8,6 +8,7 @@ use serde::Serialize;
 
 use super::calibrate::{CaptureObserver, predict};
 use super::pack::layers_of;
+use crate::metrics;
 
 /// One layer's int8 error.
 #[derive(Clone, Debug, Serialize)]
@@ -29,7 +30,8 @@ pub struct LayerError {
 pub struct Agreement {
     /// Images compared.
     pub images: usize,
-    /// Shape IoU per image (occupancy >= 0.5; 1 when both are empty).
+    /// Shape IoU per image of the int8 occupancy against the f32 one, both at 0.5
+    /// (`metrics::iou`; 1 when both are empty).
     pub iou: Vec<f64>,
     /// Mean IoU.
     pub mean_iou: f64,
@@ -96,29 +98,20 @@ pub fn compare(
                 e.1 = e.1.max(f64::from(a.abs()));
             }
         }
-        let (mut inter, mut union) = (0usize, 0usize);
+        iou.push(f64::from(metrics::iou(&pq.occupancy, &pf.occupancy, 0.5)));
         for (a, b) in pf.occupancy.iter().zip(pq.occupancy.iter()) {
-            let (x, y) = (*a >= 0.5, *b >= 0.5);
-            inter += usize::from(x && y);
-            union += usize::from(x || y);
             occ_err = occ_err.max(f64::from((a - b).abs()));
         }
-        iou.push(if union == 0 {
-            1.0
-        } else {
-            inter as f64 / union as f64
-        });
-        let r = pf.pose.pose().rotation.angle_to(pq.pose.pose().rotation);
-        rot.push(f64::from(r).to_degrees());
+        let r = metrics::rotation_error_deg(pf.pose.pose().rotation, pq.pose.pose().rotation);
+        rot.push(f64::from(r));
         same += usize::from(pf.pose.best_index() == pq.pose.best_index());
         for (a, b) in pf.pose.hypotheses.iter().zip(pq.pose.hypotheses.iter()) {
             prob_err = prob_err.max(f64::from((a.probability - b.probability).abs()));
         }
     }
     let n = images.len().max(1) as f64;
-    let mut sorted = rot.clone();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+    let rot32: Vec<f32> = rot.iter().map(|&r| r as f32).collect();
+    let median = f64::from(metrics::median(&rot32));
     let config = mf.config();
     let layers = layer_err
         .into_iter()
