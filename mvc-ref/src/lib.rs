@@ -10,3 +10,5 @@ pub mod consistency;
 pub mod geometry;
 /// Naive `f64` references of the trainer's layers (`mvc_train::nn`).
 pub mod layers;
+/// A plain f64 forward of both networks from PyTorch-layout weights (the reference of `mvc-infer`'s kernels).
+pub mod nets;

@@ -15,6 +15,10 @@ struct Cli {
 enum Command {
     /// Loss and gradients of a voxel grid and a pose against a depth or mask image.
     Consistency(commands::consistency::Args),
+    /// Write a .mvc model blob (f32 or int8) and its quantization report.
+    Export(commands::export::Args),
+    /// Run a .mvc model on an image: voxels, pose, a render; score and refine against an observation.
+    Infer(commands::infer::Args),
     /// Make and inspect datasets: synth, meshes, photos, preview.
     Data(commands::data::Args),
     /// Train the shape and pose networks on a dataset.
@@ -29,6 +33,8 @@ fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Consistency(a) => commands::consistency::run(a),
+        Command::Export(a) => commands::export::run(a),
+        Command::Infer(a) => commands::infer::run(a),
         Command::Data(a) => commands::data::run(a),
         Command::Train(a) => commands::train::run(a),
         Command::Eval(a) => commands::eval::run(a),

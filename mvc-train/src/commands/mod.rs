@@ -3,5 +3,7 @@
 pub mod consistency;
 pub mod data;
 pub mod eval;
+pub mod export;
+pub mod infer;
 pub mod table1;
 pub mod train;
