@@ -155,7 +155,8 @@ fn committed_fuzz_seed_blobs_parse_and_are_reproducible() {
         Model::parse(&committed).unwrap();
         let out = dir.join(name);
         cmd::run(&cmd::Args {
-            random_init: seed,
+            run: None,
+            random_init: Some(seed),
             size: SizeArg::Tiny,
             predict_translation: translation,
             format,

@@ -1,25 +1,28 @@
-//! `mvc eval`: scores a training run (or a `.mvc` blob) on a dataset split as the paper does;
-//! writes `metrics.json` and `report.md`.
+//! `mvc eval`: scores a training run (or a `.mvc` blob, f32 or int8, through `mvc-infer`) on a
+//! dataset split as the paper does; writes `metrics.json` and `report.md`.
 
 use std::path::PathBuf;
 
-use anyhow::{Result, anyhow};
+use anyhow::{Result, anyhow, bail};
 use clap::Args as ClapArgs;
 
 use crate::data::dataset::{Meta, Split};
-use crate::eval::predict::{CheckpointPredictor, Predictor};
+use crate::eval::predict::{BlobPredictor, CheckpointPredictor, Predictor};
 use crate::eval::report;
 use crate::eval::score::{self, AlignMode, EvalOptions, Metrics};
 use crate::io;
-use crate::train::config::Supervision;
+use crate::train::config::{ObsKind, Supervision};
 use crate::train::run::{RUN_JSON, RunInfo};
 
 /// Arguments of `mvc eval`.
 #[derive(Clone, Debug, ClapArgs)]
 pub struct Args {
     /// Training run folder.
-    #[arg(long)]
-    pub run: PathBuf,
+    #[arg(long, required_unless_present = "model", conflicts_with = "model")]
+    pub run: Option<PathBuf>,
+    /// A `.mvc` blob to score instead of a run (needs --data).
+    #[arg(long, requires = "data")]
+    pub model: Option<PathBuf>,
     /// Dataset folder (default: the one the run trained on).
     #[arg(long)]
     pub data: Option<PathBuf>,
@@ -29,18 +32,39 @@ pub struct Args {
     /// Frame alignment (default: search, except for runs trained in the true frame: 3d, gt-pose).
     #[arg(long, value_enum)]
     pub align: Option<AlignMode>,
-    /// Output folder (default: RUN/eval-SPLIT).
+    /// Output folder (default: RUN/eval-SPLIT, or MODEL.eval-SPLIT).
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
 
-/// Scores a run; returns the metrics and writes them with the report.
+/// Scores a run or a blob; returns the metrics and writes them with the report.
 pub fn evaluate_run(args: &Args) -> Result<Metrics> {
-    let info: RunInfo = io::read_json(&args.run.join(RUN_JSON))?;
-    let data = args.data.clone().unwrap_or_else(|| info.data.clone());
-    let mut predictor = CheckpointPredictor::open(&args.run)?;
-    let sup = info.config.supervision;
-    let supervised_frame = matches!(sup, Supervision::ThreeD | Supervision::GtPose);
+    let split = format!("eval-{:?}", args.split).to_lowercase();
+    let (mut predictor, data, setting, default_out): (Box<dyn Predictor>, PathBuf, _, PathBuf) =
+        match (&args.run, &args.model) {
+            (Some(run), _) => {
+                let info: RunInfo = io::read_json(&run.join(RUN_JSON))?;
+                let data = args.data.clone().unwrap_or_else(|| info.data.clone());
+                let setting = Some((info.config.supervision, info.config.obs));
+                (
+                    Box::new(CheckpointPredictor::open(run)?),
+                    data,
+                    setting,
+                    run.join(&split),
+                )
+            }
+            (None, Some(model)) => {
+                let data = args
+                    .data
+                    .clone()
+                    .ok_or_else(|| anyhow!("--model needs --data"))?;
+                let out = PathBuf::from(format!("{}.{split}", model.display()));
+                (Box::new(BlobPredictor::open(model)?), data, None, out)
+            }
+            (None, None) => bail!("give --run RUN or --model MODEL.mvc"),
+        };
+    let sup = setting.map(|s: (Supervision, ObsKind)| s.0);
+    let supervised_frame = matches!(sup, Some(Supervision::ThreeD | Supervision::GtPose));
     let opts = EvalOptions {
         split: args.split,
         align: args.align.unwrap_or(if supervised_frame {
@@ -48,19 +72,16 @@ pub fn evaluate_run(args: &Args) -> Result<Metrics> {
         } else {
             AlignMode::Search
         }),
-        score_pose: sup != Supervision::ThreeD,
+        score_pose: sup != Some(Supervision::ThreeD),
         ..EvalOptions::default()
     };
-    let metrics = score::evaluate(&mut predictor as &mut dyn Predictor, &data, &opts)?;
+    let metrics = score::evaluate(predictor.as_mut(), &data, &opts)?;
     let meta: Meta = io::read_json(&data.join("dataset.json"))?;
-    let out = args.out.clone().unwrap_or_else(|| {
-        args.run
-            .join(format!("eval-{:?}", args.split).to_lowercase())
-    });
+    let out = args.out.clone().unwrap_or(default_out);
     std::fs::create_dir_all(&out)
         .map_err(|e| anyhow!("{}: cannot create folder: {e}", out.display()))?;
     io::write_json(&out.join("metrics.json"), &metrics)?;
-    let md = report::markdown(&metrics, Some((sup, info.config.obs)), &meta.category);
+    let md = report::markdown(&metrics, setting, &meta.category);
     io::write_atomic(&out.join("report.md"), md.as_bytes())?;
     Ok(metrics)
 }

@@ -1,7 +1,9 @@
 //! `mvc export`: writes a `.mvc` model blob (f32 or int8) and its quantization report
-//! (`<out>.report.json`). The networks come from `--random-init SEED` (randomly initialised,
-//! for tests, benches and firmware builds); int8 activations are calibrated on the PNG images
-//! of `--calibration DIR`, or on deterministic synthetic images when none is given.
+//! (`<out>.report.json`: per-layer error, and IoU and rotation agreement of int8 with f32). The
+//! networks come from a training run (`--run RUN`, calibrated and compared on the RGB images of
+//! the run's validation split, 2 per object) or from `--random-init SEED` (randomly initialised,
+//! for tests, benches and firmware builds; calibrated on the PNG images of `--calibration DIR`,
+//! or on deterministic synthetic images when none is given).
 
 use std::path::{Path, PathBuf};
 
@@ -46,9 +48,16 @@ pub const TINY: NetConfig = NetConfig {
 /// Arguments of `mvc export`.
 #[derive(Clone, Debug, ClapArgs)]
 pub struct Args {
-    /// Export randomly initialised networks made from this seed.
+    /// The training run to export (its checkpoint).
+    #[arg(
+        long,
+        conflicts_with = "random_init",
+        required_unless_present = "random_init"
+    )]
+    pub run: Option<PathBuf>,
+    /// Export randomly initialised networks made from this seed instead.
     #[arg(long)]
-    pub random_init: u64,
+    pub random_init: Option<u64>,
     /// Network sizes of the random networks.
     #[arg(long, value_enum, default_value_t = SizeArg::Paper)]
     pub size: SizeArg,
@@ -128,8 +137,46 @@ pub fn write(
     Ok(())
 }
 
+/// The validation split's RGB images of a run's dataset, 2 per object, as calibration images.
+pub fn validation_images(data: &Path) -> Result<(Vec<Vec<u8>>, mvc_infer::geometry::Intrinsics)> {
+    let (d, _) = crate::data::dataset::Dataset::load(data, Some(crate::data::dataset::Split::Val))?;
+    let k = d
+        .meta
+        .intrinsics
+        .to_intrinsics(&data.join("dataset.json"))?;
+    let images: Vec<Vec<u8>> = d
+        .instances
+        .iter()
+        .flat_map(|i| i.views.iter().take(2).map(|v| v.rgb.clone()))
+        .collect();
+    if images.is_empty() {
+        bail!("{}: no validation images to calibrate on", data.display());
+    }
+    Ok((images, k))
+}
+
+/// Exports a training run's networks.
+pub fn export_run(run: &Path, format: Format, out: &Path) -> Result<()> {
+    let predictor = crate::eval::predict::CheckpointPredictor::open(run)?;
+    let info: crate::train::run::RunInfo = io::read_json(&run.join(crate::train::run::RUN_JSON))?;
+    let (images, k) = validation_images(&info.data)?;
+    let trainer = predictor.trainer();
+    let config = crate::export::trained::model_config(trainer, k);
+    let (shape, pose) = crate::export::trained::float_nets(trainer);
+    write(&config, (&shape, &pose), format, &images, out)
+}
+
 /// Runs `mvc export`.
 pub fn run(args: &Args) -> Result<()> {
+    let format = match args.format {
+        FormatArg::Int8 => Format::Int8,
+        FormatArg::F32 => Format::F32,
+    };
+    let seed = match (&args.run, args.random_init) {
+        (Some(run), _) => return export_run(run, format, &args.out),
+        (None, Some(seed)) => seed,
+        (None, None) => bail!("give --run RUN or --random-init SEED"),
+    };
     let net = match args.size {
         SizeArg::Paper => NetConfig::PAPER,
         SizeArg::Small => NetConfig::SMALL,
@@ -139,19 +186,11 @@ pub fn run(args: &Args) -> Result<()> {
         predict_translation: args.predict_translation,
         ..net
     });
-    let shape = export::random_net(&config, Net::Shape, args.random_init);
-    let pose = export::random_net(&config, Net::Pose, args.random_init);
+    let shape = export::random_net(&config, Net::Shape, seed);
+    let pose = export::random_net(&config, Net::Pose, seed);
     let images = match &args.calibration {
         Some(dir) => read_images(dir, net.image_size)?,
-        None => export::synthetic_images(
-            net.image_size,
-            args.calibration_count.max(1),
-            args.random_init,
-        ),
-    };
-    let format = match args.format {
-        FormatArg::Int8 => Format::Int8,
-        FormatArg::F32 => Format::F32,
+        None => export::synthetic_images(net.image_size, args.calibration_count.max(1), seed),
     };
     write(&config, (&shape, &pose), format, &images, &args.out)
 }

@@ -249,7 +249,8 @@ mod tests {
         for format in [FormatArg::F32, FormatArg::Int8] {
             let model = dir.path().join(format!("{format:?}.mvc"));
             export::run(&export::Args {
-                random_init: 4,
+                run: None,
+                random_init: Some(4),
                 size: SizeArg::Tiny,
                 predict_translation: true,
                 format,

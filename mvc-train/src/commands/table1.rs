@@ -157,7 +157,8 @@ pub fn run(args: &Args) -> Result<()> {
             anyhow::bail!("interrupted in {name}; run the same command again to continue");
         }
         let m = eval_cmd::evaluate_run(&eval_cmd::Args {
-            run: dir.clone(),
+            run: Some(dir.clone()),
+            model: None,
             data: None,
             split: Split::Test,
             align: None,

@@ -4,8 +4,11 @@
 
 use std::path::Path;
 
-use anyhow::Result;
+use anyhow::{Context, Result, anyhow};
 use mvc_infer::geometry::{DEFAULT_DISTANCE, Pose, Quat, Vec3};
+use mvc_infer::model::{Model, ModelConfig, Precision};
+use mvc_infer::{pose, shape};
+use rayon::prelude::*;
 
 use crate::checkpoint;
 use crate::data::dataset::ViewData;
@@ -130,5 +133,108 @@ impl Predictor for CheckpointPredictor {
             }
         }
         Ok(out)
+    }
+}
+
+/// A `.mvc` weights blob, run through `mvc-infer` exactly as a device runs it (f32 or int8,
+/// one arena per thread).
+pub struct BlobPredictor {
+    bytes: Vec<u8>,
+    name: String,
+}
+
+impl BlobPredictor {
+    /// Reads and validates a blob.
+    ///
+    /// # Errors
+    /// If the file cannot be read or is not a valid blob (naming the file).
+    pub fn open(path: &Path) -> Result<BlobPredictor> {
+        let bytes =
+            std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+        let model = Model::parse(&bytes).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        let name = format!(
+            "{} blob {}",
+            precision_name(model.precision()),
+            path.display()
+        );
+        Ok(BlobPredictor { bytes, name })
+    }
+
+    fn model(&self) -> Result<Model<'_>> {
+        Model::parse(&self.bytes).map_err(|e| anyhow!("{}: {e}", self.name))
+    }
+
+    /// The blob's config.
+    pub fn config(&self) -> Result<ModelConfig> {
+        Ok(*self.model()?.config())
+    }
+}
+
+fn precision_name(p: Precision) -> &'static str {
+    match p {
+        Precision::F32 => "f32",
+        Precision::Int8 => "int8",
+    }
+}
+
+impl Predictor for BlobPredictor {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn grid_size(&self) -> usize {
+        self.model().map_or(32, |m| m.config().net.grid_size())
+    }
+
+    fn shapes(&mut self, views: &[&ViewData]) -> Result<Vec<Vec<f32>>> {
+        let model = self.model()?;
+        let g = model.config().net.grid_size();
+        let n = model.arena_len();
+        views
+            .par_iter()
+            .map_init(
+                || (vec![0.0f32; n], vec![0i16; n], vec![0u8; g * g * g]),
+                |(af, ai, bytes), v| -> Result<Vec<f32>> {
+                    let mut occ = vec![0.0f32; g * g * g];
+                    match model.precision() {
+                        Precision::F32 => shape::predict_f32(&model, &v.rgb, af, &mut occ),
+                        Precision::Int8 => shape::predict_int8(&model, &v.rgb, ai, bytes)
+                            .map(|()| shape::occupancy_to_f32(bytes, &mut occ)),
+                    }
+                    .map_err(|e| anyhow!("shape inference: {e}"))?;
+                    Ok(occ)
+                },
+            )
+            .collect()
+    }
+
+    fn poses(&mut self, views: &[&ViewData]) -> Result<Vec<PosePrediction>> {
+        let model = self.model()?;
+        let config = *model.config();
+        let n = model.arena_len();
+        views
+            .par_iter()
+            .map_init(
+                || (vec![0.0f32; n], vec![0i16; n]),
+                |(af, ai), v| -> Result<PosePrediction> {
+                    let p = match model.precision() {
+                        Precision::F32 => pose::predict_f32(&model, &v.rgb, af),
+                        Precision::Int8 => {
+                            pose::predict_int8(&model, &v.rgb, ai).map(|f| f.to_prediction(&config))
+                        }
+                    }
+                    .map_err(|e| anyhow!("pose inference: {e}"))?;
+                    Ok(PosePrediction {
+                        pose: p.pose(),
+                        translation_predicted: config.net.predict_translation,
+                        hypotheses: p
+                            .hypotheses
+                            .iter()
+                            .map(|h| (h.azimuth, h.elevation, h.probability))
+                            .collect(),
+                    })
+                },
+            )
+            .collect()
     }
 }

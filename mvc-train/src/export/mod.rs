@@ -18,6 +18,7 @@ pub mod pack;
 pub mod quantize;
 pub mod random;
 pub mod report;
+pub mod trained;
 
 use anyhow::{Result, anyhow, bail};
 use mvc_infer::arch::Op;
