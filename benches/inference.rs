@@ -15,9 +15,9 @@ fn bench(c: &mut Criterion) {
     let p = export::random_net(&config, Net::Pose, 1);
     let images = export::synthetic_images(64, 4, 2);
     let (f32_blob, _) =
-        export::write_model(&config, &s, &p, Format::F32, &images).expect("f32 export");
+        export::write_model(&config, &s, &p, Format::F32, &images, 0.5).expect("f32 export");
     let (int8_blob, _) =
-        export::write_model(&config, &s, &p, Format::Int8, &images).expect("int8 export");
+        export::write_model(&config, &s, &p, Format::Int8, &images, 0.5).expect("int8 export");
     let mf = Model::parse(&f32_blob).expect("f32 blob");
     let mq = Model::parse(&int8_blob).expect("int8 blob");
     let img = &images[0];

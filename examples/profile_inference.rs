@@ -18,7 +18,7 @@ fn main() -> Result<()> {
     let p = export::random_net(&config, Net::Pose, 1);
     let images = export::synthetic_images(64, 2, 2);
     let format = if int8 { Format::Int8 } else { Format::F32 };
-    let (blob, _) = export::write_model(&config, &s, &p, format, &images)?;
+    let (blob, _) = export::write_model(&config, &s, &p, format, &images, 0.5)?;
     let m = Model::parse(&blob)?;
     let t = std::time::Instant::now();
     for _ in 0..n {

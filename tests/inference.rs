@@ -40,7 +40,7 @@ fn check_f32_against_reference(net: NetConfig, images: usize) {
     let pose_net = export::random_net(&config, Net::Pose, 7);
     let imgs = export::synthetic_images(net.image_size, images, 11);
     let (blob, _) =
-        export::write_model(&config, &shape_net, &pose_net, Format::F32, &imgs).unwrap();
+        export::write_model(&config, &shape_net, &pose_net, Format::F32, &imgs, 0.5).unwrap();
     let model = Model::parse(&blob).unwrap();
     let mut arena = vec![0.0f32; model.arena_len()];
     let g = net.grid_size();
@@ -116,7 +116,7 @@ fn paper_int8_agrees_with_f32_within_the_planned_arena() {
     let pose_net = export::random_net(&config, Net::Pose, 3);
     let imgs = export::synthetic_images(64, 8, 5);
     let (blob, report) =
-        export::write_model(&config, &shape_net, &pose_net, Format::Int8, &imgs).unwrap();
+        export::write_model(&config, &shape_net, &pose_net, Format::Int8, &imgs, 0.5).unwrap();
     let a = report.agreement.as_ref().unwrap();
     eprintln!(
         "PAPER random init, int8 vs f32 on {} images: mean IoU {:.4}, min IoU {:.4}, max occupancy error {:.4}, median rotation error {:.3} deg, within 5 deg {:.2}, same best hypothesis {:.2}, max probability error {:.4}",
@@ -159,7 +159,7 @@ fn paper_int8_agrees_with_f32_within_the_planned_arena() {
     ));
     // f32 peak.
     let (fblob, _) =
-        export::write_model(&config, &shape_net, &pose_net, Format::F32, &imgs).unwrap();
+        export::write_model(&config, &shape_net, &pose_net, Format::F32, &imgs, 0.5).unwrap();
     let fm = Model::parse(&fblob).unwrap();
     let sentinel = f32::from_bits(0x7FC0_1234);
     let mut ar = vec![sentinel; fm.arena_len()];

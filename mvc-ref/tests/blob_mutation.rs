@@ -21,10 +21,10 @@ fn blobs() -> &'static [Vec<u8>; 2] {
         let s = export::random_net(&config, Net::Shape, 1);
         let p = export::random_net(&config, Net::Pose, 1);
         let images = export::synthetic_images(32, 2, 1);
-        let int8 = export::write_model(&config, &s, &p, Format::Int8, &images)
+        let int8 = export::write_model(&config, &s, &p, Format::Int8, &images, 0.5)
             .unwrap()
             .0;
-        let f32b = export::write_model(&config, &s, &p, Format::F32, &images)
+        let f32b = export::write_model(&config, &s, &p, Format::F32, &images, 0.5)
             .unwrap()
             .0;
         [int8, f32b]

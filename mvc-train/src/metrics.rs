@@ -6,9 +6,14 @@ use mvc_infer::geometry::Quat;
 /// Intersection over union of `pred >= threshold` against `truth >= 0.5` (1 when both are
 /// empty).
 pub fn iou(pred: &[f32], truth: &[f32], threshold: f32) -> f32 {
+    iou_at(pred, threshold, truth, 0.5)
+}
+
+/// Intersection over union of `a >= ta` against `b >= tb` (1 when both are empty).
+pub fn iou_at(a: &[f32], ta: f32, b: &[f32], tb: f32) -> f32 {
     let (mut inter, mut union) = (0usize, 0usize);
-    for (&p, &t) in pred.iter().zip(truth) {
-        let (p, t) = (p >= threshold, t >= 0.5);
+    for (&p, &t) in a.iter().zip(b) {
+        let (p, t) = (p >= ta, t >= tb);
         inter += usize::from(p && t);
         union += usize::from(p || t);
     }

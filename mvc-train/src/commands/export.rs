@@ -106,15 +106,17 @@ pub fn read_rgb(path: &Path, size: usize) -> Result<Vec<u8>> {
     Ok(img.data)
 }
 
-/// Writes a blob and its report from networks and calibration images.
+/// Writes a blob and its report from networks and calibration images (int8 and f32 shapes
+/// compared at `threshold`).
 pub fn write(
     config: &ModelConfig,
     nets: (&FloatNet, &FloatNet),
     format: Format,
     images: &[Vec<u8>],
+    threshold: f32,
     out: &Path,
 ) -> Result<()> {
-    let (blob, report) = export::write_model(config, nets.0, nets.1, format, images)?;
+    let (blob, report) = export::write_model(config, nets.0, nets.1, format, images, threshold)?;
     io::write_atomic(out, &blob)?;
     let report_path = PathBuf::from(format!("{}.report.json", out.display()));
     io::write_json(&report_path, &report)?;
@@ -126,8 +128,9 @@ pub fn write(
     );
     if let Some(a) = &report.agreement {
         println!(
-            "int8 vs f32 on {} calibration images: mean IoU {:.4} (min {:.4}), median rotation error {:.2} deg, {:.0}% within 5 deg",
+            "int8 vs f32 on {} calibration images: mean IoU {:.4} at {:.2} (min {:.4}), median rotation error {:.2} deg, {:.0}% within 5 deg",
             a.images,
+            a.threshold,
             a.mean_iou,
             a.min_iou,
             a.median_rotation_error_deg,
@@ -155,15 +158,38 @@ pub fn validation_images(data: &Path) -> Result<(Vec<Vec<u8>>, mvc_infer::geomet
     Ok((images, k))
 }
 
-/// Exports a training run's networks.
+/// Exports a training run's networks. The int8 and f32 shapes are compared at the threshold
+/// the evaluation uses: the f32 model's best on the validation split (after the frame
+/// alignment for runs that learned their own frame).
 pub fn export_run(run: &Path, format: Format, out: &Path) -> Result<()> {
-    let predictor = crate::eval::predict::CheckpointPredictor::open(run)?;
+    use crate::eval::score::{self, AlignMode, EvalOptions};
+    use crate::train::config::Supervision;
+    let mut predictor = crate::eval::predict::CheckpointPredictor::open(run)?;
     let info: crate::train::run::RunInfo = io::read_json(&run.join(crate::train::run::RUN_JSON))?;
     let (images, k) = validation_images(&info.data)?;
+    let threshold = if format == Format::Int8 {
+        let own_frame = matches!(
+            info.config.supervision,
+            Supervision::NoRot | Supervision::NoRotTrans
+        );
+        let opts = EvalOptions {
+            split: crate::data::dataset::Split::Val,
+            align: if own_frame {
+                AlignMode::Search
+            } else {
+                AlignMode::None
+            },
+            score_pose: false,
+            ..EvalOptions::default()
+        };
+        score::evaluate(&mut predictor, &info.data, &opts)?.threshold
+    } else {
+        0.5
+    };
     let trainer = predictor.trainer();
     let config = crate::export::trained::model_config(trainer, k);
     let (shape, pose) = crate::export::trained::float_nets(trainer);
-    write(&config, (&shape, &pose), format, &images, out)
+    write(&config, (&shape, &pose), format, &images, threshold, out)
 }
 
 /// Runs `mvc export`.
@@ -192,5 +218,5 @@ pub fn run(args: &Args) -> Result<()> {
         Some(dir) => read_images(dir, net.image_size)?,
         None => export::synthetic_images(net.image_size, args.calibration_count.max(1), seed),
     };
-    write(&config, (&shape, &pose), format, &images, &args.out)
+    write(&config, (&shape, &pose), format, &images, 0.5, &args.out)
 }

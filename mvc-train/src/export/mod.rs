@@ -139,7 +139,8 @@ pub fn synthetic_images(size: usize, count: usize, seed: u64) -> Vec<Vec<u8>> {
 /// Writes a model blob from the float networks: f32, or int8 calibrated on
 /// `calibration_images` (interleaved RGB8 of the config's image size; the validation split's
 /// images in a real export). Returns the blob and the quantization report (for int8: the
-/// per-layer error and the output agreement with the f32 model on the same images).
+/// per-layer error and the output agreement with the f32 model on the same images, shapes
+/// binarised at `agreement_threshold`).
 ///
 /// # Errors
 /// When a network does not match the config, an int8 export has no calibration image, or a
@@ -150,6 +151,7 @@ pub fn write_model(
     pose: &FloatNet,
     format: Format,
     calibration_images: &[impl AsRef<[u8]>],
+    agreement_threshold: f32,
 ) -> Result<(Vec<u8>, QuantReport)> {
     config.validate().map_err(|e| anyhow!("config: {e}"))?;
     let ps = pack::pack_net(config, Net::Shape, shape)?;
@@ -188,7 +190,12 @@ pub fn write_model(
         &ranges.pose,
     )?);
     let int8_blob = blob::write_blob(config, Precision::Int8, &tensors)?;
-    let (layers, agreement) = report::compare(&f32_blob, &int8_blob, calibration_images)?;
+    let (layers, agreement) = report::compare(
+        &f32_blob,
+        &int8_blob,
+        calibration_images,
+        agreement_threshold,
+    )?;
     let n = int8_blob.len();
     Ok((
         int8_blob,
@@ -213,9 +220,10 @@ mod tests {
         let shape = random_net(&config, Net::Shape, 1);
         let pose = random_net(&config, Net::Pose, 1);
         let images = synthetic_images(64, 6, 3);
-        let (f32_blob, _) = write_model(&config, &shape, &pose, Format::F32, &images).unwrap();
+        let (f32_blob, _) = write_model(&config, &shape, &pose, Format::F32, &images, 0.5).unwrap();
         assert!(Model::parse(&f32_blob).is_ok());
-        let (blob, report) = write_model(&config, &shape, &pose, Format::Int8, &images).unwrap();
+        let (blob, report) =
+            write_model(&config, &shape, &pose, Format::Int8, &images, 0.5).unwrap();
         let m = Model::parse(&blob).unwrap();
         assert_eq!(m.precision(), Precision::Int8);
         let a = report.agreement.unwrap();
@@ -232,6 +240,6 @@ mod tests {
         assert!(a.mean_iou > 0.8, "{a:?}");
         let mut bad = shape.clone();
         bad.layers.pop();
-        assert!(write_model(&config, &bad, &pose, Format::F32, &images).is_err());
+        assert!(write_model(&config, &bad, &pose, Format::F32, &images, 0.5).is_err());
     }
 }

@@ -30,8 +30,11 @@ pub struct LayerError {
 pub struct Agreement {
     /// Images compared.
     pub images: usize,
-    /// Shape IoU per image of the int8 occupancy against the f32 one, both at 0.5
-    /// (`metrics::iou`; 1 when both are empty).
+    /// The binarisation threshold of the IoU (for a trained run, the f32 model's best on the
+    /// validation split: its occupancies rarely reach 0.5; 0.5 otherwise).
+    pub threshold: f32,
+    /// Shape IoU per image of the int8 occupancy against the f32 one, both binarised at
+    /// `threshold` (1 when both are empty).
     pub iou: Vec<f64>,
     /// Mean IoU.
     pub mean_iou: f64,
@@ -66,7 +69,8 @@ pub struct QuantReport {
     pub agreement: Option<Agreement>,
 }
 
-/// Compares an int8 blob with the f32 blob it was quantized from on `images`.
+/// Compares an int8 blob with the f32 blob it was quantized from on `images`, shapes
+/// binarised at `threshold`.
 ///
 /// # Errors
 /// When a blob does not parse, has the wrong precision, or inference fails.
@@ -74,6 +78,7 @@ pub fn compare(
     f32_blob: &[u8],
     int8_blob: &[u8],
     images: &[impl AsRef<[u8]>],
+    threshold: f32,
 ) -> Result<(Vec<LayerError>, Agreement)> {
     let mf = Model::parse(f32_blob).map_err(|e| anyhow!("f32 blob: {e}"))?;
     let mq = Model::parse(int8_blob).map_err(|e| anyhow!("int8 blob: {e}"))?;
@@ -98,7 +103,12 @@ pub fn compare(
                 e.1 = e.1.max(f64::from(a.abs()));
             }
         }
-        iou.push(f64::from(metrics::iou(&pq.occupancy, &pf.occupancy, 0.5)));
+        iou.push(f64::from(metrics::iou_at(
+            &pq.occupancy,
+            threshold,
+            &pf.occupancy,
+            threshold,
+        )));
         for (a, b) in pf.occupancy.iter().zip(pq.occupancy.iter()) {
             occ_err = occ_err.max(f64::from((a - b).abs()));
         }
@@ -132,6 +142,7 @@ pub fn compare(
         .collect();
     let agreement = Agreement {
         images: images.len(),
+        threshold,
         mean_iou: iou.iter().sum::<f64>() / n,
         min_iou: iou.iter().copied().fold(1.0, f64::min),
         iou,
