@@ -99,7 +99,7 @@ fn trained_model_exports_faithfully() {
     );
     let tr = out
         .translation
-        .map_or(vec![0.0, 0.0, 4.0].repeat(n), <[f32]>::to_vec);
+        .map_or([0.0, 0.0, 4.0].repeat(n), <[f32]>::to_vec);
 
     let model = Model::parse(&f32_blob).unwrap();
     let mut arena = vec![0.0f32; model.arena_len()];
