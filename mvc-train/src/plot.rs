@@ -164,3 +164,67 @@ mod tests {
         assert_eq!((img.width, img.height), (400, 300));
     }
 }
+
+/// Scatter plots side by side: each panel a title and point sets `(label, points, colour)`,
+/// over shared axis ranges; writes a PNG of `width x height` pixels.
+///
+/// # Errors
+/// If drawing or writing the file fails (naming the file).
+#[allow(clippy::type_complexity)]
+pub fn scatter_panels(
+    path: &Path,
+    axes: (&str, &str),
+    x_range: (f32, f32),
+    y_range: (f32, f32),
+    panels: &[(&str, Vec<(&str, Vec<(f32, f32)>, RGBColor)>)],
+    size: (u32, u32),
+) -> Result<()> {
+    let text = font_available();
+    let err = |e: String| anyhow!("{}: cannot draw plot: {e}", path.display());
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let areas = root.split_evenly((1, panels.len().max(1)));
+    for (area, (title, sets)) in areas.iter().zip(panels) {
+        let mut builder = ChartBuilder::on(area);
+        builder.margin(12);
+        if text {
+            builder
+                .caption(*title, ("sans-serif", 18))
+                .x_label_area_size(35)
+                .y_label_area_size(45);
+        }
+        let mut chart = builder
+            .build_cartesian_2d(x_range.0..x_range.1, y_range.0..y_range.1)
+            .map_err(|e| err(e.to_string()))?;
+        let mut mesh = chart.configure_mesh();
+        if text {
+            mesh.x_desc(axes.0)
+                .y_desc(axes.1)
+                .label_style(("sans-serif", 13));
+        }
+        mesh.draw().map_err(|e| err(e.to_string()))?;
+        for (label, points, color) in sets {
+            let c = *color;
+            let drawn = chart
+                .draw_series(points.iter().map(|&p| Circle::new(p, 2, c.filled())))
+                .map_err(|e| err(e.to_string()))?;
+            if text {
+                drawn
+                    .label(*label)
+                    .legend(move |(x, y)| Circle::new((x + 8, y), 3, c.filled()));
+            }
+        }
+        if text {
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 13))
+                .draw()
+                .map_err(|e| err(e.to_string()))?;
+        }
+    }
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(())
+}

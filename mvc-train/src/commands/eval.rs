@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use anyhow::{Result, anyhow, bail};
 use clap::Args as ClapArgs;
 
-use crate::data::dataset::{Meta, Split};
+use crate::data::dataset::{Dataset, Instance, Meta, Split};
+use crate::eval::figures;
 use crate::eval::predict::{BlobPredictor, CheckpointPredictor, Predictor};
 use crate::eval::report;
 use crate::eval::score::{self, AlignMode, EvalOptions, Metrics};
@@ -81,6 +82,9 @@ pub fn evaluate_run(args: &Args) -> Result<Metrics> {
     std::fs::create_dir_all(&out)
         .map_err(|e| anyhow!("{}: cannot create folder: {e}", out.display()))?;
     io::write_json(&out.join("metrics.json"), &metrics)?;
+    let (split_data, _) = Dataset::load(&data, Some(args.split))?;
+    let instances: Vec<&Instance> = split_data.instances.iter().collect();
+    figures::write_all(predictor.as_mut(), &instances, &metrics, &out, 6)?;
     let md = report::markdown(&metrics, setting, &meta.category);
     io::write_atomic(&out.join("report.md"), md.as_bytes())?;
     Ok(metrics)

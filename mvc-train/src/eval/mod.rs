@@ -3,6 +3,7 @@
 //! [`align`]; [`report`] writes it up beside the paper's numbers ([`paper`]).
 
 pub mod align;
+pub mod figures;
 pub mod paper;
 pub mod predict;
 pub mod report;
