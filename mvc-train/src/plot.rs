@@ -141,30 +141,6 @@ pub fn line_panels(
     Ok(())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn writes_a_png() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("p.png");
-        let s = Series {
-            label: "loss",
-            points: (0..50)
-                .map(|i| (i as f32, (-(i as f32) / 10.0).exp()))
-                .collect(),
-        };
-        let t = Series {
-            label: "nan skipped",
-            points: vec![(0.0, f32::NAN), (1.0, 0.5), (2.0, 0.4)],
-        };
-        line_panels(&p, "test", "iteration", &[("loss", vec![s, t])], (400, 300)).unwrap();
-        let img = crate::io::read_png(&p).unwrap();
-        assert_eq!((img.width, img.height), (400, 300));
-    }
-}
-
 /// Scatter plots side by side: each panel a title and point sets `(label, points, colour)`,
 /// over shared axis ranges; writes a PNG of `width x height` pixels.
 ///
@@ -227,4 +203,28 @@ pub fn scatter_panels(
     }
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn writes_a_png() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("p.png");
+        let s = Series {
+            label: "loss",
+            points: (0..50)
+                .map(|i| (i as f32, (-(i as f32) / 10.0).exp()))
+                .collect(),
+        };
+        let t = Series {
+            label: "nan skipped",
+            points: vec![(0.0, f32::NAN), (1.0, 0.5), (2.0, 0.4)],
+        };
+        line_panels(&p, "test", "iteration", &[("loss", vec![s, t])], (400, 300)).unwrap();
+        let img = crate::io::read_png(&p).unwrap();
+        assert_eq!((img.width, img.height), (400, 300));
+    }
 }
