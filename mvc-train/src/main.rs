@@ -13,6 +13,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The whole method in one command: data, training, evaluation, int8 export, inference.
+    Demo(commands::demo::Args),
     /// Loss and gradients of a voxel grid and a pose against a depth or mask image.
     Consistency(commands::consistency::Args),
     /// Write a .mvc model blob (f32 or int8) and its quantization report.
@@ -32,6 +34,7 @@ enum Command {
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
+        Command::Demo(a) => commands::demo::run(a),
         Command::Consistency(a) => commands::consistency::run(a),
         Command::Export(a) => commands::export::run(a),
         Command::Infer(a) => commands::infer::run(a),

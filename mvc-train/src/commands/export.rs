@@ -130,8 +130,8 @@ pub fn write(
         println!(
             "int8 vs f32 on {} calibration images: mean IoU {:.4} at {:.2} (min {:.4}), median rotation error {:.2} deg, {:.0}% within 5 deg",
             a.images,
-            a.threshold,
             a.mean_iou,
+            a.threshold,
             a.min_iou,
             a.median_rotation_error_deg,
             100.0 * a.fraction_within_5_deg

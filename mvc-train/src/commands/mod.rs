@@ -2,6 +2,7 @@
 
 pub mod consistency;
 pub mod data;
+pub mod demo;
 pub mod eval;
 pub mod export;
 pub mod infer;
