@@ -151,6 +151,7 @@ pub fn run(args: &Args) -> Result<()> {
                 observation: Some(data.join(&inst.name).join("depth_0.png")),
                 kind: Kind::Depth,
                 refine: 20,
+                threshold: f32_metrics.threshold,
                 out: infer_dir.clone(),
             })
         },

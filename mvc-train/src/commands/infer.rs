@@ -41,6 +41,10 @@ pub struct Args {
     /// Gradient steps of pose refinement against the observation.
     #[arg(long, default_value_t = 0)]
     pub refine: usize,
+    /// Occupancy at which the render draws the surface (`mvc eval` reports the model's best
+    /// threshold on validation; trained models' occupancies rarely reach 0.5).
+    #[arg(long, default_value_t = 0.5)]
+    pub threshold: f32,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
@@ -206,7 +210,8 @@ pub fn run(args: &Args) -> Result<()> {
         consistency,
     };
     io::write_json(&args.out.join("pose.json"), &json)?;
-    let render = render_voxels::render(&grid, &config.intrinsics.scaled(4.0), &pose, 0.5);
+    let render =
+        render_voxels::render(&grid, &config.intrinsics.scaled(4.0), &pose, args.threshold);
     io::write_png(&args.out.join("render.png"), &render)?;
     println!(
         "wrote voxels.npy, pose.json and render.png to {}",
@@ -266,6 +271,7 @@ mod tests {
                 observation: Some(obs.clone()),
                 kind: Kind::Depth,
                 refine: 3,
+                threshold: 0.5,
                 out: out.clone(),
             })
             .unwrap();
@@ -289,6 +295,7 @@ mod tests {
             observation: None,
             kind: Kind::Depth,
             refine: 0,
+            threshold: 0.5,
             out: dir.path().join("x"),
         })
         .unwrap_err();
