@@ -1,5 +1,8 @@
 //! Runs shape or pose inference in a loop for profiling (`perf record`, `valgrind
-//! --tool=callgrind`): `cargo run --release --example profile_inference -- shape int8 20`.
+//! --tool=callgrind --toggle-collect=profile_inference::infer`), and prints a digest of the
+//! outputs (FNV-1a over the int8 occupancy bytes, the f32 occupancy bits, the pose fields) so
+//! that two builds can be checked to compute the same results:
+//! `cargo run --release --example profile_inference -- shape int8 20`.
 
 use mvc_infer::arch::NetConfig;
 use mvc_infer::model::{Model, ModelConfig, Net};
@@ -7,6 +10,52 @@ use mvc_infer::{pose, shape};
 use mvc_train::export::{self, Format};
 
 type Result<T> = std::result::Result<T, Box<dyn std::error::Error + Send + Sync>>;
+
+fn fnv(h: &mut u64, bytes: &[u8]) {
+    for &b in bytes {
+        *h = (*h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3);
+    }
+}
+
+/// One inference; returns the digest of its outputs. Out of line, so that a profiler can
+/// count it alone.
+#[inline(never)]
+fn infer(m: &Model<'_>, net: &str, int8: bool, image: &[u8]) -> Result<u64> {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    match (net, int8) {
+        ("shape", false) => {
+            let mut a = vec![0.0f32; m.arena_len()];
+            let mut o = vec![0.0f32; 32768];
+            shape::predict_f32(m, image, &mut a, &mut o)?;
+            o.iter().for_each(|v| fnv(&mut h, &v.to_le_bytes()));
+        }
+        ("shape", true) => {
+            let mut a = vec![0i16; m.arena_len()];
+            let mut o = vec![0u8; 32768];
+            shape::predict_int8(m, image, &mut a, &mut o)?;
+            fnv(&mut h, &o);
+        }
+        (_, false) => {
+            let mut a = vec![0.0f32; m.arena_len()];
+            let p = pose::predict_f32(m, image, &mut a)?;
+            for x in &p.hypotheses {
+                for v in [x.azimuth, x.elevation, x.probability] {
+                    fnv(&mut h, &v.to_le_bytes());
+                }
+            }
+        }
+        (_, true) => {
+            let mut a = vec![0i16; m.arena_len()];
+            let p = pose::predict_int8(m, image, &mut a)?.to_prediction(m.config());
+            for x in &p.hypotheses {
+                for v in [x.azimuth, x.elevation, x.probability] {
+                    fnv(&mut h, &v.to_le_bytes());
+                }
+            }
+        }
+    }
+    Ok(h)
+}
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
@@ -21,32 +70,14 @@ fn main() -> Result<()> {
     let (blob, _) = export::write_model(&config, &s, &p, format, &images)?;
     let m = Model::parse(&blob)?;
     let t = std::time::Instant::now();
+    let mut digest = 0;
     for _ in 0..n {
-        match (net, int8) {
-            ("shape", false) => {
-                let mut a = vec![0.0f32; m.arena_len()];
-                let mut o = vec![0.0f32; 32768];
-                shape::predict_f32(&m, &images[0], &mut a, &mut o)?;
-            }
-            ("shape", true) => {
-                let mut a = vec![0i16; m.arena_len()];
-                let mut o = vec![0u8; 32768];
-                shape::predict_int8(&m, &images[0], &mut a, &mut o)?;
-            }
-            (_, false) => {
-                let mut a = vec![0.0f32; m.arena_len()];
-                pose::predict_f32(&m, &images[0], &mut a)?;
-            }
-            (_, true) => {
-                let mut a = vec![0i16; m.arena_len()];
-                pose::predict_int8(&m, &images[0], &mut a)?;
-            }
-        }
+        digest = infer(&m, net, int8, &images[0])?;
     }
     println!(
-        "{net} {}: {:.3} ms per inference",
+        "{net} {}: {:.3} ms per inference, digest {digest:016x}",
         if int8 { "int8" } else { "f32" },
-        t.elapsed().as_secs_f64() * 1e3 / n as f64
+        t.elapsed().as_secs_f64() * 1e3 / n.max(1) as f64
     );
     Ok(())
 }

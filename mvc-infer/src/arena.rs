@@ -13,8 +13,8 @@
 //!   phase 2 (shape only: the last two transposed convs and the occupancy conv, streamed):
 //!     [ input of the streamed chain | ring of 3 output slices | ring of 3 output slices |
 //!       one occupancy slice (int8) ] ... [ stage (int8) ]
-//!   then, after both: [ patch: one position's gathered reduction ]
 //! ```
+//! The kernels read their inputs in place (no gathered copy per position).
 //! The streamed layers compute one output z-slice at a time from the last three slices of
 //! their input, so the decoder never holds its `32^3 x 8` volume (SPEC section 8). The stage
 //! holds up to four rows of int8 weights widened to `i16` ([`STAGE_MAX`] values at most).
@@ -36,10 +36,6 @@ pub struct Plan {
     pub stage: usize,
     /// Length of the int8 weight stage (0 for f32).
     pub stage_len: usize,
-    /// Offset of the patch (one position's gathered reduction), after the stage.
-    pub patch: usize,
-    /// Length of the patch.
-    pub patch_len: usize,
     /// Offsets of the two slice rings and the occupancy slice (shape network only).
     pub rings: [usize; 3],
     /// Values per slice of each ring, and of the occupancy slice.
@@ -54,15 +50,6 @@ pub fn block_rows(l: &LayerLayout) -> usize {
         return 0;
     }
     (STAGE_MAX / l.reduction).clamp(1, l.rows.max(1))
-}
-
-/// The patch a convolution gathers per position (its taps times padded input channels).
-fn patch_of(l: &LayerLayout) -> usize {
-    match l.layer.op {
-        Op::ConvTranspose3d { .. } => l.reduction / 8,
-        Op::Conv2d { .. } | Op::Conv3d { .. } => l.reduction,
-        _ => 0,
-    }
 }
 
 /// The values of one output slice of a 3-D layer.
@@ -91,7 +78,6 @@ pub fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan {
     // Lengths held by each buffer, and which holds the current activation (true = A).
     let (mut a_len, mut b_len, mut in_a) = (image, 0usize, true);
     let mut stage_len = 0;
-    let mut patch_len = 0;
     let mut heads = 0;
     for i in 0..list.len() {
         let Some(l) = layer_layout(config, net, i) else {
@@ -100,7 +86,6 @@ pub fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan {
         if int8 {
             stage_len = stage_len.max(block_rows(&l) * l.reduction);
         }
-        patch_len = patch_len.max(patch_of(&l));
         if i + streamed >= list.len() {
             continue;
         }
@@ -150,9 +135,7 @@ pub fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan {
         }
     }
     p.stage = end;
-    p.patch = end + stage_len;
-    p.patch_len = patch_len;
-    p.total = p.patch + patch_len;
+    p.total = end + stage_len;
     p
 }
 

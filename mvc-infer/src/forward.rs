@@ -41,21 +41,29 @@ impl Observer for NoObserver {}
 pub(crate) trait Exec<'a>: Sized {
     /// The activation element.
     type A: Copy + Default + PartialOrd;
+    /// Positions computed together.
+    const BLOCK: usize;
     /// The layer `index` of `net`.
     fn new(model: &Model<'a>, net: Net, index: usize) -> Result<Self, Error>;
     /// Weight-row blocks the layer is computed in.
     fn blocks(&self) -> usize;
     /// Stages block `block`'s weights.
     fn prepare(&self, block: usize, stage: &mut [i16]);
-    /// Computes block `block`'s channels of one position from its patch (weight columns
-    /// `offset..offset + patch.len()`).
-    fn position(
+    /// Computes block `block`'s channels of `n` positions whose runs are `runs` shifted by
+    /// `p * stride` (see [`crate::kernels::f32::F32Layer::positions`]).
+    #[allow(clippy::too_many_arguments)]
+    fn positions(
         &self,
         block: usize,
         stage: &[i16],
-        patch: &[Self::A],
-        offset: usize,
+        planes: &[&[Self::A]; 3],
+        runs: &Runs,
+        stride: usize,
+        n: usize,
         out: &mut [Self::A],
+        o0: usize,
+        ostride: usize,
+        cp: usize,
     );
     /// Reports an output to an observer.
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[Self::A]);
@@ -66,6 +74,7 @@ pub(crate) struct F32Exec<'a>(pub F32Layer<'a>);
 
 impl<'a> Exec<'a> for F32Exec<'a> {
     type A = f32;
+    const BLOCK: usize = kernels::BLOCK_F32;
     fn new(model: &Model<'a>, net: Net, index: usize) -> Result<Self, Error> {
         if model.precision() != Precision::F32 {
             return Err(Error::WrongPrecision);
@@ -82,8 +91,21 @@ impl<'a> Exec<'a> for F32Exec<'a> {
         1
     }
     fn prepare(&self, _: usize, _: &mut [i16]) {}
-    fn position(&self, _: usize, _: &[i16], patch: &[f32], offset: usize, out: &mut [f32]) {
-        self.0.position(patch, offset, out);
+    fn positions(
+        &self,
+        _: usize,
+        _: &[i16],
+        planes: &[&[f32]; 3],
+        runs: &Runs,
+        stride: usize,
+        n: usize,
+        out: &mut [f32],
+        o0: usize,
+        ostride: usize,
+        cp: usize,
+    ) {
+        self.0
+            .positions(planes, runs, stride, n, out, o0, ostride, cp);
     }
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[f32]) {
         obs.f32(net, layer, offset, values);
@@ -100,6 +122,7 @@ pub(crate) struct Int8Exec<'a> {
 
 impl<'a> Exec<'a> for Int8Exec<'a> {
     type A = i16;
+    const BLOCK: usize = kernels::BLOCK_I16;
     fn new(model: &Model<'a>, net: Net, index: usize) -> Result<Self, Error> {
         if model.precision() != Precision::Int8 {
             return Err(Error::WrongPrecision);
@@ -142,13 +165,18 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         let r1 = (r0 + self.block_rows).min(self.layout.rows);
         stage(&self.weight, r0, r1, stage_buf);
     }
-    fn position(
+    fn positions(
         &self,
         block: usize,
         staged: &[i16],
-        patch: &[i16],
-        offset: usize,
+        planes: &[&[i16]; 3],
+        runs: &Runs,
+        stride: usize,
+        n: usize,
         out: &mut [i16],
+        o0: usize,
+        ostride: usize,
+        cp: usize,
     ) {
         let r0 = block * self.block_rows;
         let layer = Int8Layer {
@@ -159,15 +187,11 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             reduction: self.layout.reduction,
             requant: self.requant,
         };
-        layer.position(patch, offset, out);
+        layer.positions(planes, runs, stride, n, out, o0, ostride, cp);
     }
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[i16]) {
         obs.int8(net, layer, offset, values);
     }
-}
-
-fn out_at<A>(out: &mut [A], pos: usize, cp: usize) -> &mut [A] {
-    out.get_mut(pos * cp..(pos + 1) * cp).unwrap_or(&mut [])
 }
 
 /// The channels (padded) of a layer's input and output.
@@ -182,29 +206,55 @@ fn channels(op: Op) -> (usize, usize) {
     }
 }
 
-/// The per-call scratch of the layer walk: the int8 weight stage and the patch.
-pub(crate) struct Scratch<'x, A> {
-    /// Staged weights (empty for f32).
+/// The per-call scratch of the layer walk: the int8 weight stage (empty for f32).
+pub(crate) struct Scratch<'x> {
+    /// Staged weights.
     pub stage: &'x mut [i16],
-    /// One position's gathered reduction.
-    pub patch: &'x mut [A],
 }
 
-/// Gathers one position's runs into the patch and computes it.
+/// Computes the `count` positions of one output row, `E::BLOCK` at a time where their runs
+/// allow it: position `i` has runs `runs_of(i)`, its input offsets `stride` after position
+/// `i - 1`'s, and its `cp` channels at `out[(o0 + i * ostride) * cp..]`. Runs are clipped
+/// only at the ends of a row, so a block whose first and last positions have the same runs
+/// up to the shift has it for every position.
 #[allow(clippy::too_many_arguments)]
-fn conv_position<'a, E: Exec<'a>>(
+fn output_row<'a, E: Exec<'a>>(
     e: &E,
     b: usize,
-    s: &mut Scratch<'_, E::A>,
+    stage: &[i16],
     planes: &[&[E::A]; 3],
-    runs: &Runs,
-    base: usize,
-    len: usize,
+    count: usize,
+    stride: usize,
+    runs_of: impl Fn(usize) -> Runs,
     out: &mut [E::A],
+    o0: usize,
+    ostride: usize,
+    cp: usize,
 ) {
-    let patch = s.patch.get_mut(..len).unwrap_or(&mut []);
-    runs.gather(planes, base, patch);
-    e.position(b, s.stage, patch, base, out);
+    let mut i = 0;
+    while i < count {
+        let r = runs_of(i);
+        let b_len = E::BLOCK;
+        let n = if i + b_len <= count && runs_of(i + b_len - 1).is_shift_of(&r, (b_len - 1) * stride)
+        {
+            b_len
+        } else {
+            1
+        };
+        e.positions(
+            b,
+            stage,
+            planes,
+            &r,
+            stride,
+            n,
+            out,
+            o0 + i * ostride,
+            ostride,
+            cp,
+        );
+        i += n;
+    }
 }
 
 /// One whole non-streamed layer from `input` into `out`.
@@ -213,16 +263,29 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
     l: &LayerLayout,
     input: &[E::A],
     out: &mut [E::A],
-    s: &mut Scratch<'_, E::A>,
+    s: &mut Scratch<'_>,
 ) {
     let (cin, cout) = channels(l.layer.op);
     match l.layer.op {
         Op::MaxPool2d { size, .. } => kernels::maxpool2d(input, size, cin, out),
         Op::Dense { .. } => {
             let x = input.get(..l.reduction).unwrap_or(input);
+            let planes: [&[E::A]; 3] = [x, &[], &[]];
+            let cp = out.len();
             for b in 0..e.blocks() {
                 e.prepare(b, s.stage);
-                e.position(b, s.stage, x, 0, out);
+                e.positions(
+                    b,
+                    s.stage,
+                    &planes,
+                    &Runs::dense(x.len()),
+                    0,
+                    1,
+                    out,
+                    0,
+                    0,
+                    cp,
+                );
             }
         }
         Op::Conv2d { size, .. } => {
@@ -238,11 +301,20 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
                     let rows = [get(y as isize - 1), get(y as isize), get(y as isize + 1)];
                     let valid = rows.map(|r| r.is_some());
                     let planes = rows.map(|r| r.unwrap_or(&[]));
-                    for x in 0..size {
-                        let runs = kernels::conv2d_runs(x, size, cin, valid);
-                        let o = out_at(out, y * size + x, cout);
-                        conv_position(e, b, s, &planes, &runs, 0, 9 * cin, o);
-                    }
+                    let runs_of = |x| kernels::conv2d_runs(x, size, cin, valid);
+                    output_row(
+                        e,
+                        b,
+                        s.stage,
+                        &planes,
+                        size,
+                        cin,
+                        runs_of,
+                        out,
+                        y * size,
+                        1,
+                        cout,
+                    );
                 }
             }
         }
@@ -289,7 +361,7 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
 fn transposed_plane<'a, E: Exec<'a>>(
     e: &E,
     b: usize,
-    s: &mut Scratch<'_, E::A>,
+    s: &mut Scratch<'_>,
     planes: [Option<&[E::A]>; 2],
     oz: usize,
     size: usize,
@@ -301,11 +373,22 @@ fn transposed_plane<'a, E: Exec<'a>>(
     let p = [planes[0].unwrap_or(&[]), planes[1].unwrap_or(&[]), &[]];
     let side = 2 * size;
     for oy in 0..side {
-        for ox in 0..side {
-            let runs = kernels::transposed_runs(oz % 2, oy, ox, size, cin, valid);
-            let parity = (oz % 2) * 4 + (oy % 2) * 2 + ox % 2;
-            let o = out_at(out, oy * side + ox, cout);
-            conv_position(e, b, s, &p, &runs, parity * 8 * cin, 8 * cin, o);
+        for px in 0..2 {
+            // Outputs ox = 2 m + px of one parity: input offsets one pixel apart.
+            let runs_of = |m| kernels::transposed_runs(oz % 2, oy, 2 * m + px, size, cin, valid);
+            output_row(
+                e,
+                b,
+                s.stage,
+                &p,
+                size,
+                cin,
+                runs_of,
+                out,
+                oy * side + px,
+                2,
+                cout,
+            );
         }
     }
 }
@@ -315,7 +398,7 @@ fn transposed_plane<'a, E: Exec<'a>>(
 fn conv3d_plane<'a, E: Exec<'a>>(
     e: &E,
     b: usize,
-    s: &mut Scratch<'_, E::A>,
+    s: &mut Scratch<'_>,
     planes: [Option<&[E::A]>; 3],
     size: usize,
     cin: usize,
@@ -325,19 +408,20 @@ fn conv3d_plane<'a, E: Exec<'a>>(
     let valid = planes.map(|p| p.is_some());
     let p = planes.map(|p| p.unwrap_or(&[]));
     for y in 0..size {
-        for x in 0..size {
-            let runs = kernels::conv3d_runs(y, x, size, cin, valid);
-            conv_position(
-                e,
-                b,
-                s,
-                &p,
-                &runs,
-                0,
-                27 * cin,
-                out_at(out, y * size + x, cout),
-            );
-        }
+        let runs_of = |x| kernels::conv3d_runs(y, x, size, cin, valid);
+        output_row(
+            e,
+            b,
+            s.stage,
+            &p,
+            size,
+            cin,
+            runs_of,
+            out,
+            y * size,
+            1,
+            cout,
+        );
     }
 }
 
@@ -360,7 +444,7 @@ pub(crate) fn walk<'a, E: Exec<'a>>(
     heads_from: usize,
     plan: &Plan,
     arena: &mut [E::A],
-    s: &mut Scratch<'_, E::A>,
+    s: &mut Scratch<'_>,
     obs: &mut dyn Observer,
 ) -> Result<bool, Error> {
     let actual = arena.len();
@@ -410,15 +494,11 @@ pub(crate) fn arena_error(plan: &Plan) -> Error {
     }
 }
 
-/// Splits an arena into the plan's (activations, stage, patch) regions.
-pub(crate) fn split<'x, A>(
-    arena: &'x mut [A],
-    plan: &Plan,
-) -> (&'x mut [A], &'x mut [A], &'x mut [A]) {
+/// Splits an arena into the plan's (activations, stage) regions.
+pub(crate) fn split<'x, A>(arena: &'x mut [A], plan: &Plan) -> (&'x mut [A], &'x mut [A]) {
     let (main, rest) = arena.split_at_mut(plan.stage.min(arena.len()));
-    let (stage, rest) = rest.split_at_mut(plan.stage_len.min(rest.len()));
-    let (patch, _) = rest.split_at_mut(plan.patch_len.min(rest.len()));
-    (main, stage, patch)
+    let (stage, _) = rest.split_at_mut(plan.stage_len.min(rest.len()));
+    (main, stage)
 }
 
 /// Checks the arena's length against the plan.
@@ -470,7 +550,7 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
     plan: &Plan,
     arena: &mut [E::A],
     in_a: bool,
-    s: &mut Scratch<'_, E::A>,
+    s: &mut Scratch<'_>,
     obs: &mut dyn Observer,
     final_out: &mut [E::A],
     mut sink: F,

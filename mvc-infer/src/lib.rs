@@ -46,7 +46,7 @@
 //! # Ok::<(), mvc_infer::Error>(())
 //! ```
 #![no_std]
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)] // One module allows it: `kernels::x86` (compile-time SIMD features, documented there).
 #![deny(missing_docs)]
 
 #[cfg(test)]

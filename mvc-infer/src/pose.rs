@@ -199,16 +199,13 @@ pub fn predict_f32_observed(
     forward::check_arena(arena.len(), &p)?;
     let encoder = c.net.pose_layers().len();
     let total = encoder + c.net.pose_heads().len();
-    let (arena, _, patch) = forward::split(arena, &p);
+    let (arena, _) = forward::split(arena, &p);
     input_f32(
         model,
         image,
         arena.get_mut(p.a..).ok_or(forward::arena_error(&p))?,
     )?;
-    let mut s = Scratch {
-        stage: &mut [],
-        patch,
-    };
+    let mut s = Scratch { stage: &mut [] };
     let in_a = forward::walk::<F32Exec>(model, Net::Pose, total, encoder, &p, arena, &mut s, obs)?;
     let base = if in_a { 0 } else { p.a };
     let k = c.net.hypotheses;
@@ -287,14 +284,14 @@ pub fn predict_int8_observed(
     forward::check_arena(arena.len(), &p)?;
     let encoder = c.net.pose_layers().len();
     let total = encoder + c.net.pose_heads().len();
-    let (main, stage, patch) = forward::split(arena, &p);
+    let (main, stage) = forward::split(arena, &p);
     input_int8(
         model,
         Net::Pose,
         image,
         main.get_mut(p.a..).ok_or(forward::arena_error(&p))?,
     )?;
-    let mut s = Scratch { stage, patch };
+    let mut s = Scratch { stage };
     let in_a = forward::walk::<Int8Exec>(model, Net::Pose, total, encoder, &p, main, &mut s, obs)?;
     let base = if in_a { 0 } else { p.a };
     let k = c.net.hypotheses.min(MAX_HYPOTHESES);

@@ -93,13 +93,10 @@ pub fn predict_f32_observed(
     let p = plan(model.config(), Precision::F32, Net::Shape);
     forward::check_arena(arena.len(), &p)?;
     let n = model.config().net.shape_layers().len();
-    let (main, _, patch) = forward::split(arena, &p);
+    let (main, _) = forward::split(arena, &p);
     let a = main.get_mut(p.a..).ok_or(forward::arena_error(&p))?;
     input_f32(model, image, a)?;
-    let mut s = Scratch {
-        stage: &mut [],
-        patch,
-    };
+    let mut s = Scratch { stage: &mut [] };
     let in_a =
         forward::walk::<F32Exec>(model, Net::Shape, n - 3, usize::MAX, &p, main, &mut s, obs)?;
     forward::stream_tail::<F32Exec, _>(model, &p, main, in_a, &mut s, obs, occupancy, |_, slice| {
@@ -139,10 +136,10 @@ pub fn predict_int8_observed(
     forward::check_arena(arena.len(), &p)?;
     let n = model.config().net.shape_layers().len();
     let table = model.require(Net::Shape, n - 1, Role::Table)?;
-    let (main, stage, patch) = forward::split(arena, &p);
+    let (main, stage) = forward::split(arena, &p);
     let a = main.get_mut(p.a..).ok_or(forward::arena_error(&p))?;
     input_int8(model, Net::Shape, image, a)?;
-    let mut s = Scratch { stage, patch };
+    let mut s = Scratch { stage };
     let in_a =
         forward::walk::<Int8Exec>(model, Net::Shape, n - 3, usize::MAX, &p, main, &mut s, obs)?;
     let plane = g * g;

@@ -1,37 +1,51 @@
-//! The kernels against naive references: the dot products at sizes around SIMD edges, the
+//! The kernels against naive references: the blocked dot products at sizes around SIMD edges, the
 //! requantization against exact rational rounding, the output tables' interpolation, and
 //! each convolution's runs and weight layout against a direct PyTorch-layout convolution.
 
 use mvc_infer::arch::{Activation, Layer, Op};
-use mvc_infer::kernels::dot::{dot_f32, dot_i16, dot4_f32, dot4_i16};
+use mvc_infer::kernels::dot::{block_f32, block_i16, block_i16_portable, dot_i16};
 use mvc_infer::kernels::f32::F32Layer;
 use mvc_infer::kernels::int8::requantize;
-use mvc_infer::kernels::{self, lut};
+use mvc_infer::kernels::{self, Run, lut};
 use mvc_infer::model::layout::padded;
 use mvc_infer::model::{DType, LayerLayout, Tensor};
 use proptest::prelude::*;
 
 proptest! {
     #[test]
-    fn dots_match_naive(n in prop_oneof![0usize..40, 126usize..131], seed in any::<u64>()) {
+    fn blocked_dots_match_naive(n in prop_oneof![0usize..40, 126usize..131], stride in 0usize..20, seed in any::<u64>()) {
         let mut s = seed;
         let mut next = || { s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407); (s >> 33) as i64 };
-        let a: Vec<f32> = (0..n).map(|_| (next() % 2001 - 1000) as f32 / 250.0).collect();
-        let w: Vec<Vec<f32>> = (0..4).map(|_| (0..n).map(|_| (next() % 2001 - 1000) as f32 / 300.0).collect()).collect();
+        let one = |len: usize| [Run { plane: 0, input: 1, weight: 0, len }];
+        let a: Vec<f32> = (0..n + 4 * stride + 1).map(|_| (next() % 2001 - 1000) as f32 / 250.0).collect();
+        let w: Vec<Vec<f32>> = (0..2).map(|_| (0..n).map(|_| (next() % 2001 - 1000) as f32 / 300.0).collect()).collect();
         let wb: Vec<Vec<u8>> = w.iter().map(|r| r.iter().flat_map(|v| v.to_le_bytes()).collect()).collect();
-        let naive: Vec<f64> = w.iter().map(|r| a.iter().zip(r).map(|(&x, &y)| f64::from(x) * f64::from(y)).sum()).collect();
-        let d4 = dot4_f32(&a, [&wb[0], &wb[1], &wb[2], &wb[3]]);
-        for k in 0..4 {
-            let tol = 1e-5 * (1.0 + a.iter().map(|v| f64::from(v.abs())).sum::<f64>());
-            prop_assert!((f64::from(d4[k]) - naive[k]).abs() < tol);
-            prop_assert_eq!(d4[k], dot_f32(&a, &wb[k]));
+        let planes = [&a[..], &[][..], &[][..]];
+        let b = block_f32::<4, 2>(&planes, &one(n), stride, [&wb[0], &wb[1]]);
+        for p in 0..4 {
+            let x = &a[1 + p * stride..1 + p * stride + n];
+            for c in 0..2 {
+                let naive: f64 = x.iter().zip(&w[c]).map(|(&x, &y)| f64::from(x) * f64::from(y)).sum();
+                let tol = 1e-5 * (1.0 + x.iter().map(|v| f64::from(v.abs())).sum::<f64>());
+                prop_assert!((f64::from(b[p][c]) - naive).abs() < tol);
+                // The same bits computed alone.
+                let alone = block_f32::<1, 1>(&planes, &[Run { input: 1 + p * stride, ..one(n)[0] }], 0, [&wb[c]]);
+                prop_assert_eq!(b[p][c].to_bits(), alone[0][0].to_bits());
+            }
         }
-        let m = n & !1;
-        let ai: Vec<i16> = (0..m).map(|_| (next() % 511 - 255) as i16).collect();
-        let wi: Vec<Vec<i16>> = (0..4).map(|_| (0..m).map(|_| (next() % 255 - 127) as i16).collect()).collect();
-        let exact: Vec<i32> = wi.iter().map(|r| ai.iter().zip(r).map(|(&x, &y)| i32::from(x) * i32::from(y)).sum()).collect();
-        prop_assert_eq!(dot4_i16(&ai, [&wi[0], &wi[1], &wi[2], &wi[3]]).to_vec(), exact.clone());
-        prop_assert_eq!(dot_i16(&ai, &wi[3]), exact[3]);
+        let ai: Vec<i16> = (0..n + 4 * stride + 1).map(|_| (next() % 511 - 255) as i16).collect();
+        let wi: Vec<Vec<i16>> = (0..2).map(|_| (0..n).map(|_| (next() % 255 - 127) as i16).collect()).collect();
+        let planes = [&ai[..], &[][..], &[][..]];
+        let b = block_i16::<4, 2>(&planes, &one(n), stride, [&wi[0], &wi[1]]);
+        prop_assert_eq!(b, block_i16_portable::<4, 2>(&planes, &one(n), stride, [&wi[0], &wi[1]]));
+        for p in 0..4 {
+            let x = &ai[1 + p * stride..1 + p * stride + n];
+            for c in 0..2 {
+                let exact: i32 = x.iter().zip(&wi[c]).map(|(&x, &y)| i32::from(x) * i32::from(y)).sum();
+                prop_assert_eq!(b[p][c], exact);
+                prop_assert_eq!(dot_i16(x, &wi[c]), exact);
+            }
+        }
     }
 
     #[test]
@@ -98,20 +112,11 @@ fn values(n: usize, seed: u64) -> Vec<f32> {
         .collect()
 }
 
-/// A layer over `planes` (the kernel's input planes) at one position: its runs gathered into
-/// a patch of `len` values against weight columns from `base`.
-fn at(
-    layer: &F32Layer<'_>,
-    planes: [&[f32]; 3],
-    runs: &kernels::Runs,
-    base: usize,
-    len: usize,
-    cout: usize,
-) -> Vec<f32> {
-    let mut out = vec![0.0f32; padded(cout)];
-    let mut patch = vec![0.0f32; len];
-    runs.gather(&planes, base, &mut patch);
-    layer.position(&patch, base, &mut out);
+/// A layer over `planes` (the kernel's input planes) at one position with runs `runs`.
+fn at(layer: &F32Layer<'_>, planes: [&[f32]; 3], runs: &kernels::Runs, cout: usize) -> Vec<f32> {
+    let cp = padded(cout);
+    let mut out = vec![0.0f32; cp];
+    layer.positions(&planes, runs, 0, 1, &mut out, 0, 0, cp);
     out.truncate(cout);
     out
 }
@@ -161,7 +166,7 @@ fn convolutions_through_runs_match_direct_convolutions() {
             for x in 0..size {
                 let planes = [row(y as isize - 1), row(y as isize), row(y as isize + 1)];
                 let runs = kernels::conv2d_runs(x, size, cp, planes.map(|p| !p.is_empty()));
-                let got = at(&t2, planes, &runs, 0, 9 * cp, cout);
+                let got = at(&t2, planes, &runs, cout);
                 for co in 0..cout {
                     let mut want = f64::from(bias[co]);
                     for ci in 0..cin {
@@ -200,15 +205,7 @@ fn convolutions_through_runs_match_direct_convolutions() {
                         cp,
                         idx.map(|i| i.is_some()),
                     );
-                    let parity = (oz % 2) * 4 + (oy % 2) * 2 + ox % 2;
-                    let got = at(
-                        &tt,
-                        [planes[0], planes[1], &[]],
-                        &runs,
-                        parity * 8 * cp,
-                        8 * cp,
-                        cout,
-                    );
+                    let got = at(&tt, [planes[0], planes[1], &[]], &runs, cout);
                     for co in 0..cout {
                         let mut want = f64::from(bias[co]);
                         for ci in 0..cin {
@@ -256,7 +253,7 @@ fn convolutions_through_runs_match_direct_convolutions() {
             for y in 0..size {
                 for x in 0..size {
                     let runs = kernels::conv3d_runs(y, x, size, cp, planes.map(|p| !p.is_empty()));
-                    let got = at(&t3, planes, &runs, 0, 27 * cp, cout);
+                    let got = at(&t3, planes, &runs, cout);
                     for co in 0..cout {
                         let mut want = f64::from(bias[co]);
                         for ci in 0..cin {

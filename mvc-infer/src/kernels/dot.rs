@@ -1,147 +1,265 @@
-//! The inner loops: dot products of activation runs with weight rows.
+//! The inner loops: register-blocked dot products of `P` output positions times `C` weight
+//! rows over a position's [`Run`]s, read in place from the input planes (no gathered copy).
 //!
-//! - f32: activations `&[f32]`, weights read in place from the blob's little-endian bytes.
-//!   Four lanes of partial sums, summed in a fixed order, so a row gives the same bits whether
-//!   it is computed alone or in a block of four (and on every target: the f32 path is
-//!   bit-identical between host and device).
-//! - int8: activations and staged weights as `i16` (zero points already removed), summed in
-//!   `i32`. On 32-bit Arm over pairs, `acc += a[2i] w[2i] + a[2i+1] w[2i+1]`, a
-//!   single-accumulator loop that LLVM turns into `SMLAD` (two multiply-adds per instruction,
-//!   Cortex-M4); elsewhere as a plain reduction (x86: `pmaddwd`). Integer sums are exact, so
-//!   the loop shape changes no result. Patches always have an even length (channels are
-//!   padded to even).
+//! Position `p` of a block reads every run at `run.input + p * stride` (the caller only forms
+//! blocks of positions whose runs are the same up to that shift: interior positions of an
+//! output row); each row is a whole weight row, read from `run.weight`. Each loaded input
+//! chunk serves `C` rows and each loaded weight chunk `P` positions.
+//!
+//! - f32 ([`block_f32`]): activations `&[f32]`, weights read in place from the blob's
+//!   little-endian bytes. Each (position, row) sums its runs' values in chunks of 8 into 8
+//!   lanes (lane `l` gets value `8 i + l` of each run), a run's last `len % 8` values into one
+//!   scalar in order, then `((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7)) + tail`. The
+//!   block shape only interleaves independent sums, so an output has the same bits whatever
+//!   `P` and `C` are and on every target (no fused multiply-add; LLVM vectorizes the lanes
+//!   as they are written).
+//! - int8 ([`block_i16`]): activations and staged weights as `i16` (zero points removed),
+//!   summed exactly in `i32`, so the loop shape changes no result. On x86-64 the loop is
+//!   written with `pmaddwd` ([`super::x86`]: LLVM does not form it from safe scalar code);
+//!   on 32-bit Arm each (position, row) is one out-of-line loop over 16-bit pairs, the pattern
+//!   LLVM turns into `SMLAD`; elsewhere a plain pair loop.
+
+use super::Run;
 
 #[inline(always)]
-fn w32(b: &[u8], i: usize) -> f32 {
+fn f32_at(b: &[u8], i: usize) -> f32 {
     match b.get(4 * i..4 * i + 4) {
         Some(s) => f32::from_le_bytes([s[0], s[1], s[2], s[3]]),
         None => 0.0,
     }
 }
 
-/// The eight partial sums of `a . w` over whole chunks of 8, folded to four lanes
-/// (`lane l` + `lane l + 4`). Kept out of line and free of the final horizontal sum: seen
-/// together with it (or side by side with other rows), LLVM's SLP vectorizer packs the
-/// lanes with a shuffle per step; alone it emits plain 4-wide loads, multiplies and adds.
+#[inline(always)]
+fn lanes8(b: &[u8; 32]) -> [f32; 8] {
+    core::array::from_fn(|l| {
+        f32::from_le_bytes([b[4 * l], b[4 * l + 1], b[4 * l + 2], b[4 * l + 3]])
+    })
+}
+
+/// The input values of run `r` for each of `P` positions `stride` apart (`None` if one does
+/// not fit its plane).
+#[inline(always)]
+fn inputs<'a, T, const P: usize>(
+    planes: &[&'a [T]; 3],
+    r: &Run,
+    stride: usize,
+) -> Option<[&'a [T]; P]> {
+    let plane = *planes.get(r.plane)?;
+    let mut out: [&[T]; P] = [&[]; P];
+    for (p, o) in out.iter_mut().enumerate() {
+        let at = r.input + p * stride;
+        *o = plane.get(at..at + r.len)?;
+    }
+    Some(out)
+}
+
+/// `out[p][c] = sum over runs of input(p) . row c` for `P` positions `stride` apart and `C`
+/// rows of little-endian f32 weights (see the module docs for the summation order). Runs
+/// outside a plane or a row are skipped. Out of line: inlined into the layer loop, LLVM
+/// assembled the weight lanes with shuffles and spilled the accumulators.
 #[inline(never)]
-fn lanes_f32(a: &[f32], w: &[u8]) -> [f32; 4] {
-    let (mut p, mut q) = ([0.0f32; 4], [0.0f32; 4]);
-    for (x, y) in a.chunks_exact(8).zip(w.chunks_exact(32)) {
-        // In range: the chunks hold exactly 8 values and 32 bytes.
-        for l in 0..4 {
-            p[l] += x[l] * f32::from_le_bytes([y[4 * l], y[4 * l + 1], y[4 * l + 2], y[4 * l + 3]]);
-            q[l] += x[l + 4]
-                * f32::from_le_bytes([y[16 + 4 * l], y[17 + 4 * l], y[18 + 4 * l], y[19 + 4 * l]]);
+pub fn block_f32<const P: usize, const C: usize>(
+    planes: &[&[f32]; 3],
+    runs: &[Run],
+    stride: usize,
+    rows: [&[u8]; C],
+) -> [[f32; C]; P] {
+    let mut s = [[[0.0f32; 8]; C]; P];
+    let mut t = [[0.0f32; C]; P];
+    for r in runs {
+        let Some(a) = inputs::<f32, P>(planes, r, stride) else {
+            continue;
+        };
+        let mut w: [&[u8]; C] = [&[]; C];
+        if w.iter_mut().zip(rows.iter()).any(|(o, row)| {
+            *o = row.get(4 * r.weight..4 * (r.weight + r.len)).unwrap_or(&[]);
+            o.len() != 4 * r.len
+        }) {
+            continue;
+        }
+        let n = r.len / 8;
+        let a8: [&[[f32; 8]]; P] = a.map(|x| x.as_chunks::<8>().0);
+        let w8: [&[[u8; 32]]; C] = w.map(|x| x.as_chunks::<32>().0);
+        if a8.iter().any(|x| x.len() != n) || w8.iter().any(|x| x.len() != n) {
+            continue;
+        }
+        for i in 0..n {
+            let wv: [[f32; 8]; C] = core::array::from_fn(|c| lanes8(&w8[c][i]));
+            for p in 0..P {
+                let x = a8[p][i];
+                for c in 0..C {
+                    for l in 0..8 {
+                        s[p][c][l] += x[l] * wv[c][l];
+                    }
+                }
+            }
+        }
+        for k in 8 * n..r.len {
+            for p in 0..P {
+                let x = a[p].get(k).copied().unwrap_or(0.0);
+                for c in 0..C {
+                    t[p][c] += x * f32_at(w[c], k);
+                }
+            }
         }
     }
-    core::array::from_fn(|l| p[l] + q[l])
+    core::array::from_fn(|p| {
+        core::array::from_fn(|c| {
+            let v = &s[p][c];
+            (((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]))) + t[p][c]
+        })
+    })
 }
 
-/// `sum_i a[i] * w[i]` with `w` as little-endian f32 bytes (`4 a.len()` of them; missing
-/// weights read as 0): eight partial sums, added in a fixed order, then the tail.
-#[inline]
-pub fn dot_f32(a: &[f32], w: &[u8]) -> f32 {
-    let n = a.len() / 8 * 8;
-    let (head, tail) = a.split_at(n);
-    let v = lanes_f32(head, w.get(..4 * n).unwrap_or(&[]));
-    let mut s = (v[0] + v[1]) + (v[2] + v[3]);
-    for (i, &x) in tail.iter().enumerate() {
-        s += x * w32(w, n + i);
-    }
-    s
-}
-
-/// Four rows: `[dot_f32(a, w[0]), ..., dot_f32(a, w[3])]`. (Fusing the rows into one loop
-/// lets LLVM's SLP vectorizer pack lanes across rows, with a transpose per step: slower.)
-#[inline]
-pub fn dot4_f32(a: &[f32], w: [&[u8]; 4]) -> [f32; 4] {
-    w.map(|r| dot_f32(a, r))
-}
-
-/// `sum_i a[i] * w[i]` in `i32` (wrapping; the parser bounds reductions so that it never
-/// wraps). Extra values of the longer slice are ignored.
+/// `sum_i a[i] * w[i]` in `i32` over the common length (wrapping; the parser bounds
+/// reductions so that it never wraps).
 ///
 /// On 32-bit Arm the loop is written over 16-bit pairs into one accumulator, the pattern
-/// LLVM turns into `SMLAD` (two multiply-adds per instruction); elsewhere as a plain
-/// reduction, which x86 vectorizes with `pmaddwd`. On Arm it is never inlined: inlined side
-/// by side for several rows, the shared activation loads would defeat the SMLAD pattern.
+/// LLVM turns into `SMLAD` (two multiply-adds per instruction), and kept out of line:
+/// inlined next to other rows, the shared loads defeat the pattern.
 #[cfg_attr(target_arch = "arm", inline(never))]
 #[cfg_attr(not(target_arch = "arm"), inline)]
 pub fn dot_i16(a: &[i16], w: &[i16]) -> i32 {
     let mut acc = 0i32;
-    #[cfg(target_arch = "arm")]
-    {
-        // One accumulator over pairs: LLVM unrolls it by four, one SMLAD per two products
-        // (more accumulators spill registers on Cortex-M4).
-        for (x, y) in a.chunks_exact(2).zip(w.chunks_exact(2)) {
-            let p = i32::from(x[0]) * i32::from(y[0]) + i32::from(x[1]) * i32::from(y[1]);
-            acc = acc.wrapping_add(p);
-        }
-        if a.len() % 2 == 1 && w.len() >= a.len() {
-            if let (Some(&x), Some(&y)) = (a.last(), w.get(a.len() - 1)) {
-                acc = acc.wrapping_add(i32::from(x) * i32::from(y));
-            }
-        }
+    for (x, y) in a.chunks_exact(2).zip(w.chunks_exact(2)) {
+        let p = i32::from(x[0]) * i32::from(y[0]) + i32::from(x[1]) * i32::from(y[1]);
+        acc = acc.wrapping_add(p);
     }
-    #[cfg(not(target_arch = "arm"))]
-    {
-        for (&x, &y) in a.iter().zip(w.iter()) {
+    let n = a.len().min(w.len());
+    if n % 2 == 1 {
+        if let (Some(&x), Some(&y)) = (a.get(n - 1), w.get(n - 1)) {
             acc = acc.wrapping_add(i32::from(x) * i32::from(y));
         }
     }
     acc
 }
 
-/// Four rows: `[dot_i16(a, w[0]), ..., dot_i16(a, w[3])]`. (Blocking the rows to share the
-/// activation loads defeats both LLVM patterns above, so each row is its own loop.)
-#[inline]
-pub fn dot4_i16(a: &[i16], w: [&[i16]; 4]) -> [i32; 4] {
-    w.map(|r| dot_i16(a, r))
+/// The portable int8 block: each (position, row) one [`dot_i16`] per run.
+#[inline(always)]
+pub fn block_i16_portable<const P: usize, const C: usize>(
+    planes: &[&[i16]; 3],
+    runs: &[Run],
+    stride: usize,
+    rows: [&[i16]; C],
+) -> [[i32; C]; P] {
+    let mut s = [[0i32; C]; P];
+    for r in runs {
+        let Some(a) = inputs::<i16, P>(planes, r, stride) else {
+            continue;
+        };
+        for c in 0..C {
+            let Some(w) = rows[c].get(r.weight..r.weight + r.len) else {
+                continue;
+            };
+            for p in 0..P {
+                s[p][c] = s[p][c].wrapping_add(dot_i16(a[p], w));
+            }
+        }
+    }
+    s
+}
+
+/// `out[p][c] = sum over runs of input(p) . row c`, exactly, in `i32` (wrapping), for `P`
+/// positions `stride` apart and `C` rows of staged `i16` weights. Runs outside a plane or a
+/// row are skipped.
+#[inline(always)]
+pub fn block_i16<const P: usize, const C: usize>(
+    planes: &[&[i16]; 3],
+    runs: &[Run],
+    stride: usize,
+    rows: [&[i16]; C],
+) -> [[i32; C]; P] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        super::x86::block_i16::<P, C>(planes, runs, stride, rows)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        block_i16_portable::<P, C>(planes, runs, stride, rows)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    fn runs_over(n: usize) -> [Run; 2] {
+        // Two runs: the first `n / 2` values, then the rest, read at different offsets.
+        let h = n / 2;
+        [
+            Run {
+                plane: 0,
+                input: 0,
+                weight: 0,
+                len: h,
+            },
+            Run {
+                plane: 1,
+                input: 3,
+                weight: h,
+                len: n - h,
+            },
+        ]
+    }
+
     #[test]
-    fn blocked_equals_single() {
-        for n in [0usize, 1, 2, 3, 4, 5, 15, 16, 17, 64, 130] {
-            let a: std::vec::Vec<f32> = (0..n).map(|i| (i as f32 * 0.37).sin()).collect();
-            let rows: std::vec::Vec<std::vec::Vec<u8>> = (0..4)
+    fn blocks_equal_single_positions_and_naive_sums() {
+        for n in [0usize, 1, 2, 3, 4, 5, 12, 15, 16, 17, 24, 33, 64, 130] {
+            let stride = 5;
+            let p0: std::vec::Vec<f32> = (0..n + 20).map(|i| (i as f32 * 0.37).sin()).collect();
+            let p1: std::vec::Vec<f32> = (0..n + 20).map(|i| (i as f32 * 0.21).cos()).collect();
+            let rows: std::vec::Vec<std::vec::Vec<u8>> = (0..2)
                 .map(|k| {
                     (0..n)
                         .flat_map(|i| ((i * 7 + k) as f32 * 0.11).cos().to_le_bytes())
                         .collect()
                 })
                 .collect();
-            let w = [&rows[0][..], &rows[1][..], &rows[2][..], &rows[3][..]];
-            let single = w.map(|r| dot_f32(&a, r));
-            assert_eq!(dot4_f32(&a, w), single, "n {n}");
-            let naive: f64 = (0..n)
-                .map(|i| f64::from(a[i]) * f64::from(((i * 7) as f32 * 0.11).cos()))
-                .sum();
-            assert!((f64::from(single[0]) - naive).abs() < 1e-4);
+            let runs = runs_over(n);
+            let planes = [&p0[..], &p1[..], &[][..]];
+            let w = [&rows[0][..], &rows[1][..]];
+            let b = block_f32::<4, 2>(&planes, &runs, stride, w);
+            for p in 0..4 {
+                let shifted = runs.map(|r| Run {
+                    input: r.input + p * stride,
+                    ..r
+                });
+                let single = block_f32::<1, 1>(&planes, &shifted, 0, [w[1]]);
+                assert_eq!(b[p][1], single[0][0], "n {n} p {p}");
+                let naive: f64 = shifted
+                    .iter()
+                    .flat_map(|r| {
+                        let pl = planes[r.plane];
+                        (0..r.len).map(move |k| (pl[r.input + k], r.weight + k))
+                    })
+                    .map(|(x, k)| f64::from(x) * f64::from(f32_at(w[1], k)))
+                    .sum();
+                assert!((f64::from(b[p][1]) - naive).abs() < 1e-4, "n {n}");
+            }
 
-            let ai: std::vec::Vec<i16> = (0..n & !1).map(|i| (i as i16 * 37) % 255 - 127).collect();
-            let wi: std::vec::Vec<std::vec::Vec<i16>> = (0..4)
-                .map(|k| {
-                    (0..n & !1)
-                        .map(|i| ((i * 13 + k) as i16 % 255) - 127)
-                        .collect()
-                })
+            let q0: std::vec::Vec<i16> = (0..n + 20).map(|i| (i as i16 * 37) % 255 - 127).collect();
+            let q1: std::vec::Vec<i16> = (0..n + 20).map(|i| (i as i16 * 11) % 511 - 255).collect();
+            let wi: std::vec::Vec<std::vec::Vec<i16>> = (0..3)
+                .map(|k| (0..n).map(|i| ((i * 13 + k) as i16 % 255) - 127).collect())
                 .collect();
-            let wr = [&wi[0][..], &wi[1][..], &wi[2][..], &wi[3][..]];
-            let exact: std::vec::Vec<i32> = wr
-                .iter()
-                .map(|r| {
-                    ai.iter()
-                        .zip(r.iter())
-                        .map(|(&x, &y)| i32::from(x) * i32::from(y))
-                        .sum()
-                })
-                .collect();
-            assert_eq!(dot4_i16(&ai, wr).to_vec(), exact);
-            assert_eq!(dot_i16(&ai, wr[2]), exact[2]);
+            let planes = [&q0[..], &q1[..], &[][..]];
+            let w = [&wi[0][..], &wi[1][..], &wi[2][..]];
+            let b = block_i16::<4, 3>(&planes, &runs, stride, w);
+            let portable = block_i16_portable::<4, 3>(&planes, &runs, stride, w);
+            assert_eq!(b, portable);
+            for p in 0..4 {
+                for c in 0..3 {
+                    let exact: i32 = runs
+                        .iter()
+                        .flat_map(|r| (0..r.len).map(move |k| (r, k)))
+                        .map(|(r, k)| {
+                            i32::from(planes[r.plane][r.input + p * stride + k])
+                                * i32::from(w[c][r.weight + k])
+                        })
+                        .sum();
+                    assert_eq!(b[p][c], exact, "n {n} p {p} c {c}");
+                }
+            }
         }
     }
 }

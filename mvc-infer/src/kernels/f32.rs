@@ -5,7 +5,8 @@
 //! points apply the output function ([`output`]) after an observer has seen it, so the f32
 //! and int8 paths expose the same quantity per layer.
 
-use super::dot::{dot_f32, dot4_f32};
+use super::dot::block_f32;
+use super::{BLOCK_F32, ROWS, Runs};
 use crate::arch::{Activation, LEAKY_SLOPE};
 use crate::model::Tensor;
 
@@ -50,41 +51,85 @@ pub fn output(activation: Activation, x: f32) -> f32 {
 }
 
 impl F32Layer<'_> {
-    /// Computes every output channel of one position from its patch (the reduction's input
-    /// values, against weight columns `offset..offset + patch.len()`) into `out` (padding
-    /// channels set to 0).
-    pub fn position(&self, patch: &[f32], offset: usize, out: &mut [f32]) {
+    /// Computes every output channel of `n` positions (at most [`BLOCK_F32`]) whose runs are
+    /// `runs` shifted by `p * stride` for position `p`, writing position `p`'s channels at
+    /// `out[(o0 + p * ostride) * cp..][..cp]` (padding channels set to 0).
+    #[allow(clippy::too_many_arguments)]
+    pub fn positions(
+        &self,
+        planes: &[&[f32]; 3],
+        runs: &Runs,
+        stride: usize,
+        n: usize,
+        out: &mut [f32],
+        o0: usize,
+        ostride: usize,
+        cp: usize,
+    ) {
+        if n == BLOCK_F32 {
+            self.block::<BLOCK_F32>(planes, runs, stride, out, o0, ostride, cp);
+        } else {
+            for p in 0..n.min(BLOCK_F32) {
+                let shifted = runs.shifted(p * stride);
+                self.block::<1>(planes, &shifted, 0, out, o0 + p * ostride, 0, cp);
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn block<const P: usize>(
+        &self,
+        planes: &[&[f32]; 3],
+        runs: &Runs,
+        stride: usize,
+        out: &mut [f32],
+        o0: usize,
+        ostride: usize,
+        cp: usize,
+    ) {
         let rows = self.weight.rows;
-        let w = |r: usize| {
-            let row = self.weight.row(r.min(rows.saturating_sub(1)));
-            row.get(4 * offset..).unwrap_or(&[])
-        };
+        let runs = runs.as_slice();
         let mut r = 0;
         while r < rows {
-            let n = (rows - r).min(4);
-            let d = if n == 4 {
-                dot4_f32(patch, [w(r), w(r + 1), w(r + 2), w(r + 3)])
+            let c = (rows - r).min(ROWS);
+            let mut d = [[0.0f32; ROWS]; P];
+            if c == ROWS {
+                d = block_f32::<P, ROWS>(
+                    planes,
+                    runs,
+                    stride,
+                    [0, 1].map(|k| self.weight.row(r + k)),
+                );
             } else {
-                let mut d = [0.0f32; 4];
-                for (k, v) in d.iter_mut().enumerate().take(n) {
-                    *v = dot_f32(patch, w(r + k));
-                }
-                d
-            };
-            for (k, &s) in d.iter().enumerate().take(n) {
-                if let Some(o) = out.get_mut(r + k) {
-                    let s = self.bias.f32_at(r + k) + s;
-                    *o = if self.final_layer {
-                        s
-                    } else {
-                        hidden(self.activation, s)
-                    };
+                let one = block_f32::<P, 1>(planes, runs, stride, [self.weight.row(r)]);
+                for (dp, o) in d.iter_mut().zip(one.iter()) {
+                    dp[0] = o[0];
                 }
             }
-            r += n;
+            for (p, dp) in d.iter().enumerate() {
+                let at = (o0 + p * ostride) * cp;
+                let Some(o) = out.get_mut(at..at + cp) else {
+                    continue;
+                };
+                for (k, &v) in dp.iter().enumerate().take(c) {
+                    if let Some(o) = o.get_mut(r + k) {
+                        let s = self.bias.f32_at(r + k) + v;
+                        *o = if self.final_layer {
+                            s
+                        } else {
+                            hidden(self.activation, s)
+                        };
+                    }
+                }
+            }
+            r += c;
         }
-        for o in out.iter_mut().skip(rows) {
-            *o = 0.0;
+        for p in 0..P {
+            let at = (o0 + p * ostride) * cp;
+            if let Some(o) = out.get_mut(at..at + cp) {
+                o.iter_mut().skip(rows).for_each(|v| *v = 0.0);
+            }
         }
     }
 }

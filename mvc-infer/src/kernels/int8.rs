@@ -10,7 +10,8 @@
 //! writes `clamp(round(acc M_c / 2^n_c), -32768, 32767)`, the input of its table
 //! ([`super::lut`]).
 
-use super::dot::{dot_i16, dot4_i16};
+use super::dot::block_i16;
+use super::{BLOCK_I16, ROWS, Runs};
 use crate::arch::Activation;
 use crate::model::Tensor;
 
@@ -92,38 +93,81 @@ pub struct Int8Layer<'a, 's> {
 }
 
 impl Int8Layer<'_, '_> {
-    /// Computes channels `r0..r1` of one position from its patch (against weight columns
-    /// `offset..offset + patch.len()`) into `out` (and zeroes the padding channels when the
+    /// Computes channels `r0..r1` of `n` positions (at most [`BLOCK_I16`]) whose runs are `runs`
+    /// shifted by `p * stride` for position `p`, writing position `p`'s channels at
+    /// `out[(o0 + p * ostride) * cp..][..cp]` (and zeroing its padding channels when the
     /// block holds the last row).
-    pub fn position(&self, patch: &[i16], offset: usize, out: &mut [i16]) {
+    #[allow(clippy::too_many_arguments)]
+    pub fn positions(
+        &self,
+        planes: &[&[i16]; 3],
+        runs: &Runs,
+        stride: usize,
+        n: usize,
+        out: &mut [i16],
+        o0: usize,
+        ostride: usize,
+        cp: usize,
+    ) {
+        if n == BLOCK_I16 {
+            self.block::<BLOCK_I16>(planes, runs, stride, out, o0, ostride, cp);
+        } else {
+            for p in 0..n.min(BLOCK_I16) {
+                let shifted = runs.shifted(p * stride);
+                self.block::<1>(planes, &shifted, 0, out, o0 + p * ostride, 0, cp);
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn block<const P: usize>(
+        &self,
+        planes: &[&[i16]; 3],
+        runs: &Runs,
+        stride: usize,
+        out: &mut [i16],
+        o0: usize,
+        ostride: usize,
+        cp: usize,
+    ) {
         let red = self.reduction;
-        let len = patch.len();
         let row = |r: usize| {
-            let at = (r - self.r0) * red + offset;
-            self.staged.get(at..at + len).unwrap_or(&[])
+            let at = (r - self.r0) * red;
+            self.staged.get(at..at + red).unwrap_or(&[])
         };
+        let runs = runs.as_slice();
         let mut r = self.r0;
         while r < self.r1 {
-            let n = (self.r1 - r).min(4);
-            let d = if n == 4 {
-                dot4_i16(patch, [row(r), row(r + 1), row(r + 2), row(r + 3)])
+            let c = (self.r1 - r).min(ROWS);
+            let mut d = [[0i32; ROWS]; P];
+            if c == ROWS {
+                d = block_i16::<P, ROWS>(planes, runs, stride, [0, 1].map(|k| row(r + k)));
             } else {
-                let mut d = [0i32; 4];
-                for (k, v) in d.iter_mut().enumerate().take(n) {
-                    *v = dot_i16(patch, row(r + k));
-                }
-                d
-            };
-            for (k, &s) in d.iter().enumerate().take(n) {
-                if let Some(o) = out.get_mut(r + k) {
-                    *o = self.requant.apply(r + k, s);
+                let one = block_i16::<P, 1>(planes, runs, stride, [row(r)]);
+                for (dp, o) in d.iter_mut().zip(one.iter()) {
+                    dp[0] = o[0];
                 }
             }
-            r += n;
+            for (p, dp) in d.iter().enumerate() {
+                let at = (o0 + p * ostride) * cp;
+                let Some(o) = out.get_mut(at..at + cp) else {
+                    continue;
+                };
+                for (k, &v) in dp.iter().enumerate().take(c) {
+                    if let Some(o) = o.get_mut(r + k) {
+                        *o = self.requant.apply(r + k, v);
+                    }
+                }
+            }
+            r += c;
         }
         if self.r1 >= self.rows {
-            for o in out.iter_mut().skip(self.rows) {
-                *o = 0;
+            for p in 0..P {
+                let at = (o0 + p * ostride) * cp;
+                if let Some(o) = out.get_mut(at..at + cp) {
+                    o.iter_mut().skip(self.rows).for_each(|v| *v = 0);
+                }
             }
         }
     }

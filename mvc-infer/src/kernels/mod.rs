@@ -6,15 +6,31 @@
 //! through a ring of slices ([`crate::arena`]). For one output position the reduction is a
 //! handful of contiguous [`Run`]s: the input values of one tap row (`dx` taps times all
 //! channels are adjacent in channels-last order) against the matching stretch of the weight
-//! row. [`Runs::gather`] copies them into one contiguous patch (zero where a tap falls
-//! outside the input), so each output channel is a single long dot product. The microkernels
-//! in [`dot`] reduce patches; [`f32`](mod@f32) and [`int8`] add the bias, the
-//! requantization and the activation; [`lut`] reads the int8 path's output nonlinearities.
+//! row. Interior positions of an output row have the same runs shifted by the input channel
+//! count, so they are computed [`BLOCK`] at a time, [`ROWS`] output channels at a time, by
+//! the register-blocked microkernels in [`dot`], reading the planes in place; border
+//! positions one at a time. [`f32`](mod@f32) and [`int8`] add the bias, the requantization
+//! and the activation; [`lut`] reads the int8 path's output nonlinearities.
 
 pub mod dot;
 pub mod f32;
 pub mod int8;
 pub mod lut;
+#[cfg(target_arch = "x86_64")]
+mod x86;
+
+/// Output positions the f32 microkernel computes together (each loaded weight serves them
+/// all): 2 x [`ROWS`] x 8 lanes fill the 16 SSE registers' accumulator budget; with AVX (16
+/// registers of 8 lanes) 4. Only the speed depends on it, never a result.
+#[cfg(not(target_feature = "avx"))]
+pub const BLOCK_F32: usize = 2;
+/// Output positions the f32 microkernel computes together (see the SSE variant).
+#[cfg(target_feature = "avx")]
+pub const BLOCK_F32: usize = 4;
+/// Output positions the int8 microkernel computes together.
+pub const BLOCK_I16: usize = 4;
+/// Output channels (weight rows) computed together (each loaded input serves them all).
+pub const ROWS: usize = 2;
 
 /// Most runs one output position reduces (a 3x3x3 convolution: one per `(dz, dy)`).
 pub const MAX_RUNS: usize = 9;
@@ -52,25 +68,26 @@ impl Runs {
         self.runs.get(..self.count).unwrap_or(&[])
     }
 
-    /// Copies the runs' input values into `patch` (`patch[run.weight - base..]`), zero
-    /// elsewhere: the position's whole reduction as one contiguous vector, to be multiplied
-    /// with weight row columns `base..base + patch.len()`.
-    pub fn gather<T: Copy + Default>(&self, planes: &[&[T]; 3], base: usize, patch: &mut [T]) {
-        // Runs never overlap, so they cover the patch exactly when their lengths add up to it
-        // (every interior position): only border positions need zeroing.
-        let covered: usize = self.as_slice().iter().map(|r| r.len).sum();
-        if covered != patch.len() {
-            patch.iter_mut().for_each(|v| *v = T::default());
+    /// The same runs with every input offset moved by `by`.
+    pub fn shifted(&self, by: usize) -> Runs {
+        let mut r = *self;
+        let n = r.count;
+        for run in r.runs.iter_mut().take(n) {
+            run.input += by;
         }
-        for run in self.as_slice() {
-            let src = planes
-                .get(run.plane)
-                .and_then(|p| p.get(run.input..run.input + run.len));
-            let at = run.weight.wrapping_sub(base);
-            if let (Some(src), Some(dst)) = (src, patch.get_mut(at..at.wrapping_add(run.len))) {
-                dst.copy_from_slice(src);
-            }
-        }
+        r
+    }
+
+    /// Whether `other` is these runs with every input offset moved by `by` (two positions
+    /// of an output row that can share a block).
+    pub fn is_shift_of(&self, other: &Runs, by: usize) -> bool {
+        self.count == other.count
+            && self.as_slice().iter().zip(other.as_slice()).all(|(a, b)| {
+                *a == Run {
+                    input: b.input + by,
+                    ..*b
+                }
+            })
     }
 
     /// One run over a whole dense input.

@@ -1,0 +1,205 @@
+//! The int8 block on x86-64 with `pmaddwd` (`_mm_madd_epi16`: eight 16-bit products summed
+//! in pairs into four 32-bit lanes), and `vpmaddwd` on 256-bit vectors when the build
+//! enables AVX2 (`-C target-cpu=x86-64-v3`).
+//!
+//! Why intrinsics: LLVM does not form `pmaddwd` from safe scalar code for a register-blocked
+//! loop (it widens to 32 bits and multiplies with `pmulld`, or zero-interleaves), and the
+//! blocked `pmaddwd` loop measured 33 GMAC/s against 9.5 for the best scalar formulation on
+//! this machine's default target (docs/INFERENCE.md). Integer sums are exact, so the result
+//! is the same as [`super::dot::block_i16_portable`]'s on every target.
+//!
+//! Why `unsafe`: calling a `#[target_feature]` function is `unsafe` unless the caller has
+//! the feature in its own attribute; the feature being enabled for the whole build does not
+//! count. Each call below is compiled only under `cfg(target_feature = ...)` for the feature
+//! it enables, so the CPU running the code has it. No pointer is dereferenced: vectors are
+//! built from checked slices with `_mm_set_epi16` (which LLVM folds into one load).
+#![allow(unsafe_code)]
+
+use super::Run;
+use core::arch::x86_64::{
+    __m128i, _mm_add_epi32, _mm_cvtsi128_si32, _mm_madd_epi16, _mm_set_epi16, _mm_setzero_si128,
+    _mm_shuffle_epi32,
+};
+
+#[target_feature(enable = "sse2")]
+#[inline]
+fn load8(x: &[i16; 8]) -> __m128i {
+    _mm_set_epi16(x[7], x[6], x[5], x[4], x[3], x[2], x[1], x[0])
+}
+
+#[target_feature(enable = "sse2")]
+#[inline]
+fn hsum(v: __m128i) -> i32 {
+    let v = _mm_add_epi32(v, _mm_shuffle_epi32::<0b01_00_11_10>(v));
+    let v = _mm_add_epi32(v, _mm_shuffle_epi32::<0b10_11_00_01>(v));
+    _mm_cvtsi128_si32(v)
+}
+
+/// The run's inputs for `P` positions and weights for `C` rows, or `None` if one is out of
+/// range.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn operands<'a, const P: usize, const C: usize>(
+    planes: &[&'a [i16]; 3],
+    r: &Run,
+    stride: usize,
+    rows: &[&'a [i16]; C],
+) -> Option<([&'a [i16]; P], [&'a [i16]; C])> {
+    let plane = *planes.get(r.plane)?;
+    let mut a: [&[i16]; P] = [&[]; P];
+    for (p, o) in a.iter_mut().enumerate() {
+        let at = r.input + p * stride;
+        *o = plane.get(at..at + r.len)?;
+    }
+    let mut w: [&[i16]; C] = [&[]; C];
+    for (o, row) in w.iter_mut().zip(rows.iter()) {
+        *o = row.get(r.weight..r.weight + r.len)?;
+    }
+    Some((a, w))
+}
+
+/// The scalar tail of a run, values `from..`.
+#[inline(always)]
+fn tail<const P: usize, const C: usize>(
+    a: &[&[i16]; P],
+    w: &[&[i16]; C],
+    from: usize,
+    t: &mut [[i32; C]; P],
+) {
+    for p in 0..P {
+        for c in 0..C {
+            let (x, y) = (
+                a[p].get(from..).unwrap_or(&[]),
+                w[c].get(from..).unwrap_or(&[]),
+            );
+            for (&u, &v) in x.iter().zip(y.iter()) {
+                t[p][c] = t[p][c].wrapping_add(i32::from(u) * i32::from(v));
+            }
+        }
+    }
+}
+
+#[cfg(not(target_feature = "avx2"))]
+#[target_feature(enable = "sse2")]
+fn block_sse2<const P: usize, const C: usize>(
+    planes: &[&[i16]; 3],
+    runs: &[Run],
+    stride: usize,
+    rows: [&[i16]; C],
+) -> [[i32; C]; P] {
+    let mut s = [[_mm_setzero_si128(); C]; P];
+    let mut t = [[0i32; C]; P];
+    for r in runs {
+        let Some((a, w)) = operands::<P, C>(planes, r, stride, &rows) else {
+            continue;
+        };
+        let n = r.len / 8;
+        let a8: [&[[i16; 8]]; P] = a.map(|x| x.as_chunks::<8>().0);
+        let w8: [&[[i16; 8]]; C] = w.map(|x| x.as_chunks::<8>().0);
+        if a8.iter().any(|x| x.len() != n) || w8.iter().any(|x| x.len() != n) {
+            continue;
+        }
+        for i in 0..n {
+            let wv: [__m128i; C] = core::array::from_fn(|c| load8(&w8[c][i]));
+            for p in 0..P {
+                let x = load8(&a8[p][i]);
+                for c in 0..C {
+                    s[p][c] = _mm_add_epi32(s[p][c], _mm_madd_epi16(x, wv[c]));
+                }
+            }
+        }
+        tail(&a, &w, 8 * n, &mut t);
+    }
+    core::array::from_fn(|p| core::array::from_fn(|c| hsum(s[p][c]).wrapping_add(t[p][c])))
+}
+
+#[cfg(target_feature = "avx2")]
+#[target_feature(enable = "avx2")]
+fn block_avx2<const P: usize, const C: usize>(
+    planes: &[&[i16]; 3],
+    runs: &[Run],
+    stride: usize,
+    rows: [&[i16]; C],
+) -> [[i32; C]; P] {
+    use core::arch::x86_64::{
+        __m256i, _mm256_add_epi32, _mm256_castsi256_si128, _mm256_extracti128_si256,
+        _mm256_madd_epi16, _mm256_set_m128i, _mm256_setzero_si256,
+    };
+    let load16 = |x: &[i16; 16]| -> __m256i {
+        let (lo, hi) = x.split_at(8);
+        match (<&[i16; 8]>::try_from(lo), <&[i16; 8]>::try_from(hi)) {
+            (Ok(lo), Ok(hi)) => _mm256_set_m128i(load8(hi), load8(lo)),
+            _ => _mm256_setzero_si256(),
+        }
+    };
+    let mut s = [[_mm256_setzero_si256(); C]; P];
+    let mut h = [[_mm_setzero_si128(); C]; P];
+    let mut t = [[0i32; C]; P];
+    for r in runs {
+        let Some((a, w)) = operands::<P, C>(planes, r, stride, &rows) else {
+            continue;
+        };
+        let n = r.len / 16;
+        let a16: [&[[i16; 16]]; P] = a.map(|x| x.as_chunks::<16>().0);
+        let w16: [&[[i16; 16]]; C] = w.map(|x| x.as_chunks::<16>().0);
+        if a16.iter().any(|x| x.len() != n) || w16.iter().any(|x| x.len() != n) {
+            continue;
+        }
+        for i in 0..n {
+            let wv: [__m256i; C] = core::array::from_fn(|c| load16(&w16[c][i]));
+            for p in 0..P {
+                let x = load16(&a16[p][i]);
+                for c in 0..C {
+                    s[p][c] = _mm256_add_epi32(s[p][c], _mm256_madd_epi16(x, wv[c]));
+                }
+            }
+        }
+        let mut done = 16 * n;
+        if r.len - done >= 8 {
+            let a8: [Option<&[i16; 8]>; P] =
+                a.map(|x| x.get(done..done + 8).and_then(|s| s.try_into().ok()));
+            let w8: [Option<&[i16; 8]>; C] =
+                w.map(|x| x.get(done..done + 8).and_then(|s| s.try_into().ok()));
+            for p in 0..P {
+                for c in 0..C {
+                    if let (Some(x), Some(y)) = (a8[p], w8[c]) {
+                        h[p][c] = _mm_add_epi32(h[p][c], _mm_madd_epi16(load8(x), load8(y)));
+                    }
+                }
+            }
+            done += 8;
+        }
+        tail(&a, &w, done, &mut t);
+    }
+    core::array::from_fn(|p| {
+        core::array::from_fn(|c| {
+            let v = s[p][c];
+            let v = _mm_add_epi32(
+                _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v)),
+                h[p][c],
+            );
+            hsum(v).wrapping_add(t[p][c])
+        })
+    })
+}
+
+/// [`super::dot::block_i16`] on x86-64.
+#[inline(always)]
+pub fn block_i16<const P: usize, const C: usize>(
+    planes: &[&[i16]; 3],
+    runs: &[Run],
+    stride: usize,
+    rows: [&[i16]; C],
+) -> [[i32; C]; P] {
+    #[cfg(target_feature = "avx2")]
+    {
+        // Safety: compiled only when the whole build enables AVX2 (the cfg above), so the
+        // CPU executing this has it.
+        unsafe { block_avx2::<P, C>(planes, runs, stride, rows) }
+    }
+    #[cfg(not(target_feature = "avx2"))]
+    {
+        // Safety: SSE2 is part of the x86-64 baseline, enabled in every x86-64 build.
+        unsafe { block_sse2::<P, C>(planes, runs, stride, rows) }
+    }
+}
