@@ -235,12 +235,12 @@ fn output_row<'a, E: Exec<'a>>(
     while i < count {
         let r = runs_of(i);
         let b_len = E::BLOCK;
-        let n = if i + b_len <= count && runs_of(i + b_len - 1).is_shift_of(&r, (b_len - 1) * stride)
-        {
-            b_len
-        } else {
-            1
-        };
+        let n =
+            if i + b_len <= count && runs_of(i + b_len - 1).is_shift_of(&r, (b_len - 1) * stride) {
+                b_len
+            } else {
+                1
+            };
         e.positions(
             b,
             stage,

@@ -126,10 +126,10 @@ pub fn dot_i16(a: &[i16], w: &[i16]) -> i32 {
         acc = acc.wrapping_add(p);
     }
     let n = a.len().min(w.len());
-    if n % 2 == 1 {
-        if let (Some(&x), Some(&y)) = (a.get(n - 1), w.get(n - 1)) {
-            acc = acc.wrapping_add(i32::from(x) * i32::from(y));
-        }
+    if n % 2 == 1
+        && let (Some(&x), Some(&y)) = (a.get(n - 1), w.get(n - 1))
+    {
+        acc = acc.wrapping_add(i32::from(x) * i32::from(y));
     }
     acc
 }
@@ -219,13 +219,13 @@ mod tests {
             let planes = [&p0[..], &p1[..], &[][..]];
             let w = [&rows[0][..], &rows[1][..]];
             let b = block_f32::<4, 2>(&planes, &runs, stride, w);
-            for p in 0..4 {
+            for (p, bp) in b.iter().enumerate() {
                 let shifted = runs.map(|r| Run {
                     input: r.input + p * stride,
                     ..r
                 });
                 let single = block_f32::<1, 1>(&planes, &shifted, 0, [w[1]]);
-                assert_eq!(b[p][1], single[0][0], "n {n} p {p}");
+                assert_eq!(bp[1], single[0][0], "n {n} p {p}");
                 let naive: f64 = shifted
                     .iter()
                     .flat_map(|r| {
@@ -234,7 +234,7 @@ mod tests {
                     })
                     .map(|(x, k)| f64::from(x) * f64::from(f32_at(w[1], k)))
                     .sum();
-                assert!((f64::from(b[p][1]) - naive).abs() < 1e-4, "n {n}");
+                assert!((f64::from(bp[1]) - naive).abs() < 1e-4, "n {n}");
             }
 
             let q0: std::vec::Vec<i16> = (0..n + 20).map(|i| (i as i16 * 37) % 255 - 127).collect();
