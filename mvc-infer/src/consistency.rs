@@ -409,7 +409,9 @@ fn sweep<const GRAD: bool>(
                 let Some(cell) = rec.cell else {
                     continue;
                 };
-                scatter(grid, &cell, d_occ, grid_grad);
+                if !grid_grad.is_empty() {
+                    scatter(grid, &cell, d_occ, grid_grad);
+                }
                 let g = rec.dg * (d_occ * scale);
                 g_sum += g;
                 gd_sum += g * d;
@@ -495,18 +497,41 @@ pub fn loss_and_gradient(
     check_view(view)?;
     check_len(grid_grad.len(), grid.values().len(), Input::GridGradient)?;
     let totals = sweep::<true>(grid, view, settings, grid_grad);
+    Ok(pose_gradient(view, totals))
+}
+
+/// The consistency loss of one view and its gradient with respect to the pose only: the same
+/// values as [`loss_and_gradient`] without the `G^3` occupancy gradient buffer (what pose
+/// refinement needs, in a quarter of the memory on a device).
+///
+/// # Errors
+/// As [`loss`].
+pub fn loss_and_pose_gradient(
+    grid: &Grid<'_>,
+    view: &View<'_>,
+    settings: &RaySettings<'_>,
+) -> Result<(f32, PoseGradient), Error> {
+    check_view(view)?;
+    Ok(pose_gradient(
+        view,
+        sweep::<true>(grid, view, settings, &mut []),
+    ))
+}
+
+/// The loss and pose gradient from a gradient sweep's totals.
+fn pose_gradient(view: &View<'_>, totals: Totals) -> (f32, PoseGradient) {
     let r = view.pose.rotation.to_matrix();
     let t = view.pose.translation;
     // dL/dR = sum_i g_i (d_i r_p - t)^T; dL/dt = -R^T sum_i g_i.
     let rotation = totals.rot.add(&Mat3::outer(totals.sum_g, t).scale(-1.0));
     let translation = -r.transpose().mul_vec(totals.sum_g);
-    Ok((
+    (
         totals.loss,
         PoseGradient {
             rotation,
             translation,
         },
-    ))
+    )
 }
 
 /// The expected depth `sum_i q_i d_i + q_{N+1} d_max` and the expected mask `1 - q_{N+1}` of
@@ -712,6 +737,9 @@ mod tests {
             loss(&grid, &bad, &settings),
             Err(Error::NonFinite { .. })
         ));
+        let (lp, gp) = loss_and_pose_gradient(&grid, &view, &settings).unwrap();
+        let (lg, gg) = loss_and_gradient(&grid, &view, &settings, &mut g2).unwrap();
+        assert_eq!((lp.to_bits(), gp), (lg.to_bits(), gg));
         let mut small = [0.0; 3];
         assert!(loss_and_gradient(&grid, &view, &settings, &mut small).is_err());
         let bad = View {

@@ -71,7 +71,9 @@ pub struct Refined {
 }
 
 /// Refines `view.pose` against `view.observation`. `scratch` holds the occupancy gradient
-/// (`G^3` values, overwritten).
+/// (`G^3` values, overwritten), or is empty: only the pose gradient is used, so an empty
+/// `scratch` gives the same result without the `G^3` buffer
+/// ([`consistency::loss_and_pose_gradient`]; what a device with little RAM passes).
 ///
 /// # Errors
 /// As [`consistency::loss_and_gradient`]; [`Error::NonFinite`] or
@@ -91,7 +93,9 @@ pub fn refine(
     if opts.rotation_step < 0.0 || opts.translation_step < 0.0 {
         return Err(Error::InvalidSetting);
     }
-    check_len(scratch.len(), grid.values().len(), Input::GridGradient)?;
+    if !scratch.is_empty() {
+        check_len(scratch.len(), grid.values().len(), Input::GridGradient)?;
+    }
     let mut pose = view.pose;
     let mut current = View { pose, ..*view };
     let initial_loss = consistency::loss(grid, &current, settings)?;
@@ -99,9 +103,13 @@ pub fn refine(
     let (mut alpha, mut beta) = (opts.rotation_step, opts.translation_step);
     let mut accepted = 0;
     for _ in 0..opts.steps {
-        scratch.iter_mut().for_each(|g| *g = 0.0);
         current.pose = pose;
-        let (_, grad) = consistency::loss_and_gradient(grid, &current, settings, scratch)?;
+        let (_, grad) = if scratch.is_empty() {
+            consistency::loss_and_pose_gradient(grid, &current, settings)?
+        } else {
+            scratch.iter_mut().for_each(|g| *g = 0.0);
+            consistency::loss_and_gradient(grid, &current, settings, scratch)?
+        };
         let m = pose
             .rotation
             .to_matrix()
@@ -214,6 +222,8 @@ mod tests {
                 ..RefineSettings::default()
             };
             let r = refine(&grid, &view, &settings, &opts, &mut scratch).unwrap();
+            // Without the occupancy gradient buffer: the same refinement, bit for bit.
+            assert_eq!(refine(&grid, &view, &settings, &opts, &mut []).unwrap(), r);
             let (e0, e1) = (
                 start.rotation.angle_to(truth.rotation),
                 r.pose.rotation.angle_to(truth.rotation),
