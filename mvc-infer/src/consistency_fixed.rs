@@ -19,6 +19,8 @@ use crate::geometry::{Intrinsics, Pose, Vec3};
 
 /// Q16 one.
 const ONE: i64 = 1 << 16;
+/// Units of a [`FixedObservation::Depth`] value per grid unit (thousandths, as depth PNGs).
+pub const DEPTH_SCALE: u16 = 1000;
 /// The largest grid side (keeps the Q32 arithmetic in `i64`).
 pub const MAX_SIZE: usize = 256;
 
@@ -223,9 +225,9 @@ pub fn loss(
             // Costs (Q16): depth |d_p - d_i| or mask 1 - m; escape; weight.
             let (target, constant, escape, weight) = match observation {
                 FixedObservation::Depth(d) => {
-                    let dp = d
-                        .get(index)
-                        .map_or(view.background_depth, |&x| i64::from(x) * ONE / 1000);
+                    let dp = d.get(index).map_or(view.background_depth, |&x| {
+                        i64::from(x) * ONE / i64::from(DEPTH_SCALE)
+                    });
                     let bg = dp >= view.background_depth;
                     (
                         Some(dp),
