@@ -30,6 +30,7 @@ extern crate std;
 pub mod digest;
 pub mod report;
 pub mod run;
+pub mod vectors;
 
 pub use run::{Arena, Clock, Failure, Occupancy, Options, Report, Stage, run};
 

@@ -25,6 +25,8 @@ enum Command {
     Train(commands::train::Args),
     /// Score a training run on a dataset split as the paper does.
     Eval(commands::eval::Args),
+    /// The device self-test on the host: expected digests and outputs for firmware and wasm.
+    Selftest(commands::selftest::Args),
     /// The paper's Table 1 on the built-in benchmark (every supervision setting x observation).
     Table1(commands::table1::Args),
 }
@@ -38,6 +40,7 @@ fn main() {
         Command::Data(a) => commands::data::run(a),
         Command::Train(a) => commands::train::run(a),
         Command::Eval(a) => commands::eval::run(a),
+        Command::Selftest(a) => commands::selftest::run(a),
         Command::Table1(a) => commands::table1::run(a),
     };
     if let Err(e) = result {

@@ -5,5 +5,6 @@ pub mod data;
 pub mod eval;
 pub mod export;
 pub mod infer;
+pub mod selftest;
 pub mod table1;
 pub mod train;
