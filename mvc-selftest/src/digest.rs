@@ -106,6 +106,12 @@ mod tests {
         };
         let d = refined(&r);
         assert_ne!(refined(&Refined { accepted: 2, ..r }), d);
-        assert_ne!(refined(&Refined { loss: 0.2500001, ..r }), d);
+        assert_ne!(
+            refined(&Refined {
+                loss: 0.2500001,
+                ..r
+            }),
+            d
+        );
     }
 }

@@ -62,6 +62,7 @@ fn micro(v: f32) -> i64 {
 ///
 /// # Errors
 /// Those of the writer.
+#[inline(never)]
 pub fn write(w: &mut dyn Write, report: &Report, unit: &str) -> fmt::Result {
     let n = &report.config.net;
     write!(w, "model image {}", n.image_size)?;
@@ -86,7 +87,13 @@ pub fn write(w: &mut dyn Write, report: &Report, unit: &str) -> fmt::Result {
     }
     if report.stage(Stage::Shape).is_some() {
         let shape = n.shape_layers();
-        layers(w, "shape", shape.iter().copied(), &report.shape_layers, unit)?;
+        layers(
+            w,
+            "shape",
+            shape.iter().copied(),
+            &report.shape_layers,
+            unit,
+        )?;
     }
     if report.stage(Stage::Pose).is_some() {
         let encoder = n.pose_layers();

@@ -242,61 +242,104 @@ pub fn run<C: Clock>(
 
     let occupancy: &[u8] = match occupancy {
         Occupancy::Predict(out) => {
-            let mut lc = LayerClock {
-                last: clock.now(),
-                clock,
-                ticks: LayerTicks::default(),
-            };
-            let start = lc.last;
-            shape::predict_int8_observed(&model, inputs.image, arena.int8(), out, &mut lc)
-                .map_err(fail(Stage::Shape))?;
-            report.shape_layers = lc.ticks;
+            let start = clock.now();
+            report.shape_layers =
+                shape_stage(&model, inputs.image, arena, out, clock).map_err(fail(Stage::Shape))?;
             let end = clock.now();
-            mark(&mut report, Stage::Shape, start, end, digest::occupancy(out));
+            mark(
+                &mut report,
+                Stage::Shape,
+                start,
+                end,
+                digest::occupancy(out),
+            );
             out
         }
         Occupancy::Given(occ) => occ,
     };
 
-    let mut lc = LayerClock {
-        last: clock.now(),
-        clock,
-        ticks: LayerTicks::default(),
-    };
-    let start = lc.last;
-    let fixed = pose::predict_int8_observed(&model, inputs.image, arena.int8(), &mut lc)
-        .map_err(fail(Stage::Pose))?;
-    report.pose_layers = lc.ticks;
-    report.pose = fixed.to_prediction(&config).pose();
-    mark(&mut report, Stage::Pose, start, clock.now(), digest::pose(&fixed));
+    let start = clock.now();
+    let (layers, pose, d) =
+        pose_stage(&model, inputs.image, arena, clock).map_err(fail(Stage::Pose))?;
+    (report.pose_layers, report.pose) = (layers, pose);
+    mark(&mut report, Stage::Pose, start, clock.now(), d);
 
     let start = clock.now();
-    let mut samples = [0.0f32; MAX_DEPTH_SAMPLES];
-    let buf = samples.get_mut(..config.depth_count).unwrap_or(&mut []);
-    let settings = config
-        .ray_settings(buf)
+    report.consistency_q16 = consistency_stage(&config, &pose, occupancy, inputs.depth)
         .map_err(fail(Stage::Consistency))?;
-    let g = config.net.grid_size();
-    let view = FixedView::new(&config.intrinsics, &report.pose, &settings)
-        .map_err(fail(Stage::Consistency))?;
-    report.consistency_q16 = consistency_fixed::loss(
-        occupancy,
-        g,
-        &view,
-        FixedObservation::Depth(inputs.depth),
-    )
-    .map_err(fail(Stage::Consistency))?;
     let d = digest::consistency(report.consistency_q16);
     mark(&mut report, Stage::Consistency, start, clock.now(), d);
 
     if options.refine {
         let start = clock.now();
-        let r = refine_pose(&config, report.pose, occupancy, inputs.depth, arena.f32())
+        let r = refine_pose(&config, pose, occupancy, inputs.depth, arena.f32())
             .map_err(fail(Stage::Refine))?;
         report.refined = Some(r);
-        mark(&mut report, Stage::Refine, start, clock.now(), digest::refined(&r));
+        mark(
+            &mut report,
+            Stage::Refine,
+            start,
+            clock.now(),
+            digest::refined(&r),
+        );
     }
     Ok(report)
+}
+
+// The stages are kept out of line so that their buffers share one stack frame's worth of
+// memory on a device instead of adding up in the caller's.
+
+/// The shape network, timed per layer.
+#[inline(never)]
+fn shape_stage<C: Clock>(
+    model: &Model<'_>,
+    image: &[u8],
+    arena: &mut dyn Arena,
+    out: &mut [u8],
+    clock: &mut C,
+) -> Result<LayerTicks, Error> {
+    let mut lc = LayerClock {
+        last: clock.now(),
+        clock,
+        ticks: LayerTicks::default(),
+    };
+    shape::predict_int8_observed(model, image, arena.int8(), out, &mut lc)?;
+    Ok(lc.ticks)
+}
+
+/// The pose network, timed per layer: the layer times, the most probable pose and the
+/// digest of the whole int8 prediction.
+#[inline(never)]
+fn pose_stage<C: Clock>(
+    model: &Model<'_>,
+    image: &[u8],
+    arena: &mut dyn Arena,
+    clock: &mut C,
+) -> Result<(LayerTicks, Pose, u32), Error> {
+    let mut lc = LayerClock {
+        last: clock.now(),
+        clock,
+        ticks: LayerTicks::default(),
+    };
+    let fixed = pose::predict_int8_observed(model, image, arena.int8(), &mut lc)?;
+    let pose = fixed.to_prediction(model.config()).pose();
+    Ok((lc.ticks, pose, digest::pose(&fixed)))
+}
+
+/// The fixed-point consistency loss of the occupancy from `pose` against the depth.
+#[inline(never)]
+fn consistency_stage(
+    config: &ModelConfig,
+    pose: &Pose,
+    occupancy: &[u8],
+    depth: &[u16],
+) -> Result<u32, Error> {
+    let mut samples = [0.0f32; MAX_DEPTH_SAMPLES];
+    let buf = samples.get_mut(..config.depth_count).unwrap_or(&mut []);
+    let settings = config.ray_settings(buf)?;
+    let view = FixedView::new(&config.intrinsics, pose, &settings)?;
+    let g = config.net.grid_size();
+    consistency_fixed::loss(occupancy, g, &view, FixedObservation::Depth(depth))
 }
 
 /// Records a stage's time and digest.
@@ -308,6 +351,7 @@ fn mark(report: &mut Report, stage: Stage, start: u64, end: u64, digest: u32) {
 }
 
 /// Refines `pose` on the occupancy (as floats) against the depth observation, in `floats`.
+#[inline(never)]
 fn refine_pose(
     config: &ModelConfig,
     pose: Pose,
@@ -418,7 +462,11 @@ mod tests {
         assert_eq!(occ, occ2);
         // The layer clock saw every layer of both networks (each took at least one count).
         let n = a.config.net;
-        assert!(a.shape_layers.ticks[..n.shape_layers().len()].iter().all(|&t| t > 0));
+        assert!(
+            a.shape_layers.ticks[..n.shape_layers().len()]
+                .iter()
+                .all(|&t| t > 0)
+        );
         let pose_layers = n.pose_layers().len() + n.pose_heads().len();
         assert!(a.pose_layers.ticks[..pose_layers].iter().all(|&t| t > 0));
         let r = a.refined.unwrap();

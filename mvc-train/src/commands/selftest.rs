@@ -96,7 +96,10 @@ pub fn run(args: &Args) -> Result<()> {
         Some(seed) => {
             let (image, depth) = make_inputs(&model, seed)?;
             io::write_atomic(&dir.join(vectors::IMAGE), &image)?;
-            io::write_atomic(&dir.join(vectors::DEPTH), &le_bytes(&depth, u16::to_le_bytes))?;
+            io::write_atomic(
+                &dir.join(vectors::DEPTH),
+                &le_bytes(&depth, u16::to_le_bytes),
+            )?;
             (image, depth)
         }
         None => {

@@ -1,0 +1,48 @@
+//! Leaving QEMU with a status: semihosting `SYS_EXIT_EXTENDED` (any code; plain `SYS_EXIT`
+//! carries only success or failure), and the panic and HardFault handlers, which print what
+//! happened and exit with a status of their own instead of hanging.
+
+use core::fmt::Write;
+use core::panic::PanicInfo;
+
+use cortex_m_rt::{ExceptionFrame, exception};
+use cortex_m_semihosting::hio;
+
+/// `SYS_EXIT_EXTENDED`.
+const SYS_EXIT_EXTENDED: usize = 0x20;
+/// `ADP_Stopped_ApplicationExit`: the program ended, with the exit code in the second word.
+const APPLICATION_EXIT: usize = 0x20026;
+
+/// The status of a panic.
+pub const PANIC: i32 = 101;
+/// The status of a HardFault.
+pub const HARD_FAULT: i32 = 102;
+
+/// Ends the program with `code` as QEMU's exit status.
+pub fn exit(code: i32) -> ! {
+    let block = [APPLICATION_EXIT, code as u32 as usize];
+    // Safety: SYS_EXIT_EXTENDED reads the two-word parameter block, alive for the call.
+    unsafe {
+        cortex_m_semihosting::syscall(SYS_EXIT_EXTENDED, &block);
+    }
+    // Only reached if the host declined to stop.
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
+
+#[panic_handler]
+fn panic(info: &PanicInfo<'_>) -> ! {
+    if let Ok(mut out) = hio::hstdout() {
+        let _ = writeln!(out, "error panic: {info}");
+    }
+    exit(PANIC)
+}
+
+#[exception]
+unsafe fn HardFault(frame: &ExceptionFrame) -> ! {
+    if let Ok(mut out) = hio::hstdout() {
+        let _ = writeln!(out, "error hardfault at pc 0x{:08x}", frame.pc());
+    }
+    exit(HARD_FAULT)
+}
