@@ -326,9 +326,14 @@ fn pose_stage<C: Clock>(
     Ok((lc.ticks, pose, digest::pose(&fixed)))
 }
 
-/// The fixed-point consistency loss of the occupancy from `pose` against the depth.
+/// The fixed-point consistency loss (Q16) of an occupancy grid (`G^3` bytes) seen from
+/// `pose` against a depth observation (the config's intrinsics, [`crate::DEPTH_SCALE`]
+/// units), with the config's depth samples and background settings: the consistency stage.
+///
+/// # Errors
+/// As [`FixedView::new`] and [`consistency_fixed::loss`] (wrong sizes, a bad pose).
 #[inline(never)]
-fn consistency_stage(
+pub fn consistency_stage(
     config: &ModelConfig,
     pose: &Pose,
     occupancy: &[u8],
