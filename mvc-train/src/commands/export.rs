@@ -1,7 +1,9 @@
 //! `mvc export`: writes a `.mvc` model blob (f32 or int8) and its quantization report
-//! (`<out>.report.json`). The networks come from `--random-init SEED` (randomly initialised,
-//! for tests, benches and firmware builds); int8 activations are calibrated on the PNG images
-//! of `--calibration DIR`, or on deterministic synthetic images when none is given.
+//! (`<out>.report.json`: per-layer error, and IoU and rotation agreement of int8 with f32). The
+//! networks come from a training run (`--run RUN`, calibrated and compared on the RGB images of
+//! the run's validation split, 2 per object) or from `--random-init SEED` (randomly initialised,
+//! for tests, benches and firmware builds; calibrated on the PNG images of `--calibration DIR`,
+//! or on deterministic synthetic images when none is given).
 
 use std::path::{Path, PathBuf};
 
@@ -46,9 +48,16 @@ pub const TINY: NetConfig = NetConfig {
 /// Arguments of `mvc export`.
 #[derive(Clone, Debug, ClapArgs)]
 pub struct Args {
-    /// Export randomly initialised networks made from this seed.
+    /// The training run to export (its checkpoint).
+    #[arg(
+        long,
+        conflicts_with = "random_init",
+        required_unless_present = "random_init"
+    )]
+    pub run: Option<PathBuf>,
+    /// Export randomly initialised networks made from this seed instead.
     #[arg(long)]
-    pub random_init: u64,
+    pub random_init: Option<u64>,
     /// Network sizes of the random networks.
     #[arg(long, value_enum, default_value_t = SizeArg::Paper)]
     pub size: SizeArg,
@@ -97,15 +106,17 @@ pub fn read_rgb(path: &Path, size: usize) -> Result<Vec<u8>> {
     Ok(img.data)
 }
 
-/// Writes a blob and its report from networks and calibration images.
+/// Writes a blob and its report from networks and calibration images (int8 and f32 shapes
+/// compared at `threshold`).
 pub fn write(
     config: &ModelConfig,
     nets: (&FloatNet, &FloatNet),
     format: Format,
     images: &[Vec<u8>],
+    threshold: f32,
     out: &Path,
 ) -> Result<()> {
-    let (blob, report) = export::write_model(config, nets.0, nets.1, format, images)?;
+    let (blob, report) = export::write_model(config, nets.0, nets.1, format, images, threshold)?;
     io::write_atomic(out, &blob)?;
     let report_path = PathBuf::from(format!("{}.report.json", out.display()));
     io::write_json(&report_path, &report)?;
@@ -117,9 +128,10 @@ pub fn write(
     );
     if let Some(a) = &report.agreement {
         println!(
-            "int8 vs f32 on {} calibration images: mean IoU {:.4} (min {:.4}), median rotation error {:.2} deg, {:.0}% within 5 deg",
+            "int8 vs f32 on {} calibration images: mean IoU {:.4} at {:.2} (min {:.4}), median rotation error {:.2} deg, {:.0}% within 5 deg",
             a.images,
             a.mean_iou,
+            a.threshold,
             a.min_iou,
             a.median_rotation_error_deg,
             100.0 * a.fraction_within_5_deg
@@ -128,8 +140,69 @@ pub fn write(
     Ok(())
 }
 
+/// The validation split's RGB images of a run's dataset, 2 per object, as calibration images.
+pub fn validation_images(data: &Path) -> Result<(Vec<Vec<u8>>, mvc_infer::geometry::Intrinsics)> {
+    let (d, _) = crate::data::dataset::Dataset::load(data, Some(crate::data::dataset::Split::Val))?;
+    let k = d
+        .meta
+        .intrinsics
+        .to_intrinsics(&data.join("dataset.json"))?;
+    let images: Vec<Vec<u8>> = d
+        .instances
+        .iter()
+        .flat_map(|i| i.views.iter().take(2).map(|v| v.rgb.clone()))
+        .collect();
+    if images.is_empty() {
+        bail!("{}: no validation images to calibrate on", data.display());
+    }
+    Ok((images, k))
+}
+
+/// Exports a training run's networks. The int8 and f32 shapes are compared at the threshold
+/// the evaluation uses: the f32 model's best on the validation split (after the frame
+/// alignment for runs that learned their own frame).
+pub fn export_run(run: &Path, format: Format, out: &Path) -> Result<()> {
+    use crate::eval::score::{self, AlignMode, EvalOptions};
+    use crate::train::config::Supervision;
+    let mut predictor = crate::eval::predict::CheckpointPredictor::open(run)?;
+    let info: crate::train::run::RunInfo = io::read_json(&run.join(crate::train::run::RUN_JSON))?;
+    let (images, k) = validation_images(&info.data)?;
+    let threshold = if format == Format::Int8 {
+        let own_frame = matches!(
+            info.config.supervision,
+            Supervision::NoRot | Supervision::NoRotTrans
+        );
+        let opts = EvalOptions {
+            split: crate::data::dataset::Split::Val,
+            align: if own_frame {
+                AlignMode::Search
+            } else {
+                AlignMode::None
+            },
+            score_pose: false,
+            ..EvalOptions::default()
+        };
+        score::evaluate(&mut predictor, &info.data, &opts)?.threshold
+    } else {
+        0.5
+    };
+    let trainer = predictor.trainer();
+    let config = crate::export::trained::model_config(trainer, k);
+    let (shape, pose) = crate::export::trained::float_nets(trainer);
+    write(&config, (&shape, &pose), format, &images, threshold, out)
+}
+
 /// Runs `mvc export`.
 pub fn run(args: &Args) -> Result<()> {
+    let format = match args.format {
+        FormatArg::Int8 => Format::Int8,
+        FormatArg::F32 => Format::F32,
+    };
+    let seed = match (&args.run, args.random_init) {
+        (Some(run), _) => return export_run(run, format, &args.out),
+        (None, Some(seed)) => seed,
+        (None, None) => bail!("give --run RUN or --random-init SEED"),
+    };
     let net = match args.size {
         SizeArg::Paper => NetConfig::PAPER,
         SizeArg::Small => NetConfig::SMALL,
@@ -139,19 +212,11 @@ pub fn run(args: &Args) -> Result<()> {
         predict_translation: args.predict_translation,
         ..net
     });
-    let shape = export::random_net(&config, Net::Shape, args.random_init);
-    let pose = export::random_net(&config, Net::Pose, args.random_init);
+    let shape = export::random_net(&config, Net::Shape, seed);
+    let pose = export::random_net(&config, Net::Pose, seed);
     let images = match &args.calibration {
         Some(dir) => read_images(dir, net.image_size)?,
-        None => export::synthetic_images(
-            net.image_size,
-            args.calibration_count.max(1),
-            args.random_init,
-        ),
+        None => export::synthetic_images(net.image_size, args.calibration_count.max(1), seed),
     };
-    let format = match args.format {
-        FormatArg::Int8 => Format::Int8,
-        FormatArg::F32 => Format::F32,
-    };
-    write(&config, (&shape, &pose), format, &images, &args.out)
+    write(&config, (&shape, &pose), format, &images, 0.5, &args.out)
 }
