@@ -1,0 +1,230 @@
+#!/usr/bin/env bash
+# embed-check.sh - the embedded checks of issue 7, run from anywhere in the repository:
+#   1. makes the test vectors (models, inputs, and the host's expected outputs) with `mvc`;
+#   2. builds the firmware for the Cortex-M4F (thumbv7em-none-eabihf, mps2-an386), the
+#      ARMv6-M image (thumbv6m-none-eabi, run on mps2-an385's Cortex-M3) and the micro:bit
+#      (Cortex-M0), runs each in QEMU with ../shared/tools/run-cortex-m.sh and compares its
+#      digests with the host's;
+#   3. sizes the images (llvm-size) and enforces the budgets of the paper-size int8 M4 image:
+#      flash <= 1.25 MB, RAM <= 192 KiB;
+#   4. turns SysTick counts into executed instructions per layer and per network (checked
+#      against the runner's exact `insns:` total) and instructions per multiply-add;
+#   5. builds mvc-wasm, reports its size and runs the Node test against the host bit for bit.
+# Writes everything under target/selftest/ and the summary to target/selftest/summary.md.
+# Fails (non-zero) on any digest difference, failed run or broken budget.
+#
+# Needs: qemu-system-arm, cc (the runner's instruction-count plugin), node >= 20, the
+# thumbv7em-none-eabihf, thumbv6m-none-eabi and wasm32-unknown-unknown targets, and
+# llvm-size (`rustup component add llvm-tools`, else llvm-size or arm-none-eabi-size on PATH).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=$PWD
+out=$root/target/selftest
+fw_dir=$root/examples/firmware-cortex-m
+mkdir -p "$out/fw"
+summary=$out/summary.md
+: >"$summary.tmp"
+
+say() { printf '%s\n' "$*" | tee -a "$summary.tmp"; }
+step() { printf '\n--- embed-check: %s (%s)\n' "$1" "$(date +%T)" >&2; }
+die() {
+  printf 'embed-check: FAIL: %s\n' "$*" >&2
+  printf '\n**FAIL**: %s\n' "$*" >>"$summary.tmp"
+  mv "$summary.tmp" "$summary"
+  exit 1
+}
+
+tools=$root/../shared/tools
+[ -x "$tools/run-cortex-m.sh" ] || tools=/work/shared/tools
+runner=$tools/run-cortex-m.sh
+[ -x "$runner" ] || die "no run-cortex-m.sh in ../shared/tools or /work/shared/tools"
+
+size_tool=
+for c in "$(rustc --print sysroot)"/lib/rustlib/*/bin/llvm-size llvm-size arm-none-eabi-size; do
+  if command -v "$c" >/dev/null 2>&1; then size_tool=$c; break; fi
+done
+[ -n "$size_tool" ] || die "no llvm-size (rustup component add llvm-tools)"
+
+# ---------------------------------------------------------------------------------------
+step "mvc (release)"
+nice cargo build --release -q -p mvc-train
+mvc=$root/target/release/mvc
+
+step "test vectors"
+# Random-init networks (He-scaled weights, deterministic from the seed): their occupancy
+# spans the whole 0..255 range, so the shape digest checks every output value. One trained
+# model too (10 iterations on a small synthetic set), through the real train -> export path.
+make_vectors() { # name, then the export's model arguments
+  local name=$1
+  shift
+  rm -rf "${out:?}/$name"
+  mkdir -p "$out/$name"
+  nice "$mvc" export "$@" --format int8 --out "$out/$name/model.mvc" >"$out/$name.log"
+  nice "$mvc" selftest --vectors "$out/$name" --make-inputs 7 >>"$out/$name.log"
+}
+make_vectors paper --random-init 1 --size paper
+make_vectors small --random-init 1 --size small
+make_vectors tiny --random-init 1 --size tiny
+rm -rf "$out/data" "$out/run-trained"
+nice "$mvc" data synth --category chair --instances 16 --views 5 --seed 1 --out "$out/data" \
+  >"$out/trained.log"
+nice "$mvc" train --data "$out/data" --config paper --iters 10 --checkpoint-every 10 --quiet \
+  --out "$out/run-trained" >>"$out/trained.log"
+make_vectors trained --run "$out/run-trained"
+
+# ---------------------------------------------------------------------------------------
+# Firmware: build one image, run it in QEMU, compare with the host.
+# The report's `digest` and `value` lines must each equal the host's line for the same
+# stage, and every stage in $stages must be there.
+#   fw NAME TARGET VECTORS "STAGES" MACHINE CPU "QEMU_EXTRA" [cargo feature args...]
+fw() {
+  local name=$1 target=$2 vectors=$3 stages=$4 machine=$5 cpu=$6 extra=$7
+  shift 7
+  step "firmware $name ($target on $machine)"
+  (cd "$fw_dir" && MVC_VECTORS=$out/$vectors nice cargo build --release -q --target "$target" "$@")
+  local elf=$out/fw/$name.elf
+  cp "$fw_dir/target/$target/release/mvc-firmware" "$elf"
+  local status=0
+  QEMU_MACHINE=$machine QEMU_CPU=$cpu QEMU_EXTRA=$extra RUN_TIMEOUT=300 \
+    "$runner" "$elf" >"$out/fw/$name.txt" 2>"$out/fw/$name.err" || status=$?
+  [ "$status" = 0 ] || {
+    cat "$out/fw/$name.txt" "$out/fw/$name.err" >&2
+    die "firmware $name exited with status $status"
+  }
+  grep -qx ok "$out/fw/$name.txt" || die "firmware $name: no final ok"
+  local line key want
+  while read -r line; do
+    key=$(cut -d' ' -f1-2 <<<"$line")
+    want=$(grep -m1 "^$key " "$out/$vectors/expected.txt" || true)
+    [ "$line" = "$want" ] || die "firmware $name: '$line', host: '${want:-nothing}'"
+  done < <(grep -E '^(digest|value) ' "$out/fw/$name.txt")
+  for s in $stages; do
+    grep -q "^digest $s " "$out/fw/$name.txt" || die "firmware $name: no $s digest"
+  done
+}
+
+fw m4 thumbv7em-none-eabihf paper "parse shape pose consistency refine" mps2-an386 cortex-m4 ""
+fw m4-trained thumbv7em-none-eabihf trained "parse shape pose consistency refine" \
+  mps2-an386 cortex-m4 ""
+fw v6m thumbv6m-none-eabi paper "parse shape pose consistency" mps2-an385 cortex-m3 ""
+# The micro:bit's nRF51 with 32 KiB of RAM (the QFAC part; the default is 16 KiB).
+fw microbit thumbv6m-none-eabi tiny "parse pose consistency" microbit cortex-m0 \
+  "-global nrf51-soc.sram-size=32768" --no-default-features --features microbit
+
+# ---------------------------------------------------------------------------------------
+step "sizes, budgets, instructions"
+# Section sizes (llvm-size -A): flash = vector table + .text + .rodata + .data's initial
+# values; RAM = .data + .bss + .uninit (the arena and the grid are statics in .bss) + the
+# stack's measured high-water mark (from the firmware's report).
+section() { "$size_tool" -A "$1" | awk -v s="$2" '$1 == s { print $2; f = 1 } END { if (!f) print 0 }'; }
+flash_of() {
+  local e=$1
+  echo $(($(section "$e" .vector_table) + $(section "$e" .text) + $(section "$e" .rodata) + $(section "$e" .data)))
+}
+stack_of() { awk '/^memory / { for (i = 1; i < NF; i++) if ($i == "stack") print $(i + 1) }' "$1"; }
+ram_of() {
+  local e=$1
+  echo $(($(section "$e" .data) + $(section "$e" .bss) + $(section "$e" .uninit) + $(stack_of "$out/fw/$2.txt")))
+}
+# Executed instructions per SysTick tick: -icount shift=0 is 1 ns per instruction.
+hz_of() { awk '/^clock systick/ { print $3 }' "$1"; }
+
+flash_budget=1310720
+ram_budget=196608
+{
+  echo "# Embedded check ($(date -u +%F), $(git rev-parse --short HEAD 2>/dev/null || echo '?'))"
+  echo
+  echo "Made by \`scripts/embed-check.sh\`. Digests: every \`digest\`/\`value\` line of each firmware"
+  echo "run and every wasm output equal the host's (\`mvc selftest\`) for the same test vector."
+  echo
+  echo "| image | target | QEMU machine | vectors | digests | flash B | RAM B (static + stack) | executed insns |"
+  echo "|---|---|---|---|---|---|---|---|"
+} >>"$summary.tmp"
+for row in "m4 thumbv7em-none-eabihf mps2-an386 paper" "m4-trained thumbv7em-none-eabihf mps2-an386 trained" \
+  "v6m thumbv6m-none-eabi mps2-an385 paper" "microbit thumbv6m-none-eabi microbit tiny"; do
+  read -r name target machine vectors <<<"$row"
+  e=$out/fw/$name.elf
+  fl=$(flash_of "$e")
+  st=$(stack_of "$out/fw/$name.txt")
+  ram=$(ram_of "$e" "$name")
+  insns=$(awk '/^insns:/ { print $2 }' "$out/fw/$name.err")
+  stages=$(grep -c '^digest ' "$out/fw/$name.txt")
+  echo "| $name | $target | $machine | $vectors | $stages equal | $fl | $ram ($((ram - st)) + $st) | $insns |" >>"$summary.tmp"
+done
+
+m4=$out/fw/m4.txt
+m4_flash=$(flash_of "$out/fw/m4.elf")
+m4_ram=$(ram_of "$out/fw/m4.elf" m4)
+report_ram=$(awk '/^memory / { for (i = 1; i < NF; i++) if ($i == "ram") print $(i + 1) }' "$m4")
+[ "$m4_ram" = "$report_ram" ] || die "RAM: llvm-size gives $m4_ram, the firmware's report $report_ram"
+{
+  echo
+  echo "Budgets (paper sizes, int8, Cortex-M4 image): flash $m4_flash <= $flash_budget," \
+    "RAM $m4_ram <= $ram_budget (the firmware's own report: $report_ram)."
+} >>"$summary.tmp"
+[ "$m4_flash" -le "$flash_budget" ] || die "flash $m4_flash B > $flash_budget B"
+[ "$m4_ram" -le "$ram_budget" ] || die "RAM $m4_ram B > $ram_budget B"
+
+# SysTick ticks -> instructions, checked against the plugin's exact count: the timed part
+# (`time total`) is all but the start-up (painting the stack region), the stack scan and
+# the report's output, so it must be a little below the total.
+per_tick=$((1000000000 / $(hz_of "$m4")))
+m4_insns=$(awk '/^insns:/ { print $2 }' "$out/fw/m4.err")
+timed=$(($(awk '/^time total/ { print $3 }' "$m4") * per_tick))
+untimed=$((m4_insns - timed))
+[ "$timed" -le "$m4_insns" ] && [ $((untimed * 20)) -le "$m4_insns" ] ||
+  die "SysTick x $per_tick = $timed instructions, the plugin counted $m4_insns"
+{
+  echo
+  echo "Instructions (Cortex-M4, QEMU \`-icount shift=0\`: $per_tick instructions per SysTick tick):"
+  echo "the timed run is $timed instructions, the plugin's exact count of the whole run $m4_insns"
+  echo "(the other $untimed: start-up stack painting, the stack scan, semihosting output)."
+  echo
+  echo "| network / layer | kind | MACs | instructions | instr/MAC |"
+  echo "|---|---|---|---|---|"
+  awk -v k="$per_tick" '
+    # layer NET INDEX KIND macs N ticks T
+    /^layer / {
+      ins = $8 * k; macs[$2] += $6
+      printf "| %s %s | %s | %d | %d | %s |\n", $2, $3, $4, $6, ins, ($6 > 0 ? sprintf("%.2f", ins / $6) : "-")
+    }
+    /^time (shape|pose|consistency|refine|parse) / { t[$2] = $3 * k }
+    END {
+      for (n in macs) printf "| **%s network** | | %d | %d | **%.2f** |\n", n, macs[n], t[n], t[n] / macs[n]
+      printf "| consistency (fixed point) | | | %d | |\n| refinement (f32) | | | %d | |\n| parse + CRC | | | %d | |\n", t["consistency"], t["refine"], t["parse"]
+    }' "$m4"
+} >>"$summary.tmp"
+v6m_per_tick=$((1000000000 / $(hz_of "$out/fw/v6m.txt")))
+{
+  echo
+  awk -v k="$v6m_per_tick" '
+    /^time shape / { s = $3 * k } /^time pose / { p = $3 * k }
+    /^layer shape/ { m += $6 }
+    END { printf "thumbv6m image (no FPU, no DSP) on the Cortex-M3: shape %d instructions (%.2f per MAC), pose %d.\n", s, s / m, p }
+  ' "$out/fw/v6m.txt"
+} >>"$summary.tmp"
+
+# ---------------------------------------------------------------------------------------
+step "wasm"
+(cd "$root/mvc-wasm" && nice cargo build --release -q)
+wasm=$root/mvc-wasm/target/wasm32-unknown-unknown/release/mvc_wasm.wasm
+wasm_bytes=$(wc -c <"$wasm")
+node_status=0
+MVC_WASM=$wasm MVC_VECTORS=$out/paper:$out/trained:$out/small:$out/tiny \
+  node --test "$root/mvc-wasm/test/" >"$out/wasm.txt" 2>&1 || node_status=$?
+[ "$node_status" = 0 ] || {
+  cat "$out/wasm.txt" >&2
+  die "the Node test failed (status $node_status)"
+}
+{
+  echo
+  echo "wasm (\`mvc-wasm\`, wasm32-unknown-unknown + simd128, release): module $wasm_bytes bytes without"
+  echo "weights (goal 65536); Node test passed (shape, pose, consistency equal to the host bit for bit):"
+  echo
+  sed -n 's/^# \(.*: shape int8 in Node .*\)/- \1/p' "$out/wasm.txt" | sed "s|$out/||"
+} >>"$summary.tmp"
+
+mv "$summary.tmp" "$summary"
+echo >&2
+cat "$summary"
+echo "embed-check: all checks passed; summary in ${summary#"$root"/}" >&2
