@@ -206,23 +206,29 @@ v6m_per_tick=$((1000000000 / $(hz_of "$out/fw/v6m.txt")))
 
 # ---------------------------------------------------------------------------------------
 step "wasm"
-(cd "$root/mvc-wasm" && nice cargo build --release -q)
-wasm=$root/mvc-wasm/target/wasm32-unknown-unknown/release/mvc_wasm.wasm
-wasm_bytes=$(wc -c <"$wasm")
-node_status=0
-MVC_WASM=$wasm MVC_VECTORS=$out/paper:$out/trained:$out/small:$out/tiny \
-  node --test "$root/mvc-wasm/test/" >"$out/wasm.txt" 2>&1 || node_status=$?
-[ "$node_status" = 0 ] || {
-  cat "$out/wasm.txt" >&2
-  die "the Node test failed (status $node_status)"
-}
+# Two builds: `release` (opt-level 3, the fast one) and `size` (opt-level "s", the small one).
 {
   echo
-  echo "wasm (\`mvc-wasm\`, wasm32-unknown-unknown + simd128, release): module $wasm_bytes bytes without"
-  echo "weights (goal 65536); Node test passed (shape, pose, consistency equal to the host bit for bit):"
-  echo
-  sed -n 's/^# \(.*: shape int8 in Node .*\)/- \1/p' "$out/wasm.txt" | sed "s|$out/||"
+  echo "wasm (\`mvc-wasm\`, wasm32-unknown-unknown + simd128, LTO, stripped; no weights in the module;"
+  echo "goal 65536 bytes). The Node test passed for each build: shape, pose and consistency equal to"
+  echo "the host bit for bit for every model. Shape network, int8, Node vs native:"
 } >>"$summary.tmp"
+for profile in release size; do
+  (cd "$root/mvc-wasm" && nice cargo build --profile "$profile" -q)
+  wasm=$root/mvc-wasm/target/wasm32-unknown-unknown/$profile/mvc_wasm.wasm
+  node_status=0
+  MVC_WASM=$wasm MVC_VECTORS=$out/paper:$out/trained:$out/small:$out/tiny \
+    node --test "$root/mvc-wasm/test/" >"$out/wasm-$profile.txt" 2>&1 || node_status=$?
+  [ "$node_status" = 0 ] || {
+    cat "$out/wasm-$profile.txt" >&2
+    die "the Node test failed for the $profile build (status $node_status)"
+  }
+  {
+    echo
+    echo "- \`--profile $profile\`: module $(wc -c <"$wasm") bytes"
+    sed -n 's/^# \(.*: shape int8 in Node .*\)/  - \1/p' "$out/wasm-$profile.txt" | sed "s|$out/||"
+  } >>"$summary.tmp"
+done
 
 mv "$summary.tmp" "$summary"
 echo >&2
