@@ -6,5 +6,6 @@ pub mod demo;
 pub mod eval;
 pub mod export;
 pub mod infer;
+pub mod selftest;
 pub mod table1;
 pub mod train;
