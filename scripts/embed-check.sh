@@ -163,6 +163,12 @@ report_ram=$(awk '/^memory / { for (i = 1; i < NF; i++) if ($i == "ram") print $
     "RAM $m4_ram <= $ram_budget (the firmware's own report: $report_ram)."
 } >>"$summary.tmp"
 [ "$m4_flash" -le "$flash_budget" ] || die "flash $m4_flash B > $flash_budget B"
+# "1.25 MB" read as decimal (1,250,000 B) must hold too for what a product ships: the image
+# less the self-test's own inputs (the test image and depth observation in .rodata).
+inputs=$(($(wc -c <"$out/paper/image.rgb") + $(wc -c <"$out/paper/depth.u16")))
+shipped=$((m4_flash - inputs))
+echo "Flash without the self-test's inputs ($inputs B): $shipped <= 1250000 (decimal 1.25 MB)." >>"$summary.tmp"
+[ "$shipped" -le 1250000 ] || die "code + weights $shipped B > 1,250,000 B"
 [ "$m4_ram" -le "$ram_budget" ] || die "RAM $m4_ram B > $ram_budget B"
 
 # SysTick ticks -> instructions, checked against the plugin's exact count: the timed part
