@@ -6,6 +6,10 @@
 //! beta` with `eps` = [`BN_EPS`], and the running statistics move by [`BN_MOMENTUM`]:
 //! `running = (1 - 0.1) running + 0.1 stat`, the variance entering *unbiased* (`var n / (n-1)`).
 //! In [`Mode::Eval`] the running statistics normalise and nothing is updated.
+//! [`Mode::Calibrate`] normalises like training but moves the running statistics by
+//! `1 / (t + 1)` for the `t`-th calibration batch, so that after batches `0..T` they are the
+//! exact averages of the `T` batch statistics ("precise BatchNorm", used after training:
+//! the momentum-0.1 averages lag weights that Adam moves quickly, see `Trainer::recalibrate`).
 //!
 //! Statistics and the backward's sums accumulate in `f64` over values read in a fixed order
 //! (image by image), one channel per task: results do not depend on the number of threads.
@@ -31,6 +35,16 @@ pub enum Mode {
     Train,
     /// Running statistics; nothing updated.
     Eval,
+    /// Batch statistics; running statistics set to the running average over calibration
+    /// batches: this is batch `t` (0-based) of the calibration, weighted `1 / (t + 1)`.
+    Calibrate(u32),
+}
+
+impl Mode {
+    /// Whether batch statistics normalise (training and calibration).
+    pub fn uses_batch_statistics(self) -> bool {
+        self != Mode::Eval
+    }
 }
 
 /// The tensor shape batch normalisation sees: `(batch, channels, spatial)`, C order.
@@ -117,9 +131,13 @@ pub fn batchnorm_forward(
     );
     saved.mean.resize(c, 0.0);
     saved.rstd.resize(c, 0.0);
-    saved.train = mode == Mode::Train;
+    saved.train = mode.uses_batch_statistics();
     match mode {
-        Mode::Train => {
+        Mode::Train | Mode::Calibrate(_) => {
+            let momentum = match mode {
+                Mode::Calibrate(t) => 1.0 / (f64::from(t) + 1.0),
+                _ => BN_MOMENTUM,
+            };
             let n = shape.count();
             assert!(
                 n >= 2,
@@ -144,9 +162,9 @@ pub fn batchnorm_forward(
                 saved.rstd[ch] = (1.0 / (var + f64::from(BN_EPS)).sqrt()) as f32;
                 let unbiased = var * n as f64 / (n - 1) as f64;
                 running_mean[ch] =
-                    ((1.0 - BN_MOMENTUM) * f64::from(running_mean[ch]) + BN_MOMENTUM * mean) as f32;
-                running_var[ch] = ((1.0 - BN_MOMENTUM) * f64::from(running_var[ch])
-                    + BN_MOMENTUM * unbiased) as f32;
+                    ((1.0 - momentum) * f64::from(running_mean[ch]) + momentum * mean) as f32;
+                running_var[ch] =
+                    ((1.0 - momentum) * f64::from(running_var[ch]) + momentum * unbiased) as f32;
             }
         }
         Mode::Eval => {
@@ -282,6 +300,39 @@ mod tests {
         assert!((out[0] + 1.5 * r).abs() < 1e-6 && (out[3] - 1.5 * r).abs() < 1e-6);
         assert!((rm[0] - 0.25).abs() < 1e-7);
         assert!((rv[0] - (0.9 + 0.1 * 5.0 / 3.0)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn calibration_sets_running_stats_to_the_average_of_the_batches() {
+        // Whatever the running statistics were, after calibration batches 0..3 they are the
+        // plain averages of the three batches' means and unbiased variances.
+        let shape = BnShape {
+            batch: 2,
+            channels: 1,
+            spatial: 1,
+        };
+        let batches = [[1.0, 3.0], [0.0, 4.0], [5.0, 6.0]];
+        let (mut rm, mut rv) = ([100.0], [-7.0]);
+        let mut train_out = None;
+        for (t, x) in batches.iter().enumerate() {
+            let out = run(x, shape, Mode::Calibrate(t as u32), &mut rm, &mut rv);
+            if t == 0 {
+                let (mut m2, mut v2) = ([0.0], [1.0]);
+                train_out = Some(run(x, shape, Mode::Train, &mut m2, &mut v2));
+                assert_eq!(Some(out), train_out, "calibration normalises like training");
+            }
+        }
+        let means = [2.0, 2.0, 5.5];
+        let vars = [2.0, 8.0, 0.5]; // unbiased, n = 2
+        assert!(
+            (rm[0] - means.iter().sum::<f32>() / 3.0).abs() < 1e-6,
+            "{rm:?}"
+        );
+        assert!(
+            (rv[0] - vars.iter().sum::<f32>() / 3.0).abs() < 1e-6,
+            "{rv:?}"
+        );
+        assert!(train_out.is_some());
     }
 
     #[test]

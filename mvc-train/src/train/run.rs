@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use super::batch::TrainSet;
 use super::config::TrainConfig;
-use super::trainer::{StepStats, Trainer};
+use super::trainer::{RECALIBRATION_BATCHES, StepStats, Trainer};
 use crate::checkpoint::{self, Checkpoint, Tensor};
 use crate::data::dataset::{Dataset, Split};
 use crate::io;
@@ -191,7 +191,11 @@ pub fn run(
     log.flush().ok();
     if trainer.iteration() >= total && !interrupted {
         bar.finish_with_message(format!("loss {:.4}", last.map_or(f32::NAN, |s| s.total)));
-        // A resume with nothing left to do still leaves a complete run folder.
+        // The running statistics for the final weights (see `Trainer::recalibrate`). It
+        // draws from its own RNG stream and leaves the weights alone, so an interrupted and
+        // resumed run still ends bit-identical to an uninterrupted one. A resume with nothing
+        // left to do recalibrates again (to the same values) and leaves a complete run folder.
+        trainer.recalibrate(&set, RECALIBRATION_BATCHES)?;
         checkpoint::save(&ck_path, &trainer.checkpoint()?)?;
         export_weights(&trainer, &out.join(WEIGHTS))?;
         plot_log(&out.join(LOG), &out.join(CURVES))?;

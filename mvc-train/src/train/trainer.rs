@@ -69,6 +69,12 @@ struct Meta {
 
 const FORMAT: &str = "mvc-checkpoint";
 const VERSION: u32 = 1;
+/// The RNG stream of [`Trainer::recalibrate`]'s batches (training draws from stream 0).
+const RECALIBRATION_STREAM: u64 = 0xba7c_4e03;
+/// Training batches [`Trainer::recalibrate`] averages at the end of a run (1,600 training
+/// images for the shape network at batch 8; the estimate's noise is then far below the lag
+/// it removes).
+pub const RECALIBRATION_BATCHES: usize = 200;
 
 /// The networks, their optimisers and everything else a run carries from step to step.
 pub struct Trainer {
@@ -220,6 +226,46 @@ impl Trainer {
             iteration: it,
             ..stats
         })
+    }
+
+    /// Re-estimates every BatchNorm layer's running statistics for the weights as they are
+    /// ("precise BatchNorm"): each becomes the exact average of the batch statistics over
+    /// `batches` training batches drawn as in training (shape images for the shape network,
+    /// verification views for the pose network), from an RNG of their own (the run's seed, a
+    /// separate stream), so the training RNG and the weights are untouched.
+    ///
+    /// Why: training updates the running statistics with momentum 0.1, so they average the
+    /// last ~10 batches' statistics under weights that Adam has since moved; at lr 1e-3 the
+    /// lag was large enough that the pose network of a gt-pose run scored a median error of
+    /// 43 deg in evaluation mode against 10 deg with batch statistics, and 9.5 deg after this.
+    ///
+    /// # Errors
+    /// If the set is empty or a forward pass fails.
+    pub fn recalibrate(&mut self, set: &TrainSet<'_>, batches: usize) -> Result<()> {
+        ensure!(
+            !set.instances.is_empty(),
+            "no training instances to recalibrate on"
+        );
+        let mut rng = rng::seeded(self.config.seed);
+        rng.set_stream(RECALIBRATION_STREAM);
+        let pose_too = self.config.supervision != Supervision::ThreeD;
+        for t in 0..batches {
+            let batch = batch::draw(set, self.config.batch, self.config.views, &mut rng);
+            let mode = Mode::Calibrate(u32::try_from(t).unwrap_or(u32::MAX));
+            let images = Self::shape_images(set, &batch);
+            self.shape.forward(&images, batch.shapes.len(), mode)?;
+            if pose_too {
+                let mut pose_images = Vec::new();
+                for &(slot, v) in &batch.views {
+                    batch::push_chw(
+                        &mut pose_images,
+                        &set.instances[batch.shapes[slot].0].views[v],
+                    );
+                }
+                self.pose.forward(&pose_images, batch.views.len(), mode)?;
+            }
+        }
+        Ok(())
     }
 
     /// The shape images of a batch, `(B, 3, S, S)`.
