@@ -67,7 +67,25 @@ fn main() -> Result<()> {
     let p = export::random_net(&config, Net::Pose, 1);
     let images = export::synthetic_images(64, 2, 2);
     let format = if int8 { Format::Int8 } else { Format::F32 };
-    let (blob, _) = export::write_model(&config, &s, &p, format, &images, 0.5)?;
+    let (mut blob, _) = export::write_model(&config, &s, &p, format, &images, 0.5)?;
+    // MVC_PROFILE_BLOB=path: run the blob saved there (written on the first run), to check
+    // that another build's kernels compute the same outputs from the very same blob (an int8
+    // export's calibration runs the f32 kernels, whose last bits depend on their summation
+    // order). A saved int8 blob of an older format version with the same int8 layout is
+    // read with its version field updated.
+    if let Ok(path) = std::env::var("MVC_PROFILE_BLOB") {
+        match std::fs::read(&path) {
+            Ok(mut saved) if saved.len() > 8 => {
+                let v = mvc_infer::model::format::VERSION.to_le_bytes();
+                saved[4..6].copy_from_slice(&v);
+                let n = saved.len() - 4;
+                let crc = mvc_infer::model::crc32(&saved[..n]);
+                saved[n..].copy_from_slice(&crc.to_le_bytes());
+                blob = saved;
+            }
+            _ => std::fs::write(&path, &blob)?,
+        }
+    }
     let m = Model::parse(&blob)?;
     let t = std::time::Instant::now();
     let mut digest = 0;

@@ -212,8 +212,8 @@ pub(crate) struct Scratch<'x> {
     pub stage: &'x mut [i16],
 }
 
-/// Computes the `count` positions of one output row, `E::BLOCK` at a time where their runs
-/// allow it: position `i` has runs `runs_of(i)`, its input offsets `stride` after position
+/// Computes the `count` positions of one output row in blocks of up to `E::BLOCK` where their
+/// runs allow it: position `i` has runs `runs_of(i)`, its input offsets `stride` after position
 /// `i - 1`'s, and its `cp` channels at `out[(o0 + i * ostride) * cp..]`. Runs are clipped
 /// only at the ends of a row, so a block whose first and last positions have the same runs
 /// up to the shift has it for every position.
@@ -234,13 +234,12 @@ fn output_row<'a, E: Exec<'a>>(
     let mut i = 0;
     while i < count {
         let r = runs_of(i);
-        let b_len = E::BLOCK;
-        let n =
-            if i + b_len <= count && runs_of(i + b_len - 1).is_shift_of(&r, (b_len - 1) * stride) {
-                b_len
-            } else {
-                1
-            };
+        // The longest block (at most E::BLOCK) whose last position has the first one's
+        // runs shifted: runs change only near the ends of a row.
+        let mut n = E::BLOCK.min(count - i);
+        while n > 1 && !runs_of(i + n - 1).is_shift_of(&r, (n - 1) * stride) {
+            n -= 1;
+        }
         e.positions(
             b,
             stage,

@@ -7,7 +7,7 @@ use mvc_infer::kernels::dot::{block_f32, block_i16, block_i16_portable, dot_i16}
 use mvc_infer::kernels::f32::F32Layer;
 use mvc_infer::kernels::int8::requantize;
 use mvc_infer::kernels::{self, Run, lut};
-use mvc_infer::model::layout::padded;
+use mvc_infer::model::layout::{f32_weight_index, padded};
 use mvc_infer::model::{DType, LayerLayout, Tensor};
 use proptest::prelude::*;
 
@@ -90,14 +90,15 @@ fn identity_layer<'a>(l: &LayerLayout, weight: &'a [u8], bias: &'a [u8]) -> F32L
 
 /// Packs PyTorch-layout weights into the kernel layout of `layout`.
 fn pack(layout: &LayerLayout, torch: &[f32]) -> Vec<u8> {
-    let mut out = Vec::new();
-    for r in 0..layout.rows {
-        for c in 0..layout.reduction {
-            let v = layout.weight_source(r, c).map_or(0.0, |i| torch[i]);
-            out.extend_from_slice(&v.to_le_bytes());
+    let (rows, red) = (layout.rows, layout.reduction);
+    let mut w = vec![0.0f32; rows * red];
+    for r in 0..rows {
+        for c in 0..red {
+            w[f32_weight_index(rows, red, r, c)] =
+                layout.weight_source(r, c).map_or(0.0, |i| torch[i]);
         }
     }
-    out
+    w.iter().flat_map(|v| v.to_le_bytes()).collect()
 }
 
 fn values(n: usize, seed: u64) -> Vec<f32> {
@@ -123,7 +124,13 @@ fn at(layer: &F32Layer<'_>, planes: [&[f32]; 3], runs: &kernels::Runs, cout: usi
 
 #[test]
 fn convolutions_through_runs_match_direct_convolutions() {
-    for (cin, cout, size) in [(1usize, 2usize, 3usize), (3, 5, 4), (2, 1, 5)] {
+    for (cin, cout, size) in [
+        (1usize, 2usize, 3usize),
+        (3, 5, 4),
+        (2, 1, 5),
+        (3, 8, 4),
+        (2, 20, 3),
+    ] {
         let cp = padded(cin);
         // Channels-last, padded input.
         let chw = values(cin * size * size * size, (cin * 31 + size) as u64);

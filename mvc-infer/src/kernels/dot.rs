@@ -1,18 +1,25 @@
-//! The inner loops: register-blocked dot products of `P` output positions times `C` weight
-//! rows over a position's [`Run`]s, read in place from the input planes (no gathered copy).
+//! The inner loops: register-blocked products of `P` output positions over a position's
+//! [`Run`]s, read in place from the input planes (no gathered copy).
 //!
 //! Position `p` of a block reads every run at `run.input + p * stride` (the caller only forms
 //! blocks of positions whose runs are the same up to that shift: interior positions of an
-//! output row); each row is a whole weight row, read from `run.weight`. Each loaded input
-//! chunk serves `C` rows and each loaded weight chunk `P` positions.
+//! output row).
 //!
-//! - f32 ([`block_f32`]): activations `&[f32]`, weights read in place from the blob's
-//!   little-endian bytes. Each (position, row) sums its runs' values in chunks of 8 into 8
+//! - f32, [`panel_f32`] (every layer with more than one output channel): an outer product.
+//!   The weights of one panel of `W` output channels are stored `[k][W]` (little-endian, read
+//!   in place from the blob; [`crate::model::layout::f32_weight_index`]); for each reduction
+//!   index `k` the kernel loads those `W` weights once and broadcasts input `k` of each of the
+//!   `P` positions against them, accumulating `P x W` sums in registers. Each output is one
+//!   sequential sum over its runs' values in reduction order (then the caller adds the
+//!   bias), so it has the same bits whatever `P` and `W` are and on every target (Rust never
+//!   contracts into a fused multiply-add). [`panel_f32_any`] is the same for a narrow last
+//!   panel of any width.
+//! - f32, [`block_f32`] (one-row layers: the occupancy convolution; its weights are a row):
+//!   dot products. Each (position, row) sums its runs' values in chunks of 8 into 8
 //!   lanes (lane `l` gets value `8 i + l` of each run), a run's last `len % 8` values into one
 //!   scalar in order, then `((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7)) + tail`. The
 //!   block shape only interleaves independent sums, so an output has the same bits whatever
-//!   `P` and `C` are and on every target (no fused multiply-add; LLVM vectorizes the lanes
-//!   as they are written).
+//!   `P` and `C` are and on every target.
 //! - int8 ([`block_i16`]): activations and staged weights as `i16` (zero points removed),
 //!   summed exactly in `i32`, so the loop shape changes no result. On x86-64 the loop is
 //!   written with `pmaddwd` ([`super::x86`]: LLVM does not form it from safe scalar code);
@@ -109,6 +116,91 @@ pub fn block_f32<const P: usize, const C: usize>(
             (((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]))) + t[p][c]
         })
     })
+}
+
+/// The weights of one reduction index `k` for the `W` channels of a panel.
+#[inline(always)]
+fn panel_lanes<const W: usize>(b: &[u8]) -> [f32; W] {
+    core::array::from_fn(|j| match b.get(4 * j..4 * j + 4) {
+        Some(s) => f32::from_le_bytes([s[0], s[1], s[2], s[3]]),
+        None => 0.0,
+    })
+}
+
+/// The outer-product microkernel: `out[p][j] = sum over runs, over k in order of
+/// input(p)[k] * panel[(run.weight + k) W + j]` for `P` positions `stride` apart and the `W`
+/// output channels of one f32 weight panel (little-endian bytes, stored `[k][W]`, see
+/// [`crate::model::layout::f32_weight_index`]). Each step broadcasts one input value of
+/// each position against the panel's `W` weights of that `k`: the `P x W` sums stay in
+/// registers, each loaded weight serves `P` positions and each loaded input `W` channels,
+/// and no horizontal sum is needed. Every output is one sequential sum in reduction order,
+/// so its bits do not depend on `P`, `W` or the target. Runs outside a plane or the panel
+/// are skipped.
+#[inline(never)]
+pub fn panel_f32<const P: usize, const W: usize>(
+    planes: &[&[f32]; 3],
+    runs: &[Run],
+    stride: usize,
+    panel: &[u8],
+) -> [[f32; W]; P] {
+    let mut s = [[0.0f32; W]; P];
+    for r in runs {
+        let Some(a) = inputs::<f32, P>(planes, r, stride) else {
+            continue;
+        };
+        let Some(w) = panel.get(4 * W * r.weight..4 * W * (r.weight + r.len)) else {
+            continue;
+        };
+        let (w4, _) = w.as_chunks::<4>();
+        let (wk, _) = w4.as_chunks::<W>();
+        let n = r.len;
+        // (Always true; stated so that the loop below has no bounds checks.)
+        if wk.len() != n || a.iter().any(|x| x.len() != n) {
+            continue;
+        }
+        for k in 0..n {
+            let wv: [f32; W] = wk[k].map(f32::from_le_bytes);
+            for p in 0..P {
+                let x = a[p][k];
+                for j in 0..W {
+                    s[p][j] += x * wv[j];
+                }
+            }
+        }
+    }
+    s
+}
+
+/// [`panel_f32`] for a panel of any width `w <= 16` (the narrow last panel of a layer whose
+/// channel count is not a multiple of 16): the same sums in the same order.
+#[inline(never)]
+pub fn panel_f32_any<const P: usize>(
+    planes: &[&[f32]; 3],
+    runs: &[Run],
+    stride: usize,
+    panel: &[u8],
+    w: usize,
+) -> [[f32; 16]; P] {
+    let mut s = [[0.0f32; 16]; P];
+    let w = w.min(16);
+    for r in runs {
+        let Some(a) = inputs::<f32, P>(planes, r, stride) else {
+            continue;
+        };
+        let Some(wb) = panel.get(4 * w * r.weight..4 * w * (r.weight + r.len)) else {
+            continue;
+        };
+        for (k, wk) in wb.chunks_exact(4 * w.max(1)).enumerate() {
+            let wv: [f32; 16] = panel_lanes::<16>(wk);
+            for p in 0..P {
+                let x = a[p].get(k).copied().unwrap_or(0.0);
+                for (acc, &wj) in s[p].iter_mut().zip(wv.iter()).take(w) {
+                    *acc += x * wj;
+                }
+            }
+        }
+    }
+    s
 }
 
 /// `sum_i a[i] * w[i]` in `i32` over the common length (wrapping; the parser bounds

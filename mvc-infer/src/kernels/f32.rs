@@ -5,10 +5,11 @@
 //! points apply the output function ([`output`]) after an observer has seen it, so the f32
 //! and int8 paths expose the same quantity per layer.
 
-use super::dot::block_f32;
-use super::{BLOCK_F32, ROWS, Runs};
+use super::dot::{block_f32, panel_f32, panel_f32_any};
+use super::{BLOCK_F32, Runs, positions_per_panel};
 use crate::arch::{Activation, LEAKY_SLOPE};
 use crate::model::Tensor;
+use crate::model::layout::PANEL;
 
 /// One f32 layer's weights and activation.
 #[derive(Clone, Copy, Debug)]
@@ -50,10 +51,97 @@ pub fn output(activation: Activation, x: f32) -> f32 {
     }
 }
 
+/// Up to 8 positions: calls `$f::<P>` with the const `P` equal to the runtime `$m`.
+macro_rules! with_positions {
+    ($m:expr, $s:ident . $f:ident, $($arg:expr),*) => {
+        match $m {
+            1 => $s.$f::<1>($($arg),*),
+            2 => $s.$f::<2>($($arg),*),
+            3 => $s.$f::<3>($($arg),*),
+            4 => $s.$f::<4>($($arg),*),
+            5 => $s.$f::<5>($($arg),*),
+            6 => $s.$f::<6>($($arg),*),
+            7 => $s.$f::<7>($($arg),*),
+            _ => $s.$f::<8>($($arg),*),
+        }
+    };
+}
+
+/// Where a block of positions writes: `out[(o0 + p * ostride) * cp + channel]`.
+struct Dest<'o> {
+    out: &'o mut [f32],
+    o0: usize,
+    ostride: usize,
+    cp: usize,
+}
+
+/// One panel's sums for `P` positions (the first `w` channels used).
+type Sums<const P: usize> = [[f32; PANEL]; P];
+
 impl F32Layer<'_> {
+    /// Writes `bias + sum`, activated, for channels `q0..q0 + w` of `P` positions.
+    #[inline(always)]
+    fn emit<const P: usize, const W: usize>(
+        &self,
+        d: &[[f32; W]; P],
+        q0: usize,
+        w: usize,
+        dest: &mut Dest<'_>,
+    ) {
+        for (p, dp) in d.iter().enumerate() {
+            let at = (dest.o0 + p * dest.ostride) * dest.cp + q0;
+            let Some(o) = dest.out.get_mut(at..at + w) else {
+                continue;
+            };
+            for (j, (o, &v)) in o.iter_mut().zip(dp.iter()).enumerate() {
+                let s = self.bias.f32_at(q0 + j) + v;
+                *o = if self.final_layer {
+                    s
+                } else {
+                    hidden(self.activation, s)
+                };
+            }
+        }
+    }
+
+    /// `P` positions of one panel (channels `q0..q0 + w`).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn panel<const P: usize>(
+        &self,
+        planes: &[&[f32]; 3],
+        runs: &Runs,
+        stride: usize,
+        panel: &[u8],
+        q0: usize,
+        w: usize,
+        dest: &mut Dest<'_>,
+    ) {
+        let runs = runs.as_slice();
+        match w {
+            16 => {
+                let d = panel_f32::<P, 16>(planes, runs, stride, panel);
+                self.emit::<P, 16>(&d, q0, w, dest);
+            }
+            8 => {
+                let d = panel_f32::<P, 8>(planes, runs, stride, panel);
+                self.emit::<P, 8>(&d, q0, w, dest);
+            }
+            1 => {
+                let d = block_f32::<P, 1>(planes, runs, stride, [panel]);
+                self.emit::<P, 1>(&d, q0, w, dest);
+            }
+            _ => {
+                let d: Sums<P> = panel_f32_any::<P>(planes, runs, stride, panel, w);
+                self.emit::<P, PANEL>(&d, q0, w, dest);
+            }
+        }
+    }
+
     /// Computes every output channel of `n` positions (at most [`BLOCK_F32`]) whose runs are
     /// `runs` shifted by `p * stride` for position `p`, writing position `p`'s channels at
-    /// `out[(o0 + p * ostride) * cp..][..cp]` (padding channels set to 0).
+    /// `out[(o0 + p * ostride) * cp..][..cp]` (padding channels set to 0). Each weight panel
+    /// is applied to the positions in register blocks of [`positions_per_panel`].
     #[allow(clippy::too_many_arguments)]
     pub fn positions(
         &self,
@@ -66,68 +154,43 @@ impl F32Layer<'_> {
         ostride: usize,
         cp: usize,
     ) {
-        if n == BLOCK_F32 {
-            self.block::<BLOCK_F32>(planes, runs, stride, out, o0, ostride, cp);
-        } else {
-            for p in 0..n.min(BLOCK_F32) {
-                let shifted = runs.shifted(p * stride);
-                self.block::<1>(planes, &shifted, 0, out, o0 + p * ostride, 0, cp);
-            }
-        }
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn block<const P: usize>(
-        &self,
-        planes: &[&[f32]; 3],
-        runs: &Runs,
-        stride: usize,
-        out: &mut [f32],
-        o0: usize,
-        ostride: usize,
-        cp: usize,
-    ) {
-        let rows = self.weight.rows;
-        let runs = runs.as_slice();
-        let mut r = 0;
-        while r < rows {
-            let c = (rows - r).min(ROWS);
-            let mut d = [[0.0f32; ROWS]; P];
-            if c == ROWS {
-                d = block_f32::<P, ROWS>(
-                    planes,
-                    runs,
-                    stride,
-                    [0, 1].map(|k| self.weight.row(r + k)),
-                );
-            } else {
-                let one = block_f32::<P, 1>(planes, runs, stride, [self.weight.row(r)]);
-                for (dp, o) in d.iter_mut().zip(one.iter()) {
-                    dp[0] = o[0];
-                }
-            }
-            for (p, dp) in d.iter().enumerate() {
-                let at = (o0 + p * ostride) * cp;
-                let Some(o) = out.get_mut(at..at + cp) else {
-                    continue;
+        let (rows, red) = (self.weight.rows, self.weight.cols);
+        let n = n.min(BLOCK_F32);
+        let dest = Dest {
+            out,
+            o0,
+            ostride,
+            cp,
+        };
+        let mut q0 = 0;
+        while q0 < rows {
+            let w = (rows - q0).min(PANEL);
+            let panel = self
+                .weight
+                .bytes
+                .get(4 * q0 * red..4 * (q0 + w) * red)
+                .unwrap_or(&[]);
+            let pmax = positions_per_panel(w);
+            let mut p0 = 0;
+            while p0 < n {
+                let m = (n - p0).min(pmax);
+                let shifted = runs.shifted(p0 * stride);
+                let mut d = Dest {
+                    out: &mut *dest.out,
+                    o0: o0 + p0 * ostride,
+                    ostride,
+                    cp,
                 };
-                for (k, &v) in dp.iter().enumerate().take(c) {
-                    if let Some(o) = o.get_mut(r + k) {
-                        let s = self.bias.f32_at(r + k) + v;
-                        *o = if self.final_layer {
-                            s
-                        } else {
-                            hidden(self.activation, s)
-                        };
-                    }
-                }
+                with_positions!(
+                    m, self.panel, planes, &shifted, stride, panel, q0, w, &mut d
+                );
+                p0 += m;
             }
-            r += c;
+            q0 += w;
         }
-        for p in 0..P {
+        for p in 0..n {
             let at = (o0 + p * ostride) * cp;
-            if let Some(o) = out.get_mut(at..at + cp) {
+            if let Some(o) = dest.out.get_mut(at..at + cp) {
                 o.iter_mut().skip(rows).for_each(|v| *v = 0.0);
             }
         }

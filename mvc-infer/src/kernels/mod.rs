@@ -7,9 +7,10 @@
 //! handful of contiguous [`Run`]s: the input values of one tap row (`dx` taps times all
 //! channels are adjacent in channels-last order) against the matching stretch of the weight
 //! row. Interior positions of an output row have the same runs shifted by the input channel
-//! count, so they are computed [`BLOCK`] at a time, [`ROWS`] output channels at a time, by
-//! the register-blocked microkernels in [`dot`], reading the planes in place; border
-//! positions one at a time. [`f32`](mod@f32) and [`int8`] add the bias, the requantization
+//! count, so they are computed in blocks (up to [`BLOCK_F32`] or [`BLOCK_I16`] positions) by
+//! the register-blocked microkernels in [`dot`], reading the planes in place: in f32 a panel
+//! of up to 16 output channels at a time (an outer product), in int8 [`ROWS`] weight rows
+//! at a time (dot products); border positions one at a time. [`f32`](mod@f32) and [`int8`] add the bias, the requantization
 //! and the activation; [`lut`] reads the int8 path's output nonlinearities.
 
 pub mod dot;
@@ -19,14 +20,30 @@ pub mod lut;
 #[cfg(target_arch = "x86_64")]
 mod x86;
 
-/// Output positions the f32 microkernel computes together (each loaded weight serves them
-/// all): 2 x [`ROWS`] x 8 lanes fill the 16 SSE registers' accumulator budget; with AVX (16
-/// registers of 8 lanes) 4. Only the speed depends on it, never a result.
-#[cfg(not(target_feature = "avx"))]
-pub const BLOCK_F32: usize = 2;
-/// Output positions the f32 microkernel computes together (see the SSE variant).
-#[cfg(target_feature = "avx")]
-pub const BLOCK_F32: usize = 4;
+/// Most output positions an f32 layer computes together (positions of an output row whose
+/// runs are the same up to a shift); [`positions_per_panel`] of them at a time share each
+/// loaded weight.
+pub const BLOCK_F32: usize = 8;
+
+/// Positions the f32 microkernels keep in registers for a weight panel of `w` channels:
+/// about 8 vector accumulators (16 registers: SSE's 4 lanes, AVX's 8), leaving room for the
+/// panel's weights and a broadcast input. Only the speed depends on it, never a result.
+pub const fn positions_per_panel(w: usize) -> usize {
+    let lanes = if cfg!(target_feature = "avx") { 8 } else { 4 };
+    if w <= 1 {
+        // The dot-product kernel: 8 lanes of partial sums per position.
+        return 32 / lanes;
+    }
+    let p = 8 / w.div_ceil(lanes);
+    if p == 0 {
+        1
+    } else if p > BLOCK_F32 {
+        BLOCK_F32
+    } else {
+        p
+    }
+}
+
 /// Output positions the int8 microkernel computes together.
 pub const BLOCK_I16: usize = 4;
 /// Output channels (weight rows) computed together (each loaded input serves them all).

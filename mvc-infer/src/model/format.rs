@@ -18,7 +18,7 @@ use super::config::CONFIG_LEN;
 /// The first four bytes of every blob.
 pub const MAGIC: [u8; 4] = *b"MVCW";
 /// The format version this crate writes and reads.
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
 /// Bytes of the fixed header before the config.
 pub const HEADER_LEN: usize = 32;
 /// Offset of the tensor table.
@@ -54,7 +54,8 @@ pub mod header {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u8)]
 pub enum Role {
-    /// The weights, `[rows, reduction]` in the kernel layout of `model::layout` (f32 or i8).
+    /// The weights, `[rows, reduction]` in the kernel layout of `model::layout` (f32 in
+    /// panels of 16 rows, i8 row after row).
     Weight = 1,
     /// The bias, `[rows]` (f32, or i32 in units of input scale times weight scale).
     Bias = 2,

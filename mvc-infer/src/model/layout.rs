@@ -9,7 +9,8 @@
 //! vectors `(N')`. The RGB input becomes `(H, W, 4)`. The occupancy output is the grid, `G^3`.
 //!
 //! Weights are `[rows, reduction]`, one row per output channel (dense: per output in the
-//! output layout), reduction in the order the kernels read the input:
+//! output layout), reduction in the order the kernels read the input (f32 tensors store the
+//! matrix in panels of 16 rows, [`f32_weight_index`]; int8 tensors row after row):
 //! - conv 3x3: `[dy 3][dx 3][ci C']` (input pixel `(y + dy - 1, x + dx - 1)`);
 //! - conv 3x3x3: `[dz 3][dy 3][dx 3][ci C']`;
 //! - transposed conv 4x4x4, stride 2, pad 1: `[pz 2][py 2][px 2][jz 2][jy 2][jx 2][ci C']`:
@@ -24,6 +25,23 @@ use crate::arch::{DECODER_START, Layer, Op};
 /// Channels rounded up to even.
 pub const fn padded(c: usize) -> usize {
     c + (c & 1)
+}
+
+/// Output channels (weight rows) per panel of an f32 weight tensor ([`f32_weight_index`]).
+pub const PANEL: usize = 16;
+
+/// Where the weight `(row, col)` of an f32 `[rows, reduction]` weight tensor is stored, in
+/// elements from the tensor's start. f32 weights are stored in *panels* of [`PANEL`] rows
+/// (the last panel holds the `rows % PANEL` remaining rows, if any): panel `q` covers rows
+/// `PANEL q ..` (width `w = min(PANEL, rows - PANEL q)`) and stores `[col][row - PANEL q]`,
+/// so one reduction index gives `w` consecutive output channels, which the outer-product
+/// microkernel ([`crate::kernels::dot::panel_f32`]) loads as one vector. A one-row tensor is
+/// stored as its row. int8 weights keep the row layout (`row * reduction + col`).
+pub const fn f32_weight_index(rows: usize, reduction: usize, row: usize, col: usize) -> usize {
+    let base = row / PANEL * PANEL;
+    let rest = rows.saturating_sub(base);
+    let w = if rest < PANEL { rest } else { PANEL };
+    base * reduction + col * w + (row - base)
 }
 
 /// `TRANSPOSED_TAP[p][j]`: the kernel tap of a transposed convolution (kernel 4, stride 2,
@@ -220,6 +238,13 @@ mod tests {
                     }
                 }
                 assert!(seen.iter().all(|&n| n == 1), "layer {i}");
+                let mut stored = std::vec![0u8; l.rows * l.reduction];
+                for r in 0..l.rows {
+                    for c in 0..l.reduction {
+                        stored[f32_weight_index(l.rows, l.reduction, r, c)] += 1;
+                    }
+                }
+                assert!(stored.iter().all(|&n| n == 1), "layer {i}");
                 let mut rows = std::vec![0u8; b];
                 for r in 0..l.rows {
                     if let Some(s) = l.row_source(r) {

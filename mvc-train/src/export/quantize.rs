@@ -13,6 +13,7 @@ use std::collections::HashMap;
 use anyhow::{Result, bail};
 use mvc_infer::arch::{Activation, LEAKY_SLOPE, Op, PoseHead};
 use mvc_infer::model::format::NET_LEVEL;
+use mvc_infer::model::layout::f32_weight_index;
 use mvc_infer::model::{ModelConfig, Net, Role, is_final};
 
 use super::blob::TensorOut;
@@ -241,7 +242,12 @@ pub fn int8_tensors(
 pub fn f32_tensors(net: Net, packed: &[PackedLayer]) -> Vec<TensorOut> {
     let mut out = Vec::new();
     for p in packed {
-        let w: Vec<f32> = p.weight.iter().map(|&v| v as f32).collect();
+        // Stored in the f32 panel layout (the packed matrix is row after row).
+        let (rows, red) = (p.layout.rows, p.layout.reduction);
+        let mut w = vec![0.0f32; rows * red];
+        for (i, &v) in p.weight.iter().enumerate().take(rows * red) {
+            w[f32_weight_index(rows, red, i / red, i % red)] = v as f32;
+        }
         let b: Vec<f32> = p.bias.iter().map(|&v| v as f32).collect();
         out.push(TensorOut::f32(
             net,
