@@ -8,7 +8,7 @@ use crate::arch::{Activation, Op};
 use crate::arena::{Plan, block_rows};
 use crate::error::{Error, Input};
 use crate::kernels::f32::F32Layer;
-use crate::kernels::int8::{Int8Layer, Requant, stage};
+use crate::kernels::int8::{Int8Layer, Requant, stage, stage_panels, uses_panels};
 use crate::kernels::{self, Runs};
 
 use crate::model::format::NET_LEVEL;
@@ -163,7 +163,11 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     fn prepare(&self, block: usize, stage_buf: &mut [i16]) {
         let r0 = block * self.block_rows;
         let r1 = (r0 + self.block_rows).min(self.layout.rows);
-        stage(&self.weight, r0, r1, stage_buf);
+        if uses_panels(self.block_rows, self.layout.reduction) {
+            stage_panels(&self.weight, r0, r1, stage_buf);
+        } else {
+            stage(&self.weight, r0, r1, stage_buf);
+        }
     }
     fn positions(
         &self,
@@ -186,6 +190,7 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             rows: self.layout.rows,
             reduction: self.layout.reduction,
             requant: self.requant,
+            panels: uses_panels(self.block_rows, self.layout.reduction),
         };
         layer.positions(planes, runs, stride, n, out, o0, ostride, cp);
     }
@@ -236,8 +241,12 @@ fn output_row<'a, E: Exec<'a>>(
         let r = runs_of(i);
         // The longest block (at most E::BLOCK) whose last position has the first one's
         // runs shifted: runs change only near the ends of a row.
+        // (A position whose runs differ from its neighbour's is computed alone.)
         let mut n = E::BLOCK.min(count - i);
-        while n > 1 && !runs_of(i + n - 1).is_shift_of(&r, (n - 1) * stride) {
+        if n > 1 && !runs_of(i + 1).is_shift_of(&r, stride) {
+            n = 1;
+        }
+        while n > 2 && !runs_of(i + n - 1).is_shift_of(&r, (n - 1) * stride) {
             n -= 1;
         }
         e.positions(

@@ -174,16 +174,16 @@ impl F32Layer<'_> {
             let mut p0 = 0;
             while p0 < n {
                 let m = (n - p0).min(pmax);
-                let shifted = runs.shifted(p0 * stride);
+                // Positions from p0 on: the same runs on planes shifted by p0 positions.
+                let shift = p0 * stride;
+                let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
                 let mut d = Dest {
                     out: &mut *dest.out,
                     o0: o0 + p0 * ostride,
                     ostride,
                     cp,
                 };
-                with_positions!(
-                    m, self.panel, planes, &shifted, stride, panel, q0, w, &mut d
-                );
+                with_positions!(m, self.panel, &shifted, runs, stride, panel, q0, w, &mut d);
                 p0 += m;
             }
             q0 += w;

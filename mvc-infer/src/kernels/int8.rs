@@ -24,12 +24,53 @@ pub fn requantize(x: i32, m: i32, n: u32) -> i64 {
     (p + (1i64 << (n - 1))) >> n
 }
 
+/// Output channels per staged panel of the int8 outer-product kernel (x86-64 only).
+pub const PANEL_I16: usize = 8;
+
+/// Whether a layer whose blocks hold `block_rows` rows (of `reduction` values) is staged in
+/// panels for the outer-product kernel ([`stage_panels`]): only on x86-64 (where `pmaddwd`
+/// multiplies a broadcast input pair by pairs of 4 or 8 channels), and only when every block
+/// is whole panels (so panels fit the stage planned for rows) and pairs do not straddle a
+/// row's end.
+pub const fn uses_panels(block_rows: usize, reduction: usize) -> bool {
+    cfg!(target_arch = "x86_64")
+        && block_rows >= PANEL_I16
+        && block_rows.is_multiple_of(PANEL_I16)
+        && reduction.is_multiple_of(2)
+}
+
 /// Copies rows `r0..r1` of an `i8` weight tensor into `out` as `i16` (as many as fit).
 pub fn stage(weight: &Tensor<'_>, r0: usize, r1: usize, out: &mut [i16]) {
     let cols = weight.cols;
     let src = weight.bytes.get(r0 * cols..r1 * cols).unwrap_or(&[]);
     for (o, &b) in out.iter_mut().zip(src.iter()) {
         *o = i16::from(b as i8);
+    }
+}
+
+/// Stages rows `r0..r1` as `i16` panels of [`PANEL_I16`] rows for the outer-product kernel:
+/// panel `g` (rows `r0 + 8 g ..`) is `[k / 2][row in panel][k % 2]`, `8 * reduction` values,
+/// rows past `r1` zero. Only the order differs from [`stage`]; every product is the same.
+pub fn stage_panels(weight: &Tensor<'_>, r0: usize, r1: usize, out: &mut [i16]) {
+    let cols = weight.cols;
+    let per_panel = PANEL_I16 * cols;
+    for (g, panel) in out.chunks_mut(per_panel.max(1)).enumerate() {
+        let base = r0 + g * PANEL_I16;
+        if base >= r1 {
+            break;
+        }
+        for (i, o) in panel.iter_mut().enumerate() {
+            let (kp, j, half) = (i / (2 * PANEL_I16), (i / 2) % PANEL_I16, i % 2);
+            let (row, col) = (base + j, 2 * kp + half);
+            *o = if row < r1 {
+                weight
+                    .bytes
+                    .get(row * cols + col)
+                    .map_or(0, |&b| i16::from(b as i8))
+            } else {
+                0
+            };
+        }
     }
 }
 
@@ -52,14 +93,38 @@ pub struct Requant<'a> {
     pub final_layer: bool,
 }
 
+/// One row's requantization parameters, read once for a block of positions.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RowParams {
+    bias: i32,
+    pos: (i32, i32),
+    neg: Option<(i32, i32)>,
+}
+
 impl Requant<'_> {
+    /// Row `row`'s parameters.
+    #[inline]
+    pub fn row(&self, row: usize) -> RowParams {
+        RowParams {
+            bias: self.bias.i32_at(row),
+            pos: (self.multiplier.i32_at(row), self.shift.i32_at(row)),
+            neg: self.negative.map(|(m, n)| (m.i32_at(row), n.i32_at(row))),
+        }
+    }
+
     /// The stored output of row `row` for accumulator `acc` (bias not yet added).
     #[inline]
     pub fn apply(&self, row: usize, acc: i32) -> i16 {
-        let x = acc.saturating_add(self.bias.i32_at(row));
-        let (m, n) = match self.negative {
-            Some((m, n)) if x < 0 => (m.i32_at(row), n.i32_at(row)),
-            _ => (self.multiplier.i32_at(row), self.shift.i32_at(row)),
+        self.apply_row(&self.row(row), acc)
+    }
+
+    /// [`Requant::apply`] with the row's parameters already read.
+    #[inline(always)]
+    pub fn apply_row(&self, rp: &RowParams, acc: i32) -> i16 {
+        let x = acc.saturating_add(rp.bias);
+        let (m, n) = match rp.neg {
+            Some(mn) if x < 0 => mn,
+            _ => rp.pos,
         };
         let r = requantize(x, m, n.clamp(1, 62) as u32);
         if self.final_layer {
@@ -90,6 +155,9 @@ pub struct Int8Layer<'a, 's> {
     pub reduction: usize,
     /// Bias, requantization and activation.
     pub requant: Requant<'a>,
+    /// Whether the rows are staged in panels ([`stage_panels`], [`uses_panels`]) rather
+    /// than row after row ([`stage`]).
+    pub panels: bool,
 }
 
 impl Int8Layer<'_, '_> {
@@ -109,12 +177,82 @@ impl Int8Layer<'_, '_> {
         ostride: usize,
         cp: usize,
     ) {
-        if n == BLOCK_I16 {
-            self.block::<BLOCK_I16>(planes, runs, stride, out, o0, ostride, cp);
-        } else {
-            for p in 0..n.min(BLOCK_I16) {
-                let shifted = runs.shifted(p * stride);
-                self.block::<1>(planes, &shifted, 0, out, o0 + p * ostride, 0, cp);
+        let n = n.min(BLOCK_I16);
+        let panels = self.panels && cfg!(target_arch = "x86_64");
+        let mut p0 = 0;
+        while p0 < n {
+            let m = if panels {
+                (n - p0).min(super::PANEL_POSITIONS_I16)
+            } else if n - p0 >= 4 {
+                4
+            } else {
+                1
+            };
+            let shift = p0 * stride;
+            let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
+            let o = o0 + p0 * ostride;
+            if panels {
+                #[cfg(target_arch = "x86_64")]
+                match m {
+                    1 => self.panel_block::<1>(&shifted, runs, stride, out, o, ostride, cp),
+                    2 => self.panel_block::<2>(&shifted, runs, stride, out, o, ostride, cp),
+                    3 => self.panel_block::<3>(&shifted, runs, stride, out, o, ostride, cp),
+                    4 => self.panel_block::<4>(&shifted, runs, stride, out, o, ostride, cp),
+                    5 => self.panel_block::<5>(&shifted, runs, stride, out, o, ostride, cp),
+                    6 => self.panel_block::<6>(&shifted, runs, stride, out, o, ostride, cp),
+                    7 => self.panel_block::<7>(&shifted, runs, stride, out, o, ostride, cp),
+                    _ => self.panel_block::<8>(&shifted, runs, stride, out, o, ostride, cp),
+                }
+            } else if m == 4 {
+                self.block::<4>(&shifted, runs, stride, out, o, ostride, cp);
+            } else {
+                self.block::<1>(&shifted, runs, 0, out, o, 0, cp);
+            }
+            p0 += m;
+        }
+    }
+
+    /// `P` positions through the staged panels ([`stage_panels`]).
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn panel_block<const P: usize>(
+        &self,
+        planes: &[&[i16]; 3],
+        runs: &Runs,
+        stride: usize,
+        out: &mut [i16],
+        o0: usize,
+        ostride: usize,
+        cp: usize,
+    ) {
+        let per_panel = PANEL_I16 * self.reduction;
+        let runs = runs.as_slice();
+        for (g, panel) in self.staged.chunks(per_panel.max(1)).enumerate() {
+            let base = self.r0 + g * PANEL_I16;
+            if base >= self.r1 {
+                break;
+            }
+            let d = super::x86::panel_i16::<P>(planes, runs, stride, panel);
+            let w = (self.r1 - base).min(PANEL_I16);
+            let params: [RowParams; PANEL_I16] =
+                core::array::from_fn(|j| self.requant.row(base + j));
+            for (p, dp) in d.iter().enumerate() {
+                let at = (o0 + p * ostride) * cp + base;
+                let Some(o) = out.get_mut(at..at + w) else {
+                    continue;
+                };
+                for ((o, &v), rp) in o.iter_mut().zip(dp.iter()).zip(params.iter()) {
+                    *o = self.requant.apply_row(rp, v);
+                }
+            }
+        }
+        if self.r1 >= self.rows {
+            for p in 0..P {
+                let at = (o0 + p * ostride) * cp;
+                if let Some(o) = out.get_mut(at..at + cp) {
+                    o.iter_mut().skip(self.rows).for_each(|v| *v = 0);
+                }
             }
         }
     }

@@ -44,8 +44,11 @@ pub const fn positions_per_panel(w: usize) -> usize {
     }
 }
 
-/// Output positions the int8 microkernel computes together.
-pub const BLOCK_I16: usize = 4;
+/// Most output positions an int8 layer computes together.
+pub const BLOCK_I16: usize = 8;
+/// Positions the int8 outer-product kernel keeps in registers (8 vector accumulators of
+/// 32-bit sums for 8 channels: 2 SSE registers per position, or 1 AVX2 register).
+pub const PANEL_POSITIONS_I16: usize = if cfg!(target_feature = "avx2") { 8 } else { 4 };
 /// Output channels (weight rows) computed together (each loaded input serves them all).
 pub const ROWS: usize = 2;
 

@@ -8,11 +8,17 @@
 //! this machine's default target (docs/INFERENCE.md). Integer sums are exact, so the result
 //! is the same as [`super::dot::block_i16_portable`]'s on every target.
 //!
+//! Two kernels: [`block_i16`] (dot products of weight rows, for layers staged row after
+//! row) and [`panel_i16`] (an outer product: a broadcast input pair times the weight pairs
+//! of 8 output channels, for layers staged in panels by [`super::int8::stage_panels`]).
+//!
 //! Why `unsafe`: calling a `#[target_feature]` function is `unsafe` unless the caller has
 //! the feature in its own attribute; the feature being enabled for the whole build does not
 //! count. Each call below is compiled only under `cfg(target_feature = ...)` for the feature
 //! it enables, so the CPU running the code has it. No pointer is dereferenced: vectors are
-//! built from checked slices with `_mm_set_epi16` (which LLVM folds into one load).
+//! built from checked slices with `_mm_set_epi16` (which LLVM folds into one load), and the
+//! outer-product sums are read out by `transmute` of a vector into an `[i32; 4]` or
+//! `[i32; 8]` of the same size (every bit pattern valid).
 #![allow(unsafe_code)]
 
 use super::Run;
@@ -202,4 +208,137 @@ pub fn block_i16<const P: usize, const C: usize>(
         // Safety: SSE2 is part of the x86-64 baseline, enabled in every x86-64 build.
         unsafe { block_sse2::<P, C>(planes, runs, stride, rows) }
     }
+}
+
+/// The 32-bit value holding the input pair `(a[0], a[1])` (low half first), broadcast by
+/// the outer-product kernel.
+#[inline(always)]
+fn pair(a: &[i16; 2]) -> i32 {
+    (i32::from(a[1]) << 16) | i32::from(a[0] as u16)
+}
+
+/// The int8 outer-product kernel: `out[p][j] = sum over runs, k of input(p)[k] *
+/// w[j][run.weight + k]` for `P` positions `stride` apart and the 8 rows of one staged panel
+/// (`[k / 2][j][k % 2]`, [`super::int8::stage_panels`]). For each input pair it broadcasts
+/// the pair of each position and multiplies it with `pmaddwd` by the 8 rows' weight pairs,
+/// accumulating 8 channels per position in 32-bit lanes: no horizontal sums, each weight
+/// vector serves `P` positions. Exact (wrapping) `i32` sums, so the same result as the
+/// dot-product kernels. Runs outside a plane or the panel, or of odd length, are skipped
+/// (activations have an even channel count, so every run is whole pairs).
+#[inline(always)]
+pub fn panel_i16<const P: usize>(
+    planes: &[&[i16]; 3],
+    runs: &[Run],
+    stride: usize,
+    panel: &[i16],
+) -> [[i32; 8]; P] {
+    #[cfg(target_feature = "avx2")]
+    {
+        // Safety: compiled only when the whole build enables AVX2 (the cfg above).
+        unsafe { panel_avx2::<P>(planes, runs, stride, panel) }
+    }
+    #[cfg(not(target_feature = "avx2"))]
+    {
+        // Safety: SSE2 is part of the x86-64 baseline.
+        unsafe { panel_sse2::<P>(planes, runs, stride, panel) }
+    }
+}
+
+/// The run's inputs for `P` positions as pairs and the panel's weight pairs, `None` if one
+/// is out of range or the run has odd length.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn pair_operands<'a, const P: usize>(
+    planes: &[&'a [i16]; 3],
+    r: &Run,
+    stride: usize,
+    panel: &'a [i16],
+) -> Option<([&'a [[i16; 2]]; P], &'a [[i16; 16]])> {
+    if !r.len.is_multiple_of(2) || !r.weight.is_multiple_of(2) {
+        return None;
+    }
+    let n = r.len / 2;
+    let plane = *planes.get(r.plane)?;
+    let mut a: [&[[i16; 2]]; P] = [&[]; P];
+    for (p, o) in a.iter_mut().enumerate() {
+        let at = r.input + p * stride;
+        *o = plane.get(at..at + r.len)?.as_chunks::<2>().0;
+    }
+    let w = panel
+        .get(8 * r.weight..8 * (r.weight + r.len))?
+        .as_chunks::<16>()
+        .0;
+    (w.len() == n && a.iter().all(|x| x.len() == n)).then_some((a, w))
+}
+
+#[cfg(not(target_feature = "avx2"))]
+#[target_feature(enable = "sse2")]
+fn panel_sse2<const P: usize>(
+    planes: &[&[i16]; 3],
+    runs: &[Run],
+    stride: usize,
+    panel: &[i16],
+) -> [[i32; 8]; P] {
+    use core::arch::x86_64::_mm_set1_epi32;
+    let mut s = [[_mm_setzero_si128(); 2]; P];
+    for r in runs {
+        let Some((a, w)) = pair_operands::<P>(planes, r, stride, panel) else {
+            continue;
+        };
+        for (k, wk) in w.iter().enumerate() {
+            let (lo, hi) = wk.split_at(8);
+            let (Ok(lo), Ok(hi)) = (<&[i16; 8]>::try_from(lo), <&[i16; 8]>::try_from(hi)) else {
+                continue;
+            };
+            let (w0, w1) = (load8(lo), load8(hi));
+            for p in 0..P {
+                let x = _mm_set1_epi32(pair(&a[p][k]));
+                s[p][0] = _mm_add_epi32(s[p][0], _mm_madd_epi16(x, w0));
+                s[p][1] = _mm_add_epi32(s[p][1], _mm_madd_epi16(x, w1));
+            }
+        }
+    }
+    // Safety: `__m128i` and `[i32; 4]` have the same size and every bit pattern is valid.
+    s.map(|v| {
+        let (lo, hi) = unsafe {
+            (
+                core::mem::transmute::<__m128i, [i32; 4]>(v[0]),
+                core::mem::transmute::<__m128i, [i32; 4]>(v[1]),
+            )
+        };
+        [lo[0], lo[1], lo[2], lo[3], hi[0], hi[1], hi[2], hi[3]]
+    })
+}
+
+#[cfg(target_feature = "avx2")]
+#[target_feature(enable = "avx2")]
+fn panel_avx2<const P: usize>(
+    planes: &[&[i16]; 3],
+    runs: &[Run],
+    stride: usize,
+    panel: &[i16],
+) -> [[i32; 8]; P] {
+    use core::arch::x86_64::{
+        __m256i, _mm256_add_epi32, _mm256_madd_epi16, _mm256_set_m128i, _mm256_set1_epi32,
+        _mm256_setzero_si256,
+    };
+    let mut s = [_mm256_setzero_si256(); P];
+    for r in runs {
+        let Some((a, w)) = pair_operands::<P>(planes, r, stride, panel) else {
+            continue;
+        };
+        for (k, wk) in w.iter().enumerate() {
+            let (lo, hi) = wk.split_at(8);
+            let (Ok(lo), Ok(hi)) = (<&[i16; 8]>::try_from(lo), <&[i16; 8]>::try_from(hi)) else {
+                continue;
+            };
+            let wv: __m256i = _mm256_set_m128i(load8(hi), load8(lo));
+            for p in 0..P {
+                let x = _mm256_set1_epi32(pair(&a[p][k]));
+                s[p] = _mm256_add_epi32(s[p], _mm256_madd_epi16(x, wv));
+            }
+        }
+    }
+    // Safety: `__m256i` and `[i32; 8]` have the same size and every bit pattern is valid.
+    s.map(|v| unsafe { core::mem::transmute::<__m256i, [i32; 8]>(v) })
 }
