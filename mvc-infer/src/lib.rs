@@ -2,8 +2,8 @@
 //! ray-consistency loss of "Multi-view Consistency as Supervisory Signal for Learning Shape and
 //! Pose Prediction" (Tulsiani, Efros, Malik, CVPR 2018), for firmware and WebAssembly.
 //!
-//! `#![no_std]`, no allocation, no `unsafe`, no panics on any input: every fallible function
-//! returns [`Error`].
+//! `#![no_std]`, no allocation, no `unsafe` outside `kernels::x86` (x86-64 SIMD intrinsics),
+//! no panics on any input: every fallible function returns [`Error`].
 //!
 //! The data flow, module by module:
 //! - [`geometry`]: the conventions (frames, pose, azimuth and elevation, pixels, quaternions);
