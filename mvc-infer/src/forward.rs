@@ -301,12 +301,7 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
             for b in 0..e.blocks() {
                 e.prepare(b, s.stage);
                 for y in 0..size {
-                    let get = |iy: isize| {
-                        (iy >= 0 && (iy as usize) < size)
-                            .then(|| input.get(iy as usize * row..(iy as usize + 1) * row))
-                            .flatten()
-                    };
-                    let rows = [get(y as isize - 1), get(y as isize), get(y as isize + 1)];
+                    let rows = neighbours(input, y, size, row, |j| j);
                     let valid = rows.map(|r| r.is_some());
                     let planes = rows.map(|r| r.unwrap_or(&[]));
                     let runs_of = |x| kernels::conv2d_runs(x, size, cin, valid);
@@ -347,12 +342,7 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
             for b in 0..e.blocks() {
                 e.prepare(b, s.stage);
                 for z in 0..size {
-                    let get = |iz: isize| {
-                        (iz >= 0 && (iz as usize) < size)
-                            .then(|| input.get(iz as usize * slice..(iz as usize + 1) * slice))
-                            .flatten()
-                    };
-                    let planes = [get(z as isize - 1), get(z as isize), get(z as isize + 1)];
+                    let planes = neighbours(input, z, size, slice, |j| j);
                     let o = out
                         .get_mut(z * out_plane..(z + 1) * out_plane)
                         .unwrap_or(&mut []);
@@ -399,6 +389,23 @@ fn transposed_plane<'a, E: Exec<'a>>(
             );
         }
     }
+}
+
+/// Rows or slices `i - 1`, `i` and `i + 1` of `count`, each the `len` values of `data` at
+/// `slot(j) * len`: `None` outside `0..count` (the zero padding of a 3-wide kernel) or past
+/// the end of `data`.
+fn neighbours<T>(
+    data: &[T],
+    i: usize,
+    count: usize,
+    len: usize,
+    slot: impl Fn(usize) -> usize,
+) -> [Option<&[T]>; 3] {
+    core::array::from_fn(|k| {
+        let j = (i + k).checked_sub(1).filter(|&j| j < count)?;
+        let at = slot(j) * len;
+        data.get(at..at + len)
+    })
 }
 
 /// One output slice (block `b`) of a 3x3x3 convolution from input slices `z - 1, z, z + 1`.
@@ -640,12 +647,7 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
             E::observe(obs, Net::Shape, n2, oz1 * p1, slot);
             made1 += 1;
         }
-        let get = |iz: isize| {
-            (iz >= 0 && (iz as usize) < g)
-                .then(|| ring1.get((iz as usize % 3) * p1..(iz as usize % 3 + 1) * p1))
-                .flatten()
-        };
-        let planes = [get(z as isize - 1), get(z as isize), get(z as isize + 1)];
+        let planes = neighbours(ring1, z, g, p1, |j| j % 3);
         let out = if final_out.is_empty() {
             plane.get_mut(..p2)
         } else {

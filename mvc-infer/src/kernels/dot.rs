@@ -46,7 +46,7 @@ fn lanes8(b: &[u8; 32]) -> [f32; 8] {
 /// The input values of run `r` for each of `P` positions `stride` apart (`None` if one does
 /// not fit its plane).
 #[inline(always)]
-fn inputs<'a, T, const P: usize>(
+pub(super) fn inputs<'a, T, const P: usize>(
     planes: &[&'a [T]; 3],
     r: &Run,
     stride: usize,

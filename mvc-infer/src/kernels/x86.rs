@@ -51,12 +51,7 @@ fn operands<'a, const P: usize, const C: usize>(
     stride: usize,
     rows: &[&'a [i16]; C],
 ) -> Option<([&'a [i16]; P], [&'a [i16]; C])> {
-    let plane = *planes.get(r.plane)?;
-    let mut a: [&[i16]; P] = [&[]; P];
-    for (p, o) in a.iter_mut().enumerate() {
-        let at = r.input + p * stride;
-        *o = plane.get(at..at + r.len)?;
-    }
+    let a = super::dot::inputs::<i16, P>(planes, r, stride)?;
     let mut w: [&[i16]; C] = [&[]; C];
     for (o, row) in w.iter_mut().zip(rows.iter()) {
         *o = row.get(r.weight..r.weight + r.len)?;
@@ -258,12 +253,7 @@ fn pair_operands<'a, const P: usize>(
         return None;
     }
     let n = r.len / 2;
-    let plane = *planes.get(r.plane)?;
-    let mut a: [&[[i16; 2]]; P] = [&[]; P];
-    for (p, o) in a.iter_mut().enumerate() {
-        let at = r.input + p * stride;
-        *o = plane.get(at..at + r.len)?.as_chunks::<2>().0;
-    }
+    let a = super::dot::inputs::<i16, P>(planes, r, stride)?.map(|x| x.as_chunks::<2>().0);
     let w = panel
         .get(8 * r.weight..8 * (r.weight + r.len))?
         .as_chunks::<16>()
