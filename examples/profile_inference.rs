@@ -57,6 +57,67 @@ fn infer(m: &Model<'_>, net: &str, int8: bool, image: &[u8]) -> Result<u64> {
     Ok(h)
 }
 
+/// Attributes the time since the previous report to the layer being reported (streamed
+/// layers report slice by slice, each after computing it).
+struct Timer {
+    last: std::time::Instant,
+    per_layer: std::collections::BTreeMap<usize, f64>,
+}
+
+impl Timer {
+    fn tick(&mut self, layer: usize) {
+        let now = std::time::Instant::now();
+        *self.per_layer.entry(layer).or_default() += (now - self.last).as_secs_f64();
+        self.last = now;
+    }
+}
+
+impl mvc_infer::forward::Observer for Timer {
+    fn f32(&mut self, _: Net, layer: usize, _: usize, _: &[f32]) {
+        self.tick(layer);
+    }
+    fn int8(&mut self, _: Net, layer: usize, _: usize, _: &[i16]) {
+        self.tick(layer);
+    }
+}
+
+/// `MVC_PROFILE_LAYERS=1`: the mean time of each layer over `n` inferences (the input
+/// conversion is counted in the first layer, the output function in none).
+fn layer_times(m: &Model<'_>, net: &str, int8: bool, image: &[u8], n: usize) -> Result<()> {
+    let mut timer = Timer {
+        last: std::time::Instant::now(),
+        per_layer: Default::default(),
+    };
+    let (mut af, mut ai) = (vec![0.0f32; m.arena_len()], vec![0i16; m.arena_len()]);
+    let (mut of, mut oi) = (vec![0.0f32; 32768], vec![0u8; 32768]);
+    for _ in 0..n {
+        timer.last = std::time::Instant::now();
+        match (net, int8) {
+            ("shape", false) => {
+                shape::predict_f32_observed(m, image, &mut af, &mut of, &mut timer)?
+            }
+            ("shape", true) => {
+                shape::predict_int8_observed(m, image, &mut ai, &mut oi, &mut timer)?
+            }
+            (_, false) => drop(pose::predict_f32_observed(m, image, &mut af, &mut timer)?),
+            (_, true) => drop(pose::predict_int8_observed(m, image, &mut ai, &mut timer)?),
+        }
+    }
+    let layers = match net {
+        "shape" => m.config().net.shape_layers(),
+        _ => m.config().net.pose_layers(),
+    };
+    let total: f64 = timer.per_layer.values().sum();
+    for (i, t) in &timer.per_layer {
+        let name = layers
+            .get(*i)
+            .map_or_else(|| "?".to_string(), |l| format!("{:?}", l.op));
+        println!("{i:>3} {:>8.3} ms  {name}", t * 1e3 / n.max(1) as f64);
+    }
+    println!("    {:>8.3} ms  total", total * 1e3 / n.max(1) as f64);
+    Ok(())
+}
+
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let net = args.get(1).map_or("shape", String::as_str);
@@ -87,6 +148,9 @@ fn main() -> Result<()> {
         }
     }
     let m = Model::parse(&blob)?;
+    if std::env::var("MVC_PROFILE_LAYERS").is_ok() {
+        return layer_times(&m, net, int8, &images[0], n);
+    }
     let t = std::time::Instant::now();
     let mut digest = 0;
     for _ in 0..n {

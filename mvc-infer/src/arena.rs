@@ -61,6 +61,30 @@ fn plane_len(l: &LayerLayout) -> usize {
     }
 }
 
+/// Whether `l`, the shape network's last layer, is a one-channel 3x3x3 convolution whose
+/// sizes let it run planar ([`crate::kernels::planar`]). The plan then gives the ring of
+/// its input slices room for planar slices, on every target (so that the arena is the same
+/// function of the config everywhere), whether or not the precision's kernels use them.
+pub fn planar_final(l: &LayerLayout) -> bool {
+    match l.layer.op {
+        Op::Conv3d { size, cin, .. } => {
+            l.rows == 1 && crate::kernels::planar::usable(size, crate::model::layout::padded(cin))
+        }
+        _ => false,
+    }
+}
+
+/// The values per slot of the ring holding the final layer's input slices (`plane` values
+/// each, or a planar slice when [`planar_final`]).
+pub fn ring1_slot(last: &LayerLayout, plane: usize) -> usize {
+    match last.layer.op {
+        Op::Conv3d { size, cin, .. } if planar_final(last) => {
+            crate::kernels::planar::slice_len(size, crate::model::layout::padded(cin)).max(plane)
+        }
+        _ => plane,
+    }
+}
+
 /// The arena plan of one network.
 pub fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan {
     let list: heapless::Vec<Layer, { crate::arch::MAX_LAYERS + 4 }> = match net {
@@ -118,7 +142,7 @@ pub fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan {
         if let [Some(l0), Some(l1), Some(l2)] = ls {
             let rings = [
                 3 * plane_len(&l0),
-                3 * plane_len(&l1),
+                3 * ring1_slot(&l2, plane_len(&l1)),
                 if int8 { plane_len(&l2) } else { 0 },
             ];
             let total: usize = rings.iter().sum();

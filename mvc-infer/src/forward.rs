@@ -5,11 +5,11 @@
 //! [`crate::arena::Plan`]'s.
 
 use crate::arch::{Activation, Op};
-use crate::arena::{Plan, block_rows};
+use crate::arena::{Plan, block_rows, planar_final, ring1_slot};
 use crate::error::{Error, Input};
 use crate::kernels::f32::F32Layer;
 use crate::kernels::int8::{Int8Layer, Requant, stage, stage_panels, uses_panels};
-use crate::kernels::{self, Runs};
+use crate::kernels::{self, Runs, planar};
 
 use crate::model::format::NET_LEVEL;
 use crate::model::{LayerLayout, Model, Net, Precision, Role, is_final, layer_layout};
@@ -67,6 +67,21 @@ pub(crate) trait Exec<'a>: Sized {
     );
     /// Reports an output to an observer.
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[Self::A]);
+    /// Whether the one-channel occupancy conv runs on planar slices ([`planar`]) when the
+    /// sizes allow it ([`planar::usable`]).
+    const PLANAR: bool;
+    /// Rewrites a channels-last slice of `size^2 x cp` values as planar rows.
+    fn to_planar(slot: &mut [Self::A], size: usize, cp: usize);
+    /// One output row of the one-channel 3x3x3 conv from planar input rows (`rows[3 dz +
+    /// dy]`, empty outside the volume), with its weights staged.
+    fn planar_row(
+        &self,
+        stage: &[i16],
+        rows: &[&[Self::A]; 9],
+        size: usize,
+        cp: usize,
+        out: &mut [Self::A],
+    );
 }
 
 /// The f32 [`Exec`].
@@ -109,6 +124,14 @@ impl<'a> Exec<'a> for F32Exec<'a> {
     }
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[f32]) {
         obs.f32(net, layer, offset, values);
+    }
+    const PLANAR: bool = true;
+    fn to_planar(slot: &mut [f32], size: usize, cp: usize) {
+        planar::to_planar_f32(slot, size, cp);
+    }
+    fn planar_row(&self, _: &[i16], rows: &[&[f32]; 9], size: usize, cp: usize, out: &mut [f32]) {
+        let bias = self.0.bias.f32_at(0);
+        planar::row_f32(rows, self.0.weight.bytes, bias, size, cp, out);
     }
 }
 
@@ -197,6 +220,29 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[i16]) {
         obs.int8(net, layer, offset, values);
     }
+    /// Only on x86-64 (`pmaddwd`); the Cortex-M path keeps its dot-product kernel.
+    const PLANAR: bool = cfg!(target_arch = "x86_64");
+    fn to_planar(slot: &mut [i16], size: usize, cp: usize) {
+        planar::to_planar_i16(slot, size, cp);
+    }
+    fn planar_row(
+        &self,
+        stage: &[i16],
+        rows: &[&[i16]; 9],
+        size: usize,
+        cp: usize,
+        out: &mut [i16],
+    ) {
+        let mut acc = [0i32; planar::ROW_MAX / 2];
+        let (Some(acc), Some(out)) = (acc.get_mut(..size), out.get_mut(..size)) else {
+            return;
+        };
+        let weight = stage.get(..self.layout.reduction).unwrap_or(&[]);
+        planar::row_i16(rows, weight, size, cp, acc);
+        for (o, &a) in out.iter_mut().zip(acc.iter()) {
+            *o = self.requant.apply(0, a);
+        }
+    }
 }
 
 /// The channels (padded) of a layer's input and output.
@@ -239,29 +285,104 @@ fn output_row<'a, E: Exec<'a>>(
     let mut i = 0;
     while i < count {
         let r = runs_of(i);
-        // The longest block (at most E::BLOCK) whose last position has the first one's
-        // runs shifted: runs change only near the ends of a row.
-        // (A position whose runs differ from its neighbour's is computed alone.)
-        let mut n = E::BLOCK.min(count - i);
-        if n > 1 && !runs_of(i + 1).is_shift_of(&r, stride) {
-            n = 1;
+        // The longest stretch from `i` whose positions have `r` shifted: runs change only
+        // near the ends of a row, so it reaches the row's end or the one before it when that
+        // position has them; otherwise a block of at most E::BLOCK whose last position has
+        // them. (A position whose runs differ from its neighbour's is computed alone.)
+        let ends = |n: usize| n > 1 && runs_of(i + n - 1).is_shift_of(&r, (n - 1) * stride);
+        let mut n = count - i;
+        if !ends(n)
+            && !(n > 2 && ends(n - 1) && {
+                n -= 1;
+                true
+            })
+        {
+            n = E::BLOCK.min(count - i);
+            if n > 1 && !runs_of(i + 1).is_shift_of(&r, stride) {
+                n = 1;
+            }
+            while n > 2 && !ends(n) {
+                n -= 1;
+            }
         }
-        while n > 2 && !runs_of(i + n - 1).is_shift_of(&r, (n - 1) * stride) {
-            n -= 1;
+        // The stretch in blocks of E::BLOCK: the same runs on planes shifted to each block.
+        let mut j = 0;
+        while j < n {
+            let m = (n - j).min(E::BLOCK);
+            let shifted = planes.map(|p| p.get(j * stride..).unwrap_or(&[]));
+            e.positions(
+                b,
+                stage,
+                &shifted,
+                &r,
+                stride,
+                m,
+                out,
+                o0 + (i + j) * ostride,
+                ostride,
+                cp,
+            );
+            j += m;
         }
-        e.positions(
+        i += n;
+    }
+}
+
+/// Where a grid of output positions reads and writes: position `(r, c)` reads its runs
+/// shifted by `r * in_row + c * in_col` from those of `(0, 0)` (where the runs allow) and
+/// writes its `cp` channels at `out[(o0 + r * orow + c * ocol) * cp..]`.
+#[derive(Clone, Copy)]
+struct Grid {
+    rows: usize,
+    cols: usize,
+    in_row: usize,
+    in_col: usize,
+    o0: usize,
+    orow: usize,
+    ocol: usize,
+    cp: usize,
+}
+
+/// Computes a grid of output positions: the interior columns row by row, then the first
+/// and last columns down the rows. Clipped runs occur only in the border rows and columns,
+/// so the border columns form blocks too (positions one input row apart), and only the
+/// corners are computed alone.
+fn output_grid<'a, E: Exec<'a>>(
+    e: &E,
+    b: usize,
+    stage: &[i16],
+    planes: &[&[E::A]; 3],
+    g: Grid,
+    runs_of: impl Fn(usize, usize) -> Runs,
+    out: &mut [E::A],
+) {
+    let inner = if g.cols > 2 { 1..g.cols - 1 } else { 0..0 };
+    for r in 0..g.rows {
+        let o0 = g.o0 + r * g.orow + inner.start * g.ocol;
+        let runs = |i| runs_of(r, inner.start + i);
+        output_row(
+            e,
             b,
             stage,
             planes,
-            &r,
-            stride,
-            n,
+            inner.len(),
+            g.in_col,
+            runs,
             out,
-            o0 + i * ostride,
-            ostride,
-            cp,
+            o0,
+            g.ocol,
+            g.cp,
         );
-        i += n;
+    }
+    for c in 0..g.cols {
+        if inner.contains(&c) {
+            continue;
+        }
+        let runs = |i| runs_of(i, c);
+        let o0 = g.o0 + c * g.ocol;
+        output_row(
+            e, b, stage, planes, g.rows, g.in_row, runs, out, o0, g.orow, g.cp,
+        );
     }
 }
 
@@ -297,28 +418,21 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
             }
         }
         Op::Conv2d { size, .. } => {
-            let row = size * cin;
+            let planes: [&[E::A]; 3] = [input, &[], &[]];
+            let g = Grid {
+                rows: size,
+                cols: size,
+                in_row: size * cin,
+                in_col: cin,
+                o0: 0,
+                orow: size,
+                ocol: 1,
+                cp: cout,
+            };
             for b in 0..e.blocks() {
                 e.prepare(b, s.stage);
-                for y in 0..size {
-                    let rows = neighbours(input, y, size, row, |j| j);
-                    let valid = rows.map(|r| r.is_some());
-                    let planes = rows.map(|r| r.unwrap_or(&[]));
-                    let runs_of = |x| kernels::conv2d_runs(x, size, cin, valid);
-                    output_row(
-                        e,
-                        b,
-                        s.stage,
-                        &planes,
-                        size,
-                        cin,
-                        runs_of,
-                        out,
-                        y * size,
-                        1,
-                        cout,
-                    );
-                }
+                let runs_of = |y, x| kernels::conv2d_runs(y, x, size, cin);
+                output_grid(e, b, s.stage, &planes, g, runs_of, out);
             }
         }
         Op::ConvTranspose3d { size, .. } => {
@@ -370,23 +484,22 @@ fn transposed_plane<'a, E: Exec<'a>>(
     let valid = planes.map(|p| p.is_some());
     let p = [planes[0].unwrap_or(&[]), planes[1].unwrap_or(&[]), &[]];
     let side = 2 * size;
-    for oy in 0..side {
+    for py in 0..2 {
         for px in 0..2 {
-            // Outputs ox = 2 m + px of one parity: input offsets one pixel apart.
-            let runs_of = |m| kernels::transposed_runs(oz % 2, oy, 2 * m + px, size, cin, valid);
-            output_row(
-                e,
-                b,
-                s.stage,
-                &p,
-                size,
-                cin,
-                runs_of,
-                out,
-                oy * side + px,
-                2,
-                cout,
-            );
+            // Outputs (2 j + py, 2 m + px) of one parity: inputs one pixel or row apart.
+            let g = Grid {
+                rows: size,
+                cols: size,
+                in_row: size * cin,
+                in_col: cin,
+                o0: py * side + px,
+                orow: 2 * side,
+                ocol: 2,
+                cp: cout,
+            };
+            let runs_of =
+                |j, m| kernels::transposed_runs(oz % 2, 2 * j + py, 2 * m + px, size, cin, valid);
+            output_grid(e, b, s.stage, &p, g, runs_of, out);
         }
     }
 }
@@ -422,22 +535,18 @@ fn conv3d_plane<'a, E: Exec<'a>>(
 ) {
     let valid = planes.map(|p| p.is_some());
     let p = planes.map(|p| p.unwrap_or(&[]));
-    for y in 0..size {
-        let runs_of = |x| kernels::conv3d_runs(y, x, size, cin, valid);
-        output_row(
-            e,
-            b,
-            s.stage,
-            &p,
-            size,
-            cin,
-            runs_of,
-            out,
-            y * size,
-            1,
-            cout,
-        );
-    }
+    let g = Grid {
+        rows: size,
+        cols: size,
+        in_row: size * cin,
+        in_col: cin,
+        o0: 0,
+        orow: size,
+        ocol: 1,
+        cp: cout,
+    };
+    let runs_of = |y, x| kernels::conv3d_runs(y, x, size, cin, valid);
+    output_grid(e, b, s.stage, &p, g, runs_of, out);
 }
 
 /// Splits the arena into the plan's regions: (B, A, stage).
@@ -596,6 +705,8 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
         E::new(model, Net::Shape, n1)?,
     );
     let [p0, p1, p2] = plan.ring_planes;
+    let slot1 = ring1_slot(&lc, p1);
+    let planar = E::PLANAR && planar_final(&lc);
     let in_off = if in_a { plan.a } else { 0 };
     let total = arena.len();
     let err = arena_error(&Plan { total, ..*plan });
@@ -604,7 +715,7 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
         [
             (in_off, la.input_len),
             (plan.rings[0], 3 * p0),
-            (plan.rings[1], 3 * p1),
+            (plan.rings[1], 3 * slot1),
             (
                 plan.rings[2],
                 plan.ring_planes[2].min(if final_out.is_empty() { p2 } else { 0 }),
@@ -638,25 +749,44 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
             }
             let planes = idx1.map(|i| i.and_then(|i| ring0.get((i % 3) * p0..(i % 3 + 1) * p0)));
             let slot = ring1
-                .get_mut((oz1 % 3) * p1..(oz1 % 3 + 1) * p1)
+                .get_mut((oz1 % 3) * slot1..(oz1 % 3 + 1) * slot1)
                 .ok_or(err)?;
+            let (values, _) = slot.split_at_mut(p1.min(slot1));
             for b in 0..tb.blocks() {
                 tb.prepare(b, s.stage);
-                transposed_plane(&tb, b, s, planes, oz1, s2, cin2, cout2, slot);
+                transposed_plane(&tb, b, s, planes, oz1, s2, cin2, cout2, values);
             }
-            E::observe(obs, Net::Shape, n2, oz1 * p1, slot);
+            E::observe(obs, Net::Shape, n2, oz1 * p1, values);
+            if planar {
+                E::to_planar(slot, g, cin3);
+            }
             made1 += 1;
         }
-        let planes = neighbours(ring1, z, g, p1, |j| j % 3);
+        let planes = neighbours(ring1, z, g, slot1, |j| j % 3);
         let out = if final_out.is_empty() {
             plane.get_mut(..p2)
         } else {
             final_out.get_mut(z * p2..(z + 1) * p2)
         }
         .ok_or(err)?;
-        for b in 0..tc.blocks() {
-            tc.prepare(b, s.stage);
-            conv3d_plane(&tc, b, s, planes, g, cin3, lc.rows, out);
+        if planar {
+            tc.prepare(0, s.stage);
+            let row = planar::row_len(g, cin3);
+            for (y, o) in out.chunks_exact_mut(g).enumerate() {
+                let rows: [&[E::A]; 9] = core::array::from_fn(|t| {
+                    let iy = (y + t % 3).checked_sub(1).filter(|&iy| iy < g);
+                    match (planes[t / 3], iy) {
+                        (Some(p), Some(iy)) => p.get(iy * row..(iy + 1) * row).unwrap_or(&[]),
+                        _ => &[],
+                    }
+                });
+                tc.planar_row(s.stage, &rows, g, cin3, o);
+            }
+        } else {
+            for b in 0..tc.blocks() {
+                tc.prepare(b, s.stage);
+                conv3d_plane(&tc, b, s, planes, g, cin3, lc.rows, out);
+            }
         }
         E::observe(obs, Net::Shape, n1, z * p2, out);
         sink(z, out);

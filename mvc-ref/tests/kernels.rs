@@ -162,17 +162,10 @@ fn convolutions_through_runs_match_direct_convolutions() {
         let mut p2 = Vec::new();
         let l2 = make(Op::Conv2d { cin, cout, size }, &w2, &mut p2);
         let t2 = identity_layer(&l2, &p2, &bias_b);
-        let row = |y: isize| -> &[f32] {
-            if y < 0 || y >= size as isize {
-                &[]
-            } else {
-                &slices[0][y as usize * size * cp..(y as usize + 1) * size * cp]
-            }
-        };
         for y in 0..size {
             for x in 0..size {
-                let planes = [row(y as isize - 1), row(y as isize), row(y as isize + 1)];
-                let runs = kernels::conv2d_runs(x, size, cp, planes.map(|p| !p.is_empty()));
+                let planes = [&slices[0][..], &[][..], &[][..]];
+                let runs = kernels::conv2d_runs(y, x, size, cp);
                 let got = at(&t2, planes, &runs, cout);
                 for co in 0..cout {
                     let mut want = f64::from(bias[co]);

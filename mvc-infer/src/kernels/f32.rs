@@ -28,16 +28,22 @@ pub struct F32Layer<'a> {
 #[inline(always)]
 pub fn hidden(activation: Activation, x: f32) -> f32 {
     match activation {
-        Activation::Relu => x.max(0.0),
-        Activation::LeakyRelu => {
-            if x > 0.0 {
-                x
-            } else {
-                x * LEAKY_SLOPE
-            }
-        }
+        Activation::Relu => relu(x),
+        Activation::LeakyRelu => leaky(x),
         _ => x,
     }
+}
+
+/// ReLU (0 for -0 and NaN).
+#[inline(always)]
+fn relu(x: f32) -> f32 {
+    if x > 0.0 { x } else { 0.0 }
+}
+
+/// LeakyReLU.
+#[inline(always)]
+fn leaky(x: f32) -> f32 {
+    if x > 0.0 { x } else { x * LEAKY_SLOPE }
 }
 
 /// The output function of a final layer: `(tanh + 1) / 2`, sigmoid, tanh or identity.
@@ -88,25 +94,31 @@ impl F32Layer<'_> {
         w: usize,
         dest: &mut Dest<'_>,
     ) {
+        let bias: [f32; W] = core::array::from_fn(|j| self.bias.f32_at(q0 + j));
+        let activation = if self.final_layer {
+            Activation::Identity
+        } else {
+            self.activation
+        };
         for (p, dp) in d.iter().enumerate() {
             let at = (dest.o0 + p * dest.ostride) * dest.cp + q0;
             let Some(o) = dest.out.get_mut(at..at + w) else {
                 continue;
             };
-            for (j, (o, &v)) in o.iter_mut().zip(dp.iter()).enumerate() {
-                let s = self.bias.f32_at(q0 + j) + v;
-                *o = if self.final_layer {
-                    s
-                } else {
-                    hidden(self.activation, s)
-                };
+            let sums = core::array::from_fn::<f32, W, _>(|j| bias[j] + dp[j]);
+            let o = o.iter_mut().zip(sums);
+            match activation {
+                Activation::Relu => o.for_each(|(o, v)| *o = relu(v)),
+                Activation::LeakyRelu => o.for_each(|(o, v)| *o = leaky(v)),
+                _ => o.for_each(|(o, v)| *o = v),
             }
         }
     }
 
-    /// `P` positions of one panel (channels `q0..q0 + w`).
+    /// `P` positions of one panel (channels `q0..q0 + w`): the sums and their output. Out of
+    /// line, with the microkernel inlined, so that the sums go from registers to the output.
     #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
+    #[inline(never)]
     fn panel<const P: usize>(
         &self,
         planes: &[&[f32]; 3],

@@ -17,6 +17,7 @@ pub mod dot;
 pub mod f32;
 pub mod int8;
 pub mod lut;
+pub mod planar;
 #[cfg(target_arch = "x86_64")]
 mod x86;
 
@@ -132,21 +133,22 @@ fn clip(first: isize, taps: usize, size: usize) -> Option<(usize, usize, usize)>
     (lo <= hi).then(|| (lo as usize, hi as usize, (lo - first) as usize))
 }
 
-/// The runs of output pixel `x` of a 3x3 convolution (padding 1) on rows of `size` pixels of
-/// `cp` channels; planes 0, 1, 2 are input rows `y - 1, y, y + 1` (the caller passes an
-/// empty plane for a row outside the map, and `valid[k]` says which exist).
-pub fn conv2d_runs(x: usize, size: usize, cp: usize, valid: [bool; 3]) -> Runs {
+/// The runs of output pixel `(y, x)` of a 3x3 convolution (padding 1) on a `size x size` map
+/// of `cp` channels, all on plane 0 (the whole map): one run per input row inside the map.
+pub fn conv2d_runs(y: usize, x: usize, size: usize, cp: usize) -> Runs {
     let mut r = Runs::default();
     if let Some((lo, hi, tap0)) = clip(x as isize - 1, 3, size) {
-        for (dy, &ok) in valid.iter().enumerate() {
-            if ok {
-                r.push(Run {
-                    plane: dy,
-                    input: lo * cp,
-                    weight: (dy * 3 + tap0) * cp,
-                    len: (hi - lo + 1) * cp,
-                });
+        for dy in 0..3 {
+            let iy = y as isize + dy as isize - 1;
+            if iy < 0 || iy >= size as isize {
+                continue;
             }
+            r.push(Run {
+                plane: 0,
+                input: (iy as usize * size + lo) * cp,
+                weight: (dy * 3 + tap0) * cp,
+                len: (hi - lo + 1) * cp,
+            });
         }
     }
     r
@@ -228,8 +230,33 @@ pub fn transposed_runs(
 }
 
 /// 2x2 max pooling, stride 2, of a `(size, size, cp)` map into `(size / 2, size / 2, cp)`.
-/// Values beyond either buffer are skipped.
+/// Each output is the first of its four inputs (`(y, x)`, `(y, x + 1)`, `(y + 1, x)`,
+/// `(y + 1, x + 1)`) that is greater than those before it. Values beyond either buffer
+/// are skipped.
 pub fn maxpool2d<T: Copy + PartialOrd>(input: &[T], size: usize, cp: usize, out: &mut [T]) {
+    let half = size / 2;
+    let (row, orow) = (size * cp, half * cp);
+    let whole = input.len() >= size * row && out.len() >= half * orow && cp > 0;
+    if !whole {
+        return maxpool2d_checked(input, size, cp, out);
+    }
+    let max = |m: T, v: T| if v > m { v } else { m };
+    for (oy, o) in out.chunks_exact_mut(orow).take(half).enumerate() {
+        let top = &input[2 * oy * row..][..row];
+        let bottom = &input[(2 * oy + 1) * row..][..row];
+        let pairs = top.chunks_exact(2 * cp).zip(bottom.chunks_exact(2 * cp));
+        for (o, (t, b)) in o.chunks_exact_mut(cp).zip(pairs) {
+            let (t0, t1) = t.split_at(cp);
+            let (b0, b1) = b.split_at(cp);
+            for (c, o) in o.iter_mut().enumerate() {
+                *o = max(max(max(t0[c], t1[c]), b0[c]), b1[c]);
+            }
+        }
+    }
+}
+
+/// [`maxpool2d`] element by element, skipping values beyond either buffer.
+fn maxpool2d_checked<T: Copy + PartialOrd>(input: &[T], size: usize, cp: usize, out: &mut [T]) {
     let half = size / 2;
     for (i, o) in out.iter_mut().enumerate().take(half * half * cp) {
         let (pix, c) = (i / cp, i % cp);
@@ -257,17 +284,18 @@ mod tests {
 
     #[test]
     fn runs_clip_at_borders() {
-        let r = conv2d_runs(0, 5, 4, [false, true, true]);
+        let r = conv2d_runs(0, 0, 5, 4);
         assert_eq!(r.as_slice().len(), 2);
         assert_eq!(
             r.as_slice()[0],
             Run {
-                plane: 1,
+                plane: 0,
                 input: 0,
                 weight: 16,
                 len: 8
             }
         );
+        assert_eq!(conv2d_runs(2, 4, 5, 4).as_slice()[2].input, (3 * 5 + 3) * 4);
         let r = conv3d_runs(2, 4, 5, 2, [true; 3]);
         assert_eq!(r.as_slice().len(), 9);
         assert!(r.as_slice().iter().all(|r| r.len == 4));
@@ -292,5 +320,11 @@ mod tests {
             &mut out,
         );
         assert_eq!(out, [4, 5, 9, 4]);
+        // The whole-buffer path against the checked one.
+        let input: std::vec::Vec<f32> = (0..6 * 6 * 3).map(|i| ((i * 37) % 23) as f32).collect();
+        let (mut a, mut b) = ([0.0f32; 27], [0.0f32; 27]);
+        maxpool2d(&input, 6, 3, &mut a);
+        maxpool2d_checked(&input, 6, 3, &mut b);
+        assert_eq!(a, b);
     }
 }

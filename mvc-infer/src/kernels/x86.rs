@@ -332,3 +332,195 @@ fn panel_avx2<const P: usize>(
     // Safety: `__m256i` and `[i32; 8]` have the same size and every bit pattern is valid.
     s.map(|v| unsafe { core::mem::transmute::<__m256i, [i32; 8]>(v) })
 }
+
+/// Safe wrappers of the AVX and FMA intrinsics the f32 kernel uses, for a build that
+/// enables both (the `cfg` on each; x86-64-v3 does).
+#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+mod avx {
+    use core::arch::x86_64::{
+        __m256, _mm256_fmadd_ps, _mm256_set_ps, _mm256_set1_ps, _mm256_setzero_ps,
+    };
+
+    /// Eight little-endian f32 from 32 bytes (LLVM folds this into one unaligned load).
+    #[inline(always)]
+    pub fn load(b: &[u8; 32]) -> __m256 {
+        let f = |l: usize| f32::from_le_bytes([b[4 * l], b[4 * l + 1], b[4 * l + 2], b[4 * l + 3]]);
+        // Safety: the build enables AVX (the module's cfg), so the CPU running this has it.
+        unsafe { _mm256_set_ps(f(7), f(6), f(5), f(4), f(3), f(2), f(1), f(0)) }
+    }
+
+    /// Eight f32 (LLVM folds this into one unaligned load).
+    #[inline(always)]
+    pub fn from(a: &[f32; 8]) -> __m256 {
+        // Safety: as in `load`.
+        unsafe { _mm256_set_ps(a[7], a[6], a[5], a[4], a[3], a[2], a[1], a[0]) }
+    }
+
+    /// `x` in every lane.
+    #[inline(always)]
+    pub fn splat(x: f32) -> __m256 {
+        // Safety: as in `load`.
+        unsafe { _mm256_set1_ps(x) }
+    }
+
+    /// Zero in every lane.
+    #[inline(always)]
+    pub fn zero() -> __m256 {
+        // Safety: as in `load`.
+        unsafe { _mm256_setzero_ps() }
+    }
+
+    /// `a * b + c` in every lane, rounded once.
+    #[inline(always)]
+    pub fn fma(a: __m256, b: __m256, c: __m256) -> __m256 {
+        // Safety: the build enables FMA (the module's cfg).
+        unsafe { _mm256_fmadd_ps(a, b, c) }
+    }
+
+    /// The lanes.
+    #[inline(always)]
+    pub fn lanes(v: __m256) -> [f32; 8] {
+        // Safety: `__m256` and `[f32; 8]` have the same size and every bit pattern is valid.
+        unsafe { core::mem::transmute::<__m256, [f32; 8]>(v) }
+    }
+}
+
+/// The f32 outer-product kernel ([`super::dot::panel_f32`]) with fused multiply-adds: for
+/// `P` positions and a panel of `w <= 8 V` channels (rows of `w` weights per reduction index,
+/// zero-filled to `8 V` lanes), `out[p][j]` is the chain `s = fma(input(p)[k], w[k][j], s)`
+/// over the runs and `k` in order, starting from 0: the same bits whatever `P` and `V`.
+/// Runs outside a plane or the panel are skipped.
+#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+#[inline(always)]
+fn panel_fma<const P: usize, const V: usize>(
+    planes: &[&[f32]; 3],
+    runs: &[Run],
+    stride: usize,
+    panel: &[u8],
+    w: usize,
+) -> [[[f32; 8]; V]; P] {
+    use core::arch::x86_64::__m256;
+    let mut s = [[avx::zero(); V]; P];
+    let full = w == 8 * V;
+    for r in runs {
+        let Some(a) = super::dot::inputs::<f32, P>(planes, r, stride) else {
+            continue;
+        };
+        let Some(wb) = panel.get(4 * w * r.weight..4 * w * (r.weight + r.len)) else {
+            continue;
+        };
+        if full {
+            let (rows, _) = wb.as_chunks::<32>();
+            let (rows, _) = rows.as_chunks::<V>();
+            // (Always true; stated so that the loop has no bounds checks.)
+            if rows.len() != r.len || a.iter().any(|x| x.len() != r.len) {
+                continue;
+            }
+            for (k, row) in rows.iter().enumerate() {
+                let wv: [__m256; V] = core::array::from_fn(|v| avx::load(&row[v]));
+                for p in 0..P {
+                    let x = avx::splat(a[p][k]);
+                    for v in 0..V {
+                        s[p][v] = avx::fma(x, wv[v], s[p][v]);
+                    }
+                }
+            }
+        } else {
+            for (k, row) in wb.chunks_exact(4 * w.max(1)).enumerate() {
+                let mut lanes = [[0u8; 32]; V];
+                for (d, &b) in lanes.as_flattened_mut().iter_mut().zip(row) {
+                    *d = b;
+                }
+                let wv: [__m256; V] = core::array::from_fn(|v| avx::load(&lanes[v]));
+                for p in 0..P {
+                    let x = avx::splat(a[p].get(k).copied().unwrap_or(0.0));
+                    for v in 0..V {
+                        s[p][v] = avx::fma(x, wv[v], s[p][v]);
+                    }
+                }
+            }
+        }
+    }
+    s.map(|p| p.map(avx::lanes))
+}
+
+/// [`super::dot::panel_f32`] with fused multiply-adds, for a panel of `W` (8 or 16)
+/// channels, or of `w < W` channels when `W` is 16 (the narrow last panel).
+#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+#[inline(always)]
+pub fn panel_f32_fma<const P: usize, const W: usize>(
+    planes: &[&[f32]; 3],
+    runs: &[Run],
+    stride: usize,
+    panel: &[u8],
+    w: usize,
+) -> [[f32; W]; P] {
+    let mut out = [[0.0f32; W]; P];
+    if W <= 8 {
+        let d = panel_fma::<P, 1>(planes, runs, stride, panel, w.min(8));
+        for (o, d) in out.iter_mut().zip(d.iter()) {
+            o.iter_mut().zip(d[0].iter()).for_each(|(o, &v)| *o = v);
+        }
+    } else {
+        let d = panel_fma::<P, 2>(planes, runs, stride, panel, w.min(16));
+        for (o, d) in out.iter_mut().zip(d.iter()) {
+            o.iter_mut()
+                .zip(d.as_flattened().iter())
+                .for_each(|(o, &v)| *o = v);
+        }
+    }
+    out
+}
+
+/// `s + w x` in 8 lanes, rounded once per lane (the planar occupancy kernel).
+#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+#[inline(always)]
+pub fn fma8(s: [f32; 8], w: f32, x: &[f32; 8]) -> [f32; 8] {
+    avx::lanes(avx::fma(avx::splat(w), avx::from(x), avx::from(&s)))
+}
+
+/// `s[i] + x[2 i] w[0] + x[2 i + 1] w[1]` in 8 lanes with one `pmaddwd` (the planar
+/// occupancy kernel; exact, wrapping).
+#[inline(always)]
+pub fn madd_pairs8(s: [i32; 8], w: [i16; 2], x: &[i16; 16]) -> [i32; 8] {
+    #[cfg(target_feature = "avx2")]
+    {
+        use core::arch::x86_64::{
+            __m256i, _mm256_add_epi32, _mm256_madd_epi16, _mm256_set_m128i, _mm256_set1_epi32,
+            _mm256_setr_epi32,
+        };
+        // Safety: compiled only when the whole build enables AVX2; transmutes between
+        // `__m256i` and `[i32; 8]` (same size, every bit pattern valid).
+        unsafe {
+            let (lo, hi) = x.split_at(8);
+            let (Ok(lo), Ok(hi)) = (<&[i16; 8]>::try_from(lo), <&[i16; 8]>::try_from(hi)) else {
+                return s;
+            };
+            let xv: __m256i = _mm256_set_m128i(load8(hi), load8(lo));
+            let sv = _mm256_setr_epi32(s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]);
+            let p = _mm256_madd_epi16(xv, _mm256_set1_epi32(pair(&w)));
+            core::mem::transmute::<__m256i, [i32; 8]>(_mm256_add_epi32(sv, p))
+        }
+    }
+    #[cfg(not(target_feature = "avx2"))]
+    {
+        use core::arch::x86_64::_mm_set1_epi32;
+        let mut out = s;
+        for (h, o) in out.chunks_exact_mut(4).enumerate() {
+            // Safety: SSE2 is part of the x86-64 baseline; the transmute is between
+            // `__m128i` and `[i32; 4]` (same size, every bit pattern valid).
+            let v = unsafe {
+                let xs: &[i16; 8] = match x[8 * h..8 * h + 8].try_into() {
+                    Ok(v) => v,
+                    Err(_) => return s,
+                };
+                let p = _mm_madd_epi16(load8(xs), _mm_set1_epi32(pair(&w)));
+                core::mem::transmute::<__m128i, [i32; 4]>(p)
+            };
+            for (o, v) in o.iter_mut().zip(v) {
+                *o = o.wrapping_add(v);
+            }
+        }
+        out
+    }
+}
