@@ -44,12 +44,36 @@ pub struct Plan {
     pub total: usize,
 }
 
-/// Rows staged at once for an int8 layer.
+/// Rows staged at once for an int8 layer: as many as fit [`STAGE_MAX`], rounded down to a
+/// multiple of the x86-64 panel height when at least one panel fits (on every target, so
+/// that the plan is the same everywhere).
 pub fn block_rows(l: &LayerLayout) -> usize {
+    use crate::kernels::int8::PANEL_I16;
     if l.reduction == 0 {
         return 0;
     }
-    (STAGE_MAX / l.reduction).clamp(1, l.rows.max(1))
+    let fit = STAGE_MAX / l.reduction;
+    if fit >= PANEL_I16 && l.rows >= PANEL_I16 {
+        (fit / PANEL_I16 * PANEL_I16).min(l.rows.next_multiple_of(PANEL_I16))
+    } else {
+        fit.clamp(1, l.rows.max(1))
+    }
+}
+
+/// For an int8 transposed convolution whose staged rows are too few for a panel: the rows
+/// staged at once when the weights are staged one parity class at a time (each output
+/// voxel reads only its class's eighth of every row), if that makes whole panels. (Used by
+/// the x86-64 kernels; planned for on every target.)
+pub fn parity_block_rows(l: &LayerLayout) -> Option<usize> {
+    use crate::kernels::int8::PANEL_I16;
+    let cols = l.reduction / 8;
+    let split = matches!(l.layer.op, Op::ConvTranspose3d { .. })
+        && block_rows(l) < PANEL_I16
+        && l.reduction.is_multiple_of(16)
+        && cols > 0;
+    let fit = if split { STAGE_MAX / cols } else { 0 };
+    (fit >= PANEL_I16)
+        .then(|| (fit / PANEL_I16 * PANEL_I16).min(l.rows.next_multiple_of(PANEL_I16)))
 }
 
 /// The values of one output slice of a 3-D layer.
@@ -109,6 +133,9 @@ pub fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan {
         };
         if int8 {
             stage_len = stage_len.max(block_rows(&l) * l.reduction);
+            if let Some(rows) = parity_block_rows(&l) {
+                stage_len = stage_len.max(rows * l.reduction / 8);
+            }
         }
         if i + streamed >= list.len() {
             continue;

@@ -5,10 +5,10 @@
 //! [`crate::arena::Plan`]'s.
 
 use crate::arch::{Activation, Op};
-use crate::arena::{Plan, block_rows, planar_final, ring1_slot};
+use crate::arena::{Plan, block_rows, parity_block_rows, planar_final, ring1_slot};
 use crate::error::{Error, Input};
 use crate::kernels::f32::F32Layer;
-use crate::kernels::int8::{Int8Layer, Requant, stage, stage_panels, uses_panels};
+use crate::kernels::int8::{Int8Layer, Requant, stage, stage_panel_cols, uses_panels};
 use crate::kernels::{self, Runs, planar};
 
 use crate::model::format::NET_LEVEL;
@@ -47,6 +47,12 @@ pub(crate) trait Exec<'a>: Sized {
     fn new(model: &Model<'a>, net: Net, index: usize) -> Result<Self, Error>;
     /// Weight-row blocks the layer is computed in.
     fn blocks(&self) -> usize;
+    /// The parity class (`4 pz + 2 py + px`) of the outputs block `block` of a transposed
+    /// convolution is for, when its blocks are staged one class at a time.
+    fn parity(&self, block: usize) -> Option<usize> {
+        let _ = block;
+        None
+    }
     /// Stages block `block`'s weights.
     fn prepare(&self, block: usize, stage: &mut [i16]);
     /// Computes block `block`'s channels of `n` positions whose runs are `runs` shifted by
@@ -140,7 +146,26 @@ pub(crate) struct Int8Exec<'a> {
     weight: crate::model::Tensor<'a>,
     layout: LayerLayout,
     block_rows: usize,
+    /// Staged one parity class at a time ([`crate::arena::parity_block_rows`]).
+    by_parity: bool,
     requant: Requant<'a>,
+}
+
+impl Int8Exec<'_> {
+    /// Block `block`'s rows, its staged columns and whether they are staged in panels.
+    fn block_of(&self, block: usize) -> (usize, usize, core::ops::Range<usize>, bool) {
+        let red = self.layout.reduction;
+        let (rb, cols) = if self.by_parity {
+            let per = red / 8;
+            (block / 8, (block % 8) * per..(block % 8 + 1) * per)
+        } else {
+            (block, 0..red)
+        };
+        let r0 = rb * self.block_rows;
+        let r1 = (r0 + self.block_rows).min(self.layout.rows);
+        let panels = uses_panels(self.block_rows, cols.len());
+        (r0, r1, cols, panels)
+    }
 }
 
 impl<'a> Exec<'a> for Int8Exec<'a> {
@@ -165,10 +190,15 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         } else {
             model.require(net, index, Role::OutputZeroPoint)?.i32_at(0)
         };
+        let parity_rows = parity_block_rows(&layout);
         Ok(Int8Exec {
             weight: model.require(net, index, Role::Weight)?,
             layout,
-            block_rows: block_rows(&layout).max(1),
+            block_rows: parity_rows
+                .filter(|_| cfg!(target_arch = "x86_64"))
+                .unwrap_or(block_rows(&layout))
+                .max(1),
+            by_parity: cfg!(target_arch = "x86_64") && parity_rows.is_some(),
             requant: Requant {
                 bias: model.require(net, index, Role::Bias)?,
                 multiplier: model.require(net, index, Role::Multiplier)?,
@@ -181,13 +211,16 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         })
     }
     fn blocks(&self) -> usize {
-        self.layout.rows.div_ceil(self.block_rows)
+        let rows = self.layout.rows.div_ceil(self.block_rows);
+        if self.by_parity { 8 * rows } else { rows }
+    }
+    fn parity(&self, block: usize) -> Option<usize> {
+        self.by_parity.then_some(block % 8)
     }
     fn prepare(&self, block: usize, stage_buf: &mut [i16]) {
-        let r0 = block * self.block_rows;
-        let r1 = (r0 + self.block_rows).min(self.layout.rows);
-        if uses_panels(self.block_rows, self.layout.reduction) {
-            stage_panels(&self.weight, r0, r1, stage_buf);
+        let (r0, r1, cols, panels) = self.block_of(block);
+        if panels {
+            stage_panel_cols(&self.weight, r0, r1, cols, stage_buf);
         } else {
             stage(&self.weight, r0, r1, stage_buf);
         }
@@ -205,17 +238,22 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         ostride: usize,
         cp: usize,
     ) {
-        let r0 = block * self.block_rows;
+        let (r0, r1, cols, panels) = self.block_of(block);
         let layer = Int8Layer {
             staged,
             r0,
-            r1: (r0 + self.block_rows).min(self.layout.rows),
+            r1,
             rows: self.layout.rows,
-            reduction: self.layout.reduction,
+            reduction: cols.len(),
             requant: self.requant,
-            panels: uses_panels(self.block_rows, self.layout.reduction),
+            panels,
         };
-        layer.positions(planes, runs, stride, n, out, o0, ostride, cp);
+        if cols.start > 0 {
+            let runs = runs.weights_from(cols.start);
+            layer.positions(planes, &runs, stride, n, out, o0, ostride, cp);
+        } else {
+            layer.positions(planes, runs, stride, n, out, o0, ostride, cp);
+        }
     }
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[i16]) {
         obs.int8(net, layer, offset, values);
@@ -239,8 +277,9 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         };
         let weight = stage.get(..self.layout.reduction).unwrap_or(&[]);
         planar::row_i16(rows, weight, size, cp, acc);
+        let rp = self.requant.row(0);
         for (o, &a) in out.iter_mut().zip(acc.iter()) {
-            *o = self.requant.apply(0, a);
+            *o = self.requant.apply_row(&rp, a);
         }
     }
 }
@@ -291,18 +330,17 @@ fn output_row<'a, E: Exec<'a>>(
         // them. (A position whose runs differ from its neighbour's is computed alone.)
         let ends = |n: usize| n > 1 && runs_of(i + n - 1).is_shift_of(&r, (n - 1) * stride);
         let mut n = count - i;
-        if !ends(n)
-            && !(n > 2 && ends(n - 1) && {
+        if !ends(n) {
+            if n > 2 && ends(n - 1) {
                 n -= 1;
-                true
-            })
-        {
-            n = E::BLOCK.min(count - i);
-            if n > 1 && !runs_of(i + 1).is_shift_of(&r, stride) {
-                n = 1;
-            }
-            while n > 2 && !ends(n) {
-                n -= 1;
+            } else {
+                n = E::BLOCK.min(count - i);
+                if n > 1 && !runs_of(i + 1).is_shift_of(&r, stride) {
+                    n = 1;
+                }
+                while n > 2 && !ends(n) {
+                    n -= 1;
+                }
             }
         }
         // The stretch in blocks of E::BLOCK: the same runs on planes shifted to each block.
@@ -440,13 +478,17 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
             let out_plane = 4 * size * size * cout;
             for b in 0..e.blocks() {
                 e.prepare(b, s.stage);
+                let class = e.parity(b);
                 for oz in 0..2 * size {
+                    if class.is_some_and(|c| c / 4 != oz % 2) {
+                        continue;
+                    }
                     let idx = kernels::transposed_planes(oz, size);
                     let planes = idx.map(|i| i.and_then(|i| input.get(i * slice..(i + 1) * slice)));
                     let o = out
                         .get_mut(oz * out_plane..(oz + 1) * out_plane)
                         .unwrap_or(&mut []);
-                    transposed_plane(e, b, s, planes, oz, size, cin, cout, o);
+                    transposed_plane(e, b, s, planes, oz, size, cin, cout, o, class);
                 }
             }
         }
@@ -480,12 +522,16 @@ fn transposed_plane<'a, E: Exec<'a>>(
     cin: usize,
     cout: usize,
     out: &mut [E::A],
+    class: Option<usize>,
 ) {
     let valid = planes.map(|p| p.is_some());
     let p = [planes[0].unwrap_or(&[]), planes[1].unwrap_or(&[]), &[]];
     let side = 2 * size;
     for py in 0..2 {
         for px in 0..2 {
+            if class.is_some_and(|c| c % 4 != 2 * py + px) {
+                continue;
+            }
             // Outputs (2 j + py, 2 m + px) of one parity: inputs one pixel or row apart.
             let g = Grid {
                 rows: size,
@@ -741,7 +787,10 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
                         .ok_or(err)?;
                     for b in 0..ta.blocks() {
                         ta.prepare(b, s.stage);
-                        transposed_plane(&ta, b, s, planes, oz0, s1, cin1, cout1, slot);
+                        let class = ta.parity(b);
+                        if class.is_none_or(|c| c / 4 == oz0 % 2) {
+                            transposed_plane(&ta, b, s, planes, oz0, s1, cin1, cout1, slot, class);
+                        }
                     }
                     E::observe(obs, Net::Shape, n3, oz0 * p0, slot);
                     made0 += 1;
@@ -754,7 +803,10 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
             let (values, _) = slot.split_at_mut(p1.min(slot1));
             for b in 0..tb.blocks() {
                 tb.prepare(b, s.stage);
-                transposed_plane(&tb, b, s, planes, oz1, s2, cin2, cout2, values);
+                let class = tb.parity(b);
+                if class.is_none_or(|c| c / 4 == oz1 % 2) {
+                    transposed_plane(&tb, b, s, planes, oz1, s2, cin2, cout2, values, class);
+                }
             }
             E::observe(obs, Net::Shape, n2, oz1 * p1, values);
             if planar {

@@ -13,11 +13,10 @@
 //! (`vec!` for brevity: on a device the arena is a `static` array of
 //! [`crate::arena::arena_len`] elements.)
 
-use crate::arch::Activation;
 use crate::arena::plan;
 use crate::error::{Error, Input, check_len};
 use crate::forward::{self, F32Exec, INPUT_LAYER, Int8Exec, NoObserver, Observer, Scratch};
-use crate::kernels::{f32::output, lut};
+use crate::kernels::lut;
 use crate::model::{Model, Net, Precision, Role};
 
 /// Converts an interleaved RGB8 image into the `(H, W, 4)` f32 input.
@@ -100,9 +99,7 @@ pub fn predict_f32_observed(
     let in_a =
         forward::walk::<F32Exec>(model, Net::Shape, n - 3, usize::MAX, &p, main, &mut s, obs)?;
     forward::stream_tail::<F32Exec, _>(model, &p, main, in_a, &mut s, obs, occupancy, |_, slice| {
-        for v in slice.iter_mut() {
-            *v = output(Activation::Occupancy, *v);
-        }
+        crate::math::occupancy_slice(slice)
     })
 }
 

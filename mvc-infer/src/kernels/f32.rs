@@ -50,7 +50,7 @@ fn leaky(x: f32) -> f32 {
 #[inline]
 pub fn output(activation: Activation, x: f32) -> f32 {
     match activation {
-        Activation::Occupancy => (crate::math::tanhf(x) + 1.0) * 0.5,
+        Activation::Occupancy => crate::math::occupancy(x),
         Activation::Sigmoid => crate::math::sigmoidf(x),
         Activation::Tanh => crate::math::tanhf(x),
         _ => hidden(activation, x),

@@ -52,24 +52,41 @@ pub fn stage(weight: &Tensor<'_>, r0: usize, r1: usize, out: &mut [i16]) {
 /// panel `g` (rows `r0 + 8 g ..`) is `[k / 2][row in panel][k % 2]`, `8 * reduction` values,
 /// rows past `r1` zero. Only the order differs from [`stage`]; every product is the same.
 pub fn stage_panels(weight: &Tensor<'_>, r0: usize, r1: usize, out: &mut [i16]) {
-    let cols = weight.cols;
+    stage_panel_cols(weight, r0, r1, 0..weight.cols, out);
+}
+
+/// [`stage_panels`] of the columns `cols` of each row only (as if the rows were those
+/// columns).
+pub fn stage_panel_cols(
+    weight: &Tensor<'_>,
+    r0: usize,
+    r1: usize,
+    cols: core::ops::Range<usize>,
+    out: &mut [i16],
+) {
+    let (stride, c0, cols) = (weight.cols, cols.start, cols.len());
     let per_panel = PANEL_I16 * cols;
     for (g, panel) in out.chunks_mut(per_panel.max(1)).enumerate() {
         let base = r0 + g * PANEL_I16;
         if base >= r1 {
             break;
         }
-        for (i, o) in panel.iter_mut().enumerate() {
-            let (kp, j, half) = (i / (2 * PANEL_I16), (i / 2) % PANEL_I16, i % 2);
-            let (row, col) = (base + j, 2 * kp + half);
-            *o = if row < r1 {
-                weight
-                    .bytes
-                    .get(row * cols + col)
-                    .map_or(0, |&b| i16::from(b as i8))
+        // Pair k of the panel's rows: the k-th pair of each row, rows past r1 zero.
+        let rows: [&[u8]; PANEL_I16] = core::array::from_fn(|j| {
+            let at = (base + j) * stride + c0;
+            if base + j < r1 {
+                weight.bytes.get(at..at + cols).unwrap_or(&[])
             } else {
-                0
-            };
+                &[]
+            }
+        });
+        let (pairs, _) = panel.as_chunks_mut::<{ 2 * PANEL_I16 }>();
+        for (k, d) in pairs.iter_mut().enumerate() {
+            for (j, row) in rows.iter().enumerate() {
+                let at = 2 * k;
+                d[2 * j] = row.get(at).map_or(0, |&b| i16::from(b as i8));
+                d[2 * j + 1] = row.get(at + 1).map_or(0, |&b| i16::from(b as i8));
+            }
         }
     }
 }
@@ -127,8 +144,16 @@ impl Requant<'_> {
             _ => rp.pos,
         };
         let r = requantize(x, m, n.clamp(1, 62) as u32);
+        let (lo, hi) = self.range();
+        r.clamp(lo, hi) as i16
+    }
+
+    /// The range of stored outputs: `q - z` for `q` in `-128..=127` (from 0 for ReLU), or
+    /// the 16-bit range of a final layer.
+    #[inline(always)]
+    pub fn range(&self) -> (i64, i64) {
         if self.final_layer {
-            return r.clamp(-32768, 32767) as i16;
+            return (-32768, 32767);
         }
         let z = i64::from(self.zero_point);
         let lo = if self.activation == Activation::Relu {
@@ -136,8 +161,32 @@ impl Requant<'_> {
         } else {
             -128 - z
         };
-        r.clamp(lo, 127 - z) as i16
+        (lo, 127 - z)
     }
+
+    /// Rows `base..base + 8`'s parameters for the 8-lane requantization.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    pub fn lanes8(&self, base: usize) -> super::x86::Requant8 {
+        let (lo, hi) = self.range();
+        super::x86::Requant8::new(
+            core::array::from_fn(|j| {
+                let r = self.row(base + j);
+                (r.bias, r.pos, r.neg)
+            }),
+            lo,
+            hi,
+        )
+    }
+}
+
+/// Where one panel's outputs go: channels `base..base + w` of positions `ostride` apart
+/// with `cp` channels each.
+#[cfg(target_arch = "x86_64")]
+struct Dest8 {
+    base: usize,
+    w: usize,
+    ostride: usize,
+    cp: usize,
 }
 
 /// One int8 layer with a block of staged weight rows.
@@ -178,32 +227,17 @@ impl Int8Layer<'_, '_> {
         cp: usize,
     ) {
         let n = n.min(BLOCK_I16);
-        let panels = self.panels && cfg!(target_arch = "x86_64");
+        #[cfg(target_arch = "x86_64")]
+        if self.panels {
+            return self.panel_positions(planes, runs, stride, n, out, o0, ostride, cp);
+        }
         let mut p0 = 0;
         while p0 < n {
-            let m = if panels {
-                (n - p0).min(super::PANEL_POSITIONS_I16)
-            } else if n - p0 >= 4 {
-                4
-            } else {
-                1
-            };
+            let m = if n - p0 >= 4 { 4 } else { 1 };
             let shift = p0 * stride;
             let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
             let o = o0 + p0 * ostride;
-            if panels {
-                #[cfg(target_arch = "x86_64")]
-                match m {
-                    1 => self.panel_block::<1>(&shifted, runs, stride, out, o, ostride, cp),
-                    2 => self.panel_block::<2>(&shifted, runs, stride, out, o, ostride, cp),
-                    3 => self.panel_block::<3>(&shifted, runs, stride, out, o, ostride, cp),
-                    4 => self.panel_block::<4>(&shifted, runs, stride, out, o, ostride, cp),
-                    5 => self.panel_block::<5>(&shifted, runs, stride, out, o, ostride, cp),
-                    6 => self.panel_block::<6>(&shifted, runs, stride, out, o, ostride, cp),
-                    7 => self.panel_block::<7>(&shifted, runs, stride, out, o, ostride, cp),
-                    _ => self.panel_block::<8>(&shifted, runs, stride, out, o, ostride, cp),
-                }
-            } else if m == 4 {
+            if m == 4 {
                 self.block::<4>(&shifted, runs, stride, out, o, ostride, cp);
             } else {
                 self.block::<1>(&shifted, runs, 0, out, o, 0, cp);
@@ -212,15 +246,17 @@ impl Int8Layer<'_, '_> {
         }
     }
 
-    /// `P` positions through the staged panels ([`stage_panels`]).
+    /// [`Int8Layer::positions`] through the staged panels ([`stage_panels`]): for each
+    /// panel, its requantization parameters once, then the positions in register blocks of
+    /// [`super::PANEL_POSITIONS_I16`].
     #[cfg(target_arch = "x86_64")]
     #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn panel_block<const P: usize>(
+    fn panel_positions(
         &self,
         planes: &[&[i16]; 3],
         runs: &Runs,
         stride: usize,
+        n: usize,
         out: &mut [i16],
         o0: usize,
         ostride: usize,
@@ -233,26 +269,76 @@ impl Int8Layer<'_, '_> {
             if base >= self.r1 {
                 break;
             }
-            let d = super::x86::panel_i16::<P>(planes, runs, stride, panel);
-            let w = (self.r1 - base).min(PANEL_I16);
+            #[cfg(target_feature = "avx2")]
+            let params = self.requant.lanes8(base);
+            #[cfg(not(target_feature = "avx2"))]
             let params: [RowParams; PANEL_I16] =
                 core::array::from_fn(|j| self.requant.row(base + j));
-            for (p, dp) in d.iter().enumerate() {
-                let at = (o0 + p * ostride) * cp + base;
-                let Some(o) = out.get_mut(at..at + w) else {
-                    continue;
-                };
-                for ((o, &v), rp) in o.iter_mut().zip(dp.iter()).zip(params.iter()) {
-                    *o = self.requant.apply_row(rp, v);
+            let d = Dest8 {
+                base,
+                w: (self.r1 - base).min(PANEL_I16),
+                ostride,
+                cp,
+            };
+            let mut p0 = 0;
+            while p0 < n {
+                let m = (n - p0).min(super::PANEL_POSITIONS_I16);
+                let shift = p0 * stride;
+                let sh = planes.map(|p| p.get(shift..).unwrap_or(&[]));
+                let o = o0 + p0 * ostride;
+                match m {
+                    1 => self.panel_block::<1>(&sh, runs, stride, panel, &params, &d, out, o),
+                    2 => self.panel_block::<2>(&sh, runs, stride, panel, &params, &d, out, o),
+                    3 => self.panel_block::<3>(&sh, runs, stride, panel, &params, &d, out, o),
+                    4 => self.panel_block::<4>(&sh, runs, stride, panel, &params, &d, out, o),
+                    5 => self.panel_block::<5>(&sh, runs, stride, panel, &params, &d, out, o),
+                    6 => self.panel_block::<6>(&sh, runs, stride, panel, &params, &d, out, o),
+                    7 => self.panel_block::<7>(&sh, runs, stride, panel, &params, &d, out, o),
+                    _ => self.panel_block::<8>(&sh, runs, stride, panel, &params, &d, out, o),
                 }
+                p0 += m;
             }
         }
         if self.r1 >= self.rows {
-            for p in 0..P {
+            for p in 0..n {
                 let at = (o0 + p * ostride) * cp;
                 if let Some(o) = out.get_mut(at..at + cp) {
                     o.iter_mut().skip(self.rows).for_each(|v| *v = 0);
                 }
+            }
+        }
+    }
+
+    /// `P` positions through one staged panel, requantized with `params`.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn panel_block<const P: usize>(
+        &self,
+        planes: &[&[i16]; 3],
+        runs: &[super::Run],
+        stride: usize,
+        panel: &[i16],
+        #[cfg(target_feature = "avx2")] params: &super::x86::Requant8,
+        #[cfg(not(target_feature = "avx2"))] params: &[RowParams; PANEL_I16],
+        d: &Dest8,
+        out: &mut [i16],
+        o0: usize,
+    ) {
+        let sums = super::x86::panel_i16::<P>(planes, runs, stride, panel);
+        for (p, dp) in sums.iter().enumerate() {
+            let at = (o0 + p * d.ostride) * d.cp + d.base;
+            let Some(o) = out.get_mut(at..at + d.w) else {
+                continue;
+            };
+            #[cfg(target_feature = "avx2")]
+            {
+                let q = super::x86::requant8(*dp, params);
+                o.iter_mut().zip(q).for_each(|(o, v)| *o = v as i16);
+            }
+            #[cfg(not(target_feature = "avx2"))]
+            for ((o, &v), rp) in o.iter_mut().zip(dp.iter()).zip(params.iter()) {
+                *o = self.requant.apply_row(rp, v);
             }
         }
     }

@@ -24,7 +24,7 @@ mod x86;
 /// Most output positions an f32 layer computes together (positions of an output row whose
 /// runs are the same up to a shift); [`positions_per_panel`] of them at a time share each
 /// loaded weight.
-pub const BLOCK_F32: usize = 8;
+pub const BLOCK_F32: usize = 32;
 
 /// Positions the f32 microkernels keep in registers for a weight panel of `w` channels:
 /// about 8 vector accumulators (16 registers: SSE's 4 lanes, AVX's 8), leaving room for the
@@ -46,7 +46,7 @@ pub const fn positions_per_panel(w: usize) -> usize {
 }
 
 /// Most output positions an int8 layer computes together.
-pub const BLOCK_I16: usize = 8;
+pub const BLOCK_I16: usize = 32;
 /// Positions the int8 outer-product kernel keeps in registers (8 vector accumulators of
 /// 32-bit sums for 8 channels: 2 SSE registers per position, or 1 AVX2 register).
 pub const PANEL_POSITIONS_I16: usize = if cfg!(target_feature = "avx2") { 8 } else { 4 };
@@ -95,6 +95,17 @@ impl Runs {
         let n = r.count;
         for run in r.runs.iter_mut().take(n) {
             run.input += by;
+        }
+        r
+    }
+
+    /// The same runs with every weight offset moved back by `by` (runs against a staged
+    /// part of the weight rows that starts at column `by`).
+    pub fn weights_from(&self, by: usize) -> Runs {
+        let mut r = *self;
+        let n = r.count;
+        for run in r.runs.iter_mut().take(n) {
+            run.weight = run.weight.saturating_sub(by);
         }
         r
     }

@@ -36,56 +36,57 @@ pub const fn slice_len(size: usize, cp: usize) -> usize {
 }
 
 /// Rewrites the `size x size x cp` channels-last slice at the start of `slot` (which holds
-/// at least [`slice_len`] values) as planar rows, `at(x, c)` giving where value `(x, c)` of a
-/// row goes in its planar row; the two border values of every line are set to zero. Rows are
-/// moved last to first (a planar row is longer than a channels-last one, so row `y` moves
-/// onto rows already moved) through one row on the stack.
+/// at least [`slice_len`] values) as planar rows, `row(src, dst)` rewriting one row; the two
+/// border values of every line are zero. Rows are moved last to first (a planar row is
+/// longer than a channels-last one, so row `y` moves onto rows already moved) through one
+/// row on the stack.
 fn to_planar<T: Copy + Default>(
     slot: &mut [T],
     size: usize,
     cp: usize,
-    at: impl Fn(usize, usize) -> usize,
+    row: impl Fn(&[T], &mut [T]),
 ) {
-    let (row, prow) = (size * cp, row_len(size, cp));
+    let (len, prow) = (size * cp, row_len(size, cp));
     if !usable(size, cp) || slot.len() < slice_len(size, cp) {
         return;
     }
     let mut tmp = [T::default(); ROW_MAX];
+    let tmp = &mut tmp[..len];
     for y in (0..size).rev() {
-        tmp[..row].copy_from_slice(&slot[y * row..(y + 1) * row]);
-        let dst = &mut slot[y * prow..(y + 1) * prow];
-        dst.fill(T::default());
-        for (x, values) in tmp[..row].chunks_exact(cp).enumerate() {
-            for (c, &v) in values.iter().enumerate() {
-                if let Some(d) = dst.get_mut(at(x, c)) {
-                    *d = v;
-                }
-            }
-        }
+        tmp.copy_from_slice(&slot[y * len..(y + 1) * len]);
+        row(tmp, &mut slot[y * prow..(y + 1) * prow]);
     }
 }
 
 /// [`to_planar`] for f32: line `c` of a row is `[0, x_0, .., x_{size-1}, 0]`.
 pub fn to_planar_f32(slot: &mut [f32], size: usize, cp: usize) {
-    to_planar(slot, size, cp, |x, c| c * (size + 2) + x + 1);
+    to_planar(slot, size, cp, |src, dst| {
+        for (c, line) in dst.chunks_exact_mut(size + 2).enumerate() {
+            let (first, rest) = line.split_at_mut(1);
+            let (mid, last) = rest.split_at_mut(size);
+            first[0] = 0.0;
+            last[0] = 0.0;
+            for (d, px) in mid.iter_mut().zip(src.chunks_exact(cp)) {
+                *d = px[c];
+            }
+        }
+    });
 }
 
 /// [`to_planar`] for int8: line `c / 2` of a row holds the pairs `(x_c, x_{c+1})` of
 /// `x = -1 ..= size` (the first and last pairs zero).
 pub fn to_planar_i16(slot: &mut [i16], size: usize, cp: usize) {
-    to_planar(slot, size, cp, |x, c| {
-        (c / 2) * 2 * (size + 2) + 2 * (x + 1) + c % 2
+    to_planar(slot, size, cp, |src, dst| {
+        for (q, line) in dst.chunks_exact_mut(2 * (size + 2)).enumerate() {
+            let (first, rest) = line.split_at_mut(2);
+            let (mid, last) = rest.split_at_mut(2 * size);
+            first.fill(0);
+            last.fill(0);
+            for (d, px) in mid.chunks_exact_mut(2).zip(src.chunks_exact(cp)) {
+                d.copy_from_slice(&px[2 * q..2 * q + 2]);
+            }
+        }
     });
-}
-
-/// The f32 weight of tap `(t = 3 dz + dy, dx)`, channel `c`, from the layer's one weight
-/// row (little-endian, reduction order `((dz 3 + dy) 3 + dx) cp + c`).
-#[inline(always)]
-fn weight_f32(row: &[u8], i: usize) -> f32 {
-    match row.get(4 * i..4 * i + 4) {
-        Some(b) => f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
-        None => 0.0,
-    }
 }
 
 /// Calls `$f::<N>` for the `N` (1 to 4) equal to the runtime `$n`.
@@ -143,41 +144,12 @@ fn group_f32<const N: usize>(
     out: &mut [f32],
 ) {
     let line = size + 2;
-    let mut s = [[0.0f32; 8]; N];
-    for (t, row) in rows.iter().enumerate() {
-        let Some(row) = row.get(..cp * line) else {
-            continue;
-        };
-        for (c, l) in row.chunks_exact(line).enumerate() {
-            let Some(l) = l.get(x0..x0 + 8 * N + 2) else {
-                continue;
-            };
-            for dx in 0..3 {
-                let w = weight_f32(weight, (t * 3 + dx) * cp + c);
-                for (n, s) in s.iter_mut().enumerate() {
-                    madd8(s, w, &l[8 * n + dx..8 * n + dx + 8]);
-                }
-            }
-        }
-    }
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
+    let s = super::x86::planar_group_f32::<N>(rows, weight, line, cp, x0);
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma")))]
+    let s = portable_group_f32::<N>(rows, weight, line, cp, x0);
     for (o, v) in out.iter_mut().zip(s.as_flattened()) {
         *o = bias + v;
-    }
-}
-
-/// `s[i] += w * x[i]` for 8 lanes (fused on x86-64 with FMA).
-#[inline(always)]
-fn madd8(s: &mut [f32; 8], w: f32, x: &[f32]) {
-    let Ok(x) = <&[f32; 8]>::try_from(x) else {
-        return;
-    };
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
-    {
-        *s = super::x86::fma8(*s, w, x);
-    }
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma")))]
-    for (s, &x) in s.iter_mut().zip(x) {
-        *s += w * x;
     }
 }
 
@@ -204,6 +176,61 @@ fn group_i16<const N: usize>(
     out: &mut [i32],
 ) {
     let line = 2 * (size + 2);
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    let s = super::x86::planar_group_i16::<N>(rows, weight, line, cp, x0);
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    let s = portable_group_i16::<N>(rows, weight, line, cp, x0);
+    for (o, v) in out.iter_mut().zip(s.as_flattened()) {
+        *o = *v;
+    }
+}
+
+/// The portable form of the f32 group: `s += w x` per lane, in the module's order.
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma")))]
+#[inline(always)]
+fn portable_group_f32<const N: usize>(
+    rows: &[&[f32]; 9],
+    weight: &[u8],
+    line: usize,
+    cp: usize,
+    x0: usize,
+) -> [[f32; 8]; N] {
+    let mut s = [[0.0f32; 8]; N];
+    for (t, row) in rows.iter().enumerate() {
+        let Some(row) = row.get(..cp * line) else {
+            continue;
+        };
+        for (c, l) in row.chunks_exact(line).enumerate() {
+            let Some(l) = l.get(x0..x0 + 8 * N + 2) else {
+                continue;
+            };
+            for dx in 0..3 {
+                let i = 4 * ((t * 3 + dx) * cp + c);
+                let Some(&[b0, b1, b2, b3]) = weight.get(i..i + 4) else {
+                    continue;
+                };
+                let w = f32::from_le_bytes([b0, b1, b2, b3]);
+                for (n, s) in s.iter_mut().enumerate() {
+                    for (s, &x) in s.iter_mut().zip(&l[8 * n + dx..8 * n + dx + 8]) {
+                        *s += w * x;
+                    }
+                }
+            }
+        }
+    }
+    s
+}
+
+/// The portable form of the int8 group: exact pair products per lane.
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+#[inline(always)]
+fn portable_group_i16<const N: usize>(
+    rows: &[&[i16]; 9],
+    weight: &[i16],
+    line: usize,
+    cp: usize,
+    x0: usize,
+) -> [[i32; 8]; N] {
     let mut s = [[0i32; 8]; N];
     for (t, row) in rows.iter().enumerate() {
         let Some(row) = row.get(..cp / 2 * line) else {
@@ -215,36 +242,20 @@ fn group_i16<const N: usize>(
             };
             for dx in 0..3 {
                 let i = (t * 3 + dx) * cp + 2 * q;
-                let (Some(&w0), Some(&w1)) = (weight.get(i), weight.get(i + 1)) else {
+                let Some(&[w0, w1]) = weight.get(i..i + 2) else {
                     continue;
                 };
                 for (n, s) in s.iter_mut().enumerate() {
-                    let at = 16 * n + 2 * dx;
-                    madd_pairs8(s, [w0, w1], &l[at..at + 16]);
+                    let x = &l[16 * n + 2 * dx..16 * n + 2 * dx + 16];
+                    for (s, x) in s.iter_mut().zip(x.chunks_exact(2)) {
+                        let p = i32::from(x[0]) * i32::from(w0) + i32::from(x[1]) * i32::from(w1);
+                        *s = s.wrapping_add(p);
+                    }
                 }
             }
         }
     }
-    for (o, v) in out.iter_mut().zip(s.as_flattened()) {
-        *o = *v;
-    }
-}
-
-/// `s[i] += x[2 i] w[0] + x[2 i + 1] w[1]` for 8 lanes (`pmaddwd` on x86-64).
-#[inline(always)]
-fn madd_pairs8(s: &mut [i32; 8], w: [i16; 2], x: &[i16]) {
-    let Ok(x) = <&[i16; 16]>::try_from(x) else {
-        return;
-    };
-    #[cfg(target_arch = "x86_64")]
-    {
-        *s = super::x86::madd_pairs8(*s, w, x);
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    for (i, s) in s.iter_mut().enumerate() {
-        let p = i32::from(x[2 * i]) * i32::from(w[0]) + i32::from(x[2 * i + 1]) * i32::from(w[1]);
-        *s = s.wrapping_add(p);
-    }
+    s
 }
 
 #[cfg(test)]
@@ -297,7 +308,7 @@ mod tests {
                         y as isize + (t % 3) as isize - 1,
                     );
                     (iz >= 0 && iy >= 0 && iz < size as isize && iy < size as isize)
-                        .then(|| (iz as usize, iy as usize))
+                        .then_some((iz as usize, iy as usize))
                 };
                 let frows: [&[f32]; 9] = core::array::from_fn(|t| match rows(t) {
                     Some((iz, iy)) => &planar[iz][iy * prow..(iy + 1) * prow],

@@ -472,55 +472,255 @@ pub fn panel_f32_fma<const P: usize, const W: usize>(
     out
 }
 
-/// `s + w x` in 8 lanes, rounded once per lane (the planar occupancy kernel).
+/// The planar occupancy kernel's group of `N` vectors of 8 outputs in f32
+/// ([`super::planar`]): the same sums as its portable form, in registers.
 #[cfg(all(target_feature = "avx", target_feature = "fma"))]
 #[inline(always)]
-pub fn fma8(s: [f32; 8], w: f32, x: &[f32; 8]) -> [f32; 8] {
-    avx::lanes(avx::fma(avx::splat(w), avx::from(x), avx::from(&s)))
-}
-
-/// `s[i] + x[2 i] w[0] + x[2 i + 1] w[1]` in 8 lanes with one `pmaddwd` (the planar
-/// occupancy kernel; exact, wrapping).
-#[inline(always)]
-pub fn madd_pairs8(s: [i32; 8], w: [i16; 2], x: &[i16; 16]) -> [i32; 8] {
-    #[cfg(target_feature = "avx2")]
-    {
-        use core::arch::x86_64::{
-            __m256i, _mm256_add_epi32, _mm256_madd_epi16, _mm256_set_m128i, _mm256_set1_epi32,
-            _mm256_setr_epi32,
+pub fn planar_group_f32<const N: usize>(
+    rows: &[&[f32]; 9],
+    weight: &[u8],
+    line: usize,
+    cp: usize,
+    x0: usize,
+) -> [[f32; 8]; N] {
+    let mut s = [avx::zero(); N];
+    for (t, row) in rows.iter().enumerate() {
+        let Some(row) = row.get(..cp * line) else {
+            continue;
         };
-        // Safety: compiled only when the whole build enables AVX2; transmutes between
-        // `__m256i` and `[i32; 8]` (same size, every bit pattern valid).
-        unsafe {
-            let (lo, hi) = x.split_at(8);
-            let (Ok(lo), Ok(hi)) = (<&[i16; 8]>::try_from(lo), <&[i16; 8]>::try_from(hi)) else {
-                return s;
+        for (c, l) in row.chunks_exact(line).enumerate() {
+            let Some(l) = l.get(x0..x0 + 8 * N + 2) else {
+                continue;
             };
-            let xv: __m256i = _mm256_set_m128i(load8(hi), load8(lo));
-            let sv = _mm256_setr_epi32(s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]);
-            let p = _mm256_madd_epi16(xv, _mm256_set1_epi32(pair(&w)));
-            core::mem::transmute::<__m256i, [i32; 8]>(_mm256_add_epi32(sv, p))
-        }
-    }
-    #[cfg(not(target_feature = "avx2"))]
-    {
-        use core::arch::x86_64::_mm_set1_epi32;
-        let mut out = s;
-        for (h, o) in out.chunks_exact_mut(4).enumerate() {
-            // Safety: SSE2 is part of the x86-64 baseline; the transmute is between
-            // `__m128i` and `[i32; 4]` (same size, every bit pattern valid).
-            let v = unsafe {
-                let xs: &[i16; 8] = match x[8 * h..8 * h + 8].try_into() {
-                    Ok(v) => v,
-                    Err(_) => return s,
+            for dx in 0..3 {
+                let i = 4 * ((t * 3 + dx) * cp + c);
+                let Some(&[b0, b1, b2, b3]) = weight.get(i..i + 4) else {
+                    continue;
                 };
-                let p = _mm_madd_epi16(load8(xs), _mm_set1_epi32(pair(&w)));
-                core::mem::transmute::<__m128i, [i32; 4]>(p)
-            };
-            for (o, v) in o.iter_mut().zip(v) {
-                *o = o.wrapping_add(v);
+                let w = avx::splat(f32::from_le_bytes([b0, b1, b2, b3]));
+                for (n, s) in s.iter_mut().enumerate() {
+                    if let Ok(x) = <&[f32; 8]>::try_from(&l[8 * n + dx..8 * n + dx + 8]) {
+                        *s = avx::fma(w, avx::from(x), *s);
+                    }
+                }
             }
         }
-        out
+    }
+    s.map(avx::lanes)
+}
+
+/// The planar occupancy kernel's group of `N` vectors of 8 outputs in int8
+/// ([`super::planar`]): exact `i32` sums with one `vpmaddwd` per channel pair and tap.
+#[cfg(target_feature = "avx2")]
+#[inline(always)]
+pub fn planar_group_i16<const N: usize>(
+    rows: &[&[i16]; 9],
+    weight: &[i16],
+    line: usize,
+    cp: usize,
+    x0: usize,
+) -> [[i32; 8]; N] {
+    use core::arch::x86_64::{
+        __m256i, _mm256_add_epi32, _mm256_madd_epi16, _mm256_set_m128i, _mm256_set1_epi32,
+        _mm256_setzero_si256,
+    };
+    // Safety: compiled only when the whole build enables AVX2; the transmute is between
+    // `__m256i` and `[i32; 8]` (same size, every bit pattern valid).
+    unsafe {
+        let mut s = [_mm256_setzero_si256(); N];
+        for (t, row) in rows.iter().enumerate() {
+            let Some(row) = row.get(..cp / 2 * line) else {
+                continue;
+            };
+            for (q, l) in row.chunks_exact(line).enumerate() {
+                let Some(l) = l.get(2 * x0..2 * x0 + 16 * N + 4) else {
+                    continue;
+                };
+                for dx in 0..3 {
+                    let i = (t * 3 + dx) * cp + 2 * q;
+                    let Some(&[w0, w1]) = weight.get(i..i + 2) else {
+                        continue;
+                    };
+                    let w = _mm256_set1_epi32(pair(&[w0, w1]));
+                    for (n, s) in s.iter_mut().enumerate() {
+                        let at = 16 * n + 2 * dx;
+                        let (Ok(lo), Ok(hi)) = (
+                            <&[i16; 8]>::try_from(&l[at..at + 8]),
+                            <&[i16; 8]>::try_from(&l[at + 8..at + 16]),
+                        ) else {
+                            continue;
+                        };
+                        let x: __m256i = _mm256_set_m128i(load8(hi), load8(lo));
+                        *s = _mm256_add_epi32(*s, _mm256_madd_epi16(x, w));
+                    }
+                }
+            }
+        }
+        s.map(|v| core::mem::transmute::<__m256i, [i32; 8]>(v))
+    }
+}
+
+/// The requantization parameters of 8 output channels, laid out for [`requant8`]: one
+/// [`super::int8::RowParams`] per lane, with the rounding and shift of
+/// [`super::int8::requantize`] rewritten for a logical shift.
+#[cfg(target_feature = "avx2")]
+#[derive(Clone, Copy, Debug)]
+pub struct Requant8 {
+    bias: [i32; 8],
+    /// Multipliers for `x >= 0` and `x < 0` (equal unless LeakyReLU).
+    m: [[i32; 8]; 2],
+    /// Per side and lane: `2^62 + 2^(n-1)`, `2^(62-n)` and `n`, lanes in the order
+    /// `0, 2, 4, 6, 1, 3, 5, 7` (the even and odd halves of `pmuldq`).
+    add: [[i64; 8]; 2],
+    sub: [[i64; 8]; 2],
+    shift: [[i64; 8]; 2],
+    lo: i64,
+    hi: i64,
+}
+
+/// One lane's `(bias, (m, n), negative (m, n))`.
+#[cfg(target_feature = "avx2")]
+pub type LaneParams = (i32, (i32, i32), Option<(i32, i32)>);
+
+#[cfg(target_feature = "avx2")]
+impl Requant8 {
+    /// From each lane's `(bias, (m, n), negative (m, n))` and the output range `lo..=hi`
+    /// (`n` is clamped to `1..=62` as the scalar path does).
+    pub fn new(rows: [LaneParams; 8], lo: i64, hi: i64) -> Requant8 {
+        const ORDER: [usize; 8] = [0, 2, 4, 6, 1, 3, 5, 7];
+        let side = |j: usize, s: usize| {
+            let (_, pos, neg) = rows[j];
+            if s == 1 { neg.unwrap_or(pos) } else { pos }
+        };
+        let per = |s: usize, f: &dyn Fn(u32) -> i64| -> [i64; 8] {
+            core::array::from_fn(|i| f(side(ORDER[i], s).1.clamp(1, 62) as u32))
+        };
+        let two = |f: &dyn Fn(u32) -> i64| [per(0, f), per(1, f)];
+        Requant8 {
+            bias: rows.map(|r| r.0),
+            m: [0, 1].map(|s| core::array::from_fn(|j| side(j, s).0)),
+            add: two(&|n| (1i64 << 62).wrapping_add(1i64 << (n - 1))),
+            sub: two(&|n| 1i64 << (62 - n)),
+            shift: two(&|n| i64::from(n)),
+            lo,
+            hi,
+        }
+    }
+}
+
+/// Requantizes 8 accumulators at once, with the scalar path's exact result
+/// ([`super::int8::Requant::apply_row`]): `x = acc + bias` (saturating), the side's
+/// multiplier, `(x m + 2^(n-1)) >> n` computed as `((x m + 2^62 + 2^(n-1)) >>> n) - 2^(62-n)`
+/// (the sum is in `[0, 2^64)`, so a logical shift of it is the floor), then clamped.
+#[cfg(target_feature = "avx2")]
+#[inline(always)]
+pub fn requant8(acc: [i32; 8], p: &Requant8) -> [i32; 8] {
+    use core::arch::x86_64::{
+        __m256i, _mm256_add_epi32, _mm256_add_epi64, _mm256_and_si256, _mm256_blend_epi32,
+        _mm256_blendv_epi8, _mm256_cmpgt_epi32, _mm256_cmpgt_epi64, _mm256_mul_epi32,
+        _mm256_set1_epi32, _mm256_set1_epi64x, _mm256_setzero_si256, _mm256_shuffle_epi32,
+        _mm256_slli_epi64, _mm256_srai_epi32, _mm256_srli_epi64, _mm256_srlv_epi64,
+        _mm256_sub_epi64, _mm256_xor_si256,
+    };
+    // Safety: compiled only when the whole build enables AVX2; the transmutes are between
+    // `__m256i` and arrays of the same size (every bit pattern valid).
+    unsafe {
+        let v32 = |a: &[i32; 8]| core::mem::transmute::<[i32; 8], __m256i>(*a);
+        let v64 = |a: &[i64; 4]| core::mem::transmute::<[i64; 4], __m256i>(*a);
+        let half =
+            |a: &[i64; 8], h: usize| v64(&[a[4 * h], a[4 * h + 1], a[4 * h + 2], a[4 * h + 3]]);
+        let (a, b) = (v32(&acc), v32(&p.bias));
+        // Saturating add: on overflow (a and b of one sign, the sum of the other) the bound
+        // of a's sign.
+        let s = _mm256_add_epi32(a, b);
+        let over = _mm256_and_si256(_mm256_xor_si256(s, a), _mm256_xor_si256(s, b));
+        let bound = _mm256_xor_si256(_mm256_srai_epi32::<31>(a), _mm256_set1_epi32(i32::MAX));
+        let x = _mm256_blendv_epi8(s, bound, _mm256_srai_epi32::<31>(over));
+        let neg = _mm256_cmpgt_epi32(_mm256_setzero_si256(), x);
+        let m = _mm256_blendv_epi8(v32(&p.m[0]), v32(&p.m[1]), neg);
+        // Even lanes (0, 2, 4, 6) and odd lanes, as 64-bit products with 64-bit side masks.
+        let lanes = [
+            (
+                _mm256_mul_epi32(x, m),
+                _mm256_shuffle_epi32::<0b10_10_00_00>(neg),
+            ),
+            (
+                _mm256_mul_epi32(_mm256_srli_epi64::<32>(x), _mm256_srli_epi64::<32>(m)),
+                _mm256_shuffle_epi32::<0b11_11_01_01>(neg),
+            ),
+        ];
+        let (lo, hi) = (_mm256_set1_epi64x(p.lo), _mm256_set1_epi64x(p.hi));
+        let q = [0, 1].map(|h| {
+            let (prod, mask) = lanes[h];
+            let pick = |a: &[[i64; 8]; 2]| _mm256_blendv_epi8(half(&a[0], h), half(&a[1], h), mask);
+            let v = _mm256_add_epi64(prod, pick(&p.add));
+            let q = _mm256_sub_epi64(_mm256_srlv_epi64(v, pick(&p.shift)), pick(&p.sub));
+            let q = _mm256_blendv_epi8(q, lo, _mm256_cmpgt_epi64(lo, q));
+            _mm256_blendv_epi8(q, hi, _mm256_cmpgt_epi64(q, hi))
+        });
+        // Low halves back in lane order: even results in the even lanes, odd ones shifted in.
+        let r = _mm256_blend_epi32::<0b1010_1010>(q[0], _mm256_slli_epi64::<32>(q[1]));
+        core::mem::transmute::<__m256i, [i32; 8]>(r)
+    }
+}
+
+#[cfg(all(test, target_feature = "avx2"))]
+mod tests {
+    use super::*;
+
+    /// The 8-lane requantization equals the scalar one on edge and random inputs.
+    #[test]
+    fn requant8_equals_the_scalar_requantization() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let edges = [
+            0,
+            1,
+            -1,
+            i32::MAX,
+            i32::MIN,
+            1 << 30,
+            -(1 << 30),
+            12345,
+            -54321,
+        ];
+        for case in 0..20_000 {
+            let pick = |v: u64, wide: bool| -> i32 {
+                if v.is_multiple_of(4) {
+                    edges[(v / 4) as usize % edges.len()]
+                } else if wide {
+                    v as i32
+                } else {
+                    (v as i32) >> 12
+                }
+            };
+            let rows: [LaneParams; 8] = core::array::from_fn(|_| {
+                let n = (next() % 70) as i32 - 4;
+                let neg = (case % 2 == 0).then(|| (pick(next(), true), (next() % 70) as i32 - 4));
+                (pick(next(), case % 3 == 0), (pick(next(), true), n), neg)
+            });
+            let acc: [i32; 8] = core::array::from_fn(|_| pick(next(), case % 5 != 0));
+            let (lo, hi) = if case % 7 == 0 {
+                (-32768, 32767)
+            } else {
+                (-128 - 5, 127 - 5)
+            };
+            let got = requant8(acc, &Requant8::new(rows, lo, hi));
+            for j in 0..8 {
+                let (bias, pos, neg) = rows[j];
+                let x = acc[j].saturating_add(bias);
+                let (m, n) = match neg {
+                    Some(mn) if x < 0 => mn,
+                    _ => pos,
+                };
+                let r = super::super::int8::requantize(x, m, n.clamp(1, 62) as u32);
+                assert_eq!(i64::from(got[j]), r.clamp(lo, hi), "case {case} lane {j}");
+            }
+        }
     }
 }
