@@ -155,7 +155,7 @@ impl Int8Exec<'_> {
     /// Block `block`'s rows, its staged columns and whether they are staged in panels.
     fn block_of(&self, block: usize) -> (usize, usize, core::ops::Range<usize>, bool) {
         let red = self.layout.reduction;
-        let (rb, cols) = if self.by_parity {
+        let (rb, cols) = if cfg!(target_arch = "x86_64") && self.by_parity {
             let per = red / 8;
             (block / 8, (block % 8) * per..(block % 8 + 1) * per)
         } else {
@@ -190,15 +190,16 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         } else {
             model.require(net, index, Role::OutputZeroPoint)?.i32_at(0)
         };
-        let parity_rows = parity_block_rows(&layout);
+        let parity_rows = if cfg!(target_arch = "x86_64") {
+            parity_block_rows(&layout)
+        } else {
+            None
+        };
         Ok(Int8Exec {
             weight: model.require(net, index, Role::Weight)?,
             layout,
-            block_rows: parity_rows
-                .filter(|_| cfg!(target_arch = "x86_64"))
-                .unwrap_or(block_rows(&layout))
-                .max(1),
-            by_parity: cfg!(target_arch = "x86_64") && parity_rows.is_some(),
+            block_rows: parity_rows.unwrap_or(block_rows(&layout)).max(1),
+            by_parity: parity_rows.is_some(),
             requant: Requant {
                 bias: model.require(net, index, Role::Bias)?,
                 multiplier: model.require(net, index, Role::Multiplier)?,
@@ -212,10 +213,14 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     }
     fn blocks(&self) -> usize {
         let rows = self.layout.rows.div_ceil(self.block_rows);
-        if self.by_parity { 8 * rows } else { rows }
+        if cfg!(target_arch = "x86_64") && self.by_parity {
+            8 * rows
+        } else {
+            rows
+        }
     }
     fn parity(&self, block: usize) -> Option<usize> {
-        self.by_parity.then_some(block % 8)
+        (cfg!(target_arch = "x86_64") && self.by_parity).then_some(block % 8)
     }
     fn prepare(&self, block: usize, stage_buf: &mut [i16]) {
         let (r0, r1, cols, panels) = self.block_of(block);
@@ -248,7 +253,7 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             requant: self.requant,
             panels,
         };
-        if cols.start > 0 {
+        if cfg!(target_arch = "x86_64") && cols.start > 0 {
             let runs = runs.weights_from(cols.start);
             layer.positions(planes, &runs, stride, n, out, o0, ostride, cp);
         } else {
@@ -308,6 +313,7 @@ pub(crate) struct Scratch<'x> {
 /// only at the ends of a row, so a block whose first and last positions have the same runs
 /// up to the shift has it for every position.
 #[allow(clippy::too_many_arguments)]
+#[inline(never)]
 fn output_row<'a, E: Exec<'a>>(
     e: &E,
     b: usize,
@@ -315,7 +321,7 @@ fn output_row<'a, E: Exec<'a>>(
     planes: &[&[E::A]; 3],
     count: usize,
     stride: usize,
-    runs_of: impl Fn(usize) -> Runs,
+    runs_of: &dyn Fn(usize) -> Runs,
     out: &mut [E::A],
     o0: usize,
     ostride: usize,
@@ -325,23 +331,16 @@ fn output_row<'a, E: Exec<'a>>(
     while i < count {
         let r = runs_of(i);
         // The longest stretch from `i` whose positions have `r` shifted: runs change only
-        // near the ends of a row, so it reaches the row's end or the one before it when that
-        // position has them; otherwise a block of at most E::BLOCK whose last position has
-        // them. (A position whose runs differ from its neighbour's is computed alone.)
-        let ends = |n: usize| n > 1 && runs_of(i + n - 1).is_shift_of(&r, (n - 1) * stride);
+        // near the ends of a row, so a stretch whose last position has them has them all,
+        // and it is found from the row's end down (a position whose runs differ from its
+        // neighbour's is computed alone).
+        let ends = |n: usize| runs_of(i + n - 1).is_shift_of(&r, (n - 1) * stride);
         let mut n = count - i;
-        if !ends(n) {
-            if n > 2 && ends(n - 1) {
-                n -= 1;
-            } else {
-                n = E::BLOCK.min(count - i);
-                if n > 1 && !runs_of(i + 1).is_shift_of(&r, stride) {
-                    n = 1;
-                }
-                while n > 2 && !ends(n) {
-                    n -= 1;
-                }
-            }
+        if n > 1 && !ends(2) {
+            n = 1;
+        }
+        while n > 2 && !ends(n) {
+            n -= 1;
         }
         // The stretch in blocks of E::BLOCK: the same runs on planes shifted to each block.
         let mut j = 0;
@@ -391,7 +390,7 @@ fn output_grid<'a, E: Exec<'a>>(
     stage: &[i16],
     planes: &[&[E::A]; 3],
     g: Grid,
-    runs_of: impl Fn(usize, usize) -> Runs,
+    runs_of: &dyn Fn(usize, usize) -> Runs,
     out: &mut [E::A],
 ) {
     let inner = if g.cols > 2 { 1..g.cols - 1 } else { 0..0 };
@@ -405,7 +404,7 @@ fn output_grid<'a, E: Exec<'a>>(
             planes,
             inner.len(),
             g.in_col,
-            runs,
+            &runs,
             out,
             o0,
             g.ocol,
@@ -419,7 +418,7 @@ fn output_grid<'a, E: Exec<'a>>(
         let runs = |i| runs_of(i, c);
         let o0 = g.o0 + c * g.ocol;
         output_row(
-            e, b, stage, planes, g.rows, g.in_row, runs, out, o0, g.orow, g.cp,
+            e, b, stage, planes, g.rows, g.in_row, &runs, out, o0, g.orow, g.cp,
         );
     }
 }
@@ -470,7 +469,7 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
             for b in 0..e.blocks() {
                 e.prepare(b, s.stage);
                 let runs_of = |y, x| kernels::conv2d_runs(y, x, size, cin);
-                output_grid(e, b, s.stage, &planes, g, runs_of, out);
+                output_grid(e, b, s.stage, &planes, g, &runs_of, out);
             }
         }
         Op::ConvTranspose3d { size, .. } => {
@@ -545,7 +544,7 @@ fn transposed_plane<'a, E: Exec<'a>>(
             };
             let runs_of =
                 |j, m| kernels::transposed_runs(oz % 2, 2 * j + py, 2 * m + px, size, cin, valid);
-            output_grid(e, b, s.stage, &p, g, runs_of, out);
+            output_grid(e, b, s.stage, &p, g, &runs_of, out);
         }
     }
 }
@@ -592,7 +591,7 @@ fn conv3d_plane<'a, E: Exec<'a>>(
         cp: cout,
     };
     let runs_of = |y, x| kernels::conv3d_runs(y, x, size, cin, valid);
-    output_grid(e, b, s.stage, &p, g, runs_of, out);
+    output_grid(e, b, s.stage, &p, g, &runs_of, out);
 }
 
 /// Splits the arena into the plan's regions: (B, A, stage).

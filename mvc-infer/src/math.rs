@@ -48,7 +48,7 @@ pub fn exp_poly(x: f32) -> f32 {
 }
 
 /// The occupancy `(tanh(x) + 1) / 2 = 1 / (1 + exp(-2 x))` of a pre-activation.
-#[inline(always)]
+#[inline]
 pub fn occupancy(x: f32) -> f32 {
     1.0 / (1.0 + exp_poly(-2.0 * x))
 }

@@ -242,19 +242,18 @@ pub fn transposed_runs(
 
 /// 2x2 max pooling, stride 2, of a `(size, size, cp)` map into `(size / 2, size / 2, cp)`.
 /// Each output is the first of its four inputs (`(y, x)`, `(y, x + 1)`, `(y + 1, x)`,
-/// `(y + 1, x + 1)`) that is greater than those before it. Values beyond either buffer
-/// are skipped.
+/// `(y + 1, x + 1)`) that is greater than those before it. Only whole output rows whose
+/// inputs are in `input` and which fit in `out` are written.
 pub fn maxpool2d<T: Copy + PartialOrd>(input: &[T], size: usize, cp: usize, out: &mut [T]) {
     let half = size / 2;
     let (row, orow) = (size * cp, half * cp);
-    let whole = input.len() >= size * row && out.len() >= half * orow && cp > 0;
-    if !whole {
-        return maxpool2d_checked(input, size, cp, out);
+    if cp == 0 {
+        return;
     }
     let max = |m: T, v: T| if v > m { v } else { m };
-    for (oy, o) in out.chunks_exact_mut(orow).take(half).enumerate() {
-        let top = &input[2 * oy * row..][..row];
-        let bottom = &input[(2 * oy + 1) * row..][..row];
+    let rows = input.chunks_exact(2 * row.max(1));
+    for (o, two) in out.chunks_exact_mut(orow.max(1)).take(half).zip(rows) {
+        let (top, bottom) = two.split_at(row);
         let pairs = top.chunks_exact(2 * cp).zip(bottom.chunks_exact(2 * cp));
         for (o, (t, b)) in o.chunks_exact_mut(cp).zip(pairs) {
             let (t0, t1) = t.split_at(cp);
@@ -263,29 +262,6 @@ pub fn maxpool2d<T: Copy + PartialOrd>(input: &[T], size: usize, cp: usize, out:
                 *o = max(max(max(t0[c], t1[c]), b0[c]), b1[c]);
             }
         }
-    }
-}
-
-/// [`maxpool2d`] element by element, skipping values beyond either buffer.
-fn maxpool2d_checked<T: Copy + PartialOrd>(input: &[T], size: usize, cp: usize, out: &mut [T]) {
-    let half = size / 2;
-    for (i, o) in out.iter_mut().enumerate().take(half * half * cp) {
-        let (pix, c) = (i / cp, i % cp);
-        let (y, x) = (2 * (pix / half), 2 * (pix % half));
-        let at = |yy: usize, xx: usize| input.get((yy * size + xx) * cp + c).copied();
-        let mut m = match at(y, x) {
-            Some(v) => v,
-            None => continue,
-        };
-        for v in [at(y, x + 1), at(y + 1, x), at(y + 1, x + 1)]
-            .into_iter()
-            .flatten()
-        {
-            if v > m {
-                m = v;
-            }
-        }
-        *o = m;
     }
 }
 
@@ -331,11 +307,17 @@ mod tests {
             &mut out,
         );
         assert_eq!(out, [4, 5, 9, 4]);
-        // The whole-buffer path against the checked one.
+        // Against the definition on a bigger map.
         let input: std::vec::Vec<f32> = (0..6 * 6 * 3).map(|i| ((i * 37) % 23) as f32).collect();
-        let (mut a, mut b) = ([0.0f32; 27], [0.0f32; 27]);
+        let mut a = [0.0f32; 27];
         maxpool2d(&input, 6, 3, &mut a);
-        maxpool2d_checked(&input, 6, 3, &mut b);
-        assert_eq!(a, b);
+        for (i, &v) in a.iter().enumerate() {
+            let (y, x, c) = (2 * (i / 9), 2 * ((i / 3) % 3), i % 3);
+            let at = |yy: usize, xx: usize| input[(yy * 6 + xx) * 3 + c];
+            let want = [at(y, x + 1), at(y + 1, x), at(y + 1, x + 1)]
+                .into_iter()
+                .fold(at(y, x), |m, v| if v > m { v } else { m });
+            assert_eq!(v, want);
+        }
     }
 }
