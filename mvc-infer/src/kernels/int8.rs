@@ -81,11 +81,14 @@ pub fn stage_panel_cols(
             }
         });
         let (pairs, _) = panel.as_chunks_mut::<{ 2 * PANEL_I16 }>();
-        for (k, d) in pairs.iter_mut().enumerate() {
-            for (j, row) in rows.iter().enumerate() {
-                let at = 2 * k;
-                d[2 * j] = row.get(at).map_or(0, |&b| i16::from(b as i8));
-                d[2 * j + 1] = row.get(at + 1).map_or(0, |&b| i16::from(b as i8));
+        for (j, row) in rows.iter().enumerate() {
+            if row.len() < cols {
+                pairs.iter_mut().for_each(|d| d[2 * j..2 * j + 2].fill(0));
+                continue;
+            }
+            for (d, s) in pairs.iter_mut().zip(row.chunks_exact(2)) {
+                d[2 * j] = i16::from(s[0] as i8);
+                d[2 * j + 1] = i16::from(s[1] as i8);
             }
         }
     }

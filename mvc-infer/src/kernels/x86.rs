@@ -15,22 +15,33 @@
 //! Why `unsafe`: calling a `#[target_feature]` function is `unsafe` unless the caller has
 //! the feature in its own attribute; the feature being enabled for the whole build does not
 //! count. Each call below is compiled only under `cfg(target_feature = ...)` for the feature
-//! it enables, so the CPU running the code has it. No pointer is dereferenced: vectors are
-//! built from checked slices with `_mm_set_epi16` (which LLVM folds into one load), and the
-//! outer-product sums are read out by `transmute` of a vector into an `[i32; 4]` or
-//! `[i32; 8]` of the same size (every bit pattern valid).
+//! it enables, so the CPU running the code has it. Loads read one vector from a reference
+//! to an array of exactly the vector's size (`_mm_loadu_si128`, `_mm256_loadu_si256`,
+//! `_mm256_loadu_ps`: unaligned loads, and the reference makes every byte valid to read);
+//! no other pointer is used. Sums are read out by `transmute` of a vector into an array of
+//! the same size (every bit pattern valid).
 #![allow(unsafe_code)]
 
 use super::Run;
 use core::arch::x86_64::{
-    __m128i, _mm_add_epi32, _mm_cvtsi128_si32, _mm_madd_epi16, _mm_set_epi16, _mm_setzero_si128,
+    __m128i, _mm_add_epi32, _mm_cvtsi128_si32, _mm_loadu_si128, _mm_madd_epi16, _mm_setzero_si128,
     _mm_shuffle_epi32,
 };
 
 #[target_feature(enable = "sse2")]
 #[inline]
 fn load8(x: &[i16; 8]) -> __m128i {
-    _mm_set_epi16(x[7], x[6], x[5], x[4], x[3], x[2], x[1], x[0])
+    // Safety: `x` is 16 readable bytes; the load needs no alignment.
+    unsafe { _mm_loadu_si128(x.as_ptr().cast()) }
+}
+
+/// Sixteen `i16` in one load.
+#[cfg(target_feature = "avx2")]
+#[inline(always)]
+fn load16(x: &[i16; 16]) -> core::arch::x86_64::__m256i {
+    // Safety: the build enables AVX (implied by AVX2); `x` is 32 readable bytes and the
+    // load needs no alignment.
+    unsafe { core::arch::x86_64::_mm256_loadu_si256(x.as_ptr().cast()) }
 }
 
 #[target_feature(enable = "sse2")]
@@ -124,14 +135,7 @@ fn block_avx2<const P: usize, const C: usize>(
 ) -> [[i32; C]; P] {
     use core::arch::x86_64::{
         __m256i, _mm256_add_epi32, _mm256_castsi256_si128, _mm256_extracti128_si256,
-        _mm256_madd_epi16, _mm256_set_m128i, _mm256_setzero_si256,
-    };
-    let load16 = |x: &[i16; 16]| -> __m256i {
-        let (lo, hi) = x.split_at(8);
-        match (<&[i16; 8]>::try_from(lo), <&[i16; 8]>::try_from(hi)) {
-            (Ok(lo), Ok(hi)) => _mm256_set_m128i(load8(hi), load8(lo)),
-            _ => _mm256_setzero_si256(),
-        }
+        _mm256_madd_epi16, _mm256_setzero_si256,
     };
     let mut s = [[_mm256_setzero_si256(); C]; P];
     let mut h = [[_mm_setzero_si128(); C]; P];
@@ -309,8 +313,7 @@ fn panel_avx2<const P: usize>(
     panel: &[i16],
 ) -> [[i32; 8]; P] {
     use core::arch::x86_64::{
-        __m256i, _mm256_add_epi32, _mm256_madd_epi16, _mm256_set_m128i, _mm256_set1_epi32,
-        _mm256_setzero_si256,
+        __m256i, _mm256_add_epi32, _mm256_madd_epi16, _mm256_set1_epi32, _mm256_setzero_si256,
     };
     let mut s = [_mm256_setzero_si256(); P];
     for r in runs {
@@ -318,11 +321,7 @@ fn panel_avx2<const P: usize>(
             continue;
         };
         for (k, wk) in w.iter().enumerate() {
-            let (lo, hi) = wk.split_at(8);
-            let (Ok(lo), Ok(hi)) = (<&[i16; 8]>::try_from(lo), <&[i16; 8]>::try_from(hi)) else {
-                continue;
-            };
-            let wv: __m256i = _mm256_set_m128i(load8(hi), load8(lo));
+            let wv: __m256i = load16(wk);
             for p in 0..P {
                 let x = _mm256_set1_epi32(pair(&a[p][k]));
                 s[p] = _mm256_add_epi32(s[p], _mm256_madd_epi16(x, wv));
@@ -338,22 +337,23 @@ fn panel_avx2<const P: usize>(
 #[cfg(all(target_feature = "avx", target_feature = "fma"))]
 mod avx {
     use core::arch::x86_64::{
-        __m256, _mm256_fmadd_ps, _mm256_set_ps, _mm256_set1_ps, _mm256_setzero_ps,
+        __m256, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_set1_ps, _mm256_setzero_ps,
     };
 
-    /// Eight little-endian f32 from 32 bytes (LLVM folds this into one unaligned load).
+    /// Eight little-endian f32 from 32 bytes, in one load.
     #[inline(always)]
     pub fn load(b: &[u8; 32]) -> __m256 {
-        let f = |l: usize| f32::from_le_bytes([b[4 * l], b[4 * l + 1], b[4 * l + 2], b[4 * l + 3]]);
-        // Safety: the build enables AVX (the module's cfg), so the CPU running this has it.
-        unsafe { _mm256_set_ps(f(7), f(6), f(5), f(4), f(3), f(2), f(1), f(0)) }
+        // Safety: the build enables AVX (the module's cfg), so the CPU running this has it;
+        // `b` is 32 readable bytes (little-endian f32, as x86 stores them), and the load
+        // needs no alignment.
+        unsafe { _mm256_loadu_ps(b.as_ptr().cast()) }
     }
 
-    /// Eight f32 (LLVM folds this into one unaligned load).
+    /// Eight f32, in one load.
     #[inline(always)]
     pub fn from(a: &[f32; 8]) -> __m256 {
         // Safety: as in `load`.
-        unsafe { _mm256_set_ps(a[7], a[6], a[5], a[4], a[3], a[2], a[1], a[0]) }
+        unsafe { _mm256_loadu_ps(a.as_ptr()) }
     }
 
     /// `x` in every lane.
@@ -521,8 +521,7 @@ pub fn planar_group_i16<const N: usize>(
     x0: usize,
 ) -> [[i32; 8]; N] {
     use core::arch::x86_64::{
-        __m256i, _mm256_add_epi32, _mm256_madd_epi16, _mm256_set_m128i, _mm256_set1_epi32,
-        _mm256_setzero_si256,
+        __m256i, _mm256_add_epi32, _mm256_madd_epi16, _mm256_set1_epi32, _mm256_setzero_si256,
     };
     // Safety: compiled only when the whole build enables AVX2; the transmute is between
     // `__m256i` and `[i32; 8]` (same size, every bit pattern valid).
@@ -544,13 +543,10 @@ pub fn planar_group_i16<const N: usize>(
                     let w = _mm256_set1_epi32(pair(&[w0, w1]));
                     for (n, s) in s.iter_mut().enumerate() {
                         let at = 16 * n + 2 * dx;
-                        let (Ok(lo), Ok(hi)) = (
-                            <&[i16; 8]>::try_from(&l[at..at + 8]),
-                            <&[i16; 8]>::try_from(&l[at + 8..at + 16]),
-                        ) else {
+                        let Ok(x) = <&[i16; 16]>::try_from(&l[at..at + 16]) else {
                             continue;
                         };
-                        let x: __m256i = _mm256_set_m128i(load8(hi), load8(lo));
+                        let x: __m256i = load16(x);
                         *s = _mm256_add_epi32(*s, _mm256_madd_epi16(x, w));
                     }
                 }
@@ -608,6 +604,41 @@ impl Requant8 {
     }
 }
 
+/// One half (`h` 0: lanes 0, 2, 4, 6; 1: the odd lanes) of [`requant8`]: the rounding
+/// shift of the 64-bit products `prod` with the side `mask` picks, then the clamp.
+#[cfg(target_feature = "avx2")]
+#[inline(always)]
+fn requant_half(
+    prod: core::arch::x86_64::__m256i,
+    mask: core::arch::x86_64::__m256i,
+    h: usize,
+    p: &Requant8,
+    lo: core::arch::x86_64::__m256i,
+    hi: core::arch::x86_64::__m256i,
+) -> core::arch::x86_64::__m256i {
+    use core::arch::x86_64::{
+        __m256i, _mm256_add_epi64, _mm256_blendv_epi8, _mm256_cmpgt_epi64, _mm256_srlv_epi64,
+        _mm256_sub_epi64,
+    };
+    // Safety: compiled only when the whole build enables AVX2; the transmute is between
+    // `[i64; 4]` and `__m256i` (same size, every bit pattern valid).
+    unsafe {
+        let half = |a: &[i64; 8]| {
+            core::mem::transmute::<[i64; 4], __m256i>([
+                a[4 * h],
+                a[4 * h + 1],
+                a[4 * h + 2],
+                a[4 * h + 3],
+            ])
+        };
+        let pick = |a: &[[i64; 8]; 2]| _mm256_blendv_epi8(half(&a[0]), half(&a[1]), mask);
+        let v = _mm256_add_epi64(prod, pick(&p.add));
+        let q = _mm256_sub_epi64(_mm256_srlv_epi64(v, pick(&p.shift)), pick(&p.sub));
+        let q = _mm256_blendv_epi8(q, lo, _mm256_cmpgt_epi64(lo, q));
+        _mm256_blendv_epi8(q, hi, _mm256_cmpgt_epi64(q, hi))
+    }
+}
+
 /// Requantizes 8 accumulators at once, with the scalar path's exact result
 /// ([`super::int8::Requant::apply_row`]): `x = acc + bias` (saturating), the side's
 /// multiplier, `(x m + 2^(n-1)) >> n` computed as `((x m + 2^62 + 2^(n-1)) >>> n) - 2^(62-n)`
@@ -616,19 +647,15 @@ impl Requant8 {
 #[inline(always)]
 pub fn requant8(acc: [i32; 8], p: &Requant8) -> [i32; 8] {
     use core::arch::x86_64::{
-        __m256i, _mm256_add_epi32, _mm256_add_epi64, _mm256_and_si256, _mm256_blend_epi32,
-        _mm256_blendv_epi8, _mm256_cmpgt_epi32, _mm256_cmpgt_epi64, _mm256_mul_epi32,
-        _mm256_set1_epi32, _mm256_set1_epi64x, _mm256_setzero_si256, _mm256_shuffle_epi32,
-        _mm256_slli_epi64, _mm256_srai_epi32, _mm256_srli_epi64, _mm256_srlv_epi64,
-        _mm256_sub_epi64, _mm256_xor_si256,
+        __m256i, _mm256_add_epi32, _mm256_and_si256, _mm256_blend_epi32, _mm256_blendv_epi8,
+        _mm256_cmpgt_epi32, _mm256_mul_epi32, _mm256_set1_epi32, _mm256_set1_epi64x,
+        _mm256_setzero_si256, _mm256_shuffle_epi32, _mm256_slli_epi64, _mm256_srai_epi32,
+        _mm256_srli_epi64, _mm256_xor_si256,
     };
     // Safety: compiled only when the whole build enables AVX2; the transmutes are between
     // `__m256i` and arrays of the same size (every bit pattern valid).
     unsafe {
         let v32 = |a: &[i32; 8]| core::mem::transmute::<[i32; 8], __m256i>(*a);
-        let v64 = |a: &[i64; 4]| core::mem::transmute::<[i64; 4], __m256i>(*a);
-        let half =
-            |a: &[i64; 8], h: usize| v64(&[a[4 * h], a[4 * h + 1], a[4 * h + 2], a[4 * h + 3]]);
         let (a, b) = (v32(&acc), v32(&p.bias));
         // Saturating add: on overflow (a and b of one sign, the sum of the other) the bound
         // of a's sign.
@@ -650,16 +677,10 @@ pub fn requant8(acc: [i32; 8], p: &Requant8) -> [i32; 8] {
             ),
         ];
         let (lo, hi) = (_mm256_set1_epi64x(p.lo), _mm256_set1_epi64x(p.hi));
-        let q = [0, 1].map(|h| {
-            let (prod, mask) = lanes[h];
-            let pick = |a: &[[i64; 8]; 2]| _mm256_blendv_epi8(half(&a[0], h), half(&a[1], h), mask);
-            let v = _mm256_add_epi64(prod, pick(&p.add));
-            let q = _mm256_sub_epi64(_mm256_srlv_epi64(v, pick(&p.shift)), pick(&p.sub));
-            let q = _mm256_blendv_epi8(q, lo, _mm256_cmpgt_epi64(lo, q));
-            _mm256_blendv_epi8(q, hi, _mm256_cmpgt_epi64(q, hi))
-        });
+        let q0 = requant_half(lanes[0].0, lanes[0].1, 0, p, lo, hi);
+        let q1 = requant_half(lanes[1].0, lanes[1].1, 1, p, lo, hi);
         // Low halves back in lane order: even results in the even lanes, odd ones shifted in.
-        let r = _mm256_blend_epi32::<0b1010_1010>(q[0], _mm256_slli_epi64::<32>(q[1]));
+        let r = _mm256_blend_epi32::<0b1010_1010>(q0, _mm256_slli_epi64::<32>(q1));
         core::mem::transmute::<__m256i, [i32; 8]>(r)
     }
 }
