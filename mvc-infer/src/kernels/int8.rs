@@ -81,8 +81,16 @@ pub fn stage_panel_cols(
             }
         });
         let (pairs, _) = panel.as_chunks_mut::<{ 2 * PANEL_I16 }>();
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        let (pairs, rows) = if rows.iter().all(|r| r.len() == cols) {
+            let done = super::x86::stage_panel(&rows, pairs);
+            let (_, rest) = pairs.split_at_mut(done.min(pairs.len()));
+            (rest, rows.map(|r| r.get(2 * done..).unwrap_or(&[])))
+        } else {
+            (pairs, rows)
+        };
         for (j, row) in rows.iter().enumerate() {
-            if row.len() < cols {
+            if row.len() < 2 * pairs.len() {
                 pairs.iter_mut().for_each(|d| d[2 * j..2 * j + 2].fill(0));
                 continue;
             }

@@ -572,6 +572,9 @@ pub struct Requant8 {
     shift: [[i64; 8]; 2],
     lo: i64,
     hi: i64,
+    /// Every shift is at least 31 and no multiplier is `i32::MIN`, so every rounded product
+    /// fits in `i32` (`|x m| <= 2^31 (2^31 - 1)`) and the clamp can follow the narrowing.
+    narrow: bool,
 }
 
 /// One lane's `(bias, (m, n), negative (m, n))`.
@@ -584,23 +587,32 @@ impl Requant8 {
     /// (`n` is clamped to `1..=62` as the scalar path does).
     pub fn new(rows: [LaneParams; 8], lo: i64, hi: i64) -> Requant8 {
         const ORDER: [usize; 8] = [0, 2, 4, 6, 1, 3, 5, 7];
-        let side = |j: usize, s: usize| {
-            let (_, pos, neg) = rows[j];
-            if s == 1 { neg.unwrap_or(pos) } else { pos }
-        };
-        let per = |s: usize, f: &dyn Fn(u32) -> i64| -> [i64; 8] {
-            core::array::from_fn(|i| f(side(ORDER[i], s).1.clamp(1, 62) as u32))
-        };
-        let two = |f: &dyn Fn(u32) -> i64| [per(0, f), per(1, f)];
-        Requant8 {
-            bias: rows.map(|r| r.0),
-            m: [0, 1].map(|s| core::array::from_fn(|j| side(j, s).0)),
-            add: two(&|n| (1i64 << 62).wrapping_add(1i64 << (n - 1))),
-            sub: two(&|n| 1i64 << (62 - n)),
-            shift: two(&|n| i64::from(n)),
+        let mut r = Requant8 {
+            bias: [0; 8],
+            m: [[0; 8]; 2],
+            add: [[0; 8]; 2],
+            sub: [[0; 8]; 2],
+            shift: [[0; 8]; 2],
             lo,
             hi,
+            narrow: true,
+        };
+        for (j, &(bias, pos, neg)) in rows.iter().enumerate() {
+            r.bias[j] = bias;
+            r.m[0][j] = pos.0;
+            r.m[1][j] = neg.unwrap_or(pos).0;
         }
+        for (i, &j) in ORDER.iter().enumerate() {
+            let (_, pos, neg) = rows[j];
+            for (s, (m, n)) in [pos, neg.unwrap_or(pos)].into_iter().enumerate() {
+                let n = n.clamp(1, 62) as u32;
+                r.add[s][i] = (1i64 << 62).wrapping_add(1i64 << (n - 1));
+                r.sub[s][i] = 1i64 << (62 - n);
+                r.shift[s][i] = i64::from(n);
+                r.narrow &= n >= 31 && m != i32::MIN;
+            }
+        }
+        r
     }
 }
 
@@ -634,6 +646,9 @@ fn requant_half(
         let pick = |a: &[[i64; 8]; 2]| _mm256_blendv_epi8(half(&a[0]), half(&a[1]), mask);
         let v = _mm256_add_epi64(prod, pick(&p.add));
         let q = _mm256_sub_epi64(_mm256_srlv_epi64(v, pick(&p.shift)), pick(&p.sub));
+        if p.narrow {
+            return q;
+        }
         let q = _mm256_blendv_epi8(q, lo, _mm256_cmpgt_epi64(lo, q));
         _mm256_blendv_epi8(q, hi, _mm256_cmpgt_epi64(q, hi))
     }
@@ -648,9 +663,9 @@ fn requant_half(
 pub fn requant8(acc: [i32; 8], p: &Requant8) -> [i32; 8] {
     use core::arch::x86_64::{
         __m256i, _mm256_add_epi32, _mm256_and_si256, _mm256_blend_epi32, _mm256_blendv_epi8,
-        _mm256_cmpgt_epi32, _mm256_mul_epi32, _mm256_set1_epi32, _mm256_set1_epi64x,
-        _mm256_setzero_si256, _mm256_shuffle_epi32, _mm256_slli_epi64, _mm256_srai_epi32,
-        _mm256_srli_epi64, _mm256_xor_si256,
+        _mm256_cmpgt_epi32, _mm256_max_epi32, _mm256_min_epi32, _mm256_mul_epi32,
+        _mm256_set1_epi32, _mm256_set1_epi64x, _mm256_setzero_si256, _mm256_shuffle_epi32,
+        _mm256_slli_epi64, _mm256_srai_epi32, _mm256_srli_epi64, _mm256_xor_si256,
     };
     // Safety: compiled only when the whole build enables AVX2; the transmutes are between
     // `__m256i` and arrays of the same size (every bit pattern valid).
@@ -681,6 +696,16 @@ pub fn requant8(acc: [i32; 8], p: &Requant8) -> [i32; 8] {
         let q1 = requant_half(lanes[1].0, lanes[1].1, 1, p, lo, hi);
         // Low halves back in lane order: even results in the even lanes, odd ones shifted in.
         let r = _mm256_blend_epi32::<0b1010_1010>(q0, _mm256_slli_epi64::<32>(q1));
+        let r = if p.narrow {
+            // (lo and hi are within i32: the stored ranges are at most 16 bits.)
+            let (lo, hi) = (p.lo as i32, p.hi as i32);
+            _mm256_min_epi32(
+                _mm256_max_epi32(r, _mm256_set1_epi32(lo)),
+                _mm256_set1_epi32(hi),
+            )
+        } else {
+            r
+        };
         core::mem::transmute::<__m256i, [i32; 8]>(r)
     }
 }
@@ -699,6 +724,7 @@ mod tests {
             seed ^= seed << 17;
             seed
         };
+        let mut narrow = 0usize;
         let edges = [
             0,
             1,
@@ -721,8 +747,18 @@ mod tests {
                 }
             };
             let rows: [LaneParams; 8] = core::array::from_fn(|_| {
-                let n = (next() % 70) as i32 - 4;
-                let neg = (case % 2 == 0).then(|| (pick(next(), true), (next() % 70) as i32 - 4));
+                // Every fourth case has only shifts of 31 or more (the narrow path, unless a
+                // multiplier is i32::MIN).
+                let shift = |v: u64| {
+                    if case % 4 == 1 {
+                        31 + (v % 32) as i32
+                    } else {
+                        (v % 70) as i32 - 4
+                    }
+                };
+                let n = shift(next());
+                let (m_neg, n_neg) = (pick(next(), true), shift(next()));
+                let neg = (case % 2 == 0).then_some((m_neg, n_neg));
                 (pick(next(), case % 3 == 0), (pick(next(), true), n), neg)
             });
             let acc: [i32; 8] = core::array::from_fn(|_| pick(next(), case % 5 != 0));
@@ -731,7 +767,9 @@ mod tests {
             } else {
                 (-128 - 5, 127 - 5)
             };
-            let got = requant8(acc, &Requant8::new(rows, lo, hi));
+            let params = Requant8::new(rows, lo, hi);
+            narrow += usize::from(params.narrow);
+            let got = requant8(acc, &params);
             for j in 0..8 {
                 let (bias, pos, neg) = rows[j];
                 let x = acc[j].saturating_add(bias);
@@ -743,5 +781,78 @@ mod tests {
                 assert_eq!(i64::from(got[j]), r.clamp(lo, hi), "case {case} lane {j}");
             }
         }
+        assert!(narrow > 2000, "only {narrow} cases took the narrow path");
     }
+}
+
+/// Stages one full panel ([`super::int8::stage_panel_cols`]): `out[k]` is the `k`-th byte
+/// pair of each of the 8 `rows`, widened to `i16` (pairs `8 c ..` of all rows are an 8x8
+/// transpose of 16-bit units, then a sign extension). Only whole chunks of 8 pairs are
+/// written; returns how many pairs were.
+#[cfg(target_feature = "avx2")]
+pub fn stage_panel(rows: &[&[u8]; 8], out: &mut [[i16; 16]]) -> usize {
+    use core::arch::x86_64::{
+        __m128i, __m256i, _mm_unpackhi_epi16, _mm_unpackhi_epi32, _mm_unpackhi_epi64,
+        _mm_unpacklo_epi16, _mm_unpacklo_epi32, _mm_unpacklo_epi64, _mm256_cvtepi8_epi16,
+        _mm256_storeu_si256,
+    };
+    let pairs = rows
+        .iter()
+        .map(|r| r.len() / 2)
+        .min()
+        .unwrap_or(0)
+        .min(out.len());
+    let chunks = pairs / 8;
+    for c in 0..chunks {
+        let Some(dst) = out.get_mut(8 * c..8 * c + 8) else {
+            break;
+        };
+        // Safety: compiled only when the whole build enables AVX2. Each load reads the 16
+        // bytes of a `&[u8; 16]` and each store writes the 32 bytes of a `&mut [i16; 16]`
+        // (no alignment needed).
+        unsafe {
+            let r: [__m128i; 8] = core::array::from_fn(|j| {
+                let b: &[u8; 16] = match rows[j].get(16 * c..16 * c + 16) {
+                    Some(b) => b.try_into().unwrap_or(&[0; 16]),
+                    None => &[0; 16],
+                };
+                _mm_loadu_si128(b.as_ptr().cast())
+            });
+            let t = [
+                _mm_unpacklo_epi16(r[0], r[1]),
+                _mm_unpackhi_epi16(r[0], r[1]),
+                _mm_unpacklo_epi16(r[2], r[3]),
+                _mm_unpackhi_epi16(r[2], r[3]),
+                _mm_unpacklo_epi16(r[4], r[5]),
+                _mm_unpackhi_epi16(r[4], r[5]),
+                _mm_unpacklo_epi16(r[6], r[7]),
+                _mm_unpackhi_epi16(r[6], r[7]),
+            ];
+            let u = [
+                _mm_unpacklo_epi32(t[0], t[2]),
+                _mm_unpackhi_epi32(t[0], t[2]),
+                _mm_unpacklo_epi32(t[1], t[3]),
+                _mm_unpackhi_epi32(t[1], t[3]),
+                _mm_unpacklo_epi32(t[4], t[6]),
+                _mm_unpackhi_epi32(t[4], t[6]),
+                _mm_unpacklo_epi32(t[5], t[7]),
+                _mm_unpackhi_epi32(t[5], t[7]),
+            ];
+            let v = [
+                _mm_unpacklo_epi64(u[0], u[4]),
+                _mm_unpackhi_epi64(u[0], u[4]),
+                _mm_unpacklo_epi64(u[1], u[5]),
+                _mm_unpackhi_epi64(u[1], u[5]),
+                _mm_unpacklo_epi64(u[2], u[6]),
+                _mm_unpackhi_epi64(u[2], u[6]),
+                _mm_unpacklo_epi64(u[3], u[7]),
+                _mm_unpackhi_epi64(u[3], u[7]),
+            ];
+            for (d, v) in dst.iter_mut().zip(v) {
+                let w: __m256i = _mm256_cvtepi8_epi16(v);
+                _mm256_storeu_si256(d.as_mut_ptr().cast(), w);
+            }
+        }
+    }
+    8 * chunks
 }
