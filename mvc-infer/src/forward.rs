@@ -149,6 +149,8 @@ pub(crate) struct Int8Exec<'a> {
     /// Staged one parity class at a time ([`crate::arena::parity_block_rows`]).
     by_parity: bool,
     requant: Requant<'a>,
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    lanes: crate::kernels::int8::Lanes,
 }
 
 impl Int8Exec<'_> {
@@ -190,6 +192,15 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         } else {
             model.require(net, index, Role::OutputZeroPoint)?.i32_at(0)
         };
+        let requant = Requant {
+            bias: model.require(net, index, Role::Bias)?,
+            multiplier: model.require(net, index, Role::Multiplier)?,
+            shift: model.require(net, index, Role::Shift)?,
+            negative,
+            zero_point,
+            activation: layout.layer.activation,
+            final_layer,
+        };
         let parity_rows = if cfg!(target_arch = "x86_64") {
             parity_block_rows(&layout)
         } else {
@@ -200,15 +211,9 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             layout,
             block_rows: parity_rows.unwrap_or(block_rows(&layout)).max(1),
             by_parity: parity_rows.is_some(),
-            requant: Requant {
-                bias: model.require(net, index, Role::Bias)?,
-                multiplier: model.require(net, index, Role::Multiplier)?,
-                shift: model.require(net, index, Role::Shift)?,
-                negative,
-                zero_point,
-                activation: layout.layer.activation,
-                final_layer,
-            },
+            requant,
+            #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+            lanes: crate::kernels::int8::lanes(&requant, layout.rows),
         })
     }
     fn blocks(&self) -> usize {
@@ -252,6 +257,8 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             reduction: cols.len(),
             requant: self.requant,
             panels,
+            #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+            lanes: &self.lanes,
         };
         if cfg!(target_arch = "x86_64") && cols.start > 0 {
             let runs = runs.weights_from(cols.start);

@@ -218,6 +218,29 @@ pub struct Int8Layer<'a, 's> {
     /// Whether the rows are staged in panels ([`stage_panels`], [`uses_panels`]) rather
     /// than row after row ([`stage`]).
     pub panels: bool,
+    /// The 8-lane requantization parameters of the layer's first panels (rows `8 i ..`),
+    /// made once per layer ([`Lanes`]); later panels make theirs per call.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    pub lanes: &'s [super::x86::Requant8],
+}
+
+/// Most panels whose requantization parameters a layer keeps (128 rows).
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+pub const LANES: usize = 16;
+
+/// A layer's 8-lane requantization parameters for its first [`LANES`] panels.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+pub type Lanes = heapless::Vec<super::x86::Requant8, LANES>;
+
+/// The parameters of the panels of `rows` rows, as far as [`LANES`] go.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+pub fn lanes(requant: &Requant<'_>, rows: usize) -> Lanes {
+    let mut v = Lanes::new();
+    for g in 0..rows.div_ceil(PANEL_I16).min(LANES) {
+        // (Within capacity by the bound above.)
+        let _ = v.push(requant.lanes8(g * PANEL_I16));
+    }
+    v
 }
 
 impl Int8Layer<'_, '_> {
@@ -281,7 +304,15 @@ impl Int8Layer<'_, '_> {
                 break;
             }
             #[cfg(target_feature = "avx2")]
-            let params = self.requant.lanes8(base);
+            let made;
+            #[cfg(target_feature = "avx2")]
+            let params = match self.lanes.get(base / PANEL_I16) {
+                Some(p) => p,
+                None => {
+                    made = self.requant.lanes8(base);
+                    &made
+                }
+            };
             #[cfg(not(target_feature = "avx2"))]
             let params: [RowParams; PANEL_I16] =
                 core::array::from_fn(|j| self.requant.row(base + j));
@@ -298,14 +329,14 @@ impl Int8Layer<'_, '_> {
                 let sh = planes.map(|p| p.get(shift..).unwrap_or(&[]));
                 let o = o0 + p0 * ostride;
                 match m {
-                    1 => self.panel_block::<1>(&sh, runs, stride, panel, &params, &d, out, o),
-                    2 => self.panel_block::<2>(&sh, runs, stride, panel, &params, &d, out, o),
-                    3 => self.panel_block::<3>(&sh, runs, stride, panel, &params, &d, out, o),
-                    4 => self.panel_block::<4>(&sh, runs, stride, panel, &params, &d, out, o),
-                    5 => self.panel_block::<5>(&sh, runs, stride, panel, &params, &d, out, o),
-                    6 => self.panel_block::<6>(&sh, runs, stride, panel, &params, &d, out, o),
-                    7 => self.panel_block::<7>(&sh, runs, stride, panel, &params, &d, out, o),
-                    _ => self.panel_block::<8>(&sh, runs, stride, panel, &params, &d, out, o),
+                    1 => self.panel_block::<1>(&sh, runs, stride, panel, params, &d, out, o),
+                    2 => self.panel_block::<2>(&sh, runs, stride, panel, params, &d, out, o),
+                    3 => self.panel_block::<3>(&sh, runs, stride, panel, params, &d, out, o),
+                    4 => self.panel_block::<4>(&sh, runs, stride, panel, params, &d, out, o),
+                    5 => self.panel_block::<5>(&sh, runs, stride, panel, params, &d, out, o),
+                    6 => self.panel_block::<6>(&sh, runs, stride, panel, params, &d, out, o),
+                    7 => self.panel_block::<7>(&sh, runs, stride, panel, params, &d, out, o),
+                    _ => self.panel_block::<8>(&sh, runs, stride, panel, params, &d, out, o),
                 }
                 p0 += m;
             }
