@@ -318,7 +318,8 @@ pub(crate) struct Scratch<'x> {
 /// runs allow it: position `i` has runs `runs_of(i)`, its input offsets `stride` after position
 /// `i - 1`'s, and its `cp` channels at `out[(o0 + i * ostride) * cp..]`. Runs are clipped
 /// only at the ends of a row, so a block whose first and last positions have the same runs
-/// up to the shift has it for every position.
+/// up to the shift has it for every position; `uniform` says that every position has them
+/// (nothing to check).
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn output_row<'a, E: Exec<'a>>(
@@ -329,6 +330,7 @@ fn output_row<'a, E: Exec<'a>>(
     count: usize,
     stride: usize,
     runs_of: &dyn Fn(usize) -> Runs,
+    uniform: bool,
     out: &mut [E::A],
     o0: usize,
     ostride: usize,
@@ -343,7 +345,9 @@ fn output_row<'a, E: Exec<'a>>(
         // neighbour's is computed alone).
         let ends = |n: usize| runs_of(i + n - 1).is_shift_of(&r, (n - 1) * stride);
         let mut n = count - i;
-        if n > 1 && !ends(2) {
+        if uniform {
+            // (Every position has `r` shifted.)
+        } else if n > 1 && !ends(2) {
             n = 1;
         }
         while n > 2 && !ends(n) {
@@ -412,6 +416,7 @@ fn output_grid<'a, E: Exec<'a>>(
             inner.len(),
             g.in_col,
             &runs,
+            true,
             out,
             o0,
             g.ocol,
@@ -425,7 +430,7 @@ fn output_grid<'a, E: Exec<'a>>(
         let runs = |i| runs_of(i, c);
         let o0 = g.o0 + c * g.ocol;
         output_row(
-            e, b, stage, planes, g.rows, g.in_row, &runs, out, o0, g.orow, g.cp,
+            e, b, stage, planes, g.rows, g.in_row, &runs, false, out, o0, g.orow, g.cp,
         );
     }
 }
