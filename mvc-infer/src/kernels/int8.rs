@@ -314,8 +314,8 @@ impl Int8Layer<'_, '_> {
                 }
             };
             #[cfg(not(target_feature = "avx2"))]
-            let params: [RowParams; PANEL_I16] =
-                core::array::from_fn(|j| self.requant.row(base + j));
+            let params: &[RowParams; PANEL_I16] =
+                &core::array::from_fn(|j| self.requant.row(base + j));
             let d = Dest8 {
                 base,
                 w: (self.r1 - base).min(PANEL_I16),
