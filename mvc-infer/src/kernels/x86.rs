@@ -316,17 +316,43 @@ fn panel_avx2<const P: usize>(
         __m256i, _mm256_add_epi32, _mm256_madd_epi16, _mm256_set1_epi32, _mm256_setzero_si256,
     };
     let mut s = [_mm256_setzero_si256(); P];
+    // With one or two positions, four sums per position over alternating pairs keep the
+    // adds independent (integer sums: the order changes nothing).
+    let mut t = [[_mm256_setzero_si256(); 3]; P];
     for r in runs {
         let Some((a, w)) = pair_operands::<P>(planes, r, stride, panel) else {
             continue;
         };
-        for (k, wk) in w.iter().enumerate() {
+        let mut k0 = 0;
+        if P <= 2 {
+            let (w4, _) = w.as_chunks::<4>();
+            for (i, w4) in w4.iter().enumerate() {
+                let wv: [__m256i; 4] = core::array::from_fn(|u| load16(&w4[u]));
+                for p in 0..P {
+                    let Some(a4) = a[p].get(4 * i..4 * i + 4) else {
+                        continue;
+                    };
+                    let m: [__m256i; 4] = core::array::from_fn(|u| {
+                        _mm256_madd_epi16(_mm256_set1_epi32(pair(&a4[u])), wv[u])
+                    });
+                    s[p] = _mm256_add_epi32(s[p], m[0]);
+                    for u in 0..3 {
+                        t[p][u] = _mm256_add_epi32(t[p][u], m[u + 1]);
+                    }
+                }
+            }
+            k0 = 4 * w4.len();
+        }
+        for (k, wk) in w.iter().enumerate().skip(k0) {
             let wv: __m256i = load16(wk);
             for p in 0..P {
                 let x = _mm256_set1_epi32(pair(&a[p][k]));
                 s[p] = _mm256_add_epi32(s[p], _mm256_madd_epi16(x, wv));
             }
         }
+    }
+    for (s, t) in s.iter_mut().zip(t) {
+        *s = _mm256_add_epi32(_mm256_add_epi32(*s, t[0]), _mm256_add_epi32(t[1], t[2]));
     }
     // Safety: `__m256i` and `[i32; 8]` have the same size and every bit pattern is valid.
     s.map(|v| unsafe { core::mem::transmute::<__m256i, [i32; 8]>(v) })
