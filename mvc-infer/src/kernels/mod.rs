@@ -146,6 +146,7 @@ fn clip(first: isize, taps: usize, size: usize) -> Option<(usize, usize, usize)>
 
 /// The runs of output pixel `(y, x)` of a 3x3 convolution (padding 1) on a `size x size` map
 /// of `cp` channels, all on plane 0 (the whole map): one run per input row inside the map.
+#[cfg_attr(target_arch = "x86_64", inline(always))]
 pub fn conv2d_runs(y: usize, x: usize, size: usize, cp: usize) -> Runs {
     let mut r = Runs::default();
     if let Some((lo, hi, tap0)) = clip(x as isize - 1, 3, size) {
@@ -167,6 +168,7 @@ pub fn conv2d_runs(y: usize, x: usize, size: usize, cp: usize) -> Runs {
 
 /// The runs of output voxel `(y, x)` of a 3x3x3 convolution (padding 1) on slices of
 /// `size x size` voxels of `cp` channels; planes 0, 1, 2 are input slices `z - 1, z, z + 1`.
+#[cfg_attr(target_arch = "x86_64", inline(always))]
 pub fn conv3d_runs(y: usize, x: usize, size: usize, cp: usize, valid: [bool; 3]) -> Runs {
     let mut r = Runs::default();
     let Some((lo, hi, tap0)) = clip(x as isize - 1, 3, size) else {
@@ -205,6 +207,7 @@ pub fn transposed_planes(oz: usize, size: usize) -> [Option<usize>; 2] {
 /// The runs of output voxel `(oy, ox)` of output slice parity `pz` of a transposed
 /// convolution from slices of `size x size` voxels of `cp` channels; planes 0, 1 are the two
 /// input slices of [`transposed_planes`] (`valid` says which exist).
+#[cfg_attr(target_arch = "x86_64", inline(always))]
 pub fn transposed_runs(
     pz: usize,
     oy: usize,

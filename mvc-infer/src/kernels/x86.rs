@@ -601,6 +601,8 @@ pub struct Requant8 {
     /// Every shift is at least 31 and no multiplier is `i32::MIN`, so every rounded product
     /// fits in `i32` (`|x m| <= 2^31 (2^31 - 1)`) and the clamp can follow the narrowing.
     narrow: bool,
+    /// Some lane has a negative side (LeakyReLU) that differs from its positive one.
+    sided: bool,
 }
 
 /// One lane's `(bias, (m, n), negative (m, n))`.
@@ -622,11 +624,13 @@ impl Requant8 {
             lo,
             hi,
             narrow: true,
+            sided: false,
         };
         for (j, &(bias, pos, neg)) in rows.iter().enumerate() {
             r.bias[j] = bias;
             r.m[0][j] = pos.0;
             r.m[1][j] = neg.unwrap_or(pos).0;
+            r.sided |= neg.is_some_and(|n| n != pos);
         }
         for (i, &j) in ORDER.iter().enumerate() {
             let (_, pos, neg) = rows[j];
@@ -669,7 +673,13 @@ fn requant_half(
                 a[4 * h + 3],
             ])
         };
-        let pick = |a: &[[i64; 8]; 2]| _mm256_blendv_epi8(half(&a[0]), half(&a[1]), mask);
+        let pick = |a: &[[i64; 8]; 2]| {
+            if p.sided {
+                _mm256_blendv_epi8(half(&a[0]), half(&a[1]), mask)
+            } else {
+                half(&a[0])
+            }
+        };
         let v = _mm256_add_epi64(prod, pick(&p.add));
         let q = _mm256_sub_epi64(_mm256_srlv_epi64(v, pick(&p.shift)), pick(&p.sub));
         if p.narrow {
@@ -705,7 +715,11 @@ pub fn requant8(acc: [i32; 8], p: &Requant8) -> [i32; 8] {
         let bound = _mm256_xor_si256(_mm256_srai_epi32::<31>(a), _mm256_set1_epi32(i32::MAX));
         let x = _mm256_blendv_epi8(s, bound, _mm256_srai_epi32::<31>(over));
         let neg = _mm256_cmpgt_epi32(_mm256_setzero_si256(), x);
-        let m = _mm256_blendv_epi8(v32(&p.m[0]), v32(&p.m[1]), neg);
+        let m = if p.sided {
+            _mm256_blendv_epi8(v32(&p.m[0]), v32(&p.m[1]), neg)
+        } else {
+            v32(&p.m[0])
+        };
         // Even lanes (0, 2, 4, 6) and odd lanes, as 64-bit products with 64-bit side masks.
         let lanes = [
             (
