@@ -391,6 +391,23 @@ struct Grid {
     cp: usize,
 }
 
+impl Grid {
+    /// A `size x size` map of `cin`-channel inputs and `cout`-channel outputs, read and
+    /// written in place.
+    fn square(size: usize, cin: usize, cout: usize) -> Grid {
+        Grid {
+            rows: size,
+            cols: size,
+            in_row: size * cin,
+            in_col: cin,
+            o0: 0,
+            orow: size,
+            ocol: 1,
+            cp: cout,
+        }
+    }
+}
+
 /// Computes a grid of output positions: the interior columns row by row, then the first
 /// and last columns down the rows. Clipped runs occur only in the border rows and columns,
 /// so the border columns form blocks too (positions one input row apart), and only the
@@ -468,16 +485,7 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
         }
         Op::Conv2d { size, .. } => {
             let planes: [&[E::A]; 3] = [input, &[], &[]];
-            let g = Grid {
-                rows: size,
-                cols: size,
-                in_row: size * cin,
-                in_col: cin,
-                o0: 0,
-                orow: size,
-                ocol: 1,
-                cp: cout,
-            };
+            let g = Grid::square(size, cin, cout);
             for b in 0..e.blocks() {
                 e.prepare(b, s.stage);
                 let runs_of = |y, x| kernels::conv2d_runs(y, x, size, cin);
@@ -592,16 +600,7 @@ fn conv3d_plane<'a, E: Exec<'a>>(
 ) {
     let valid = planes.map(|p| p.is_some());
     let p = planes.map(|p| p.unwrap_or(&[]));
-    let g = Grid {
-        rows: size,
-        cols: size,
-        in_row: size * cin,
-        in_col: cin,
-        o0: 0,
-        orow: size,
-        ocol: 1,
-        cp: cout,
-    };
+    let g = Grid::square(size, cin, cout);
     let runs_of = |y, x| kernels::conv3d_runs(y, x, size, cin, valid);
     output_grid(e, b, s.stage, &p, g, &runs_of, out);
 }

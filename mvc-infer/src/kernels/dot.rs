@@ -11,8 +11,10 @@
 //!   index `k` the kernel loads those `W` weights once and broadcasts input `k` of each of the
 //!   `P` positions against them, accumulating `P x W` sums in registers. Each output is one
 //!   sequential sum over its runs' values in reduction order (then the caller adds the
-//!   bias), so it has the same bits whatever `P` and `W` are and on every target (Rust never
-//!   contracts into a fused multiply-add). [`panel_f32_any`] is the same for a narrow last
+//!   bias), so it has the same bits whatever `P` and `W` are. On x86-64 builds with FMA
+//!   (the default x86-64-v3) each step is a fused multiply-add (`kernels::x86`); elsewhere a
+//!   multiply then an add (Rust never contracts them), so the last bits differ between the
+//!   two kinds of target. [`panel_f32_any`] is the same for a narrow last
 //!   panel of any width.
 //! - f32, [`block_f32`] (one-row layers: the occupancy convolution; its weights are a row):
 //!   dot products. Each (position, row) sums its runs' values in chunks of 8 into 8
@@ -22,7 +24,7 @@
 //!   `P` and `C` are and on every target.
 //! - int8 ([`block_i16`]): activations and staged weights as `i16` (zero points removed),
 //!   summed exactly in `i32`, so the loop shape changes no result. On x86-64 the loop is
-//!   written with `pmaddwd` ([`super::x86`]: LLVM does not form it from safe scalar code);
+//!   written with `pmaddwd` (`kernels::x86`: LLVM does not form it from safe scalar code);
 //!   on 32-bit Arm each (position, row) is one out-of-line loop over 16-bit pairs, the pattern
 //!   LLVM turns into `SMLAD`; elsewhere a plain pair loop.
 
@@ -134,8 +136,8 @@ fn panel_lanes<const W: usize>(b: &[u8]) -> [f32; W] {
 /// each position against the panel's `W` weights of that `k`: the `P x W` sums stay in
 /// registers, each loaded weight serves `P` positions and each loaded input `W` channels,
 /// and no horizontal sum is needed. Every output is one sequential sum in reduction order,
-/// so its bits do not depend on `P`, `W` or the target. Runs outside a plane or the panel
-/// are skipped.
+/// so its bits do not depend on `P` or `W` (fused on x86-64 with FMA: see the module docs).
+/// Runs outside a plane or the panel are skipped.
 #[cfg_attr(
     all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"),
     inline(always)

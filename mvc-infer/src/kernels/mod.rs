@@ -6,12 +6,15 @@
 //! through a ring of slices ([`crate::arena`]). For one output position the reduction is a
 //! handful of contiguous [`Run`]s: the input values of one tap row (`dx` taps times all
 //! channels are adjacent in channels-last order) against the matching stretch of the weight
-//! row. Interior positions of an output row have the same runs shifted by the input channel
-//! count, so they are computed in blocks (up to [`BLOCK_F32`] or [`BLOCK_I16`] positions) by
-//! the register-blocked microkernels in [`dot`], reading the planes in place: in f32 a panel
-//! of up to 16 output channels at a time (an outer product), in int8 [`ROWS`] weight rows
-//! at a time (dot products); border positions one at a time. [`f32`](mod@f32) and [`int8`] add the bias, the requantization
-//! and the activation; [`lut`] reads the int8 path's output nonlinearities.
+//! row. Positions of an output row whose runs are the same up to a shift (all but those
+//! next to a border) are computed in blocks (up to [`BLOCK_F32`] or [`BLOCK_I16`] positions)
+//! by the register-blocked microkernels in [`dot`] and, on x86-64, `x86`, reading the planes
+//! in place: in f32 a panel of up to 16 output channels at a time (an outer product), in
+//! int8 8-row panels on x86-64 (`pmaddwd`) and [`ROWS`] weight rows at a time elsewhere (dot
+//! products). The border columns are blocked down the rows (`forward::output_grid`), so
+//! only corners are computed alone. [`f32`](mod@f32) and [`int8`] add the bias, the
+//! requantization and the activation; [`planar`] computes the one-channel occupancy conv
+//! along x; [`lut`] reads the int8 path's output nonlinearities.
 
 pub mod dot;
 pub mod f32;

@@ -58,7 +58,7 @@ fn to_planar<T: Copy + Default>(
     }
 }
 
-/// [`to_planar`] for f32: line `c` of a row is `[0, x_0, .., x_{size-1}, 0]`.
+/// The in-place planar rewrite for f32: line `c` of a row is `[0, x_0, .., x_{size-1}, 0]`.
 pub fn to_planar_f32(slot: &mut [f32], size: usize, cp: usize) {
     to_planar(slot, size, cp, |src, dst| {
         for (c, line) in dst.chunks_exact_mut(size + 2).enumerate() {
@@ -73,7 +73,7 @@ pub fn to_planar_f32(slot: &mut [f32], size: usize, cp: usize) {
     });
 }
 
-/// [`to_planar`] for int8: line `c / 2` of a row holds the pairs `(x_c, x_{c+1})` of
+/// The in-place planar rewrite for int8: line `c / 2` of a row holds the pairs `(x_c, x_{c+1})` of
 /// `x = -1 ..= size` (the first and last pairs zero).
 pub fn to_planar_i16(slot: &mut [i16], size: usize, cp: usize) {
     to_planar(slot, size, cp, |src, dst| {

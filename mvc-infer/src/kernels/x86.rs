@@ -1,16 +1,20 @@
-//! The int8 block on x86-64 with `pmaddwd` (`_mm_madd_epi16`: eight 16-bit products summed
-//! in pairs into four 32-bit lanes), and `vpmaddwd` on 256-bit vectors when the build
-//! enables AVX2 (`-C target-cpu=x86-64-v3`).
+//! The x86-64 kernels: int8 with `pmaddwd` (`_mm_madd_epi16`: eight 16-bit products summed
+//! in pairs into four 32-bit lanes, `vpmaddwd` on 256-bit vectors when the build enables
+//! AVX2, `-C target-cpu=x86-64-v3`), and f32 with fused multiply-adds when it enables FMA.
 //!
 //! Why intrinsics: LLVM does not form `pmaddwd` from safe scalar code for a register-blocked
 //! loop (it widens to 32 bits and multiplies with `pmulld`, or zero-interleaves), and the
 //! blocked `pmaddwd` loop measured 33 GMAC/s against 9.5 for the best scalar formulation on
-//! this machine's default target (docs/INFERENCE.md). Integer sums are exact, so the result
-//! is the same as [`super::dot::block_i16_portable`]'s on every target.
+//! this machine's default target (docs/INFERENCE.md); Rust never fuses `a * b + c`, and
+//! `core` has no `mul_add`. Integer sums are exact, so the int8 results are the same as the
+//! portable kernels' on every target.
 //!
-//! Two kernels: [`block_i16`] (dot products of weight rows, for layers staged row after
-//! row) and [`panel_i16`] (an outer product: a broadcast input pair times the weight pairs
-//! of 8 output channels, for layers staged in panels by [`super::int8::stage_panels`]).
+//! The kernels: [`block_i16`] (dot products of weight rows, for layers staged row after
+//! row); [`panel_i16`] (an outer product: a broadcast input pair times the weight pairs of 8
+//! output channels, for layers staged in panels by [`super::int8::stage_panels`], with
+//! `stage_panel` doing that staging as 8x8 transposes); `requant8` (8 channels'
+//! requantization at once, exactly the scalar rule); `panel_f32_fma` (the f32 outer
+//! product); and the planar occupancy conv's groups (`planar_group_f32`, `planar_group_i16`).
 //!
 //! Why `unsafe`: calling a `#[target_feature]` function is `unsafe` unless the caller has
 //! the feature in its own attribute; the feature being enabled for the whole build does not
