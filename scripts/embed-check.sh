@@ -81,7 +81,10 @@ fw() {
   local name=$1 target=$2 vectors=$3 stages=$4 machine=$5 cpu=$6 extra=$7
   shift 7
   step "firmware $name ($target on $machine)"
-  (cd "$fw_dir" && MVC_VECTORS=$out/$vectors nice cargo build --release -q --target "$target" "$@")
+  # Source paths are remapped (panic locations are in .rodata), so that the image, and
+  # the flash figures, do not depend on where the repository is cloned.
+  (cd "$fw_dir" && MVC_VECTORS=$out/$vectors nice cargo build --release -q --target "$target" \
+    --config "target.$target.rustflags=[\"--remap-path-prefix=$root=/mvc\"]" "$@")
   local elf=$out/fw/$name.elf
   cp "$fw_dir/target/$target/release/mvc-firmware" "$elf"
   local status=0

@@ -102,10 +102,13 @@ fn main() {
     let g = c.net.grid_size();
     let mut rs = String::new();
     let path = |p: &Path| format!("{:?}", p.display().to_string());
+    // The folder's name only: the image must not depend on where the repository is.
+    let name = dir
+        .file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
     let _ = writeln!(
         rs,
-        "/// The test vector's folder.\npub const VECTORS: &str = {};",
-        path(&dir)
+        "/// The test vector's folder name.\npub const VECTORS: &str = {name:?};"
     );
     let _ = writeln!(
         rs,
