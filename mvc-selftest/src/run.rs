@@ -504,48 +504,35 @@ mod tests {
             image: &image,
             depth: &depth,
         };
-        let e = run(
-            &inputs,
-            &mut heap(TINY_F32),
-            Occupancy::Predict(&mut occ),
-            &opts,
-            &mut Counter(0),
-        );
-        assert_eq!(e.unwrap_err().stage, Stage::Parse);
+        // The stage at which a run of `inputs` in `arena` fails.
+        let mut failing = |inputs: &Inputs<'_>, arena: &mut Heap| {
+            let r = run(
+                inputs,
+                arena,
+                Occupancy::Predict(&mut occ),
+                &opts,
+                &mut Counter(0),
+            );
+            r.map(|_| ()).unwrap_err().stage
+        };
+        assert_eq!(failing(&inputs, &mut heap(TINY_F32)), Stage::Parse);
         let inputs = Inputs {
             model: TINY_INT8,
             ..inputs
         };
         let mut short = heap(TINY_INT8);
         short.0.pop();
-        let e = run(
-            &inputs,
-            &mut short,
-            Occupancy::Predict(&mut occ),
-            &opts,
-            &mut Counter(0),
-        );
-        assert_eq!(e.unwrap_err().stage, Stage::Shape);
+        assert_eq!(failing(&inputs, &mut short), Stage::Shape);
         let mut short = heap(TINY_INT8);
         short.1.pop();
-        let e = run(
-            &inputs,
-            &mut short,
-            Occupancy::Predict(&mut occ),
-            &opts,
-            &mut Counter(0),
+        assert_eq!(failing(&inputs, &mut short), Stage::Refine);
+        let short_depth = Inputs {
+            depth: &depth[1..],
+            ..inputs
+        };
+        assert_eq!(
+            failing(&short_depth, &mut heap(TINY_INT8)),
+            Stage::Consistency
         );
-        assert_eq!(e.unwrap_err().stage, Stage::Refine);
-        let e = run(
-            &Inputs {
-                depth: &depth[1..],
-                ..inputs
-            },
-            &mut heap(TINY_INT8),
-            Occupancy::Predict(&mut occ),
-            &opts,
-            &mut Counter(0),
-        );
-        assert_eq!(e.unwrap_err().stage, Stage::Consistency);
     }
 }

@@ -244,6 +244,21 @@ pub fn lanes(requant: &Requant<'_>, rows: usize) -> Lanes {
 }
 
 impl Int8Layer<'_, '_> {
+    /// Zeroes the padding channels (from `rows` to `cp`) of `n` positions when this block
+    /// holds the layer's last row.
+    #[inline(always)]
+    fn zero_padding(&self, n: usize, out: &mut [i16], o0: usize, ostride: usize, cp: usize) {
+        if self.r1 < self.rows {
+            return;
+        }
+        for p in 0..n {
+            let at = (o0 + p * ostride) * cp;
+            if let Some(o) = out.get_mut(at..at + cp) {
+                o.iter_mut().skip(self.rows).for_each(|v| *v = 0);
+            }
+        }
+    }
+
     /// Computes channels `r0..r1` of `n` positions (at most [`BLOCK_I16`]) whose runs are `runs`
     /// shifted by `p * stride` for position `p`, writing position `p`'s channels at
     /// `out[(o0 + p * ostride) * cp..][..cp]` (and zeroing its padding channels when the
@@ -341,14 +356,7 @@ impl Int8Layer<'_, '_> {
                 p0 += m;
             }
         }
-        if self.r1 >= self.rows {
-            for p in 0..n {
-                let at = (o0 + p * ostride) * cp;
-                if let Some(o) = out.get_mut(at..at + cp) {
-                    o.iter_mut().skip(self.rows).for_each(|v| *v = 0);
-                }
-            }
-        }
+        self.zero_padding(n, out, o0, ostride, cp);
     }
 
     /// `P` positions through one staged panel, requantized with `params`.
@@ -428,14 +436,7 @@ impl Int8Layer<'_, '_> {
             }
             r += c;
         }
-        if self.r1 >= self.rows {
-            for p in 0..P {
-                let at = (o0 + p * ostride) * cp;
-                if let Some(o) = out.get_mut(at..at + cp) {
-                    o.iter_mut().skip(self.rows).for_each(|v| *v = 0);
-                }
-            }
-        }
+        self.zero_padding(P, out, o0, ostride, cp);
     }
 }
 

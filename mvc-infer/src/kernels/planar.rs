@@ -185,17 +185,18 @@ fn group_i16<const N: usize>(
     }
 }
 
-/// The portable form of the f32 group: `s += w x` per lane, in the module's order.
-#[cfg(not(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma")))]
+/// The order of an f32 group's sums: for each of the nine input rows `t = 3 dz + dy` (empty
+/// rows skipped), each channel `c` and each tap `dx`, `step(w, x)` with the tap's weight and
+/// the `8 N` inputs under the group's outputs (vector `n`'s are `x[8 n..8 n + 8]`).
 #[inline(always)]
-fn portable_group_f32<const N: usize>(
+pub(super) fn taps_f32<const N: usize>(
     rows: &[&[f32]; 9],
     weight: &[u8],
     line: usize,
     cp: usize,
     x0: usize,
-) -> [[f32; 8]; N] {
-    let mut s = [[0.0f32; 8]; N];
+    mut step: impl FnMut(f32, &[f32]),
+) {
     for (t, row) in rows.iter().enumerate() {
         let Some(row) = row.get(..cp * line) else {
             continue;
@@ -206,18 +207,60 @@ fn portable_group_f32<const N: usize>(
             };
             for dx in 0..3 {
                 let i = 4 * ((t * 3 + dx) * cp + c);
-                let Some(&[b0, b1, b2, b3]) = weight.get(i..i + 4) else {
-                    continue;
-                };
-                let w = f32::from_le_bytes([b0, b1, b2, b3]);
-                for (n, s) in s.iter_mut().enumerate() {
-                    for (s, &x) in s.iter_mut().zip(&l[8 * n + dx..8 * n + dx + 8]) {
-                        *s += w * x;
-                    }
+                if let Some(&[b0, b1, b2, b3]) = weight.get(i..i + 4) {
+                    step(f32::from_le_bytes([b0, b1, b2, b3]), &l[dx..dx + 8 * N]);
                 }
             }
         }
     }
+}
+
+/// [`taps_f32`] for int8: each channel pair `q` and tap `dx`, `step(w, x)` with the tap's
+/// weight pair and the `8 N` input pairs under the group's outputs (vector `n`'s are
+/// `x[16 n..16 n + 16]`).
+#[inline(always)]
+pub(super) fn taps_i16<const N: usize>(
+    rows: &[&[i16]; 9],
+    weight: &[i16],
+    line: usize,
+    cp: usize,
+    x0: usize,
+    mut step: impl FnMut([i16; 2], &[i16]),
+) {
+    for (t, row) in rows.iter().enumerate() {
+        let Some(row) = row.get(..cp / 2 * line) else {
+            continue;
+        };
+        for (q, l) in row.chunks_exact(line).enumerate() {
+            let Some(l) = l.get(2 * x0..2 * x0 + 16 * N + 4) else {
+                continue;
+            };
+            for dx in 0..3 {
+                let i = (t * 3 + dx) * cp + 2 * q;
+                if let Some(&[w0, w1]) = weight.get(i..i + 2) {
+                    step([w0, w1], &l[2 * dx..2 * dx + 16 * N]);
+                }
+            }
+        }
+    }
+}
+
+/// The portable form of the f32 group: `s += w x` per lane, in [`taps_f32`]'s order.
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma")))]
+#[inline(always)]
+fn portable_group_f32<const N: usize>(
+    rows: &[&[f32]; 9],
+    weight: &[u8],
+    line: usize,
+    cp: usize,
+    x0: usize,
+) -> [[f32; 8]; N] {
+    let mut s = [[0.0f32; 8]; N];
+    taps_f32::<N>(rows, weight, line, cp, x0, |w, x| {
+        for (s, &x) in s.as_flattened_mut().iter_mut().zip(x) {
+            *s += w * x;
+        }
+    });
     s
 }
 
@@ -232,29 +275,12 @@ fn portable_group_i16<const N: usize>(
     x0: usize,
 ) -> [[i32; 8]; N] {
     let mut s = [[0i32; 8]; N];
-    for (t, row) in rows.iter().enumerate() {
-        let Some(row) = row.get(..cp / 2 * line) else {
-            continue;
-        };
-        for (q, l) in row.chunks_exact(line).enumerate() {
-            let Some(l) = l.get(2 * x0..2 * x0 + 16 * N + 4) else {
-                continue;
-            };
-            for dx in 0..3 {
-                let i = (t * 3 + dx) * cp + 2 * q;
-                let Some(&[w0, w1]) = weight.get(i..i + 2) else {
-                    continue;
-                };
-                for (n, s) in s.iter_mut().enumerate() {
-                    let x = &l[16 * n + 2 * dx..16 * n + 2 * dx + 16];
-                    for (s, x) in s.iter_mut().zip(x.chunks_exact(2)) {
-                        let p = i32::from(x[0]) * i32::from(w0) + i32::from(x[1]) * i32::from(w1);
-                        *s = s.wrapping_add(p);
-                    }
-                }
-            }
+    taps_i16::<N>(rows, weight, line, cp, x0, |[w0, w1], x| {
+        for (s, x) in s.as_flattened_mut().iter_mut().zip(x.chunks_exact(2)) {
+            let p = i32::from(x[0]) * i32::from(w0) + i32::from(x[1]) * i32::from(w1);
+            *s = s.wrapping_add(p);
         }
-    }
+    });
     s
 }
 

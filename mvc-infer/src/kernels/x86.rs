@@ -514,28 +514,12 @@ pub fn planar_group_f32<const N: usize>(
     x0: usize,
 ) -> [[f32; 8]; N] {
     let mut s = [avx::zero(); N];
-    for (t, row) in rows.iter().enumerate() {
-        let Some(row) = row.get(..cp * line) else {
-            continue;
-        };
-        for (c, l) in row.chunks_exact(line).enumerate() {
-            let Some(l) = l.get(x0..x0 + 8 * N + 2) else {
-                continue;
-            };
-            for dx in 0..3 {
-                let i = 4 * ((t * 3 + dx) * cp + c);
-                let Some(&[b0, b1, b2, b3]) = weight.get(i..i + 4) else {
-                    continue;
-                };
-                let w = avx::splat(f32::from_le_bytes([b0, b1, b2, b3]));
-                for (n, s) in s.iter_mut().enumerate() {
-                    if let Ok(x) = <&[f32; 8]>::try_from(&l[8 * n + dx..8 * n + dx + 8]) {
-                        *s = avx::fma(w, avx::from(x), *s);
-                    }
-                }
-            }
+    super::planar::taps_f32::<N>(rows, weight, line, cp, x0, |w, x| {
+        let w = avx::splat(w);
+        for (s, x) in s.iter_mut().zip(x.as_chunks::<8>().0) {
+            *s = avx::fma(w, avx::from(x), *s);
         }
-    }
+    });
     s.map(avx::lanes)
 }
 
@@ -557,31 +541,12 @@ pub fn planar_group_i16<const N: usize>(
     // `__m256i` and `[i32; 8]` (same size, every bit pattern valid).
     unsafe {
         let mut s = [_mm256_setzero_si256(); N];
-        for (t, row) in rows.iter().enumerate() {
-            let Some(row) = row.get(..cp / 2 * line) else {
-                continue;
-            };
-            for (q, l) in row.chunks_exact(line).enumerate() {
-                let Some(l) = l.get(2 * x0..2 * x0 + 16 * N + 4) else {
-                    continue;
-                };
-                for dx in 0..3 {
-                    let i = (t * 3 + dx) * cp + 2 * q;
-                    let Some(&[w0, w1]) = weight.get(i..i + 2) else {
-                        continue;
-                    };
-                    let w = _mm256_set1_epi32(pair(&[w0, w1]));
-                    for (n, s) in s.iter_mut().enumerate() {
-                        let at = 16 * n + 2 * dx;
-                        let Ok(x) = <&[i16; 16]>::try_from(&l[at..at + 16]) else {
-                            continue;
-                        };
-                        let x: __m256i = load16(x);
-                        *s = _mm256_add_epi32(*s, _mm256_madd_epi16(x, w));
-                    }
-                }
+        super::planar::taps_i16::<N>(rows, weight, line, cp, x0, |w, x| {
+            let w = _mm256_set1_epi32(pair(&w));
+            for (s, x) in s.iter_mut().zip(x.as_chunks::<16>().0) {
+                *s = _mm256_add_epi32(*s, _mm256_madd_epi16(load16(x), w));
             }
-        }
+        });
         s.map(|v| core::mem::transmute::<__m256i, [i32; 8]>(v))
     }
 }
