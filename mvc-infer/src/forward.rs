@@ -106,6 +106,7 @@ impl<'a> Exec<'a> for F32Exec<'a> {
             bias: model.require(net, index, Role::Bias)?,
             activation: l.layer.activation,
             final_layer: is_final(net, index, model.config()),
+            rgb_input: index == 0 && matches!(l.layer.op, Op::Conv2d { cin: 3, .. }),
         }))
     }
     fn blocks(&self) -> usize {

@@ -85,6 +85,7 @@ fn identity_layer<'a>(l: &LayerLayout, weight: &'a [u8], bias: &'a [u8]) -> F32L
         },
         activation: Activation::Identity,
         final_layer: true,
+        rgb_input: false,
     }
 }
 

@@ -22,6 +22,9 @@ pub struct F32Layer<'a> {
     pub activation: Activation,
     /// Whether the layer is final (writes its pre-activation).
     pub final_layer: bool,
+    /// Whether the input is the RGB image (`(H, W, 4)`, the fourth channel zero), whose
+    /// padding values an 8-channel panel skips on x86-64 with FMA (the same sums).
+    pub rgb_input: bool,
 }
 
 /// Applies a hidden layer's activation.
@@ -135,6 +138,11 @@ impl F32Layer<'_> {
                 let d = panel_f32::<P, 16>(planes, runs, stride, panel);
                 self.emit::<P, 16>(&d, q0, w, dest);
             }
+            #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
+            8 if self.rgb_input => {
+                let d = super::x86::panel_f32_rgb::<P>(planes, runs, stride, panel);
+                self.emit::<P, 8>(&d, q0, w, dest);
+            }
             8 => {
                 let d = panel_f32::<P, 8>(planes, runs, stride, panel);
                 self.emit::<P, 8>(&d, q0, w, dest);
@@ -150,10 +158,43 @@ impl F32Layer<'_> {
         }
     }
 
+    /// `P` positions of `Q` full panels (channels `q0..q0 + 16 Q`), for blocks too small to
+    /// keep one panel's FMA chains busy: the same sums as [`Self::panel`], so the same bits.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
+    #[inline(never)]
+    fn panels<const P: usize, const Q: usize>(
+        &self,
+        planes: &[&[f32]; 3],
+        runs: &Runs,
+        stride: usize,
+        q0: usize,
+        dest: &mut Dest<'_>,
+    ) {
+        let red = self.weight.cols;
+        let bytes = |q: usize| {
+            let at = 4 * (q0 + q * PANEL) * red;
+            self.weight
+                .bytes
+                .get(at..at + 4 * PANEL * red)
+                .unwrap_or(&[])
+        };
+        let d = super::x86::panels_f32_fma::<P, Q>(
+            planes,
+            runs.as_slice(),
+            stride,
+            core::array::from_fn(bytes),
+        );
+        for (q, dq) in d.iter().enumerate() {
+            self.emit::<P, PANEL>(dq, q0 + q * PANEL, PANEL, dest);
+        }
+    }
+
     /// Computes every output channel of `n` positions (at most [`BLOCK_F32`]) whose runs are
     /// `runs` shifted by `p * stride` for position `p`, writing position `p`'s channels at
     /// `out[(o0 + p * ostride) * cp..][..cp]` (padding channels set to 0). Each weight panel
-    /// is applied to the positions in register blocks of [`positions_per_panel`].
+    /// is applied to the positions in register blocks of [`positions_per_panel`]; on x86-64
+    /// with FMA, a last block of one or two positions takes several full panels at once
+    /// ([`Self::panels`]).
     #[allow(clippy::too_many_arguments)]
     pub fn positions(
         &self,
@@ -174,6 +215,15 @@ impl F32Layer<'_> {
             ostride,
             cp,
         };
+        // Positions `small..n` (at most two) are left to the multi-panel pass below.
+        let pmax = positions_per_panel(PANEL);
+        let multi = cfg!(all(
+            target_arch = "x86_64",
+            target_feature = "avx",
+            target_feature = "fma"
+        )) && rows >= 2 * PANEL
+            && n % pmax <= 2;
+        let small = if multi { n - n % pmax } else { n };
         let mut q0 = 0;
         while q0 < rows {
             let w = (rows - q0).min(PANEL);
@@ -183,9 +233,11 @@ impl F32Layer<'_> {
                 .get(4 * q0 * red..4 * (q0 + w) * red)
                 .unwrap_or(&[]);
             let pmax = positions_per_panel(w);
+            // Full panels leave their small last block to the multi-panel pass.
+            let end = if w == PANEL { small } else { n };
             let mut p0 = 0;
-            while p0 < n {
-                let m = (n - p0).min(pmax);
+            while p0 < end {
+                let m = (end - p0).min(pmax);
                 // Positions from p0 on: the same runs on planes shifted by p0 positions.
                 let shift = p0 * stride;
                 let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
@@ -199,6 +251,31 @@ impl F32Layer<'_> {
                 p0 += m;
             }
             q0 += w;
+        }
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
+        if small < n {
+            let shift = small * stride;
+            let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
+            let mut d = Dest {
+                out: &mut *dest.out,
+                o0: o0 + small * ostride,
+                ostride,
+                cp,
+            };
+            let full = rows / PANEL;
+            let mut q = 0;
+            while q < full {
+                let (g, q0) = ((full - q).min(4 / (n - small)), q * PANEL);
+                match (n - small, g) {
+                    (1, 4) => self.panels::<1, 4>(&shifted, runs, stride, q0, &mut d),
+                    (1, 3) => self.panels::<1, 3>(&shifted, runs, stride, q0, &mut d),
+                    (1, 2) => self.panels::<1, 2>(&shifted, runs, stride, q0, &mut d),
+                    (2, 2) => self.panels::<2, 2>(&shifted, runs, stride, q0, &mut d),
+                    (2, _) => self.panels::<2, 1>(&shifted, runs, stride, q0, &mut d),
+                    _ => self.panels::<1, 1>(&shifted, runs, stride, q0, &mut d),
+                }
+                q += g;
+            }
         }
         for p in 0..n {
             let at = (o0 + p * ostride) * cp;

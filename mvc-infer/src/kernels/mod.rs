@@ -38,7 +38,11 @@ pub const fn positions_per_panel(w: usize) -> usize {
         // The dot-product kernel: 8 lanes of partial sums per position.
         return 32 / lanes;
     }
-    let p = 8 / w.div_ceil(lanes);
+    let p = if cfg!(target_feature = "fma") && w > lanes {
+        6
+    } else {
+        8 / w.div_ceil(lanes)
+    };
     if p == 0 {
         1
     } else if p > BLOCK_F32 {
@@ -264,8 +268,24 @@ pub fn maxpool2d<T: Copy + PartialOrd>(input: &[T], size: usize, cp: usize, out:
         for (o, (t, b)) in o.chunks_exact_mut(cp).zip(pairs) {
             let (t0, t1) = t.split_at(cp);
             let (b0, b1) = b.split_at(cp);
-            for (c, o) in o.iter_mut().enumerate() {
-                *o = max(max(max(t0[c], t1[c]), b0[c]), b1[c]);
+            // Channels 8 at a time (whole vectors), then the rest one by one.
+            let (o8, o1) = o.as_chunks_mut::<8>();
+            let n8 = 8 * o8.len();
+            let four = [t0, t1, b0, b1].map(|v| v.split_at(n8.min(v.len())));
+            let in8 = four.map(|(v, _)| v.as_chunks::<8>().0);
+            for (j, o) in o8.iter_mut().enumerate() {
+                let (Some(a), Some(b), Some(c), Some(d)) =
+                    (in8[0].get(j), in8[1].get(j), in8[2].get(j), in8[3].get(j))
+                else {
+                    continue;
+                };
+                *o = core::array::from_fn(|l| max(max(max(a[l], b[l]), c[l]), d[l]));
+            }
+            for (c, o) in o1.iter_mut().enumerate() {
+                let at = |k: usize| four[k].1.get(c).copied();
+                if let (Some(a), Some(b), Some(c), Some(d)) = (at(0), at(1), at(2), at(3)) {
+                    *o = max(max(max(a, b), c), d);
+                }
             }
         }
     }

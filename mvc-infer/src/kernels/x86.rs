@@ -502,6 +502,119 @@ pub fn panel_f32_fma<const P: usize, const W: usize>(
     out
 }
 
+/// [`panel_f32_fma`] for an 8-channel panel over the RGB image (`(H, W, 4)`, its fourth
+/// channel the zero padding): every run is whole pixels, and the kernel skips each pixel's
+/// fourth value. With finite weights their products are zero (a zero input), and adding a
+/// zero never changes a sum that starts at +0 (such a sum is never -0), so the bits are
+/// those of [`panel_f32_fma`], for a quarter fewer steps.
+#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+#[inline(always)]
+pub fn panel_f32_rgb<const P: usize>(
+    planes: &[&[f32]; 3],
+    runs: &[Run],
+    stride: usize,
+    panel: &[u8],
+) -> [[f32; 8]; P] {
+    let mut s = [avx::zero(); P];
+    for r in runs {
+        let Some(wb) = panel.get(32 * r.weight..32 * (r.weight + r.len)) else {
+            continue;
+        };
+        let (rows, _) = wb.as_chunks::<32>();
+        let (pixels, _) = rows.as_chunks::<4>();
+        if !r.len.is_multiple_of(4) || pixels.len() != r.len / 4 {
+            continue;
+        }
+        if stride == 4 {
+            // Adjacent positions (a row's interior): one window of pixels, read at fixed
+            // offsets from one base.
+            let plane = planes.get(r.plane).copied().unwrap_or(&[]);
+            let Some(x) = plane.get(r.input..r.input + r.len + 4 * (P - 1)) else {
+                continue;
+            };
+            let (x4, _) = x.as_chunks::<4>();
+            for (i, px) in pixels.iter().enumerate() {
+                let Some(win) = x4.get(i..i + P) else {
+                    continue;
+                };
+                for c in 0..3 {
+                    let wv = avx::load(&px[c]);
+                    for p in 0..P {
+                        s[p] = avx::fma(avx::splat(win[p][c]), wv, s[p]);
+                    }
+                }
+            }
+            continue;
+        }
+        let Some(a) = super::dot::inputs::<f32, P>(planes, r, stride) else {
+            continue;
+        };
+        let a4: [&[[f32; 4]]; P] = a.map(|x| x.as_chunks::<4>().0);
+        // (Always true for the RGB layer's runs.)
+        if a4.iter().any(|x| x.len() != pixels.len()) {
+            continue;
+        }
+        for (i, px) in pixels.iter().enumerate() {
+            for c in 0..3 {
+                let wv = avx::load(&px[c]);
+                for p in 0..P {
+                    s[p] = avx::fma(avx::splat(a4[p][i][c]), wv, s[p]);
+                }
+            }
+        }
+    }
+    s.map(avx::lanes)
+}
+
+/// [`panel_f32_fma`] for `Q` full 16-channel panels at once (`panels[q]` is one panel's
+/// bytes, `[k][16]`), for blocks of one or two positions: one panel alone would give them
+/// only two or four independent sums, too few to cover the FMA latency, where `Q` panels
+/// give `2 P Q`. The sums come out panel by panel. Every output is the same chain as in [`panel_f32_fma`], so the same bits.
+#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+#[inline(always)]
+pub fn panels_f32_fma<const P: usize, const Q: usize>(
+    planes: &[&[f32]; 3],
+    runs: &[Run],
+    stride: usize,
+    panels: [&[u8]; Q],
+) -> [[[f32; 16]; P]; Q] {
+    use core::arch::x86_64::__m256;
+    let mut s = [[[avx::zero(); 2]; Q]; P];
+    for r in runs {
+        let Some(a) = super::dot::inputs::<f32, P>(planes, r, stride) else {
+            continue;
+        };
+        let mut rows: [&[[[u8; 32]; 2]]; Q] = [&[]; Q];
+        let fits = rows.iter_mut().zip(panels).all(|(o, p)| {
+            let b = p.get(64 * r.weight..64 * (r.weight + r.len)).unwrap_or(&[]);
+            *o = b.as_chunks::<32>().0.as_chunks::<2>().0;
+            o.len() == r.len
+        });
+        // (The input lengths always match; stated so that the loop has no bounds checks.)
+        if !fits || a.iter().any(|x| x.len() != r.len) {
+            continue;
+        }
+        for k in 0..r.len {
+            let wv: [[__m256; 2]; Q] =
+                core::array::from_fn(|q| [avx::load(&rows[q][k][0]), avx::load(&rows[q][k][1])]);
+            for p in 0..P {
+                let x = avx::splat(a[p][k]);
+                for q in 0..Q {
+                    for v in 0..2 {
+                        s[p][q][v] = avx::fma(x, wv[q][v], s[p][q][v]);
+                    }
+                }
+            }
+        }
+    }
+    core::array::from_fn(|q| {
+        core::array::from_fn(|p| {
+            let (lo, hi) = (avx::lanes(s[p][q][0]), avx::lanes(s[p][q][1]));
+            core::array::from_fn(|j| if j < 8 { lo[j] } else { hi[j - 8] })
+        })
+    })
+}
+
 /// The planar occupancy kernel's group of `N` vectors of 8 outputs in f32
 /// ([`super::planar`]): the same sums as its portable form, in registers.
 #[cfg(all(target_feature = "avx", target_feature = "fma"))]
@@ -864,4 +977,109 @@ pub fn stage_panel(rows: &[&[u8]; 8], out: &mut [[i16; 16]]) -> usize {
         }
     }
     8 * chunks
+}
+
+#[cfg(all(test, target_feature = "avx", target_feature = "fma"))]
+mod f32_tests {
+    use super::*;
+
+    /// Values in -1..1 from a seed.
+    fn values(n: usize, seed: u32) -> std::vec::Vec<f32> {
+        let mut x = seed.wrapping_mul(2_654_435_761) | 1;
+        (0..n)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                (x as f32 / u32::MAX as f32) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    fn bytes(v: &[f32]) -> std::vec::Vec<u8> {
+        v.iter().flat_map(|x| x.to_le_bytes()).collect()
+    }
+
+    /// Several panels at once give the bits of one panel at a time.
+    #[test]
+    fn multi_panel_sums_equal_single_panel_sums() {
+        let (red, stride) = (37, 5);
+        let runs = [
+            Run {
+                plane: 0,
+                input: 2,
+                weight: 0,
+                len: 20,
+            },
+            Run {
+                plane: 1,
+                input: 0,
+                weight: 20,
+                len: 17,
+            },
+        ];
+        let p0 = values(60, 1);
+        let p1 = values(60, 2);
+        let planes = [&p0[..], &p1[..], &[][..]];
+        fn check<const P: usize, const Q: usize>(
+            planes: &[&[f32]; 3],
+            runs: &[Run],
+            stride: usize,
+            panel: &dyn Fn(usize) -> &'static [u8],
+        ) {
+            let multi = panels_f32_fma::<P, Q>(planes, runs, stride, core::array::from_fn(panel));
+            for (q, mq) in multi.iter().enumerate() {
+                let one = panel_f32_fma::<P, 16>(planes, runs, stride, panel(q), 16);
+                for (m, o) in mq.iter().zip(one.iter()) {
+                    assert_eq!(m.map(f32::to_bits), o.map(f32::to_bits));
+                }
+            }
+        }
+        let w: &'static [u8] = std::vec::Vec::leak(bytes(&values(4 * 16 * red, 3)));
+        let panel = move |q: usize| &w[64 * red * q..64 * red * (q + 1)];
+        check::<1, 2>(&planes, &runs, stride, &panel);
+        check::<1, 3>(&planes, &runs, stride, &panel);
+        check::<1, 4>(&planes, &runs, stride, &panel);
+        check::<2, 2>(&planes, &runs, stride, &panel);
+        check::<2, 1>(&planes, &runs, stride, &panel);
+    }
+
+    /// The RGB kernel, which skips the zero fourth channel, gives the bits of the full sums,
+    /// for adjacent positions and for positions a row apart.
+    #[test]
+    fn rgb_sums_skip_the_padding_channel_exactly() {
+        let mut img = values(4 * 200, 4);
+        img.iter_mut().skip(3).step_by(4).for_each(|v| *v = 0.0);
+        let planes = [&img[..], &[][..], &[][..]];
+        let w = bytes(&values(8 * 36, 5));
+        let runs: std::vec::Vec<Run> = (0..3)
+            .map(|dy| Run {
+                plane: 0,
+                input: 4 * 40 * dy,
+                weight: 12 * dy,
+                len: 12,
+            })
+            .chain([Run {
+                plane: 0,
+                input: 8,
+                weight: 0,
+                len: 8,
+            }])
+            .collect();
+        for stride in [4, 160] {
+            let a = panel_f32_rgb::<8>(&planes, &runs[..3], stride, &w);
+            let b = panel_f32_fma::<8, 8>(&planes, &runs[..3], stride, &w, 8);
+            assert_eq!(
+                a.map(|p| p.map(f32::to_bits)),
+                b.map(|p| p.map(f32::to_bits))
+            );
+            let a = panel_f32_rgb::<3>(&planes, &runs[3..], stride, &w);
+            let b = panel_f32_fma::<3, 8>(&planes, &runs[3..], stride, &w, 8);
+            assert_eq!(
+                a.map(|p| p.map(f32::to_bits)),
+                b.map(|p| p.map(f32::to_bits))
+            );
+            assert!(a.iter().flatten().any(|&v| v != 0.0));
+        }
+    }
 }
