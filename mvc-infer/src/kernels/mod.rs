@@ -268,25 +268,38 @@ pub fn maxpool2d<T: Copy + PartialOrd>(input: &[T], size: usize, cp: usize, out:
         for (o, (t, b)) in o.chunks_exact_mut(cp).zip(pairs) {
             let (t0, t1) = t.split_at(cp);
             let (b0, b1) = b.split_at(cp);
-            // Channels 8 at a time (whole vectors), then the rest one by one.
-            let (o8, o1) = o.as_chunks_mut::<8>();
-            let n8 = 8 * o8.len();
-            let four = [t0, t1, b0, b1].map(|v| v.split_at(n8.min(v.len())));
-            let in8 = four.map(|(v, _)| v.as_chunks::<8>().0);
-            for (j, o) in o8.iter_mut().enumerate() {
-                let (Some(a), Some(b), Some(c), Some(d)) =
-                    (in8[0].get(j), in8[1].get(j), in8[2].get(j), in8[3].get(j))
-                else {
-                    continue;
-                };
-                *o = core::array::from_fn(|l| max(max(max(a[l], b[l]), c[l]), d[l]));
+            #[cfg(target_arch = "x86_64")]
+            pool8(o, [t0, t1, b0, b1], max);
+            #[cfg(not(target_arch = "x86_64"))]
+            for (c, o) in o.iter_mut().enumerate() {
+                *o = max(max(max(t0[c], t1[c]), b0[c]), b1[c]);
             }
-            for (c, o) in o1.iter_mut().enumerate() {
-                let at = |k: usize| four[k].1.get(c).copied();
-                if let (Some(a), Some(b), Some(c), Some(d)) = (at(0), at(1), at(2), at(3)) {
-                    *o = max(max(max(a, b), c), d);
-                }
-            }
+        }
+    }
+}
+
+/// One output pixel of [`maxpool2d`] from its four input pixels, 8 channels at a time (whole
+/// vectors on x86-64), then the rest one by one. (Elsewhere the plain channel loop is kept:
+/// it is smaller code for the Cortex-M flash budget.)
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn pool8<T: Copy>(o: &mut [T], four: [&[T]; 4], max: impl Fn(T, T) -> T) {
+    let (o8, o1) = o.as_chunks_mut::<8>();
+    let n8 = 8 * o8.len();
+    let split = four.map(|v| v.split_at(n8.min(v.len())));
+    let in8 = split.map(|(v, _)| v.as_chunks::<8>().0);
+    for (j, o) in o8.iter_mut().enumerate() {
+        let (Some(a), Some(b), Some(c), Some(d)) =
+            (in8[0].get(j), in8[1].get(j), in8[2].get(j), in8[3].get(j))
+        else {
+            continue;
+        };
+        *o = core::array::from_fn(|l| max(max(max(a[l], b[l]), c[l]), d[l]));
+    }
+    for (c, o) in o1.iter_mut().enumerate() {
+        let at = |k: usize| split[k].1.get(c).copied();
+        if let (Some(a), Some(b), Some(c), Some(d)) = (at(0), at(1), at(2), at(3)) {
+            *o = max(max(max(a, b), c), d);
         }
     }
 }
