@@ -2,7 +2,9 @@
 //! --tool=callgrind --toggle-collect=profile_inference::infer`), and prints a digest of the
 //! outputs (FNV-1a over the int8 occupancy bytes, the f32 occupancy bits, the pose fields) so
 //! that two builds can be checked to compute the same results:
-//! `cargo run --release --example profile_inference -- shape int8 20`.
+//! `cargo run --release --example profile_inference -- shape int8 20`. `MVC_NO_AVX512=1`
+//! selects the 256-bit f32 kernels on a CPU with AVX-512; `MVC_PROFILE_BLOB=path` runs a
+//! saved blob; `MVC_PROFILE_LAYERS=1` times each layer.
 
 use mvc_infer::arch::NetConfig;
 use mvc_infer::model::{Model, ModelConfig, Net};
@@ -148,6 +150,17 @@ fn main() -> Result<()> {
         }
     }
     let m = Model::parse(&blob)?;
+    // MVC_NO_AVX512=1: the 256-bit f32 kernels even where the CPU has AVX-512 (the same
+    // digest is expected).
+    let wide = mvc_infer::kernels::allow_avx512(std::env::var("MVC_NO_AVX512").is_err());
+    eprintln!(
+        "f32 kernels: {}",
+        if wide {
+            "512-bit (AVX-512)"
+        } else {
+            "256-bit or narrower"
+        }
+    );
     if std::env::var("MVC_PROFILE_LAYERS").is_ok() {
         return layer_times(&m, net, int8, &images[0], n);
     }

@@ -101,6 +101,50 @@ fn f32_blob_matches_the_f64_reference_paper_sizes() {
     check_f32_against_reference(NetConfig::PAPER, 1);
 }
 
+/// On a CPU with AVX-512 the f32 kernels run in 512-bit registers; forbidding them selects
+/// the 256-bit kernels. Both must give every output bit for bit, at the paper's sizes (every
+/// block shape the layer walk forms) and at the small sizes (narrow last panels).
+#[test]
+fn f32_kernels_give_the_same_bits_with_and_without_avx512() {
+    for net in [
+        NetConfig::PAPER,
+        NetConfig {
+            predict_translation: true,
+            ..NetConfig::SMALL
+        },
+    ] {
+        let config = ModelConfig::new(net);
+        let s = export::random_net(&config, Net::Shape, 5);
+        let p = export::random_net(&config, Net::Pose, 5);
+        let imgs = export::synthetic_images(net.image_size, 2, 9);
+        let (blob, _) = export::write_model(&config, &s, &p, Format::F32, &imgs, 0.5).unwrap();
+        let model = Model::parse(&blob).unwrap();
+        let mut arena = vec![0.0f32; model.arena_len()];
+        let g = net.grid_size();
+        let run = |arena: &mut [f32]| {
+            let mut bits = Vec::new();
+            for img in &imgs {
+                let mut occ = vec![0.0f32; g * g * g];
+                shape::predict_f32(&model, img, arena, &mut occ).unwrap();
+                let p = pose::predict_f32(&model, img, arena).unwrap();
+                bits.extend(occ.iter().map(|v| v.to_bits()));
+                for h in &p.hypotheses {
+                    bits.extend([h.azimuth, h.elevation, h.probability].map(f32::to_bits));
+                }
+                bits.extend(p.translation.to_array().map(f32::to_bits));
+            }
+            bits
+        };
+        let wide = mvc_infer::kernels::allow_avx512(true);
+        let a = run(&mut arena);
+        mvc_infer::kernels::allow_avx512(false);
+        let b = run(&mut arena);
+        mvc_infer::kernels::allow_avx512(true);
+        eprintln!("512-bit kernels on this CPU: {wide}");
+        assert!(a == b, "the 512-bit and 256-bit kernels differ");
+    }
+}
+
 /// The highest arena element a run wrote, from a sentinel fill.
 fn touched<T: PartialEq + Copy>(arena: &[T], sentinel: T) -> usize {
     arena

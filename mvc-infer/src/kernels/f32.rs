@@ -6,6 +6,13 @@
 //! and int8 paths expose the same quantity per layer.
 
 use super::dot::{block_f32, panel_f32, panel_f32_any};
+#[cfg(all(
+    target_arch = "x86_64",
+    target_feature = "avx",
+    target_feature = "fma",
+    target_feature = "xsave"
+))]
+use super::x86::wide::Avx512;
 use super::{BLOCK_F32, Runs, positions_per_panel};
 use crate::arch::{Activation, LEAKY_SLOPE};
 use crate::model::Tensor;
@@ -75,6 +82,51 @@ macro_rules! with_positions {
         }
     };
 }
+
+/// Up to [`WIDE_POSITIONS`] positions: calls `$f::<P>` with the const `P` equal to `$m`.
+#[cfg(all(
+    target_arch = "x86_64",
+    target_feature = "avx",
+    target_feature = "fma",
+    target_feature = "xsave"
+))]
+macro_rules! with_wide_positions {
+    ($m:expr, $s:ident . $f:ident, $($arg:expr),*) => {
+        match $m {
+            1 => $s.$f::<1>($($arg),*),
+            2 => $s.$f::<2>($($arg),*),
+            3 => $s.$f::<3>($($arg),*),
+            4 => $s.$f::<4>($($arg),*),
+            5 => $s.$f::<5>($($arg),*),
+            6 => $s.$f::<6>($($arg),*),
+            7 => $s.$f::<7>($($arg),*),
+            8 => $s.$f::<8>($($arg),*),
+            9 => $s.$f::<9>($($arg),*),
+            10 => $s.$f::<10>($($arg),*),
+            11 => $s.$f::<11>($($arg),*),
+            _ => $s.$f::<12>($($arg),*),
+        }
+    };
+}
+
+/// Positions of a 16-channel panel the 512-bit kernel keeps in registers (one each).
+pub const WIDE_POSITIONS: usize = 12;
+
+/// The 512-bit kernels' token where the build can have them, else nothing.
+#[cfg(all(
+    target_arch = "x86_64",
+    target_feature = "avx",
+    target_feature = "fma",
+    target_feature = "xsave"
+))]
+type Wide = Avx512;
+#[cfg(not(all(
+    target_arch = "x86_64",
+    target_feature = "avx",
+    target_feature = "fma",
+    target_feature = "xsave"
+)))]
+type Wide = ();
 
 /// Where a block of positions writes: `out[(o0 + p * ostride) * cp + channel]`.
 struct Dest<'o> {
@@ -170,31 +222,87 @@ impl F32Layer<'_> {
         q0: usize,
         dest: &mut Dest<'_>,
     ) {
-        let red = self.weight.cols;
-        let bytes = |q: usize| {
-            let at = 4 * (q0 + q * PANEL) * red;
-            self.weight
-                .bytes
-                .get(at..at + 4 * PANEL * red)
-                .unwrap_or(&[])
-        };
         let d = super::x86::panels_f32_fma::<P, Q>(
             planes,
             runs.as_slice(),
             stride,
-            core::array::from_fn(bytes),
+            core::array::from_fn(|q| self.panel_bytes(q0 + q * PANEL)),
         );
         for (q, dq) in d.iter().enumerate() {
             self.emit::<P, PANEL>(dq, q0 + q * PANEL, PANEL, dest);
         }
     }
 
+    /// `P` positions of a full panel in the 512-bit kernel ([`super::x86::wide`]).
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx",
+        target_feature = "fma",
+        target_feature = "xsave"
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    #[inline(never)]
+    fn panel_wide<const P: usize>(
+        &self,
+        t: Avx512,
+        planes: &[&[f32]; 3],
+        runs: &Runs,
+        stride: usize,
+        panel: &[u8],
+        q0: usize,
+        dest: &mut Dest<'_>,
+    ) {
+        let d = super::x86::wide::panel16::<P>(t, planes, runs.as_slice(), stride, panel);
+        self.emit::<P, PANEL>(&d, q0, PANEL, dest);
+    }
+
+    /// `P` positions of `Q` full panels in the 512-bit kernel.
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx",
+        target_feature = "fma",
+        target_feature = "xsave"
+    ))]
+    #[inline(never)]
+    fn panels_wide<const P: usize, const Q: usize>(
+        &self,
+        t: Avx512,
+        planes: &[&[f32]; 3],
+        runs: &Runs,
+        stride: usize,
+        q0: usize,
+        dest: &mut Dest<'_>,
+    ) {
+        let d = super::x86::wide::panels16::<P, Q>(
+            t,
+            planes,
+            runs.as_slice(),
+            stride,
+            core::array::from_fn(|q| self.panel_bytes(q0 + q * PANEL)),
+        );
+        for (q, dq) in d.iter().enumerate() {
+            self.emit::<P, PANEL>(dq, q0 + q * PANEL, PANEL, dest);
+        }
+    }
+
+    /// The bytes of the full panel starting at row `q0`.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
+    fn panel_bytes(&self, q0: usize) -> &[u8] {
+        let red = self.weight.cols;
+        let at = 4 * q0 * red;
+        self.weight
+            .bytes
+            .get(at..at + 4 * PANEL * red)
+            .unwrap_or(&[])
+    }
+
     /// Computes every output channel of `n` positions (at most [`BLOCK_F32`]) whose runs are
     /// `runs` shifted by `p * stride` for position `p`, writing position `p`'s channels at
     /// `out[(o0 + p * ostride) * cp..][..cp]` (padding channels set to 0). Each weight panel
     /// is applied to the positions in register blocks of [`positions_per_panel`]; on x86-64
-    /// with FMA, a last block of one or two positions takes several full panels at once
-    /// ([`Self::panels`]).
+    /// with FMA, a last block of one to three positions takes several full panels at once
+    /// ([`Self::panels`]), and where the CPU has AVX-512 the full panels run in its 512-bit
+    /// registers, [`WIDE_POSITIONS`] positions at a time.
     #[allow(clippy::too_many_arguments)]
     pub fn positions(
         &self,
@@ -207,7 +315,7 @@ impl F32Layer<'_> {
         ostride: usize,
         cp: usize,
     ) {
-        let (rows, red) = (self.weight.rows, self.weight.cols);
+        let rows = self.weight.rows;
         let n = n.min(BLOCK_F32);
         let dest = Dest {
             out,
@@ -215,72 +323,211 @@ impl F32Layer<'_> {
             ostride,
             cp,
         };
-        // Positions `small..n` (at most two) are left to the multi-panel pass below.
-        let pmax = positions_per_panel(PANEL);
-        let multi = cfg!(all(
+        #[cfg(all(
+            target_arch = "x86_64",
+            target_feature = "avx",
+            target_feature = "fma",
+            target_feature = "xsave"
+        ))]
+        let wide = Avx512::get();
+        #[cfg(not(all(
+            target_arch = "x86_64",
+            target_feature = "avx",
+            target_feature = "fma",
+            target_feature = "xsave"
+        )))]
+        let wide: Option<()> = None;
+        let fma = cfg!(all(
             target_arch = "x86_64",
             target_feature = "avx",
             target_feature = "fma"
-        )) && rows >= 2 * PANEL
-            && n % pmax <= 2;
-        let small = if multi { n - n % pmax } else { n };
+        ));
+        // Full panels leave a small last block (positions `main..n`) to a multi-panel pass.
+        let pmax = if wide.is_some() {
+            WIDE_POSITIONS
+        } else {
+            positions_per_panel(PANEL)
+        };
+        let rest = match wide {
+            // Blocks of balanced sizes (`panel_positions`): only a whole block of one to
+            // three positions is small.
+            Some(_) if n > 3 => 0,
+            Some(_) => n,
+            None => n % pmax,
+        };
+        let main = if fma && rows >= 2 * PANEL && rest <= 3 {
+            n - rest
+        } else {
+            n
+        };
         let mut q0 = 0;
         while q0 < rows {
             let w = (rows - q0).min(PANEL);
-            let panel = self
-                .weight
-                .bytes
-                .get(4 * q0 * red..4 * (q0 + w) * red)
-                .unwrap_or(&[]);
-            let pmax = positions_per_panel(w);
-            // Full panels leave their small last block to the multi-panel pass.
-            let end = if w == PANEL { small } else { n };
-            let mut p0 = 0;
-            while p0 < end {
-                let m = (end - p0).min(pmax);
-                // Positions from p0 on: the same runs on planes shifted by p0 positions.
-                let shift = p0 * stride;
-                let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
-                let mut d = Dest {
-                    out: &mut *dest.out,
-                    o0: o0 + p0 * ostride,
-                    ostride,
-                    cp,
-                };
-                with_positions!(m, self.panel, &shifted, runs, stride, panel, q0, w, &mut d);
-                p0 += m;
-            }
+            let end = if w == PANEL { main } else { n };
+            let mut d = Dest {
+                out: &mut *dest.out,
+                ..dest
+            };
+            self.panel_positions(wide, planes, runs, stride, end, q0, w, &mut d);
             q0 += w;
         }
-        #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
-        if small < n {
-            let shift = small * stride;
+        if main < n {
+            let shift = main * stride;
             let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
             let mut d = Dest {
                 out: &mut *dest.out,
-                o0: o0 + small * ostride,
+                o0: o0 + main * ostride,
                 ostride,
                 cp,
             };
-            let full = rows / PANEL;
-            let mut q = 0;
-            while q < full {
-                let (g, q0) = ((full - q).min(4 / (n - small)), q * PANEL);
-                match (n - small, g) {
-                    (1, 4) => self.panels::<1, 4>(&shifted, runs, stride, q0, &mut d),
-                    (1, 3) => self.panels::<1, 3>(&shifted, runs, stride, q0, &mut d),
-                    (1, 2) => self.panels::<1, 2>(&shifted, runs, stride, q0, &mut d),
-                    (2, 2) => self.panels::<2, 2>(&shifted, runs, stride, q0, &mut d),
-                    (2, _) => self.panels::<2, 1>(&shifted, runs, stride, q0, &mut d),
-                    _ => self.panels::<1, 1>(&shifted, runs, stride, q0, &mut d),
-                }
-                q += g;
-            }
+            self.multi_panel(wide, &shifted, runs, stride, n - main, &mut d);
         }
-        for p in 0..n {
+        for p in (0..n).filter(|_| cp > rows) {
             let at = (o0 + p * ostride) * cp;
             if let Some(o) = dest.out.get_mut(at..at + cp) {
                 o.iter_mut().skip(rows).for_each(|v| *v = 0.0);
+            }
+        }
+    }
+
+    /// Positions `0..n` of the panel of width `w` at row `q0`, in register blocks.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn panel_positions(
+        &self,
+        wide: Option<Wide>,
+        planes: &[&[f32]; 3],
+        runs: &Runs,
+        stride: usize,
+        n: usize,
+        q0: usize,
+        w: usize,
+        dest: &mut Dest<'_>,
+    ) {
+        let red = self.weight.cols;
+        let panel = self
+            .weight
+            .bytes
+            .get(4 * q0 * red..4 * (q0 + w) * red)
+            .unwrap_or(&[]);
+        let pmax = match wide {
+            Some(_) if w == PANEL => WIDE_POSITIONS,
+            _ => positions_per_panel(w),
+        };
+        // With 512-bit registers, blocks of balanced sizes (30 positions as 10 + 10 + 10, not
+        // 12 + 12 + 6): a block of fewer than 8 leaves FMA units idle.
+        let balanced = wide.is_some() && w == PANEL;
+        let mut p0 = 0;
+        while p0 < n {
+            let m = if balanced {
+                let left = n - p0;
+                left.div_ceil(left.div_ceil(pmax))
+            } else {
+                (n - p0).min(pmax)
+            };
+            // Positions from p0 on: the same runs on planes shifted by p0 positions.
+            let shift = p0 * stride;
+            let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
+            let mut d = Dest {
+                out: &mut *dest.out,
+                o0: dest.o0 + p0 * dest.ostride,
+                ..*dest
+            };
+            match wide {
+                #[cfg(all(
+                    target_arch = "x86_64",
+                    target_feature = "avx",
+                    target_feature = "fma",
+                    target_feature = "xsave"
+                ))]
+                Some(t) if w == PANEL => {
+                    with_wide_positions!(
+                        m,
+                        self.panel_wide,
+                        t,
+                        &shifted,
+                        runs,
+                        stride,
+                        panel,
+                        q0,
+                        &mut d
+                    )
+                }
+                _ => with_positions!(m, self.panel, &shifted, runs, stride, panel, q0, w, &mut d),
+            }
+            p0 += m;
+        }
+    }
+
+    /// A block of one to three positions over every full panel, several panels at a time.
+    #[allow(unused_variables)]
+    fn multi_panel(
+        &self,
+        wide: Option<Wide>,
+        planes: &[&[f32]; 3],
+        runs: &Runs,
+        stride: usize,
+        m: usize,
+        d: &mut Dest<'_>,
+    ) {
+        let full = self.weight.rows / PANEL;
+        let mut q = 0;
+        while q < full {
+            let left = full - q;
+            let q0 = q * PANEL;
+            #[cfg(all(
+                target_arch = "x86_64",
+                target_feature = "avx",
+                target_feature = "fma",
+                target_feature = "xsave"
+            ))]
+            if let Some(t) = wide {
+                // Up to 12 sums in 512-bit registers.
+                let g = match (m, left) {
+                    (1, 8..) => 8,
+                    (_, 4..) => 4,
+                    (_, 2..) => 2,
+                    _ => 1,
+                };
+                let s = self;
+                match (m, g) {
+                    (1, 8) => s.panels_wide::<1, 8>(t, planes, runs, stride, q0, d),
+                    (1, 4) => s.panels_wide::<1, 4>(t, planes, runs, stride, q0, d),
+                    (1, 2) => s.panels_wide::<1, 2>(t, planes, runs, stride, q0, d),
+                    (1, _) => s.panels_wide::<1, 1>(t, planes, runs, stride, q0, d),
+                    (2, 4) => s.panels_wide::<2, 4>(t, planes, runs, stride, q0, d),
+                    (2, 2) => s.panels_wide::<2, 2>(t, planes, runs, stride, q0, d),
+                    (2, _) => s.panels_wide::<2, 1>(t, planes, runs, stride, q0, d),
+                    (_, 4) => s.panels_wide::<3, 4>(t, planes, runs, stride, q0, d),
+                    (_, 2) => s.panels_wide::<3, 2>(t, planes, runs, stride, q0, d),
+                    _ => s.panels_wide::<3, 1>(t, planes, runs, stride, q0, d),
+                }
+                q += g;
+                continue;
+            }
+            #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
+            {
+                // Up to 8 sums in 256-bit registers (two per panel and position).
+                let g = left.min(4 / m.max(1)).max(1);
+                match (m, g) {
+                    (1, 4) => self.panels::<1, 4>(planes, runs, stride, q0, d),
+                    (1, 3) => self.panels::<1, 3>(planes, runs, stride, q0, d),
+                    (1, 2) => self.panels::<1, 2>(planes, runs, stride, q0, d),
+                    (1, _) => self.panels::<1, 1>(planes, runs, stride, q0, d),
+                    (2, 2) => self.panels::<2, 2>(planes, runs, stride, q0, d),
+                    (2, _) => self.panels::<2, 1>(planes, runs, stride, q0, d),
+                    _ => self.panels::<3, 1>(planes, runs, stride, q0, d),
+                }
+                q += g;
+            }
+            #[cfg(not(all(
+                target_arch = "x86_64",
+                target_feature = "avx",
+                target_feature = "fma"
+            )))]
+            {
+                // (Not reached: the multi-panel pass is for FMA builds.)
+                q = full;
             }
         }
     }

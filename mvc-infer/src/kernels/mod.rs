@@ -24,6 +24,33 @@ pub mod planar;
 #[cfg(target_arch = "x86_64")]
 mod x86;
 
+/// Allows (the default) or forbids the f32 kernels' 512-bit registers on an x86-64 CPU
+/// with AVX-512 (the kernels are chosen at run time, see `docs/INFERENCE.md`). Both kinds
+/// give the same bits; this switch is for comparing them (tests, benches). It has no effect
+/// where the build or the CPU has no 512-bit kernels. Returns whether they run now.
+pub fn allow_avx512(allow: bool) -> bool {
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx",
+        target_feature = "fma",
+        target_feature = "xsave"
+    ))]
+    {
+        x86::wide::allow(allow);
+        x86::wide::active()
+    }
+    #[cfg(not(all(
+        target_arch = "x86_64",
+        target_feature = "avx",
+        target_feature = "fma",
+        target_feature = "xsave"
+    )))]
+    {
+        let _ = allow;
+        false
+    }
+}
+
 /// Most output positions an f32 layer computes together (positions of an output row whose
 /// runs are the same up to a shift); [`positions_per_panel`] of them at a time share each
 /// loaded weight.

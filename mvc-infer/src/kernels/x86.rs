@@ -502,6 +502,221 @@ pub fn panel_f32_fma<const P: usize, const W: usize>(
     out
 }
 
+/// The 512-bit f32 kernels, chosen at run time: a build for x86-64-v3 runs on CPUs without
+/// AVX-512, so [`wide::Avx512::get`] asks the CPU (`cpuid`, `xgetbv`) once and the kernels
+/// take its token as the proof that calling them is sound. They compute the same chains as
+/// the 256-bit kernels (a fused multiply-add per input value, in reduction order; the
+/// vector width does not change a lane's rounding), so the results have the same bits.
+#[cfg(all(
+    target_feature = "avx",
+    target_feature = "fma",
+    target_feature = "xsave"
+))]
+pub mod wide {
+    use super::Run;
+    use core::arch::x86_64::{__m512, _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_set1_ps};
+    use core::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+
+    /// Proof that the CPU running this has AVX-512F enabled by the OS, and is not one whose
+    /// 512-bit operations are two 256-bit halves (AMD family 0x19, Zen 4: there these kernels
+    /// give no more throughput, and an earlier 16-lane kernel measured slower).
+    #[derive(Clone, Copy, Debug)]
+    pub struct Avx512(());
+
+    impl Avx512 {
+        /// The token, if this CPU should run the 512-bit kernels (detected once) and they
+        /// are allowed ([`allow`]).
+        #[inline]
+        pub fn get() -> Option<Avx512> {
+            static STATE: AtomicU8 = AtomicU8::new(0);
+            if !ALLOWED.load(Ordering::Relaxed) {
+                return None;
+            }
+            let on = match STATE.load(Ordering::Relaxed) {
+                1 => false,
+                2 => true,
+                _ => {
+                    let on = detect();
+                    STATE.store(if on { 2 } else { 1 }, Ordering::Relaxed);
+                    on
+                }
+            };
+            on.then_some(Avx512(()))
+        }
+    }
+
+    /// Whether the 512-bit kernels may be used ([`allow`]).
+    static ALLOWED: AtomicBool = AtomicBool::new(true);
+
+    /// Allows (the default) or forbids the 512-bit kernels; forbidden, the 256-bit ones run.
+    pub fn allow(on: bool) {
+        ALLOWED.store(on, Ordering::Relaxed);
+    }
+
+    /// Whether the 512-bit kernels run on this CPU now.
+    pub fn active() -> bool {
+        Avx512::get().is_some()
+    }
+
+    /// AVX-512F in `cpuid` leaf 7, `xgetbv` showing the OS saves the opmask and all 512-bit
+    /// registers, and not AMD family 0x19.
+    fn detect() -> bool {
+        use core::arch::x86_64::{__cpuid, __cpuid_count, _xgetbv};
+        let id = __cpuid(0);
+        if id.eax < 7 {
+            return false;
+        }
+        let one = __cpuid(1);
+        let osxsave = one.ecx & (1 << 27) != 0;
+        let avx512f = __cpuid_count(7, 0).ebx & (1 << 16) != 0;
+        if !osxsave || !avx512f {
+            return false;
+        }
+        // Safety: OSXSAVE says the OS enabled `xgetbv`; the build enables XSAVE (the cfg).
+        let xcr0 = unsafe { _xgetbv(0) };
+        // SSE, AVX, opmask, upper halves of ZMM0-15, ZMM16-31.
+        if xcr0 & 0xE6 != 0xE6 {
+            return false;
+        }
+        // "AuthenticAMD" in ebx, edx, ecx.
+        let amd = (id.ebx, id.edx, id.ecx) == (0x6874_7541, 0x6974_6e65, 0x444d_4163);
+        let base = (one.eax >> 8) & 0xF;
+        let family = if base == 0xF {
+            base + ((one.eax >> 20) & 0xFF)
+        } else {
+            base
+        };
+        !(amd && family == 0x19)
+    }
+
+    /// Sixteen little-endian f32 from 64 bytes, in one load.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    fn load(b: &[u8; 64]) -> __m512 {
+        // Safety: `b` is 64 readable bytes (little-endian f32, as x86 stores them); the load
+        // needs no alignment.
+        unsafe { _mm512_loadu_ps(b.as_ptr().cast()) }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    fn panel16_zmm<const P: usize>(
+        planes: &[&[f32]; 3],
+        runs: &[Run],
+        stride: usize,
+        panel: &[u8],
+    ) -> [[f32; 16]; P] {
+        let mut s = [core::arch::x86_64::_mm512_setzero_ps(); P];
+        for r in runs {
+            let Some(a) = super::super::dot::inputs::<f32, P>(planes, r, stride) else {
+                continue;
+            };
+            let Some(wb) = panel.get(64 * r.weight..64 * (r.weight + r.len)) else {
+                continue;
+            };
+            let (rows, _) = wb.as_chunks::<64>();
+            // (Always true; stated so that the loop has no bounds checks. Plain loops here
+            // and below: a closure is a call that does not inline into this function.)
+            let mut fits = rows.len() == r.len;
+            for x in &a {
+                fits &= x.len() == r.len;
+            }
+            if !fits {
+                continue;
+            }
+            for (k, row) in rows.iter().enumerate() {
+                let w = load(row);
+                for p in 0..P {
+                    s[p] = _mm512_fmadd_ps(_mm512_set1_ps(a[p][k]), w, s[p]);
+                }
+            }
+        }
+        let mut out = [[0.0f32; 16]; P];
+        for p in 0..P {
+            // Safety: `__m512` and `[f32; 16]` have the same size and every bit pattern is
+            // valid.
+            out[p] = unsafe { core::mem::transmute::<__m512, [f32; 16]>(s[p]) };
+        }
+        out
+    }
+
+    #[target_feature(enable = "avx512f")]
+    fn panels16_zmm<const P: usize, const Q: usize>(
+        planes: &[&[f32]; 3],
+        runs: &[Run],
+        stride: usize,
+        panels: [&[u8]; Q],
+    ) -> [[[f32; 16]; P]; Q] {
+        let mut s = [[core::arch::x86_64::_mm512_setzero_ps(); Q]; P];
+        for r in runs {
+            let Some(a) = super::super::dot::inputs::<f32, P>(planes, r, stride) else {
+                continue;
+            };
+            let mut rows: [&[[u8; 64]]; Q] = [&[]; Q];
+            let mut fits = true;
+            for q in 0..Q {
+                let b = panels[q].get(64 * r.weight..64 * (r.weight + r.len));
+                rows[q] = b.unwrap_or(&[]).as_chunks::<64>().0;
+                fits &= rows[q].len() == r.len;
+            }
+            for x in &a {
+                fits &= x.len() == r.len;
+            }
+            if !fits {
+                continue;
+            }
+            for k in 0..r.len {
+                let mut w = [core::arch::x86_64::_mm512_setzero_ps(); Q];
+                for q in 0..Q {
+                    w[q] = load(&rows[q][k]);
+                }
+                for p in 0..P {
+                    let x = _mm512_set1_ps(a[p][k]);
+                    for q in 0..Q {
+                        s[p][q] = _mm512_fmadd_ps(x, w[q], s[p][q]);
+                    }
+                }
+            }
+        }
+        let mut out = [[[0.0f32; 16]; P]; Q];
+        for q in 0..Q {
+            for p in 0..P {
+                // Safety: `__m512` and `[f32; 16]` have the same size and every bit pattern
+                // is valid.
+                out[q][p] = unsafe { core::mem::transmute::<__m512, [f32; 16]>(s[p][q]) };
+            }
+        }
+        out
+    }
+
+    /// [`super::panels_f32_fma`] in 512-bit registers, for `Q` full panels (up to 12
+    /// sums in registers): the same bits.
+    #[inline(always)]
+    pub fn panels16<const P: usize, const Q: usize>(
+        _: Avx512,
+        planes: &[&[f32]; 3],
+        runs: &[Run],
+        stride: usize,
+        panels: [&[u8]; Q],
+    ) -> [[[f32; 16]; P]; Q] {
+        // Safety: the token exists only where the CPU has AVX-512F ([`Avx512::get`]).
+        unsafe { panels16_zmm::<P, Q>(planes, runs, stride, panels) }
+    }
+
+    /// [`super::panel_f32_fma`] for a full 16-channel panel, one 512-bit register per
+    /// position: the same bits.
+    #[inline(always)]
+    pub fn panel16<const P: usize>(
+        _: Avx512,
+        planes: &[&[f32]; 3],
+        runs: &[Run],
+        stride: usize,
+        panel: &[u8],
+    ) -> [[f32; 16]; P] {
+        // Safety: the token exists only where the CPU has AVX-512F ([`Avx512::get`]).
+        unsafe { panel16_zmm::<P>(planes, runs, stride, panel) }
+    }
+}
+
 /// [`panel_f32_fma`] for an 8-channel panel over the RGB image (`(H, W, 4)`, its fourth
 /// channel the zero padding): every run is whole pixels, and the kernel skips each pixel's
 /// fourth value. With finite weights their products are zero (a zero input), and adding a
@@ -1080,6 +1295,49 @@ mod f32_tests {
                 b.map(|p| p.map(f32::to_bits))
             );
             assert!(a.iter().flatten().any(|&v| v != 0.0));
+        }
+    }
+
+    /// The 512-bit kernels give the 256-bit kernels' bits (where the CPU has them).
+    #[cfg(target_feature = "xsave")]
+    #[test]
+    fn wide_sums_equal_256_bit_sums() {
+        let Some(t) = wide::Avx512::get() else {
+            // No AVX-512 on this CPU: nothing to compare.
+            return;
+        };
+        let (red, stride) = (29, 7);
+        let runs = [
+            Run {
+                plane: 0,
+                input: 1,
+                weight: 0,
+                len: 13,
+            },
+            Run {
+                plane: 2,
+                input: 4,
+                weight: 13,
+                len: 16,
+            },
+        ];
+        let (p0, p2) = (values(120, 6), values(120, 7));
+        let planes = [&p0[..], &[][..], &p2[..]];
+        let w = bytes(&values(8 * 16 * red, 8));
+        let panel = |q: usize| &w[64 * red * q..64 * red * (q + 1)];
+        let bits = |v: &[[f32; 16]]| {
+            v.iter()
+                .flatten()
+                .map(|x| x.to_bits())
+                .collect::<std::vec::Vec<_>>()
+        };
+        let a = wide::panel16::<12>(t, &planes, &runs, stride, panel(0));
+        let b = panel_f32_fma::<12, 16>(&planes, &runs, stride, panel(0), 16);
+        assert_eq!(bits(&a), bits(&b));
+        let a = wide::panels16::<2, 4>(t, &planes, &runs, stride, core::array::from_fn(panel));
+        for (q, aq) in a.iter().enumerate() {
+            let b = panel_f32_fma::<2, 16>(&planes, &runs, stride, panel(q), 16);
+            assert_eq!(bits(aq), bits(&b));
         }
     }
 }
