@@ -1,6 +1,8 @@
 //! Shape and pose inference at the paper's sizes, f32 and int8, one thread, on randomly
 //! initialised networks (the cost does not depend on the weights' values). Targets on this
-//! machine (issue 5): shape f32 <= 3.0 ms, shape int8 <= 2.5 ms, pose f32 <= 0.15 ms.
+//! machine (issue 5): shape f32 <= 3.0 ms, shape int8 <= 2.5 ms, pose f32 <= 0.15 ms. The
+//! f32 benches use the 512-bit kernels where the CPU has AVX-512; the two "256-bit kernels"
+//! benches run the same networks without them.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use mvc_infer::arch::NetConfig;
@@ -37,6 +39,19 @@ fn bench(c: &mut Criterion) {
     c.bench_function("pose int8", |b| {
         b.iter(|| pose::predict_int8(&mq, black_box(img), &mut aq).expect("pose"))
     });
+    // Where the CPU has AVX-512 the f32 kernels run in 512-bit registers; the same networks
+    // with the 256-bit kernels (the same bits), for comparison.
+    assert!(
+        !mvc_infer::kernels::allow_avx512(false),
+        "the 512-bit kernels still run"
+    );
+    c.bench_function("shape f32, 256-bit kernels", |b| {
+        b.iter(|| shape::predict_f32(&mf, black_box(img), &mut af, &mut occ_f).expect("shape"))
+    });
+    c.bench_function("pose f32, 256-bit kernels", |b| {
+        b.iter(|| pose::predict_f32(&mf, black_box(img), &mut af).expect("pose"))
+    });
+    mvc_infer::kernels::allow_avx512(true);
 }
 
 criterion_group! {
