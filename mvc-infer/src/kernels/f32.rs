@@ -109,6 +109,38 @@ macro_rules! with_wide_positions {
     };
 }
 
+/// Up to [`RGB_PAIRS`] position pairs: calls `$f::<N>` with the const `N` equal to `$m`.
+#[cfg(all(
+    target_arch = "x86_64",
+    target_feature = "avx",
+    target_feature = "fma",
+    target_feature = "xsave"
+))]
+macro_rules! with_pairs {
+    ($m:expr, $s:ident . $f:ident, $($arg:expr),*) => {
+        match $m {
+            1 => $s.$f::<1>($($arg),*),
+            2 => $s.$f::<2>($($arg),*),
+            3 => $s.$f::<3>($($arg),*),
+            4 => $s.$f::<4>($($arg),*),
+            5 => $s.$f::<5>($($arg),*),
+            6 => $s.$f::<6>($($arg),*),
+            7 => $s.$f::<7>($($arg),*),
+            _ => $s.$f::<8>($($arg),*),
+        }
+    };
+}
+
+/// Position pairs of the RGB layer the 512-bit kernel keeps in registers (one each, beside
+/// the 12 registers of pair weights).
+#[cfg(all(
+    target_arch = "x86_64",
+    target_feature = "avx",
+    target_feature = "fma",
+    target_feature = "xsave"
+))]
+const RGB_PAIRS: usize = 8;
+
 /// Positions of a 16-channel panel the 512-bit kernel keeps in registers (one each).
 pub const WIDE_POSITIONS: usize = 12;
 
@@ -254,6 +286,38 @@ impl F32Layer<'_> {
     ) {
         let d = super::x86::wide::panel16::<P>(t, planes, runs.as_slice(), stride, panel);
         self.emit::<P, PANEL>(&d, q0, PANEL, dest);
+    }
+
+    /// `2 N` adjacent positions of the RGB layer in pairs, in the 512-bit kernel.
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx",
+        target_feature = "fma",
+        target_feature = "xsave"
+    ))]
+    #[inline(never)]
+    fn rgb_pairs<const N: usize>(
+        &self,
+        t: Avx512,
+        planes: &[&[f32]; 3],
+        runs: &Runs,
+        panel: &[u8],
+        dest: &mut Dest<'_>,
+    ) {
+        let d = super::x86::wide::rgb_pairs::<N>(t, planes, runs.as_slice(), panel);
+        for (j, pair) in d.iter().enumerate() {
+            let (lo, hi) = pair.split_at(8);
+            let two: [[f32; 8]; 2] = [
+                lo.try_into().unwrap_or([0.0; 8]),
+                hi.try_into().unwrap_or([0.0; 8]),
+            ];
+            let mut dj = Dest {
+                out: &mut *dest.out,
+                o0: dest.o0 + 2 * j * dest.ostride,
+                ..*dest
+            };
+            self.emit::<2, 8>(&two, 0, 8, &mut dj);
+        }
     }
 
     /// `P` positions of `Q` full panels in the 512-bit kernel.
@@ -418,6 +482,35 @@ impl F32Layer<'_> {
         // 12 + 12 + 6): a block of fewer than 8 leaves FMA units idle.
         let balanced = wide.is_some() && w == PANEL;
         let mut p0 = 0;
+        #[cfg(all(
+            target_arch = "x86_64",
+            target_feature = "avx",
+            target_feature = "fma",
+            target_feature = "xsave"
+        ))]
+        if let Some(t) = wide
+            && self.rgb_input
+            && w == 8
+            && stride == 4
+            && runs.as_slice().iter().all(|r| r.len == 12)
+        {
+            // The RGB layer's adjacent positions in pairs (the last one alone if odd).
+            let pairs = n / 2;
+            let mut j0 = 0;
+            while j0 < pairs {
+                let k = (pairs - j0).min(RGB_PAIRS);
+                let shift = 2 * j0 * stride;
+                let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
+                let mut d = Dest {
+                    out: &mut *dest.out,
+                    o0: dest.o0 + 2 * j0 * dest.ostride,
+                    ..*dest
+                };
+                with_pairs!(k, self.rgb_pairs, t, &shifted, runs, panel, &mut d);
+                j0 += k;
+            }
+            p0 = 2 * pairs;
+        }
         while p0 < n {
             let m = if balanced {
                 let left = n - p0;

@@ -474,6 +474,46 @@ fn panel_fma<const P: usize, const V: usize>(
     s.map(|p| p.map(avx::lanes))
 }
 
+/// [`panel_fma`] for a narrow panel of `N < 8` channels (a layer's last panel when its
+/// channel count is not a multiple of 8: the dense layers' 100 outputs, the pose heads):
+/// each reduction index's `N` weights go into the low lanes of one vector (the others
+/// zero), with no copy of the row. The same chains, so the same bits.
+#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+#[inline(always)]
+fn panel_narrow<const P: usize, const N: usize>(
+    planes: &[&[f32]; 3],
+    runs: &[Run],
+    stride: usize,
+    panel: &[u8],
+) -> [[f32; 8]; P] {
+    let mut s = [avx::zero(); P];
+    for r in runs {
+        let Some(a) = super::dot::inputs::<f32, P>(planes, r, stride) else {
+            continue;
+        };
+        let Some(wb) = panel.get(4 * N * r.weight..4 * N * (r.weight + r.len)) else {
+            continue;
+        };
+        let (w4, _) = wb.as_chunks::<4>();
+        let (rows, _) = w4.as_chunks::<N>();
+        // (Always true; stated so that the loop has no bounds checks.)
+        if rows.len() != r.len || a.iter().any(|x| x.len() != r.len) {
+            continue;
+        }
+        for (k, row) in rows.iter().enumerate() {
+            let mut lanes = [0.0f32; 8];
+            for (l, b) in lanes.iter_mut().zip(row) {
+                *l = f32::from_le_bytes(*b);
+            }
+            let wv = avx::from(&lanes);
+            for p in 0..P {
+                s[p] = avx::fma(avx::splat(a[p][k]), wv, s[p]);
+            }
+        }
+    }
+    s.map(avx::lanes)
+}
+
 /// [`super::dot::panel_f32`] with fused multiply-adds, for a panel of `W` (8 or 16)
 /// channels, or of `w < W` channels when `W` is 16 (the narrow last panel).
 #[cfg(all(target_feature = "avx", target_feature = "fma"))]
@@ -486,7 +526,20 @@ pub fn panel_f32_fma<const P: usize, const W: usize>(
     w: usize,
 ) -> [[f32; W]; P] {
     let mut out = [[0.0f32; W]; P];
-    if W <= 8 {
+    if (1..8).contains(&w) {
+        let d = match w {
+            1 => panel_narrow::<P, 1>(planes, runs, stride, panel),
+            2 => panel_narrow::<P, 2>(planes, runs, stride, panel),
+            3 => panel_narrow::<P, 3>(planes, runs, stride, panel),
+            4 => panel_narrow::<P, 4>(planes, runs, stride, panel),
+            5 => panel_narrow::<P, 5>(planes, runs, stride, panel),
+            6 => panel_narrow::<P, 6>(planes, runs, stride, panel),
+            _ => panel_narrow::<P, 7>(planes, runs, stride, panel),
+        };
+        for (o, d) in out.iter_mut().zip(d.iter()) {
+            o.iter_mut().zip(d.iter()).for_each(|(o, &v)| *o = v);
+        }
+    } else if W <= 8 {
         let d = panel_fma::<P, 1>(planes, runs, stride, panel, w.min(8));
         for (o, d) in out.iter_mut().zip(d.iter()) {
             o.iter_mut().zip(d[0].iter()).for_each(|(o, &v)| *o = v);
@@ -700,6 +753,100 @@ pub mod wide {
     ) -> [[[f32; 16]; P]; Q] {
         // Safety: the token exists only where the CPU has AVX-512F ([`Avx512::get`]).
         unsafe { panels16_zmm::<P, Q>(planes, runs, stride, panels) }
+    }
+
+    /// A 512-bit register of two 8-lane halves, each eight little-endian f32 from 32 bytes
+    /// or zero.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    fn halves(lo: Option<&[u8; 32]>, hi: Option<&[u8; 32]>) -> __m512 {
+        use core::arch::x86_64::{
+            __m256, _mm256_castps_pd, _mm256_loadu_ps, _mm256_setzero_ps, _mm512_castpd_ps,
+            _mm512_castps_pd, _mm512_insertf64x4, _mm512_zextps256_ps512,
+        };
+        let mut v: [__m256; 2] = [_mm256_setzero_ps(); 2];
+        for (v, b) in v.iter_mut().zip([lo, hi]) {
+            if let Some(b) = b {
+                // Safety: `b` is 32 readable bytes; the load needs no alignment.
+                *v = unsafe { _mm256_loadu_ps(b.as_ptr().cast()) };
+            }
+        }
+        let [l, h] = v;
+        _mm512_castpd_ps(_mm512_insertf64x4::<1>(
+            _mm512_castps_pd(_mm512_zextps256_ps512(l)),
+            _mm256_castps_pd(h),
+        ))
+    }
+
+    #[target_feature(enable = "avx512f")]
+    fn rgb_pairs_zmm<const N: usize>(
+        planes: &[&[f32]; 3],
+        runs: &[Run],
+        panel: &[u8],
+    ) -> [[f32; 16]; N] {
+        use core::arch::x86_64::_mm512_setzero_ps;
+        let mut s = [_mm512_setzero_ps(); N];
+        for r in runs {
+            let plane = planes.get(r.plane).copied().unwrap_or(&[]);
+            // Pixels 0..2N + 2 of the run's input row: pair j reads pixels 2j..2j + 4.
+            let Some(x) = plane.get(r.input..r.input + 4 * (2 * N + 2)) else {
+                continue;
+            };
+            let Some(wb) = panel.get(32 * r.weight..32 * (r.weight + 12)) else {
+                continue;
+            };
+            let (rows, _) = wb.as_chunks::<32>();
+            let (x4, _) = x.as_chunks::<4>();
+            if r.len != 12 || rows.len() != 12 || x4.len() != 2 * N + 2 {
+                continue;
+            }
+            // The weights of pixel t of a pair for channel c: tap t for the first position
+            // (low half), tap t - 1 for the second (high half), zero outside the 3 taps.
+            let mut pw = [[_mm512_setzero_ps(); 3]; 4];
+            for t in 0..4 {
+                for c in 0..3 {
+                    let lo = if t < 3 { Some(&rows[4 * t + c]) } else { None };
+                    let hi = if t > 0 {
+                        Some(&rows[4 * (t - 1) + c])
+                    } else {
+                        None
+                    };
+                    pw[t][c] = halves(lo, hi);
+                }
+            }
+            for j in 0..N {
+                for t in 0..4 {
+                    for c in 0..3 {
+                        s[j] = _mm512_fmadd_ps(_mm512_set1_ps(x4[2 * j + t][c]), pw[t][c], s[j]);
+                    }
+                }
+            }
+        }
+        let mut out = [[0.0f32; 16]; N];
+        for j in 0..N {
+            // Safety: `__m512` and `[f32; 16]` have the same size and every bit pattern is
+            // valid.
+            out[j] = unsafe { core::mem::transmute::<__m512, [f32; 16]>(s[j]) };
+        }
+        out
+    }
+
+    /// [`super::panel_f32_rgb`] for `2 N` adjacent positions (input stride 4) whose runs are
+    /// three whole pixels, in pairs: one 512-bit register holds a pair's 8 channels for both
+    /// positions, and each input value, broadcast once, is multiplied by the first
+    /// position's weights of its tap in the low half and the second position's (one tap
+    /// less) in the high half. Each half sees its taps in order (plus exact zeros), so the
+    /// bits are [`super::panel_f32_rgb`]'s; 12 steps per pair and tap row instead of 18.
+    /// `out[j]` holds positions `2 j` (lanes 0-7) and `2 j + 1`.
+    #[inline(always)]
+    pub fn rgb_pairs<const N: usize>(
+        _: Avx512,
+        planes: &[&[f32]; 3],
+        runs: &[Run],
+        panel: &[u8],
+    ) -> [[f32; 16]; N] {
+        // Safety: the token exists only where the CPU has AVX-512F ([`Avx512::get`]).
+        unsafe { rgb_pairs_zmm::<N>(planes, runs, panel) }
     }
 
     /// [`super::panel_f32_fma`] for a full 16-channel panel, one 512-bit register per
@@ -1338,6 +1485,72 @@ mod f32_tests {
         for (q, aq) in a.iter().enumerate() {
             let b = panel_f32_fma::<2, 16>(&planes, &runs, stride, panel(q), 16);
             assert_eq!(bits(aq), bits(&b));
+        }
+    }
+
+    /// A narrow panel's kernel gives the bits of the general (copying) one.
+    #[test]
+    fn narrow_panel_sums_equal_the_general_kernel() {
+        let runs = [Run {
+            plane: 0,
+            input: 3,
+            weight: 0,
+            len: 21,
+        }];
+        let x = values(80, 9);
+        let planes = [&x[..], &[][..], &[][..]];
+        for n in 1..8 {
+            let w = bytes(&values(21 * n, 10 + n as u32));
+            let a = panel_f32_fma::<3, 16>(&planes, &runs, 11, &w, n);
+            let b = panel_fma::<3, 1>(&planes, &runs, 11, &w, n);
+            for (a, b) in a.iter().zip(b.iter()) {
+                let b = &b[0][..n];
+                assert_eq!(
+                    a[..n]
+                        .iter()
+                        .map(|v| v.to_bits())
+                        .collect::<std::vec::Vec<_>>(),
+                    b.iter().map(|v| v.to_bits()).collect::<std::vec::Vec<_>>()
+                );
+                assert!(a[n..].iter().all(|&v| v == 0.0));
+            }
+        }
+    }
+
+    /// The RGB layer's 512-bit pair kernel gives the bits of the 256-bit RGB kernel.
+    #[cfg(target_feature = "xsave")]
+    #[test]
+    fn rgb_pairs_equal_single_positions() {
+        let Some(t) = wide::Avx512::get() else {
+            // No AVX-512 on this CPU: nothing to compare.
+            return;
+        };
+        let mut img = values(4 * 40 * 3, 11);
+        img.iter_mut().skip(3).step_by(4).for_each(|v| *v = 0.0);
+        let planes = [&img[..], &[][..], &[][..]];
+        let w = bytes(&values(8 * 36, 12));
+        let runs: std::vec::Vec<Run> = (0..3)
+            .map(|dy| Run {
+                plane: 0,
+                input: 4 * 40 * dy + 4,
+                weight: 12 * dy,
+                len: 12,
+            })
+            .collect();
+        let pairs = wide::rgb_pairs::<8>(t, &planes, &runs, &w);
+        for half in 0..2 {
+            let shifted = planes.map(|p| p.get(32 * half..).unwrap_or(&[]));
+            let one = panel_f32_rgb::<8>(&shifted, &runs, 4, &w);
+            for (i, o) in one.iter().enumerate() {
+                let q = 8 * half + i;
+                let got = &pairs[q / 2][8 * (q % 2)..8 * (q % 2) + 8];
+                assert_eq!(
+                    got.iter()
+                        .map(|v| v.to_bits())
+                        .collect::<std::vec::Vec<_>>(),
+                    o.iter().map(|v| v.to_bits()).collect::<std::vec::Vec<_>>()
+                );
+            }
         }
     }
 }
