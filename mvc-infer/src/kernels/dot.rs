@@ -138,21 +138,15 @@ fn panel_lanes<const W: usize>(b: &[u8]) -> [f32; W] {
 /// and no horizontal sum is needed. Every output is one sequential sum in reduction order,
 /// so its bits do not depend on `P` or `W` (fused on x86-64 with FMA: see the module docs).
 /// Runs outside a plane or the panel are skipped.
-#[cfg_attr(
-    all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"),
-    inline(always)
-)]
-#[cfg_attr(
-    not(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma")),
-    inline(never)
-)]
+#[cfg_attr(mvc_fma, inline(always))]
+#[cfg_attr(not(mvc_fma), inline(never))]
 pub fn panel_f32<const P: usize, const W: usize>(
     planes: &[&[f32]; 3],
     runs: &[Run],
     stride: usize,
     panel: &[u8],
 ) -> [[f32; W]; P] {
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
+    #[cfg(mvc_fma)]
     if W == 8 || W == 16 {
         return super::x86::panel_f32_fma::<P, W>(planes, runs, stride, panel, W);
     }
@@ -186,14 +180,8 @@ pub fn panel_f32<const P: usize, const W: usize>(
 
 /// [`panel_f32`] for a panel of any width `w <= 16` (the narrow last panel of a layer whose
 /// channel count is not a multiple of 16): the same sums in the same order.
-#[cfg_attr(
-    all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"),
-    inline(always)
-)]
-#[cfg_attr(
-    not(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma")),
-    inline(never)
-)]
+#[cfg_attr(mvc_fma, inline(always))]
+#[cfg_attr(not(mvc_fma), inline(never))]
 pub fn panel_f32_any<const P: usize>(
     planes: &[&[f32]; 3],
     runs: &[Run],
@@ -201,7 +189,7 @@ pub fn panel_f32_any<const P: usize>(
     panel: &[u8],
     w: usize,
 ) -> [[f32; 16]; P] {
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
+    #[cfg(mvc_fma)]
     {
         return super::x86::panel_f32_fma::<P, 16>(planes, runs, stride, panel, w.min(16));
     }

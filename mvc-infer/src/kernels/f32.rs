@@ -6,12 +6,7 @@
 //! and int8 paths expose the same quantity per layer.
 
 use super::dot::{block_f32, panel_f32, panel_f32_any};
-#[cfg(all(
-    target_arch = "x86_64",
-    target_feature = "avx",
-    target_feature = "fma",
-    target_feature = "xsave"
-))]
+#[cfg(mvc_wide)]
 use super::x86::wide::Avx512;
 use super::{BLOCK_F32, Runs, positions_per_panel};
 use crate::arch::{Activation, LEAKY_SLOPE};
@@ -67,97 +62,29 @@ pub fn output(activation: Activation, x: f32) -> f32 {
     }
 }
 
-/// Up to 8 positions: calls `$f::<P>` with the const `P` equal to the runtime `$m`.
-macro_rules! with_positions {
-    ($m:expr, $s:ident . $f:ident, $($arg:expr),*) => {
+/// Calls `$s.$f::<N>(args)` with the const `N` equal to the runtime `$m`, for `N` in the
+/// listed values (the last one for every larger `$m`).
+macro_rules! dispatch {
+    ($m:expr, [$($n:literal)*] $last:literal, $s:ident . $f:ident $args:tt) => {
         match $m {
-            1 => $s.$f::<1>($($arg),*),
-            2 => $s.$f::<2>($($arg),*),
-            3 => $s.$f::<3>($($arg),*),
-            4 => $s.$f::<4>($($arg),*),
-            5 => $s.$f::<5>($($arg),*),
-            6 => $s.$f::<6>($($arg),*),
-            7 => $s.$f::<7>($($arg),*),
-            _ => $s.$f::<8>($($arg),*),
-        }
-    };
-}
-
-/// Up to [`WIDE_POSITIONS`] positions: calls `$f::<P>` with the const `P` equal to `$m`.
-#[cfg(all(
-    target_arch = "x86_64",
-    target_feature = "avx",
-    target_feature = "fma",
-    target_feature = "xsave"
-))]
-macro_rules! with_wide_positions {
-    ($m:expr, $s:ident . $f:ident, $($arg:expr),*) => {
-        match $m {
-            1 => $s.$f::<1>($($arg),*),
-            2 => $s.$f::<2>($($arg),*),
-            3 => $s.$f::<3>($($arg),*),
-            4 => $s.$f::<4>($($arg),*),
-            5 => $s.$f::<5>($($arg),*),
-            6 => $s.$f::<6>($($arg),*),
-            7 => $s.$f::<7>($($arg),*),
-            8 => $s.$f::<8>($($arg),*),
-            9 => $s.$f::<9>($($arg),*),
-            10 => $s.$f::<10>($($arg),*),
-            11 => $s.$f::<11>($($arg),*),
-            _ => $s.$f::<12>($($arg),*),
-        }
-    };
-}
-
-/// Up to [`RGB_PAIRS`] position pairs: calls `$f::<N>` with the const `N` equal to `$m`.
-#[cfg(all(
-    target_arch = "x86_64",
-    target_feature = "avx",
-    target_feature = "fma",
-    target_feature = "xsave"
-))]
-macro_rules! with_pairs {
-    ($m:expr, $s:ident . $f:ident, $($arg:expr),*) => {
-        match $m {
-            1 => $s.$f::<1>($($arg),*),
-            2 => $s.$f::<2>($($arg),*),
-            3 => $s.$f::<3>($($arg),*),
-            4 => $s.$f::<4>($($arg),*),
-            5 => $s.$f::<5>($($arg),*),
-            6 => $s.$f::<6>($($arg),*),
-            7 => $s.$f::<7>($($arg),*),
-            _ => $s.$f::<8>($($arg),*),
+            $($n => $s.$f::<$n> $args,)*
+            _ => $s.$f::<$last> $args,
         }
     };
 }
 
 /// Position pairs of the RGB layer the 512-bit kernel keeps in registers (one each, beside
 /// the 12 registers of pair weights).
-#[cfg(all(
-    target_arch = "x86_64",
-    target_feature = "avx",
-    target_feature = "fma",
-    target_feature = "xsave"
-))]
+#[cfg(mvc_wide)]
 const RGB_PAIRS: usize = 8;
 
 /// Positions of a 16-channel panel the 512-bit kernel keeps in registers (one each).
 pub const WIDE_POSITIONS: usize = 12;
 
 /// The 512-bit kernels' token where the build can have them, else nothing.
-#[cfg(all(
-    target_arch = "x86_64",
-    target_feature = "avx",
-    target_feature = "fma",
-    target_feature = "xsave"
-))]
+#[cfg(mvc_wide)]
 type Wide = Avx512;
-#[cfg(not(all(
-    target_arch = "x86_64",
-    target_feature = "avx",
-    target_feature = "fma",
-    target_feature = "xsave"
-)))]
+#[cfg(not(mvc_wide))]
 type Wide = ();
 
 /// Where a block of positions writes: `out[(o0 + p * ostride) * cp + channel]`.
@@ -166,6 +93,17 @@ struct Dest<'o> {
     o0: usize,
     ostride: usize,
     cp: usize,
+}
+
+impl Dest<'_> {
+    /// Where the block's positions from `p` on write.
+    fn from(&mut self, p: usize) -> Dest<'_> {
+        Dest {
+            out: &mut *self.out,
+            o0: self.o0 + p * self.ostride,
+            ..*self
+        }
+    }
 }
 
 /// One panel's sums for `P` positions (the first `w` channels used).
@@ -222,7 +160,7 @@ impl F32Layer<'_> {
                 let d = panel_f32::<P, 16>(planes, runs, stride, panel);
                 self.emit::<P, 16>(&d, q0, w, dest);
             }
-            #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
+            #[cfg(mvc_fma)]
             8 if self.rgb_input => {
                 let d = super::x86::panel_f32_rgb::<P>(planes, runs, stride, panel);
                 self.emit::<P, 8>(&d, q0, w, dest);
@@ -244,7 +182,7 @@ impl F32Layer<'_> {
 
     /// `P` positions of `Q` full panels (channels `q0..q0 + 16 Q`), for blocks too small to
     /// keep one panel's FMA chains busy: the same sums as [`Self::panel`], so the same bits.
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
+    #[cfg(mvc_fma)]
     #[inline(never)]
     fn panels<const P: usize, const Q: usize>(
         &self,
@@ -266,12 +204,7 @@ impl F32Layer<'_> {
     }
 
     /// `P` positions of a full panel in the 512-bit kernel ([`super::x86::wide`]).
-    #[cfg(all(
-        target_arch = "x86_64",
-        target_feature = "avx",
-        target_feature = "fma",
-        target_feature = "xsave"
-    ))]
+    #[cfg(mvc_wide)]
     #[allow(clippy::too_many_arguments)]
     #[inline(never)]
     fn panel_wide<const P: usize>(
@@ -289,12 +222,7 @@ impl F32Layer<'_> {
     }
 
     /// `2 N` adjacent positions of the RGB layer in pairs, in the 512-bit kernel.
-    #[cfg(all(
-        target_arch = "x86_64",
-        target_feature = "avx",
-        target_feature = "fma",
-        target_feature = "xsave"
-    ))]
+    #[cfg(mvc_wide)]
     #[inline(never)]
     fn rgb_pairs<const N: usize>(
         &self,
@@ -311,22 +239,12 @@ impl F32Layer<'_> {
                 lo.try_into().unwrap_or([0.0; 8]),
                 hi.try_into().unwrap_or([0.0; 8]),
             ];
-            let mut dj = Dest {
-                out: &mut *dest.out,
-                o0: dest.o0 + 2 * j * dest.ostride,
-                ..*dest
-            };
-            self.emit::<2, 8>(&two, 0, 8, &mut dj);
+            self.emit::<2, 8>(&two, 0, 8, &mut dest.from(2 * j));
         }
     }
 
     /// `P` positions of `Q` full panels in the 512-bit kernel.
-    #[cfg(all(
-        target_arch = "x86_64",
-        target_feature = "avx",
-        target_feature = "fma",
-        target_feature = "xsave"
-    ))]
+    #[cfg(mvc_wide)]
     #[inline(never)]
     fn panels_wide<const P: usize, const Q: usize>(
         &self,
@@ -350,7 +268,7 @@ impl F32Layer<'_> {
     }
 
     /// The bytes of the full panel starting at row `q0`.
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
+    #[cfg(mvc_fma)]
     fn panel_bytes(&self, q0: usize) -> &[u8] {
         let red = self.weight.cols;
         let at = 4 * q0 * red;
@@ -381,31 +299,17 @@ impl F32Layer<'_> {
     ) {
         let rows = self.weight.rows;
         let n = n.min(BLOCK_F32);
-        let dest = Dest {
+        let mut dest = Dest {
             out,
             o0,
             ostride,
             cp,
         };
-        #[cfg(all(
-            target_arch = "x86_64",
-            target_feature = "avx",
-            target_feature = "fma",
-            target_feature = "xsave"
-        ))]
+        #[cfg(mvc_wide)]
         let wide = Avx512::get();
-        #[cfg(not(all(
-            target_arch = "x86_64",
-            target_feature = "avx",
-            target_feature = "fma",
-            target_feature = "xsave"
-        )))]
+        #[cfg(not(mvc_wide))]
         let wide: Option<()> = None;
-        let fma = cfg!(all(
-            target_arch = "x86_64",
-            target_feature = "avx",
-            target_feature = "fma"
-        ));
+        let fma = cfg!(mvc_fma);
         // Full panels leave a small last block (positions `main..n`) to a multi-panel pass.
         let pmax = if wide.is_some() {
             WIDE_POSITIONS
@@ -428,22 +332,13 @@ impl F32Layer<'_> {
         while q0 < rows {
             let w = (rows - q0).min(PANEL);
             let end = if w == PANEL { main } else { n };
-            let mut d = Dest {
-                out: &mut *dest.out,
-                ..dest
-            };
-            self.panel_positions(wide, planes, runs, stride, end, q0, w, &mut d);
+            self.panel_positions(wide, planes, runs, stride, end, q0, w, &mut dest.from(0));
             q0 += w;
         }
         if main < n {
             let shift = main * stride;
             let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
-            let mut d = Dest {
-                out: &mut *dest.out,
-                o0: o0 + main * ostride,
-                ostride,
-                cp,
-            };
+            let mut d = dest.from(main);
             self.multi_panel(wide, &shifted, runs, stride, n - main, &mut d);
         }
         for p in (0..n).filter(|_| cp > rows) {
@@ -482,12 +377,7 @@ impl F32Layer<'_> {
         // 12 + 12 + 6): a block of fewer than 8 leaves FMA units idle.
         let balanced = wide.is_some() && w == PANEL;
         let mut p0 = 0;
-        #[cfg(all(
-            target_arch = "x86_64",
-            target_feature = "avx",
-            target_feature = "fma",
-            target_feature = "xsave"
-        ))]
+        #[cfg(mvc_wide)]
         if let Some(t) = wide
             && self.rgb_input
             && w == 8
@@ -501,12 +391,8 @@ impl F32Layer<'_> {
                 let k = (pairs - j0).min(RGB_PAIRS);
                 let shift = 2 * j0 * stride;
                 let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
-                let mut d = Dest {
-                    out: &mut *dest.out,
-                    o0: dest.o0 + 2 * j0 * dest.ostride,
-                    ..*dest
-                };
-                with_pairs!(k, self.rgb_pairs, t, &shifted, runs, panel, &mut d);
+                let mut d = dest.from(2 * j0);
+                dispatch!(k, [1 2 3 4 5 6 7] 8, self.rgb_pairs(t, &shifted, runs, panel, &mut d));
                 j0 += k;
             }
             p0 = 2 * pairs;
@@ -521,32 +407,20 @@ impl F32Layer<'_> {
             // Positions from p0 on: the same runs on planes shifted by p0 positions.
             let shift = p0 * stride;
             let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
-            let mut d = Dest {
-                out: &mut *dest.out,
-                o0: dest.o0 + p0 * dest.ostride,
-                ..*dest
-            };
+            let mut d = dest.from(p0);
             match wide {
-                #[cfg(all(
-                    target_arch = "x86_64",
-                    target_feature = "avx",
-                    target_feature = "fma",
-                    target_feature = "xsave"
-                ))]
+                #[cfg(mvc_wide)]
                 Some(t) if w == PANEL => {
-                    with_wide_positions!(
-                        m,
-                        self.panel_wide,
-                        t,
-                        &shifted,
-                        runs,
-                        stride,
-                        panel,
-                        q0,
-                        &mut d
+                    let d = &mut d;
+                    let p = &shifted;
+                    dispatch!(
+                        m, [1 2 3 4 5 6 7 8 9 10 11] 12,
+                        self.panel_wide(t, p, runs, stride, panel, q0, d)
                     )
                 }
-                _ => with_positions!(m, self.panel, &shifted, runs, stride, panel, q0, w, &mut d),
+                _ => dispatch!(
+                    m, [1 2 3 4 5 6 7] 8, self.panel(&shifted, runs, stride, panel, q0, w, &mut d)
+                ),
             }
             p0 += m;
         }
@@ -568,12 +442,7 @@ impl F32Layer<'_> {
         while q < full {
             let left = full - q;
             let q0 = q * PANEL;
-            #[cfg(all(
-                target_arch = "x86_64",
-                target_feature = "avx",
-                target_feature = "fma",
-                target_feature = "xsave"
-            ))]
+            #[cfg(mvc_wide)]
             if let Some(t) = wide {
                 // Up to 12 sums in 512-bit registers.
                 let g = match (m, left) {
@@ -598,7 +467,7 @@ impl F32Layer<'_> {
                 q += g;
                 continue;
             }
-            #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
+            #[cfg(mvc_fma)]
             {
                 // Up to 8 sums in 256-bit registers (two per panel and position).
                 let g = left.min(4 / m.max(1)).max(1);
@@ -613,11 +482,7 @@ impl F32Layer<'_> {
                 }
                 q += g;
             }
-            #[cfg(not(all(
-                target_arch = "x86_64",
-                target_feature = "avx",
-                target_feature = "fma"
-            )))]
+            #[cfg(not(mvc_fma))]
             {
                 // (Not reached: the multi-panel pass is for FMA builds.)
                 q = full;

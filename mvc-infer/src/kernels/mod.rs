@@ -29,22 +29,12 @@ mod x86;
 /// give the same bits; this switch is for comparing them (tests, benches). It has no effect
 /// where the build or the CPU has no 512-bit kernels. Returns whether they run now.
 pub fn allow_avx512(allow: bool) -> bool {
-    #[cfg(all(
-        target_arch = "x86_64",
-        target_feature = "avx",
-        target_feature = "fma",
-        target_feature = "xsave"
-    ))]
+    #[cfg(mvc_wide)]
     {
         x86::wide::allow(allow);
         x86::wide::active()
     }
-    #[cfg(not(all(
-        target_arch = "x86_64",
-        target_feature = "avx",
-        target_feature = "fma",
-        target_feature = "xsave"
-    )))]
+    #[cfg(not(mvc_wide))]
     {
         let _ = allow;
         false
@@ -65,7 +55,7 @@ pub const fn positions_per_panel(w: usize) -> usize {
         // The dot-product kernel: 8 lanes of partial sums per position.
         return 32 / lanes;
     }
-    let p = if cfg!(target_feature = "fma") && w > lanes {
+    let p = if cfg!(mvc_fma) && w > lanes {
         6
     } else {
         8 / w.div_ceil(lanes)

@@ -144,9 +144,9 @@ fn group_f32<const N: usize>(
     out: &mut [f32],
 ) {
     let line = size + 2;
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma"))]
+    #[cfg(mvc_fma)]
     let s = super::x86::planar_group_f32::<N>(rows, weight, line, cp, x0);
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma")))]
+    #[cfg(not(mvc_fma))]
     let s = portable_group_f32::<N>(rows, weight, line, cp, x0);
     for (o, v) in out.iter_mut().zip(s.as_flattened()) {
         *o = bias + v;
@@ -246,7 +246,7 @@ pub(super) fn taps_i16<const N: usize>(
 }
 
 /// The portable form of the f32 group: `s += w x` per lane, in [`taps_f32`]'s order.
-#[cfg(not(all(target_arch = "x86_64", target_feature = "avx", target_feature = "fma")))]
+#[cfg(not(mvc_fma))]
 #[inline(always)]
 fn portable_group_f32<const N: usize>(
     rows: &[&[f32]; 9],

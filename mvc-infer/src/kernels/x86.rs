@@ -364,7 +364,7 @@ fn panel_avx2<const P: usize>(
 
 /// Safe wrappers of the AVX and FMA intrinsics the f32 kernel uses, for a build that
 /// enables both (the `cfg` on each; x86-64-v3 does).
-#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+#[cfg(mvc_fma)]
 mod avx {
     use core::arch::x86_64::{
         __m256, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_set1_ps, _mm256_setzero_ps,
@@ -420,7 +420,7 @@ mod avx {
 /// zero-filled to `8 V` lanes), `out[p][j]` is the chain `s = fma(input(p)[k], w[k][j], s)`
 /// over the runs and `k` in order, starting from 0: the same bits whatever `P` and `V`.
 /// Runs outside a plane or the panel are skipped.
-#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+#[cfg(mvc_fma)]
 #[inline(always)]
 fn panel_fma<const P: usize, const V: usize>(
     planes: &[&[f32]; 3],
@@ -478,7 +478,7 @@ fn panel_fma<const P: usize, const V: usize>(
 /// channel count is not a multiple of 8: the dense layers' 100 outputs, the pose heads):
 /// each reduction index's `N` weights go into the low lanes of one vector (the others
 /// zero), with no copy of the row. The same chains, so the same bits.
-#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+#[cfg(mvc_fma)]
 #[inline(always)]
 fn panel_narrow<const P: usize, const N: usize>(
     planes: &[&[f32]; 3],
@@ -516,7 +516,7 @@ fn panel_narrow<const P: usize, const N: usize>(
 
 /// [`super::dot::panel_f32`] with fused multiply-adds, for a panel of `W` (8 or 16)
 /// channels, or of `w < W` channels when `W` is 16 (the narrow last panel).
-#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+#[cfg(mvc_fma)]
 #[inline(always)]
 pub fn panel_f32_fma<const P: usize, const W: usize>(
     planes: &[&[f32]; 3],
@@ -560,11 +560,7 @@ pub fn panel_f32_fma<const P: usize, const W: usize>(
 /// take its token as the proof that calling them is sound. They compute the same chains as
 /// the 256-bit kernels (a fused multiply-add per input value, in reduction order; the
 /// vector width does not change a lane's rounding), so the results have the same bits.
-#[cfg(all(
-    target_feature = "avx",
-    target_feature = "fma",
-    target_feature = "xsave"
-))]
+#[cfg(mvc_wide)]
 pub mod wide {
     use super::Run;
     use core::arch::x86_64::{__m512, _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_set1_ps};
@@ -869,7 +865,7 @@ pub mod wide {
 /// fourth value. With finite weights their products are zero (a zero input), and adding a
 /// zero never changes a sum that starts at +0 (such a sum is never -0), so the bits are
 /// those of [`panel_f32_fma`], for a quarter fewer steps.
-#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+#[cfg(mvc_fma)]
 #[inline(always)]
 pub fn panel_f32_rgb<const P: usize>(
     planes: &[&[f32]; 3],
@@ -932,7 +928,7 @@ pub fn panel_f32_rgb<const P: usize>(
 /// bytes, `[k][16]`), for blocks of one or two positions: one panel alone would give them
 /// only two or four independent sums, too few to cover the FMA latency, where `Q` panels
 /// give `2 P Q`. The sums come out panel by panel. Every output is the same chain as in [`panel_f32_fma`], so the same bits.
-#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+#[cfg(mvc_fma)]
 #[inline(always)]
 pub fn panels_f32_fma<const P: usize, const Q: usize>(
     planes: &[&[f32]; 3],
@@ -979,7 +975,7 @@ pub fn panels_f32_fma<const P: usize, const Q: usize>(
 
 /// The planar occupancy kernel's group of `N` vectors of 8 outputs in f32
 /// ([`super::planar`]): the same sums as its portable form, in registers.
-#[cfg(all(target_feature = "avx", target_feature = "fma"))]
+#[cfg(mvc_fma)]
 #[inline(always)]
 pub fn planar_group_f32<const N: usize>(
     rows: &[&[f32]; 9],
@@ -1341,7 +1337,7 @@ pub fn stage_panel(rows: &[&[u8]; 8], out: &mut [[i16; 16]]) -> usize {
     8 * chunks
 }
 
-#[cfg(all(test, target_feature = "avx", target_feature = "fma"))]
+#[cfg(all(test, mvc_fma))]
 mod f32_tests {
     use super::*;
 
@@ -1446,7 +1442,7 @@ mod f32_tests {
     }
 
     /// The 512-bit kernels give the 256-bit kernels' bits (where the CPU has them).
-    #[cfg(target_feature = "xsave")]
+    #[cfg(mvc_wide)]
     #[test]
     fn wide_sums_equal_256_bit_sums() {
         let Some(t) = wide::Avx512::get() else {
@@ -1518,7 +1514,7 @@ mod f32_tests {
     }
 
     /// The RGB layer's 512-bit pair kernel gives the bits of the 256-bit RGB kernel.
-    #[cfg(target_feature = "xsave")]
+    #[cfg(mvc_wide)]
     #[test]
     fn rgb_pairs_equal_single_positions() {
         let Some(t) = wide::Avx512::get() else {
