@@ -283,7 +283,7 @@ impl F32Layer<'_> {
     /// `out[(o0 + p * ostride) * cp..][..cp]` (padding channels set to 0). Each weight panel
     /// is applied to the positions in register blocks of [`positions_per_panel`]; on x86-64
     /// with FMA, a last block of one to three positions takes several full panels at once
-    /// ([`Self::panels`]), and where the CPU has AVX-512 the full panels run in its 512-bit
+    /// (`panels`), and where the CPU has AVX-512 the full panels run in its 512-bit
     /// registers, [`WIDE_POSITIONS`] positions at a time.
     #[allow(clippy::too_many_arguments)]
     pub fn positions(
