@@ -13,17 +13,25 @@
 //! row); [`panel_i16`] (an outer product: a broadcast input pair times the weight pairs of 8
 //! output channels, for layers staged in panels by [`super::int8::stage_panels`], with
 //! `stage_panel` doing that staging as 8x8 transposes); `requant8` (8 channels'
-//! requantization at once, exactly the scalar rule); `panel_f32_fma` (the f32 outer
-//! product); and the planar occupancy conv's groups (`planar_group_f32`, `planar_group_i16`).
+//! requantization at once, exactly the scalar rule); the f32 outer products with fused
+//! multiply-adds: `panel_f32_fma` (one panel), `panels_f32_fma` (several panels for blocks
+//! of one to three positions), `panel_f32_rgb` (the RGB layer, skipping its zero channel)
+//! and `panel_narrow` (a last panel of fewer than 8 channels); the 512-bit f32 kernels in
+//! [`wide`], chosen at run time; and the planar occupancy conv's groups
+//! (`planar_group_f32`, `planar_group_i16`). Every f32 kernel computes each output as one
+//! chain of fused multiply-adds in reduction order, so they all give the same bits.
 //!
 //! Why `unsafe`: calling a `#[target_feature]` function is `unsafe` unless the caller has
 //! the feature in its own attribute; the feature being enabled for the whole build does not
-//! count. Each call below is compiled only under `cfg(target_feature = ...)` for the feature
-//! it enables, so the CPU running the code has it. Loads read one vector from a reference
-//! to an array of exactly the vector's size (`_mm_loadu_si128`, `_mm256_loadu_si256`,
-//! `_mm256_loadu_ps`: unaligned loads, and the reference makes every byte valid to read);
-//! no other pointer is used. Sums are read out by `transmute` of a vector into an array of
-//! the same size (every bit pattern valid).
+//! count. Each call below is compiled only under `cfg(target_feature = ...)` (or the
+//! `mvc_fma` / `mvc_wide` names `build.rs` gives those sets) for the feature it enables, so
+//! the CPU running the code has it; the 512-bit kernels are called only with a
+//! [`wide::Avx512`] token, which exists only where `cpuid` and `xgetbv` said so. Loads read
+//! one vector from a reference to an array of exactly the vector's size
+//! (`_mm_loadu_si128`, `_mm256_loadu_si256`, `_mm256_loadu_ps`, `_mm512_loadu_ps`: unaligned
+//! loads, and the reference makes every byte valid to read); no other pointer is used. Sums
+//! are read out by `transmute` of a vector into an array of the same size (every bit
+//! pattern valid).
 #![allow(unsafe_code)]
 
 use super::Run;
@@ -925,8 +933,8 @@ pub fn panel_f32_rgb<const P: usize>(
 }
 
 /// [`panel_f32_fma`] for `Q` full 16-channel panels at once (`panels[q]` is one panel's
-/// bytes, `[k][16]`), for blocks of one or two positions: one panel alone would give them
-/// only two or four independent sums, too few to cover the FMA latency, where `Q` panels
+/// bytes, `[k][16]`), for blocks of one to three positions: one panel alone would give them
+/// only two to six independent sums, too few to cover the FMA latency, where `Q` panels
 /// give `2 P Q`. The sums come out panel by panel. Every output is the same chain as in [`panel_f32_fma`], so the same bits.
 #[cfg(mvc_fma)]
 #[inline(always)]
