@@ -73,10 +73,10 @@ macro_rules! dispatch {
     };
 }
 
-/// Position pairs of the RGB layer the 512-bit kernel keeps in registers (one each, beside
-/// the 12 registers of pair weights).
+/// Position pairs of an 8-channel panel the 512-bit pair kernel keeps in registers (one
+/// each).
 #[cfg(mvc_wide)]
-const RGB_PAIRS: usize = 8;
+const PAIRS: usize = 8;
 
 /// Positions of a 16-channel panel the 512-bit kernel keeps in registers (one each).
 pub const WIDE_POSITIONS: usize = 12;
@@ -221,10 +221,11 @@ impl F32Layer<'_> {
         self.emit::<P, PANEL>(&d, q0, PANEL, dest);
     }
 
-    /// `2 N` adjacent positions of the RGB layer in pairs, in the 512-bit kernel.
+    /// `2 N` adjacent positions of an 8-channel panel in pairs, in the 512-bit kernel
+    /// ([`super::x86::wide::pairs`]: runs of `T` pixels of `CP` values, `C` of them summed).
     #[cfg(mvc_wide)]
     #[inline(never)]
-    fn rgb_pairs<const N: usize>(
+    fn pairs<const N: usize, const T: usize, const CP: usize, const C: usize>(
         &self,
         t: Avx512,
         planes: &[&[f32]; 3],
@@ -232,7 +233,7 @@ impl F32Layer<'_> {
         panel: &[u8],
         dest: &mut Dest<'_>,
     ) {
-        let d = super::x86::wide::rgb_pairs::<N>(t, planes, runs.as_slice(), panel);
+        let d = super::x86::wide::pairs::<N, T, CP, C>(t, planes, runs.as_slice(), panel);
         for (j, pair) in d.iter().enumerate() {
             let (lo, hi) = pair.split_at(8);
             let two: [[f32; 8]; 2] = [
@@ -241,6 +242,42 @@ impl F32Layer<'_> {
             ];
             self.emit::<2, 8>(&two, 0, 8, &mut dest.from(2 * j));
         }
+    }
+
+    /// Positions `0..n` (adjacent, stride `CP`) of an 8-channel panel in pairs, up to
+    /// [`PAIRS`] pairs at a time; returns how many were computed (the last one is left if
+    /// `n` is odd).
+    #[cfg(mvc_wide)]
+    #[allow(clippy::too_many_arguments)]
+    fn pair_block<const T: usize, const CP: usize, const C: usize>(
+        &self,
+        t: Avx512,
+        planes: &[&[f32]; 3],
+        runs: &Runs,
+        n: usize,
+        panel: &[u8],
+        dest: &mut Dest<'_>,
+    ) -> usize {
+        let pairs = n / 2;
+        let mut j0 = 0;
+        while j0 < pairs {
+            let k = (pairs - j0).min(PAIRS);
+            let shift = 2 * j0 * CP;
+            let p = &planes.map(|p| p.get(shift..).unwrap_or(&[]));
+            let d = &mut dest.from(2 * j0);
+            match k {
+                1 => self.pairs::<1, T, CP, C>(t, p, runs, panel, d),
+                2 => self.pairs::<2, T, CP, C>(t, p, runs, panel, d),
+                3 => self.pairs::<3, T, CP, C>(t, p, runs, panel, d),
+                4 => self.pairs::<4, T, CP, C>(t, p, runs, panel, d),
+                5 => self.pairs::<5, T, CP, C>(t, p, runs, panel, d),
+                6 => self.pairs::<6, T, CP, C>(t, p, runs, panel, d),
+                7 => self.pairs::<7, T, CP, C>(t, p, runs, panel, d),
+                _ => self.pairs::<8, T, CP, C>(t, p, runs, panel, d),
+            }
+            j0 += k;
+        }
+        2 * pairs
     }
 
     /// `P` positions of `Q` full panels in the 512-bit kernel.
@@ -377,25 +414,23 @@ impl F32Layer<'_> {
         // 12 + 12 + 6): a block of fewer than 8 leaves FMA units idle.
         let balanced = wide.is_some() && w == PANEL;
         let mut p0 = 0;
+        // 8-channel panels over adjacent positions whose runs are whole pixels (the RGB
+        // layer, the last transposed conv): pairs of positions in 512-bit registers.
         #[cfg(mvc_wide)]
         if let Some(t) = wide
-            && self.rgb_input
             && w == 8
-            && stride == 4
-            && runs.as_slice().iter().all(|r| r.len == 12)
         {
-            // The RGB layer's adjacent positions in pairs (the last one alone if odd).
-            let pairs = n / 2;
-            let mut j0 = 0;
-            while j0 < pairs {
-                let k = (pairs - j0).min(RGB_PAIRS);
-                let shift = 2 * j0 * stride;
-                let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
-                let mut d = dest.from(2 * j0);
-                dispatch!(k, [1 2 3 4 5 6 7] 8, self.rgb_pairs(t, &shifted, runs, panel, &mut d));
-                j0 += k;
-            }
-            p0 = 2 * pairs;
+            let len = |l: usize| runs.as_slice().iter().all(|r| r.len == l);
+            let (s, rgb) = (stride, self.rgb_input);
+            let b = (planes, runs, n, panel, &mut *dest);
+            p0 = match (s, rgb) {
+                (4, true) if len(12) => self.pair_block::<3, 4, 3>(t, b.0, b.1, b.2, b.3, b.4),
+                (4, false) if len(12) => self.pair_block::<3, 4, 4>(t, b.0, b.1, b.2, b.3, b.4),
+                (8, false) if len(24) => self.pair_block::<3, 8, 8>(t, b.0, b.1, b.2, b.3, b.4),
+                (8, false) if len(16) => self.pair_block::<2, 8, 8>(t, b.0, b.1, b.2, b.3, b.4),
+                (16, false) if len(32) => self.pair_block::<2, 16, 16>(t, b.0, b.1, b.2, b.3, b.4),
+                _ => 0,
+            };
         }
         while p0 < n {
             let m = if balanced {

@@ -782,8 +782,31 @@ pub mod wide {
         ))
     }
 
+    /// The weights of pixel `t` of a pair, channel `c` (`rows` holds `T` taps of `CP`): the
+    /// first position's tap `t` in the low half, the second's tap `t - 1` in the high half,
+    /// zero where the tap does not exist. (A function, not a closure: a closure is a call
+    /// that does not inline into a `#[target_feature]` function.)
     #[target_feature(enable = "avx512f")]
-    fn rgb_pairs_zmm<const N: usize>(
+    #[inline]
+    fn pair_weight<const T: usize, const CP: usize>(
+        rows: &[[u8; 32]],
+        t: usize,
+        c: usize,
+    ) -> __m512 {
+        let lo = if t < T { rows.get(CP * t + c) } else { None };
+        let hi = if t > 0 {
+            rows.get(CP * (t - 1) + c)
+        } else {
+            None
+        };
+        halves(lo, hi)
+    }
+
+    // (The loops index inputs at `2 j + t`, weights by tap and channel, and sums by pair:
+    // ranges say it more plainly than zipped iterators.)
+    #[allow(clippy::needless_range_loop)]
+    #[target_feature(enable = "avx512f")]
+    fn pairs_zmm<const N: usize, const T: usize, const CP: usize, const C: usize>(
         planes: &[&[f32]; 3],
         runs: &[Run],
         panel: &[u8],
@@ -792,36 +815,44 @@ pub mod wide {
         let mut s = [_mm512_setzero_ps(); N];
         for r in runs {
             let plane = planes.get(r.plane).copied().unwrap_or(&[]);
-            // Pixels 0..2N + 2 of the run's input row: pair j reads pixels 2j..2j + 4.
-            let Some(x) = plane.get(r.input..r.input + 4 * (2 * N + 2)) else {
+            // The run's pixels for 2N positions: pair j reads pixels 2j..2j + T + 1.
+            let Some(x) = plane.get(r.input..r.input + CP * (2 * N + T - 1)) else {
                 continue;
             };
-            let Some(wb) = panel.get(32 * r.weight..32 * (r.weight + 12)) else {
+            let Some(wb) = panel.get(32 * r.weight..32 * (r.weight + T * CP)) else {
                 continue;
             };
             let (rows, _) = wb.as_chunks::<32>();
-            let (x4, _) = x.as_chunks::<4>();
-            if r.len != 12 || rows.len() != 12 || x4.len() != 2 * N + 2 {
+            let (px, _) = x.as_chunks::<CP>();
+            if r.len != T * CP || rows.len() != T * CP || px.len() != 2 * N + T - 1 {
                 continue;
             }
-            // The weights of pixel t of a pair for channel c: tap t for the first position
-            // (low half), tap t - 1 for the second (high half), zero outside the 3 taps.
-            let mut pw = [[_mm512_setzero_ps(); 3]; 4];
-            for t in 0..4 {
-                for c in 0..3 {
-                    let lo = if t < 3 { Some(&rows[4 * t + c]) } else { None };
-                    let hi = if t > 0 {
-                        Some(&rows[4 * (t - 1) + c])
-                    } else {
-                        None
-                    };
-                    pw[t][c] = halves(lo, hi);
+            // Pixel t of a pair, channel c: the first position's tap t in the low half, the
+            // second's tap t - 1 in the high half, zero where the tap does not exist.
+            if T <= 3 && C <= 4 {
+                // Few enough to hold in registers: made once, then pair after pair.
+                let mut pw = [[_mm512_setzero_ps(); 4]; 4];
+                for (t, pt) in pw.iter_mut().enumerate().take(T + 1) {
+                    for (c, w) in pt.iter_mut().enumerate().take(C) {
+                        *w = pair_weight::<T, CP>(rows, t, c);
+                    }
                 }
-            }
-            for j in 0..N {
-                for t in 0..4 {
-                    for c in 0..3 {
-                        s[j] = _mm512_fmadd_ps(_mm512_set1_ps(x4[2 * j + t][c]), pw[t][c], s[j]);
+                for j in 0..N {
+                    for t in 0..T + 1 {
+                        for c in 0..C {
+                            s[j] =
+                                _mm512_fmadd_ps(_mm512_set1_ps(px[2 * j + t][c]), pw[t][c], s[j]);
+                        }
+                    }
+                }
+            } else {
+                // Made as they are needed, each serving every pair.
+                for t in 0..T + 1 {
+                    for c in 0..C {
+                        let w = pair_weight::<T, CP>(rows, t, c);
+                        for j in 0..N {
+                            s[j] = _mm512_fmadd_ps(_mm512_set1_ps(px[2 * j + t][c]), w, s[j]);
+                        }
                     }
                 }
             }
@@ -835,22 +866,25 @@ pub mod wide {
         out
     }
 
-    /// [`super::panel_f32_rgb`] for `2 N` adjacent positions (input stride 4) whose runs are
-    /// three whole pixels, in pairs: one 512-bit register holds a pair's 8 channels for both
-    /// positions, and each input value, broadcast once, is multiplied by the first
-    /// position's weights of its tap in the low half and the second position's (one tap
-    /// less) in the high half. Each half sees its taps in order (plus exact zeros), so the
-    /// bits are [`super::panel_f32_rgb`]'s; 12 steps per pair and tap row instead of 18.
-    /// `out[j]` holds positions `2 j` (lanes 0-7) and `2 j + 1`.
+    /// An 8-channel panel's kernel for `2 N` adjacent positions (input stride `CP`, one
+    /// pixel) whose runs are `T` whole pixels of `CP` values, of which the first `C` are
+    /// summed (`C < CP` only for the RGB layer, whose fourth channel is zero), in pairs: one
+    /// 512-bit register holds a pair's 8 channels for both positions, and each input value,
+    /// broadcast once, is multiplied by the first position's weights of its tap in the low
+    /// half and the second position's (one tap less) in the high half. Each half sees its
+    /// taps in order (plus exact zeros), so the bits are those of [`super::panel_f32_fma`]
+    /// (and [`super::panel_f32_rgb`]); `(T + 1) C` steps per pair and run instead of
+    /// `2 T C`. `out[j]` holds positions `2 j` (lanes 0-7) and `2 j + 1`. Runs of another
+    /// length are skipped (the caller checks them).
     #[inline(always)]
-    pub fn rgb_pairs<const N: usize>(
+    pub fn pairs<const N: usize, const T: usize, const CP: usize, const C: usize>(
         _: Avx512,
         planes: &[&[f32]; 3],
         runs: &[Run],
         panel: &[u8],
     ) -> [[f32; 16]; N] {
         // Safety: the token exists only where the CPU has AVX-512F ([`Avx512::get`]).
-        unsafe { rgb_pairs_zmm::<N>(planes, runs, panel) }
+        unsafe { pairs_zmm::<N, T, CP, C>(planes, runs, panel) }
     }
 
     /// [`super::panel_f32_fma`] for a full 16-channel panel, one 512-bit register per
@@ -1521,40 +1555,54 @@ mod f32_tests {
         }
     }
 
-    /// The RGB layer's 512-bit pair kernel gives the bits of the 256-bit RGB kernel.
+    /// The 512-bit pair kernel gives the bits of the 256-bit kernels: for the RGB layer
+    /// (three pixels of 4 values, the fourth zero and skipped) and for a transposed conv's
+    /// runs (two pixels of 16 channels).
     #[cfg(mvc_wide)]
     #[test]
-    fn rgb_pairs_equal_single_positions() {
+    fn pairs_equal_single_positions() {
         let Some(t) = wide::Avx512::get() else {
             // No AVX-512 on this CPU: nothing to compare.
             return;
         };
-        let mut img = values(4 * 40 * 3, 11);
-        img.iter_mut().skip(3).step_by(4).for_each(|v| *v = 0.0);
-        let planes = [&img[..], &[][..], &[][..]];
-        let w = bytes(&values(8 * 36, 12));
-        let runs: std::vec::Vec<Run> = (0..3)
-            .map(|dy| Run {
-                plane: 0,
-                input: 4 * 40 * dy + 4,
-                weight: 12 * dy,
-                len: 12,
-            })
-            .collect();
-        let pairs = wide::rgb_pairs::<8>(t, &planes, &runs, &w);
-        for half in 0..2 {
-            let shifted = planes.map(|p| p.get(32 * half..).unwrap_or(&[]));
-            let one = panel_f32_rgb::<8>(&shifted, &runs, 4, &w);
-            for (i, o) in one.iter().enumerate() {
-                let q = 8 * half + i;
-                let got = &pairs[q / 2][8 * (q % 2)..8 * (q % 2) + 8];
-                assert_eq!(
-                    got.iter()
-                        .map(|v| v.to_bits())
-                        .collect::<std::vec::Vec<_>>(),
-                    o.iter().map(|v| v.to_bits()).collect::<std::vec::Vec<_>>()
-                );
+        fn check<const T: usize, const CP: usize, const C: usize>(t: wide::Avx512, rgb: bool) {
+            let mut img = values(CP * 40 * 3, 11);
+            if rgb {
+                img.iter_mut().skip(3).step_by(4).for_each(|v| *v = 0.0);
+            }
+            let planes = [&img[..], &[][..], &[][..]];
+            let w = bytes(&values(8 * 3 * T * CP, 12));
+            let runs: std::vec::Vec<Run> = (0..3)
+                .map(|dy| Run {
+                    plane: 0,
+                    input: CP * (40 * dy + 1),
+                    weight: T * CP * dy,
+                    len: T * CP,
+                })
+                .collect();
+            let pairs = wide::pairs::<8, T, CP, C>(t, &planes, &runs, &w);
+            for half in 0..2 {
+                let shifted = planes.map(|p| p.get(8 * CP * half..).unwrap_or(&[]));
+                let one = if rgb {
+                    panel_f32_rgb::<8>(&shifted, &runs, CP, &w)
+                } else {
+                    panel_f32_fma::<8, 8>(&shifted, &runs, CP, &w, 8)
+                };
+                for (i, o) in one.iter().enumerate() {
+                    let q = 8 * half + i;
+                    let got = &pairs[q / 2][8 * (q % 2)..8 * (q % 2) + 8];
+                    assert_eq!(
+                        got.iter()
+                            .map(|v| v.to_bits())
+                            .collect::<std::vec::Vec<_>>(),
+                        o.iter().map(|v| v.to_bits()).collect::<std::vec::Vec<_>>()
+                    );
+                    assert!(o.iter().any(|&v| v != 0.0));
+                }
             }
         }
+        check::<3, 4, 3>(t, true);
+        check::<2, 16, 16>(t, false);
+        check::<3, 8, 8>(t, false);
     }
 }
