@@ -192,12 +192,20 @@ impl F32Layer<'_> {
         q0: usize,
         dest: &mut Dest<'_>,
     ) {
-        let d = super::x86::panels_f32_fma::<P, Q>(
-            planes,
-            runs.as_slice(),
-            stride,
-            core::array::from_fn(|q| self.panel_bytes(q0 + q * PANEL)),
-        );
+        let panels = core::array::from_fn(|q| self.panel_bytes(q0 + q * PANEL));
+        let d = super::x86::panels_f32_fma::<P, Q>(planes, runs.as_slice(), stride, panels);
+        self.emit_panels(&d, q0, dest);
+    }
+
+    /// Writes the sums of `Q` full panels from row `q0`, panel by panel.
+    #[cfg(mvc_fma)]
+    #[inline(always)]
+    fn emit_panels<const P: usize, const Q: usize>(
+        &self,
+        d: &[Sums<P>; Q],
+        q0: usize,
+        dest: &mut Dest<'_>,
+    ) {
         for (q, dq) in d.iter().enumerate() {
             self.emit::<P, PANEL>(dq, q0 + q * PANEL, PANEL, dest);
         }
@@ -292,16 +300,9 @@ impl F32Layer<'_> {
         q0: usize,
         dest: &mut Dest<'_>,
     ) {
-        let d = super::x86::wide::panels16::<P, Q>(
-            t,
-            planes,
-            runs.as_slice(),
-            stride,
-            core::array::from_fn(|q| self.panel_bytes(q0 + q * PANEL)),
-        );
-        for (q, dq) in d.iter().enumerate() {
-            self.emit::<P, PANEL>(dq, q0 + q * PANEL, PANEL, dest);
-        }
+        let panels = core::array::from_fn(|q| self.panel_bytes(q0 + q * PANEL));
+        let d = super::x86::wide::panels16::<P, Q>(t, planes, runs.as_slice(), stride, panels);
+        self.emit_panels(&d, q0, dest);
     }
 
     /// The bytes of the full panel starting at row `q0`.

@@ -969,7 +969,8 @@ pub fn panel_f32_rgb<const P: usize>(
 /// [`panel_f32_fma`] for `Q` full 16-channel panels at once (`panels[q]` is one panel's
 /// bytes, `[k][16]`), for blocks of one to three positions: one panel alone would give them
 /// only two to six independent sums, too few to cover the FMA latency, where `Q` panels
-/// give `2 P Q`. The sums come out panel by panel. Every output is the same chain as in [`panel_f32_fma`], so the same bits.
+/// give `2 P Q`. The sums come out panel by panel. Every output is the same chain as in
+/// [`panel_f32_fma`], so the same bits.
 #[cfg(mvc_fma)]
 #[inline(always)]
 pub fn panels_f32_fma<const P: usize, const Q: usize>(
