@@ -346,22 +346,16 @@ impl F32Layer<'_> {
         #[cfg(mvc_wide)]
         let wide = Avx512::get();
         #[cfg(not(mvc_wide))]
-        let wide: Option<()> = None;
-        let fma = cfg!(mvc_fma);
+        let wide: Option<Wide> = None;
         // Full panels leave a small last block (positions `main..n`) to a multi-panel pass.
-        let pmax = if wide.is_some() {
-            WIDE_POSITIONS
-        } else {
-            positions_per_panel(PANEL)
-        };
         let rest = match wide {
             // Blocks of balanced sizes (`panel_positions`): only a whole block of one to
             // three positions is small.
             Some(_) if n > 3 => 0,
             Some(_) => n,
-            None => n % pmax,
+            None => n % positions_per_panel(PANEL),
         };
-        let main = if fma && rows >= 2 * PANEL && rest <= 3 {
+        let main = if cfg!(mvc_fma) && rows >= 2 * PANEL && rest <= 3 {
             n - rest
         } else {
             n
@@ -373,6 +367,7 @@ impl F32Layer<'_> {
             self.panel_positions(wide, planes, runs, stride, end, q0, w, &mut dest.from(0));
             q0 += w;
         }
+        #[cfg(mvc_fma)]
         if main < n {
             let shift = main * stride;
             let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
@@ -422,16 +417,21 @@ impl F32Layer<'_> {
             && w == 8
         {
             let len = |l: usize| runs.as_slice().iter().all(|r| r.len == l);
-            let (s, rgb) = (stride, self.rgb_input);
-            let b = (planes, runs, n, panel, &mut *dest);
-            p0 = match (s, rgb) {
-                (4, true) if len(12) => self.pair_block::<3, 4, 3>(t, b.0, b.1, b.2, b.3, b.4),
-                (4, false) if len(12) => self.pair_block::<3, 4, 4>(t, b.0, b.1, b.2, b.3, b.4),
-                (8, false) if len(24) => self.pair_block::<3, 8, 8>(t, b.0, b.1, b.2, b.3, b.4),
-                (8, false) if len(16) => self.pair_block::<2, 8, 8>(t, b.0, b.1, b.2, b.3, b.4),
-                (16, false) if len(32) => self.pair_block::<2, 16, 16>(t, b.0, b.1, b.2, b.3, b.4),
-                _ => 0,
+            // The pair kernel for this run shape, if it has one.
+            #[allow(clippy::type_complexity)]
+            let block: Option<
+                fn(&Self, Avx512, &[&[f32]; 3], &Runs, usize, &[u8], &mut Dest<'_>) -> usize,
+            > = match (stride, self.rgb_input) {
+                (4, true) if len(12) => Some(Self::pair_block::<3, 4, 3>),
+                (4, false) if len(12) => Some(Self::pair_block::<3, 4, 4>),
+                (8, false) if len(24) => Some(Self::pair_block::<3, 8, 8>),
+                (8, false) if len(16) => Some(Self::pair_block::<2, 8, 8>),
+                (16, false) if len(32) => Some(Self::pair_block::<2, 16, 16>),
+                _ => None,
             };
+            if let Some(block) = block {
+                p0 = block(self, t, planes, runs, n, panel, dest);
+            }
         }
         while p0 < n {
             let m = if balanced {
@@ -463,7 +463,7 @@ impl F32Layer<'_> {
     }
 
     /// A block of one to three positions over every full panel, several panels at a time.
-    #[allow(unused_variables)]
+    #[cfg(mvc_fma)]
     fn multi_panel(
         &self,
         wide: Option<Wide>,
@@ -503,26 +503,18 @@ impl F32Layer<'_> {
                 q += g;
                 continue;
             }
-            #[cfg(mvc_fma)]
-            {
-                // Up to 8 sums in 256-bit registers (two per panel and position).
-                let g = left.min(4 / m.max(1)).max(1);
-                match (m, g) {
-                    (1, 4) => self.panels::<1, 4>(planes, runs, stride, q0, d),
-                    (1, 3) => self.panels::<1, 3>(planes, runs, stride, q0, d),
-                    (1, 2) => self.panels::<1, 2>(planes, runs, stride, q0, d),
-                    (1, _) => self.panels::<1, 1>(planes, runs, stride, q0, d),
-                    (2, 2) => self.panels::<2, 2>(planes, runs, stride, q0, d),
-                    (2, _) => self.panels::<2, 1>(planes, runs, stride, q0, d),
-                    _ => self.panels::<3, 1>(planes, runs, stride, q0, d),
-                }
-                q += g;
+            // Up to 8 sums in 256-bit registers (two per panel and position).
+            let g = left.min(4 / m.max(1)).max(1);
+            match (m, g) {
+                (1, 4) => self.panels::<1, 4>(planes, runs, stride, q0, d),
+                (1, 3) => self.panels::<1, 3>(planes, runs, stride, q0, d),
+                (1, 2) => self.panels::<1, 2>(planes, runs, stride, q0, d),
+                (1, _) => self.panels::<1, 1>(planes, runs, stride, q0, d),
+                (2, 2) => self.panels::<2, 2>(planes, runs, stride, q0, d),
+                (2, _) => self.panels::<2, 1>(planes, runs, stride, q0, d),
+                _ => self.panels::<3, 1>(planes, runs, stride, q0, d),
             }
-            #[cfg(not(mvc_fma))]
-            {
-                // (Not reached: the multi-panel pass is for FMA builds.)
-                q = full;
-            }
+            q += g;
         }
     }
 }

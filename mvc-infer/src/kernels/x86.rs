@@ -655,6 +655,8 @@ pub mod wide {
         unsafe { _mm512_loadu_ps(b.as_ptr().cast()) }
     }
 
+    // (One panel is `panels16_zmm::<P, 1>` in arithmetic, but written alone: that form
+    // measured 4% slower on a whole pose, `cargo bench --bench inference`.)
     #[target_feature(enable = "avx512f")]
     fn panel16_zmm<const P: usize>(
         planes: &[&[f32]; 3],
@@ -903,8 +905,9 @@ pub mod wide {
 }
 
 /// [`panel_f32_fma`] for an 8-channel panel over the RGB image (`(H, W, 4)`, its fourth
-/// channel the zero padding): every run is whole pixels, and the kernel skips each pixel's
-/// fourth value. With finite weights their products are zero (a zero input), and adding a
+/// channel the zero padding): for adjacent positions (stride 4; others go to
+/// [`panel_f32_fma`]) every run is whole pixels, and the kernel skips each pixel's fourth
+/// value. With finite weights their products are zero (a zero input), and adding a
 /// zero never changes a sum that starts at +0 (such a sum is never -0), so the bits are
 /// those of [`panel_f32_fma`], for a quarter fewer steps.
 #[cfg(mvc_fma)]
@@ -915,6 +918,10 @@ pub fn panel_f32_rgb<const P: usize>(
     stride: usize,
     panel: &[u8],
 ) -> [[f32; 8]; P] {
+    if stride != 4 {
+        // Positions a row apart (the border columns): the general kernel, the same bits.
+        return panel_f32_fma::<P, 8>(planes, runs, stride, panel, 8);
+    }
     let mut s = [avx::zero(); P];
     for r in runs {
         let Some(wb) = panel.get(32 * r.weight..32 * (r.weight + r.len)) else {
@@ -925,40 +932,21 @@ pub fn panel_f32_rgb<const P: usize>(
         if !r.len.is_multiple_of(4) || pixels.len() != r.len / 4 {
             continue;
         }
-        if stride == 4 {
-            // Adjacent positions (a row's interior): one window of pixels, read at fixed
-            // offsets from one base.
-            let plane = planes.get(r.plane).copied().unwrap_or(&[]);
-            let Some(x) = plane.get(r.input..r.input + r.len + 4 * (P - 1)) else {
-                continue;
-            };
-            let (x4, _) = x.as_chunks::<4>();
-            for (i, px) in pixels.iter().enumerate() {
-                let Some(win) = x4.get(i..i + P) else {
-                    continue;
-                };
-                for c in 0..3 {
-                    let wv = avx::load(&px[c]);
-                    for p in 0..P {
-                        s[p] = avx::fma(avx::splat(win[p][c]), wv, s[p]);
-                    }
-                }
-            }
-            continue;
-        }
-        let Some(a) = super::dot::inputs::<f32, P>(planes, r, stride) else {
+        // Adjacent positions (a row's interior): one window of pixels, read at fixed offsets
+        // from one base.
+        let plane = planes.get(r.plane).copied().unwrap_or(&[]);
+        let Some(x) = plane.get(r.input..r.input + r.len + 4 * (P - 1)) else {
             continue;
         };
-        let a4: [&[[f32; 4]]; P] = a.map(|x| x.as_chunks::<4>().0);
-        // (Always true for the RGB layer's runs.)
-        if a4.iter().any(|x| x.len() != pixels.len()) {
-            continue;
-        }
+        let (x4, _) = x.as_chunks::<4>();
         for (i, px) in pixels.iter().enumerate() {
+            let Some(win) = x4.get(i..i + P) else {
+                continue;
+            };
             for c in 0..3 {
                 let wv = avx::load(&px[c]);
                 for p in 0..P {
-                    s[p] = avx::fma(avx::splat(a4[p][i][c]), wv, s[p]);
+                    s[p] = avx::fma(avx::splat(win[p][c]), wv, s[p]);
                 }
             }
         }
