@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 use clap::Args as ClapArgs;
 
-use crate::train::config::{NetSize, ObsKind, Supervision, TrainConfig};
+use crate::train::config::{HypothesisGradient, NetSize, ObsKind, Supervision, TrainConfig};
 use crate::train::run;
 
 /// Arguments of `mvc train`.
@@ -68,6 +68,21 @@ pub struct Args {
     /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Control experiment (with `--supervision no-rot-trans`): the true rotation, only the
+    /// translation predicted.
+    #[arg(long)]
+    pub known_rotation: bool,
+    /// How the hypothesis probabilities learn: the paper's REINFORCE, or every hypothesis
+    /// scored and the exact gradient of the expected cost.
+    #[arg(long, value_enum, default_value = "reinforce")]
+    pub hypothesis_gradient: HypothesisGradient,
+    /// Weight of the translation prior (unknown translation): the batch mean of the
+    /// predicted offsets is pulled to zero.
+    #[arg(long, default_value_t = 0.0)]
+    pub translation_prior: f32,
+    /// Weight the priors relative to the observation's cost scale (1/16 with masks).
+    #[arg(long)]
+    pub scale_priors: bool,
 }
 
 fn parse_range(s: &str) -> Result<(f32, f32), String> {
@@ -98,6 +113,10 @@ impl Args {
             seed: self.seed,
             iters: self.iters,
             checkpoint_every: self.checkpoint_every,
+            known_rotation: self.known_rotation,
+            hypothesis_gradient: self.hypothesis_gradient,
+            translation_prior_weight: self.translation_prior,
+            scale_priors: self.scale_priors,
             ..TrainConfig::new(self.supervision, self.obs)
         }
     }

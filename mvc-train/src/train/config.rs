@@ -43,6 +43,18 @@ pub enum ObsKind {
     Mask,
 }
 
+/// How the hypothesis probabilities learn (SPEC section 5).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum HypothesisGradient {
+    /// The paper's: REINFORCE on the sampled hypothesis, `(cost - baseline) / p_chosen`.
+    #[default]
+    Reinforce,
+    /// Every hypothesis scored each step (on a quarter of the rays) and the exact gradient of
+    /// the expected cost `sum_k p_k c_k` ([`crate::train::scoring`]).
+    Exact,
+}
+
 /// Network sizes by name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -96,6 +108,24 @@ pub struct TrainConfig {
     pub iters: usize,
     /// Write a checkpoint every this many iterations (and at the end).
     pub checkpoint_every: usize,
+    /// A control experiment of the unknown-translation setting: the rotation is the true one
+    /// and only the translation is predicted (and learned from the consistency loss).
+    #[serde(default)]
+    pub known_rotation: bool,
+    /// How the hypothesis probabilities learn.
+    #[serde(default)]
+    pub hypothesis_gradient: HypothesisGradient,
+    /// Weight of the translation prior (unknown translation only): the squared batch mean of
+    /// the predicted offsets from `(0, 0, DEFAULT_DISTANCE)`, which the data's offsets have
+    /// zero on average. It pins what the consistency loss leaves free: the shape's height in
+    /// its grid against the cameras' heights, and its size against their distance.
+    #[serde(default)]
+    pub translation_prior_weight: f32,
+    /// Whether the priors' weights are relative to the observation's cost scale: a silhouette
+    /// error costs `background_depth - DEFAULT_DISTANCE` (16) with depth and 1 with a mask, so
+    /// with masks the priors are weighted 1/16 as much ([`TrainConfig::prior_scale`]).
+    #[serde(default)]
+    pub scale_priors: bool,
 }
 
 impl TrainConfig {
@@ -122,6 +152,10 @@ impl TrainConfig {
             seed: 0,
             iters: 10_000,
             checkpoint_every: 1000,
+            known_rotation: false,
+            hypothesis_gradient: HypothesisGradient::Reinforce,
+            translation_prior_weight: 0.0,
+            scale_priors: false,
         }
     }
 
@@ -134,6 +168,17 @@ impl TrainConfig {
         NetConfig {
             predict_translation: self.supervision.predicts_translation(),
             ..base
+        }
+    }
+
+    /// The factor of both priors' weights: 1, or with [`TrainConfig::scale_priors`] the mask
+    /// cost's scale relative to depth's, `1 / (background_depth - DEFAULT_DISTANCE)`.
+    pub fn prior_scale(&self) -> f32 {
+        match (self.scale_priors, self.obs) {
+            (true, ObsKind::Mask) => {
+                1.0 / (self.background_depth - mvc_infer::geometry::DEFAULT_DISTANCE).max(1.0)
+            }
+            _ => 1.0,
         }
     }
 

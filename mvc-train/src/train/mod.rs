@@ -6,5 +6,6 @@ pub mod hypotheses;
 pub mod prior;
 pub mod rng;
 pub mod run;
+pub mod scoring;
 pub mod trainer;
 pub mod views;

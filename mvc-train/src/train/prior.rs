@@ -2,8 +2,12 @@
 //! uniform in [0, 360), elevation uniform in a configurable range) and the random sign flips
 //! that teach the discriminator that `q` and `-q` are one rotation.
 
+use anyhow::{Context, Result};
 use mvc_infer::geometry::Quat;
 use rand::{Rng, RngExt};
+
+use crate::nets::{Discriminator, softplus};
+use crate::optim::Adam;
 
 /// A rotation from the prior: azimuth uniform in `[0, 2 pi)`, elevation uniform in
 /// `[el_min, el_max]` (degrees), as the camera quaternion `[w, x, y, z]`.
@@ -20,6 +24,57 @@ pub fn random_sign(q: &mut [f32; 4], rng: &mut impl Rng) -> f32 {
     let s = if rng.random::<bool>() { 1.0 } else { -1.0 };
     q.iter_mut().for_each(|v| *v *= s);
     s
+}
+
+/// The logistic function.
+pub fn sigmoid(z: f32) -> f32 {
+    1.0 / (1.0 + (-z).exp())
+}
+
+/// One discriminator update: as many prior samples (each with a random sign) as there are
+/// `fakes` (`(n, 4)` quaternions, signs already randomised), the loss
+/// `mean softplus(-z_real) + mean softplus(z_fake)` (binary cross-entropy, real = 1), one Adam
+/// step. Returns the loss before the step (`2 ln 2` for a discriminator that cannot tell).
+///
+/// # Errors
+/// If `fakes` is not whole quaternions or the update fails (a non-finite gradient).
+pub fn discriminator_step(
+    disc: &mut Discriminator,
+    opt: &mut Adam,
+    fakes: &[f32],
+    elevation_deg: (f32, f32),
+    rng: &mut impl Rng,
+) -> Result<f32> {
+    let n = fakes.len() / 4;
+    disc.weights_mut().zero_grad();
+    let mut both = Vec::with_capacity(8 * n);
+    for _ in 0..n {
+        let mut q = sample_prior(elevation_deg, rng);
+        random_sign(&mut q, rng);
+        both.extend_from_slice(&q);
+    }
+    both.extend_from_slice(fakes);
+    let z = disc.forward(&both)?.to_vec();
+    let inv = 1.0 / n.max(1) as f32;
+    let mut loss = 0.0;
+    let dz: Vec<f32> = z
+        .iter()
+        .enumerate()
+        .map(|(i, &z)| {
+            if i < n {
+                loss += softplus(-z) * inv;
+                (sigmoid(z) - 1.0) * inv
+            } else {
+                loss += softplus(z) * inv;
+                sigmoid(z) * inv
+            }
+        })
+        .collect();
+    disc.backward(&dz)?;
+    let (p, g) = disc.weights_mut().params_and_grads();
+    opt.step(p, g).context("discriminator update")?;
+    disc.weights_mut().zero_grad();
+    Ok(loss)
 }
 
 #[cfg(test)]
@@ -44,5 +99,32 @@ mod tests {
             "{lo} {hi}"
         );
         assert!(az_hi > 359.0);
+    }
+
+    /// The discriminator alone must tell a collapsed pose distribution (four narrow azimuth
+    /// bands, one elevation) from the prior: its loss has to fall well below `2 ln 2`.
+    #[test]
+    fn discriminator_separates_a_banded_distribution_from_the_prior() {
+        let mut rng = crate::train::rng::seeded(1);
+        let mut d = Discriminator::new(3);
+        let mut opt = Adam::with_lr(d.weights().len(), 1e-3);
+        let mut last = Vec::new();
+        for it in 0..3000 {
+            let mut fakes = Vec::new();
+            for _ in 0..24 {
+                let band = (rng.random::<f32>() * 4.0).floor() * 90.0 + 20.0;
+                let a = (band + 10.0 * (rng.random::<f32>() - 0.5)).to_radians();
+                let mut q = Quat::from_azimuth_elevation(a, 10f32.to_radians()).to_array();
+                random_sign(&mut q, &mut rng);
+                fakes.extend_from_slice(&q);
+            }
+            let loss =
+                discriminator_step(&mut d, &mut opt, &fakes, (-20.0, 40.0), &mut rng).unwrap();
+            if it >= 2500 {
+                last.push(loss);
+            }
+        }
+        let mean = last.iter().sum::<f32>() / last.len() as f32;
+        assert!(mean < 0.7, "discriminator loss {mean} (2 ln 2 = 1.386)");
     }
 }

@@ -26,10 +26,11 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::batch::{self, Batch, TrainSet};
-use super::config::{ObsKind, Supervision, TrainConfig};
+use super::config::{HypothesisGradient, ObsKind, Supervision, TrainConfig};
 use super::hypotheses::{self, Baseline};
-use super::prior;
+use super::prior::{self, sigmoid};
 use super::rng::{self, RngState};
+use super::scoring::{self, Candidates};
 use super::views::{self, ShapeViews};
 use crate::checkpoint::{Checkpoint, Tensor};
 use crate::nets::{Discriminator, PoseGrad, PoseNet, ShapeNet, softplus};
@@ -357,8 +358,15 @@ impl Trainer {
                     Some(t) => Vec3::new(t[3 * j], t[3 * j + 1], t[3 * j + 2]),
                     None => Vec3::new(0.0, 0.0, DEFAULT_DISTANCE),
                 };
+                let rotation = if cfg.known_rotation {
+                    view.true_pose
+                        .ok_or_else(|| anyhow!("--known-rotation: a view has no true pose"))?
+                        .rotation
+                } else {
+                    Quat::from_azimuth_elevation(az[j * k + c], el[j * k + c])
+                };
                 Pose {
-                    rotation: Quat::from_azimuth_elevation(az[j * k + c], el[j * k + c]),
+                    rotation,
                     translation,
                 }
             };
@@ -406,6 +414,42 @@ impl Trainer {
             }
         }
         // `losses` and `pose_grads` follow `batch.views`, which is grouped by slot in order.
+        let exact =
+            cfg.hypothesis_gradient == HypothesisGradient::Exact && !gt && !cfg.known_rotation;
+        let hypothesis_costs = if exact {
+            let candidates: Vec<Candidates<'_>> = (0..j_total)
+                .map(|j| {
+                    let (slot, v) = batch.views[j];
+                    let view = &set.instances[batch.shapes[slot].0].views[v];
+                    Candidates {
+                        occupancy: &occ[slot * g3..(slot + 1) * g3],
+                        intrinsics: view.intrinsics,
+                        observation: match set.obs {
+                            ObsKind::Depth => {
+                                Observation::Depth(view.depth.as_deref().unwrap_or(&[]))
+                            }
+                            ObsKind::Mask => Observation::Mask(&view.mask),
+                        },
+                        poses: (0..k)
+                            .map(|h| Pose {
+                                rotation: Quat::from_azimuth_elevation(
+                                    az[j * k + h],
+                                    el[j * k + h],
+                                ),
+                                translation: poses[j].translation,
+                            })
+                            .collect(),
+                    }
+                })
+                .collect();
+            Some(scoring::score(
+                &candidates,
+                self.shape.config().grid_size(),
+                &settings,
+            )?)
+        } else {
+            None
+        };
         self.shape.backward(&d_occ)?;
         let consistency = losses.iter().sum::<f32>() * scale;
 
@@ -438,9 +482,11 @@ impl Trainer {
         } else {
             for j in 0..j_total {
                 let c = j * k + chosen[j];
-                let (da, de) = pose_grads[j].azimuth_elevation(az[c], el[c]);
-                d_az[c] += da * scale;
-                d_el[c] += de * scale;
+                if !cfg.known_rotation {
+                    let (da, de) = pose_grads[j].azimuth_elevation(az[c], el[c]);
+                    d_az[c] += da * scale;
+                    d_el[c] += de * scale;
+                }
                 if let Some(dt) = d_trans.as_mut() {
                     let g = pose_grads[j].translation.to_array();
                     dt[3 * j..3 * j + 3]
@@ -449,7 +495,18 @@ impl Trainer {
                         .for_each(|(d, g)| *d = g * scale);
                 }
             }
-            let prior_on = cfg.prior_active(self.iteration);
+            let prior_on = cfg.prior_active(self.iteration) && !cfg.known_rotation;
+            let prior_w = cfg.prior_weight * cfg.prior_scale();
+            if let (Some(dt), Some(t)) = (d_trans.as_mut(), trans.as_ref()) {
+                stats.total +=
+                    translation_prior(t, cfg.translation_prior_weight * cfg.prior_scale(), dt);
+            }
+            // Exact mode: the generator cost of every hypothesis, with the discriminator as
+            // it is before this step's update (as the chosen ones' below).
+            let generator_costs = match (&hypothesis_costs, prior_on) {
+                (Some(_), true) => Some(self.generator_costs(&az, &el)?),
+                _ => None,
+            };
             let mut rewards = losses.clone();
             if prior_on {
                 let fakes: Vec<[f32; 4]> = (0..j_total)
@@ -458,25 +515,29 @@ impl Trainer {
                             .to_array()
                     })
                     .collect();
-                let (generator, disc) =
-                    self.prior_step(&fakes, &az, &el, &chosen, k, scale, &mut d_az, &mut d_el)?;
+                let (generator, disc) = self.prior_step(
+                    &fakes, &az, &el, &chosen, k, scale, prior_w, &mut d_az, &mut d_el,
+                )?;
                 for (r, g) in rewards.iter_mut().zip(&generator) {
-                    *r += cfg.prior_weight * g;
+                    *r += prior_w * g;
                 }
                 stats.prior = generator.iter().sum::<f32>() * scale;
                 stats.discriminator = disc;
             }
-            stats.total = consistency
-                + if prior_on {
-                    cfg.prior_weight * stats.prior
-                } else {
-                    0.0
-                };
-            // REINFORCE on the chosen hypotheses' probabilities.
-            let advantages = self.baseline.advantages(&rewards);
-            for j in 0..j_total {
-                let c = j * k + chosen[j];
-                d_prob[c] = advantages[j] / probs[c].max(1e-20) * scale;
+            stats.total += consistency + if prior_on { prior_w * stats.prior } else { 0.0 };
+            if let Some(costs) = &hypothesis_costs {
+                // The exact gradient of the expected cost: d/dp_k sum_k p_k c_k = c_k.
+                for (i, (d, c)) in d_prob.iter_mut().zip(costs).enumerate() {
+                    let g = generator_costs.as_ref().map_or(0.0, |g| prior_w * g[i]);
+                    *d = (c + g) * scale;
+                }
+            } else if !cfg.known_rotation {
+                // REINFORCE on the chosen hypotheses' probabilities.
+                let advantages = self.baseline.advantages(&rewards);
+                for j in 0..j_total {
+                    let c = j * k + chosen[j];
+                    d_prob[c] = advantages[j] / probs[c].max(1e-20) * scale;
+                }
             }
         }
         self.pose.backward(PoseGrad {
@@ -541,11 +602,11 @@ impl Trainer {
         chosen: &[usize],
         k: usize,
         scale: f32,
+        w: f32,
         d_az: &mut [f32],
         d_el: &mut [f32],
     ) -> Result<(Vec<f32>, f32)> {
         let n = fakes.len();
-        let w = self.config.prior_weight;
         let mut flipped = Vec::with_capacity(4 * n);
         let mut signs = Vec::with_capacity(n);
         for q in fakes {
@@ -568,35 +629,29 @@ impl Trainer {
             }
         }
         // Discriminator: real prior samples against the (fixed) chosen rotations.
-        self.disc.weights_mut().zero_grad();
-        let mut both = Vec::with_capacity(8 * n);
-        for _ in 0..n {
-            let mut q = prior::sample_prior(self.config.prior_elevation_deg, &mut self.rng);
-            prior::random_sign(&mut q, &mut self.rng);
-            both.extend_from_slice(&q);
-        }
-        both.extend_from_slice(&flipped);
-        let z = self.disc.forward(&both)?.to_vec();
-        let inv = 1.0 / n as f32;
-        let mut loss = 0.0;
-        let dz: Vec<f32> = z
-            .iter()
-            .enumerate()
-            .map(|(i, &z)| {
-                if i < n {
-                    loss += softplus(-z) * inv;
-                    (sigmoid(z) - 1.0) * inv
-                } else {
-                    loss += softplus(z) * inv;
-                    sigmoid(z) * inv
-                }
-            })
-            .collect();
-        self.disc.backward(&dz)?;
-        let (p, g) = self.disc.weights_mut().params_and_grads();
-        self.disc_opt.step(p, g).context("discriminator update")?;
-        self.disc.weights_mut().zero_grad();
+        let loss = prior::discriminator_step(
+            &mut self.disc,
+            &mut self.disc_opt,
+            &flipped,
+            self.config.prior_elevation_deg,
+            &mut self.rng,
+        )?;
         Ok((generator, loss))
+    }
+
+    /// The generator cost `-log D(q)` of every hypothesis (`(images, K)`, as `az` and `el`),
+    /// averaged over `q` and `-q` (the discriminator is trained on random signs).
+    fn generator_costs(&mut self, az: &[f32], el: &[f32]) -> Result<Vec<f32>> {
+        let mut qs = Vec::with_capacity(8 * az.len());
+        for (&a, &e) in az.iter().zip(el) {
+            let q = Quat::from_azimuth_elevation(a, e).to_array();
+            qs.extend_from_slice(&q);
+            qs.extend(q.iter().map(|v| -v));
+        }
+        let z = self.disc.forward(&qs)?;
+        Ok(z.chunks_exact(2)
+            .map(|p| 0.5 * (softplus(-p[0]) + softplus(-p[1])))
+            .collect())
     }
 
     /// The full state as a checkpoint.
@@ -688,6 +743,58 @@ impl Trainer {
     }
 }
 
-fn sigmoid(z: f32) -> f32 {
-    1.0 / (1.0 + (-z).exp())
+/// The translation prior: `w |mean_j (t_j - t0)|^2` over the batch's predicted translations
+/// `t` (`(images, 3)`), `t0 = (0, 0, DEFAULT_DISTANCE)`; adds its gradient to `d_trans` and
+/// returns its value.
+fn translation_prior(t: &[f32], w: f32, d_trans: &mut [f32]) -> f32 {
+    let n = t.len() / 3;
+    if w == 0.0 || n == 0 {
+        return 0.0;
+    }
+    let mut mean = [0.0f32; 3];
+    for row in t.chunks_exact(3) {
+        for a in 0..3 {
+            let base = if a == 2 { DEFAULT_DISTANCE } else { 0.0 };
+            mean[a] += (row[a] - base) / n as f32;
+        }
+    }
+    for row in d_trans.chunks_exact_mut(3) {
+        for a in 0..3 {
+            row[a] += w * 2.0 * mean[a] / n as f32;
+        }
+    }
+    w * mean.iter().map(|m| m * m).sum::<f32>()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The translation prior's gradient against central differences of its value.
+    #[test]
+    fn translation_prior_gradient_matches_finite_differences() {
+        let t: Vec<f32> = (0..12)
+            .map(|i| {
+                let base = if i % 3 == 2 { DEFAULT_DISTANCE } else { 0.0 };
+                base + 0.03 * ((i * 5 % 7) as f32 - 3.0)
+            })
+            .collect();
+        let mut g = vec![0.0; 12];
+        let v = translation_prior(&t, 2.0, &mut g);
+        assert!(v > 0.0);
+        for i in 0..12 {
+            let h = 1e-3;
+            let (mut a, mut b) = (t.clone(), t.clone());
+            a[i] += h;
+            b[i] -= h;
+            let mut scratch = vec![0.0; 12];
+            let fd = (translation_prior(&a, 2.0, &mut scratch)
+                - translation_prior(&b, 2.0, &mut scratch))
+                / (2.0 * h);
+            assert!((fd - g[i]).abs() < 1e-3, "{i}: {fd} vs {}", g[i]);
+        }
+        // Offsets that average to zero cost nothing.
+        let centred = [0.1, -0.1, 4.05, -0.1, 0.1, 3.95];
+        assert!(translation_prior(&centred, 1.0, &mut [0.0; 6]).abs() < 1e-10);
+    }
 }

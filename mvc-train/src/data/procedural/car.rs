@@ -78,40 +78,48 @@ pub fn build(rng: &mut Rng) -> Mesh {
     let head = m.add_part([0.95, 0.93, 0.75]);
     let tail = m.add_part([0.8, 0.08, 0.06]);
 
-    // Style: (length, width, clearance, beltline, roof, hood length, rear deck length).
+    // Style: (clearance, beltline, roof, hood length, rear deck length). Real cars are not
+    // front/back symmetric, and neither are these: the hood is longer than the rear deck, so the
+    // cabin sits rearward, and the body is a wedge (the nose drops, the tail stays high). A
+    // half turn about the vertical axis therefore changes the shape (and its depth), which is
+    // what lets multi-view consistency tell the front from the back (docs/RESULTS.md).
     let style = index(rng, 6);
-    let (hl, hw) = (1.0, uniform(rng, 0.37, 0.47));
+    let (hl, hw) = (1.0, uniform(rng, 0.33, 0.5));
     let (clear, belt, roof_h, hood, deck) = match style {
-        0 => (0.1, 0.45, 0.7, 0.55, 0.45),   // sedan
-        1 => (0.1, 0.45, 0.72, 0.5, 0.12),   // hatchback
-        2 => (0.18, 0.58, 0.88, 0.45, 0.1),  // SUV
-        3 => (0.18, 0.55, 0.86, 0.5, 0.85),  // pickup (long bed)
-        4 => (0.07, 0.34, 0.54, 0.75, 0.35), // sports car
-        _ => (0.12, 0.55, 0.98, 0.25, 0.05), // van
+        0 => (0.1, 0.45, 0.7, 0.7, 0.3),     // sedan
+        1 => (0.1, 0.45, 0.74, 0.62, 0.1),   // hatchback
+        2 => (0.18, 0.6, 0.92, 0.52, 0.08),  // SUV
+        3 => (0.18, 0.55, 0.86, 0.58, 0.8),  // pickup (long bed)
+        4 => (0.07, 0.34, 0.54, 0.86, 0.2),  // sports car
+        _ => (0.12, 0.55, 0.98, 0.32, 0.04), // van
     };
     let j = |rng: &mut Rng, v: f32, f: f32| v * uniform(rng, 1.0 - f, 1.0 + f);
     let clear = j(rng, clear, 0.2);
-    let belt = j(rng, belt, 0.1);
-    let roof_h = j(rng, roof_h, 0.07);
-    let hood = j(rng, hood, 0.15).min(0.9);
+    let belt = j(rng, belt, 0.12);
+    let roof_h = j(rng, roof_h, 0.1);
+    let hood = j(rng, hood, 0.12).min(0.95);
     let deck = j(rng, deck, 0.25).min(0.9);
-    let nose_drop = uniform(rng, 0.05, 0.15);
+    let nose_drop = uniform(rng, 0.12, 0.24);
     let wheel_r = uniform(rng, 0.16, 0.21) * if style == 2 || style == 3 { 1.2 } else { 1.0 };
     let wheel_w = uniform(rng, 0.1, 0.16);
 
     // Body: the side profile's top line, rounded at both ends.
+    let nose_top = (belt - nose_drop * 1.3).max(clear + 0.14);
     let top_knots = [
-        (-hl, belt - nose_drop * 0.6),
-        (-hl + 0.08, belt - 0.02),
-        (hl - 0.25, belt),
-        (hl, belt - nose_drop),
+        (-hl, belt - 0.04),
+        (-hl + 0.08, belt),
+        (hl - hood, belt - 0.02),
+        (hl - 0.1, (belt - nose_drop * 0.8).max(nose_top)),
+        (hl, nose_top),
     ];
     let n = 18;
     let zs: Vec<f32> = (0..=n)
         .map(|i| -hl + 2.0 * hl * i as f32 / n as f32)
         .collect();
+    // The nose is rounded over a longer stretch than the tail.
     let end_round = |z: f32| {
-        let e = ((hl - z.abs()) / 0.12).clamp(0.0, 1.0);
+        let r = if z > 0.0 { 0.3 } else { 0.1 };
+        let e = ((hl - z.abs()) / r).clamp(0.0, 1.0);
         0.55 + 0.45 * (e * (2.0 - e)).sqrt()
     };
     let squareness = uniform(rng, 4.0, 9.0);
@@ -248,20 +256,20 @@ pub fn build(rng: &mut Rng) -> Mesh {
 
     // Lights: a pair at each end.
     let lw = hw * uniform(rng, 0.15, 0.3);
-    let ly = belt - nose_drop * 0.5 - 0.06;
+    let (head_y, tail_y) = (nose_top - 0.06, belt - 0.1);
     for s in [-1.0, 1.0] {
         let x = s * hw * 0.6;
         aabb(
             &mut m,
             head,
-            Vec3::new(x - lw, ly - 0.035, hl - 0.09),
-            Vec3::new(x + lw, ly + 0.035, hl - 0.02),
+            Vec3::new(x - lw, head_y - 0.035, hl - 0.09),
+            Vec3::new(x + lw, head_y + 0.035, hl - 0.02),
         );
         aabb(
             &mut m,
             tail,
-            Vec3::new(x - lw, ly - 0.03, -hl + 0.02),
-            Vec3::new(x + lw, ly + 0.04, -hl + 0.09),
+            Vec3::new(x - lw, tail_y - 0.03, -hl + 0.02),
+            Vec3::new(x + lw, tail_y + 0.04, -hl + 0.09),
         );
     }
 
