@@ -230,3 +230,38 @@ fn the_command_line_makes_and_previews_datasets() {
     ]);
     assert!(!ok && stderr.contains("dataset.json"), "{stderr}");
 }
+
+/// IoU of a `G^3` voxel grid (`[z][y][x]`) with itself turned by 180 degrees about the
+/// vertical axis (x -> -x, z -> -z).
+fn half_turn_iou(v: &[f32], g: usize) -> f32 {
+    let (mut inter, mut union) = (0usize, 0usize);
+    for z in 0..g {
+        for y in 0..g {
+            for x in 0..g {
+                let a = v[(z * g + y) * g + x] > 0.5;
+                let b = v[((g - 1 - z) * g + y) * g + (g - 1 - x)] > 0.5;
+                inter += usize::from(a && b);
+                union += usize::from(a || b);
+            }
+        }
+    }
+    inter as f32 / union.max(1) as f32
+}
+
+/// Multi-view consistency can only tell a car's front from its back if the car's shape says
+/// which is which: the procedural cars must not be near-symmetric under a half turn about the
+/// vertical axis (the generator's first cars overlapped their half turns with IoU 0.80 on
+/// average, and 40% of the demo's test images were predicted as front/back flips).
+#[test]
+fn cars_are_front_back_asymmetric() {
+    let data = synth::dataset(&small(Category::Car, 40, 11)).unwrap();
+    let g = data.meta.grid_size;
+    let ious: Vec<f32> = data
+        .instances
+        .iter()
+        .map(|i| half_turn_iou(i.voxels.as_ref().unwrap(), g))
+        .collect();
+    let mean = ious.iter().sum::<f32>() / ious.len() as f32;
+    println!("mean half-turn self-IoU of 40 cars: {mean:.3}");
+    assert!(mean < 0.74, "cars are too symmetric front to back: {mean:.3}");
+}
