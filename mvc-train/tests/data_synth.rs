@@ -263,5 +263,8 @@ fn cars_are_front_back_asymmetric() {
         .collect();
     let mean = ious.iter().sum::<f32>() / ious.len() as f32;
     println!("mean half-turn self-IoU of 40 cars: {mean:.3}");
-    assert!(mean < 0.74, "cars are too symmetric front to back: {mean:.3}");
+    assert!(
+        mean < 0.74,
+        "cars are too symmetric front to back: {mean:.3}"
+    );
 }

@@ -35,7 +35,7 @@ pub struct Args {
     /// Object category.
     #[arg(long, value_enum, default_value = "car")]
     pub category: Category,
-    /// Training iterations (default: 5000, or 300 with --quick).
+    /// Training iterations (default: 6000, or 300 with --quick).
     #[arg(long)]
     pub iters: Option<usize>,
     /// Instances of the benchmark (default: 600, or 80 with --quick).
@@ -74,7 +74,7 @@ pub fn run(args: &Args) -> Result<()> {
     } else {
         (
             args.instances.unwrap_or(600),
-            args.iters.unwrap_or(5000),
+            args.iters.unwrap_or(6000),
             NetSize::Paper,
         )
     };

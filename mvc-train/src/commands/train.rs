@@ -73,16 +73,21 @@ pub struct Args {
     #[arg(long)]
     pub known_rotation: bool,
     /// How the hypothesis probabilities learn: the paper's REINFORCE, or every hypothesis
-    /// scored and the exact gradient of the expected cost.
-    #[arg(long, value_enum, default_value = "reinforce")]
-    pub hypothesis_gradient: HypothesisGradient,
+    /// scored and the exact gradient of the expected cost (default: exact with depth,
+    /// REINFORCE with masks; docs/TRAINING.md says why).
+    #[arg(long, value_enum)]
+    pub hypothesis_gradient: Option<HypothesisGradient>,
     /// Weight of the translation prior (unknown translation): the batch mean of the
     /// predicted offsets is pulled to zero.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = crate::train::config::DEFAULT_TRANSLATION_PRIOR)]
     pub translation_prior: f32,
     /// Weight the priors relative to the observation's cost scale (1/16 with masks).
-    #[arg(long)]
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub scale_priors: bool,
+    /// The learning rate at the last iteration as a fraction of --lr (a cosine decay; 1 keeps
+    /// it constant).
+    #[arg(long, default_value_t = crate::train::config::DEFAULT_LR_FINAL)]
+    pub lr_final: f32,
 }
 
 fn parse_range(s: &str) -> Result<(f32, f32), String> {
@@ -114,9 +119,12 @@ impl Args {
             iters: self.iters,
             checkpoint_every: self.checkpoint_every,
             known_rotation: self.known_rotation,
-            hypothesis_gradient: self.hypothesis_gradient,
             translation_prior_weight: self.translation_prior,
             scale_priors: self.scale_priors,
+            lr_final: self.lr_final,
+            hypothesis_gradient: self
+                .hypothesis_gradient
+                .unwrap_or_else(|| HypothesisGradient::default_for(self.obs)),
             ..TrainConfig::new(self.supervision, self.obs)
         }
     }

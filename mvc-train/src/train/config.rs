@@ -55,6 +55,25 @@ pub enum HypothesisGradient {
     Exact,
 }
 
+impl HypothesisGradient {
+    /// The default for an observation kind: exact scoring with depth, REINFORCE with masks.
+    /// Measured (docs/RESULTS.md, "What we learned"): on cars with depth, exact scoring took
+    /// Acc_pi/6 from 0.57 to 0.96; on airplane masks it learned consistent poses but shapes
+    /// whose nose and tail the evaluation's shape alignment confuses (Acc_pi/6 0.12-0.16
+    /// against REINFORCE's 0.40-0.54).
+    pub fn default_for(obs: ObsKind) -> HypothesisGradient {
+        match obs {
+            ObsKind::Depth => HypothesisGradient::Exact,
+            ObsKind::Mask => HypothesisGradient::Reinforce,
+        }
+    }
+}
+
+/// The default weight of the translation prior ([`TrainConfig::translation_prior_weight`]).
+pub const DEFAULT_TRANSLATION_PRIOR: f32 = 1.0;
+/// The default final learning-rate fraction ([`TrainConfig::lr_final`]).
+pub const DEFAULT_LR_FINAL: f32 = 0.05;
+
 /// Network sizes by name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -126,6 +145,14 @@ pub struct TrainConfig {
     /// with masks the priors are weighted 1/16 as much ([`TrainConfig::prior_scale`]).
     #[serde(default)]
     pub scale_priors: bool,
+    /// The networks' learning rate at the last iteration as a fraction of `lr`: a cosine decay
+    /// from `lr` over the run (1 keeps it constant, the paper's schedule).
+    #[serde(default = "one")]
+    pub lr_final: f32,
+}
+
+fn one() -> f32 {
+    1.0
 }
 
 impl TrainConfig {
@@ -153,9 +180,10 @@ impl TrainConfig {
             iters: 10_000,
             checkpoint_every: 1000,
             known_rotation: false,
-            hypothesis_gradient: HypothesisGradient::Reinforce,
-            translation_prior_weight: 0.0,
-            scale_priors: false,
+            hypothesis_gradient: HypothesisGradient::default_for(obs),
+            translation_prior_weight: DEFAULT_TRANSLATION_PRIOR,
+            scale_priors: true,
+            lr_final: DEFAULT_LR_FINAL,
         }
     }
 
@@ -180,6 +208,18 @@ impl TrainConfig {
             }
             _ => 1.0,
         }
+    }
+
+    /// The networks' learning rate at iteration `it`: `lr` decayed by a half cosine to
+    /// `lr * lr_final` at the last iteration.
+    pub fn lr_at(&self, it: usize) -> f32 {
+        if self.lr_final == 1.0 || self.iters <= 1 {
+            return self.lr;
+        }
+        let f = (it.min(self.iters - 1) as f64 / (self.iters - 1) as f64) * core::f64::consts::PI;
+        let c = 0.5 * (1.0 + f.cos());
+        (f64::from(self.lr) * (f64::from(self.lr_final) + (1.0 - f64::from(self.lr_final)) * c))
+            as f32
     }
 
     /// Whether the prior is active at iteration `it`.

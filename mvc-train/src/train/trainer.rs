@@ -212,6 +212,9 @@ impl Trainer {
                 bail!("non-finite {name} loss ({v}) at iteration {it}");
             }
         }
+        let lr = self.config.lr_at(it);
+        self.shape_opt.lr = lr;
+        self.pose_opt.lr = lr;
         let (p, g) = self.shape.weights_mut().params_and_grads();
         self.shape_opt
             .step(p, g)
