@@ -12,7 +12,6 @@ use std::path::{Path, PathBuf};
 use std::{env, fs};
 
 use mvc_infer::model::{Model, Net, Precision};
-use mvc_selftest::run::refine_len;
 use mvc_selftest::vectors;
 
 fn fail(msg: String) -> ! {
@@ -145,11 +144,6 @@ fn main() {
     let _ = writeln!(
         rs,
         "/// The int8 arena, i16 values.\npub const ARENA_I16: usize = {arena};"
-    );
-    let floats = if fpu { refine_len(c) } else { 0 };
-    let _ = writeln!(
-        rs,
-        "/// Refinement floats (0 without an FPU).\npub const REFINE_F32: usize = {floats};"
     );
     if microbit {
         let (occ_path, occ) = read(&dir, vectors::OCCUPANCY);

@@ -90,8 +90,7 @@ fuzz_target!(|data: &[u8]| {
     let mask_q: Vec<u8> = obs_bytes[..k.pixels()].to_vec();
     let depth: Vec<f32> = depth_q.iter().map(|&d| f32::from(d) / 1000.0).collect();
     let mask: Vec<f32> = mask_q.iter().map(|&m| f32::from(m) / 255.0).collect();
-    let mut buf = vec![0.0f32; mf.config().depth_count];
-    let Ok(settings) = mf.config().ray_settings(&mut buf) else {
+    let Ok(settings) = mf.config().ray_settings() else {
         return;
     };
     let Ok(grid) = Grid::new(&occ, g) else { return };
@@ -106,18 +105,19 @@ fuzz_target!(|data: &[u8]| {
         observation,
     };
     let _ = mvc_infer::consistency::loss(&grid, &view, &settings);
+    let obs = if mode & 2 == 0 {
+        FixedObservation::Depth(&depth_q)
+    } else {
+        FixedObservation::Mask(&mask_q)
+    };
     if let Ok(fv) = FixedView::new(&k, &pose, &settings) {
-        let obs = if mode & 2 == 0 {
-            FixedObservation::Depth(&depth_q)
-        } else {
-            FixedObservation::Mask(&mask_q)
-        };
         let _ = consistency_fixed::loss(&occ_q, g, &fv, obs);
     }
-    let mut scratch = vec![0.0f32; g * g * g];
+    let _ = consistency_fixed::score(mf.config(), &occ_q, &pose, obs);
     let opts = RefineSettings {
         steps: usize::from(mode >> 2 & 1),
         ..RefineSettings::default()
     };
-    let _ = refine::refine(&grid, &view, &settings, &opts, &mut scratch);
+    let _ = refine::refine(&grid, &view, &settings, &opts);
+    let _ = refine::refine_model(mf.config(), &occ_q, pose, obs, &opts);
 });

@@ -79,6 +79,17 @@ impl NetConfig {
         ..NetConfig::PAPER
     };
 
+    /// The smallest network of the family (32x32 images, 2 channels per layer, 2
+    /// hypotheses): fuzzing, tests and the micro:bit firmware.
+    pub const TINY: NetConfig = NetConfig {
+        image_size: 32,
+        encoder_channels: [2, 2, 2, 2, 2],
+        feature_sizes: [4, 4],
+        decoder_channels: [2, 2, 2, 2, 2],
+        hypotheses: 2,
+        ..NetConfig::PAPER
+    };
+
     /// The occupancy grid's side: `DECODER_START * 2^DECODER_UPSAMPLES` (32).
     pub const fn grid_size(&self) -> usize {
         DECODER_START << DECODER_UPSAMPLES

@@ -37,9 +37,10 @@
 //! references and write only into caller buffers, so views can be evaluated from several threads
 //! at once (one gradient buffer per thread).
 
+use crate::consistency_fixed::{DEPTH_SCALE, FixedObservation};
 use crate::error::{Error, Input, check_finite, check_len};
 use crate::geometry::{Intrinsics, Mat3, Pose, Vec3};
-use crate::grid::{Grid, corner_weights, interpolate};
+use crate::grid::{Grid, Voxel, corner_weights, interpolate};
 
 /// The largest number of depth samples per ray (the per-ray sweep keeps a 44-byte record per
 /// sample on the stack: 5.5 KiB).
@@ -54,10 +55,54 @@ pub const DEFAULT_BACKGROUND_DEPTH: f32 = 20.0;
 pub const DEFAULT_BACKGROUND_WEIGHT: f32 = 0.2;
 
 /// A validated list of depth samples: non-empty, finite, strictly increasing, at most
-/// [`MAX_DEPTH_SAMPLES`] long.
+/// [`MAX_DEPTH_SAMPLES`] long; borrowed from the caller ([`DepthSamples::new`],
+/// [`DepthSamples::linspace`]) or held inline ([`DepthSamples::evenly_spaced`], what a
+/// model's config gives: no buffer to size).
 #[derive(Clone, Copy, Debug)]
 pub struct DepthSamples<'a> {
-    depths: &'a [f32],
+    depths: Depths<'a>,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Depths<'a> {
+    Borrowed(&'a [f32]),
+    Inline {
+        values: [f32; MAX_DEPTH_SAMPLES],
+        len: usize,
+    },
+}
+
+/// Fills `out` with depths evenly spaced from `near` to `far`, both included.
+fn fill_evenly(near: f32, far: f32, out: &mut [f32]) {
+    let n = out.len();
+    let step = if n > 1 {
+        (far - near) / (n - 1) as f32
+    } else {
+        0.0
+    };
+    for (i, d) in out.iter_mut().enumerate() {
+        *d = near + step * i as f32;
+    }
+    if let (true, Some(last)) = (n > 1, out.last_mut()) {
+        *last = far;
+    }
+}
+
+/// Checks a list of depths (see [`DepthSamples`]).
+fn check_depths(depths: &[f32]) -> Result<(), Error> {
+    if depths.is_empty() {
+        return Err(Error::EmptyDepthSamples);
+    }
+    if depths.len() > MAX_DEPTH_SAMPLES {
+        return Err(Error::TooManyDepthSamples {
+            count: depths.len(),
+        });
+    }
+    check_finite(depths, Input::DepthSamples)?;
+    if depths.windows(2).any(|w| w[0] >= w[1]) {
+        return Err(Error::UnsortedDepthSamples);
+    }
+    Ok(())
 }
 
 impl<'a> DepthSamples<'a> {
@@ -67,19 +112,10 @@ impl<'a> DepthSamples<'a> {
     /// [`Error::EmptyDepthSamples`], [`Error::NonFinite`], [`Error::UnsortedDepthSamples`] or
     /// [`Error::TooManyDepthSamples`].
     pub fn new(depths: &'a [f32]) -> Result<DepthSamples<'a>, Error> {
-        if depths.is_empty() {
-            return Err(Error::EmptyDepthSamples);
-        }
-        if depths.len() > MAX_DEPTH_SAMPLES {
-            return Err(Error::TooManyDepthSamples {
-                count: depths.len(),
-            });
-        }
-        check_finite(depths, Input::DepthSamples)?;
-        if depths.windows(2).any(|w| w[0] >= w[1]) {
-            return Err(Error::UnsortedDepthSamples);
-        }
-        Ok(DepthSamples { depths })
+        check_depths(depths)?;
+        Ok(DepthSamples {
+            depths: Depths::Borrowed(depths),
+        })
     }
 
     /// Fills `out` with `out.len()` depths evenly spaced from `near` to `far` (both included)
@@ -88,42 +124,82 @@ impl<'a> DepthSamples<'a> {
     /// # Errors
     /// As [`DepthSamples::new`] (e.g. `near >= far` with two or more samples).
     pub fn linspace(near: f32, far: f32, out: &'a mut [f32]) -> Result<DepthSamples<'a>, Error> {
-        let n = out.len();
-        let step = if n > 1 {
-            (far - near) / (n - 1) as f32
-        } else {
-            0.0
-        };
-        for (i, d) in out.iter_mut().enumerate() {
-            *d = near + step * i as f32;
-        }
-        if let (true, Some(last)) = (n > 1, out.last_mut()) {
-            *last = far;
-        }
+        fill_evenly(near, far, out);
         DepthSamples::new(out)
     }
 
     /// The depths.
-    pub fn as_slice(&self) -> &'a [f32] {
-        self.depths
+    pub fn as_slice(&self) -> &[f32] {
+        match &self.depths {
+            Depths::Borrowed(d) => d,
+            Depths::Inline { values, len } => values.get(..*len).unwrap_or(values),
+        }
+    }
+}
+
+impl DepthSamples<'static> {
+    /// `count` depths evenly spaced from `near` to `far` (both included), held inline: the
+    /// same values as [`DepthSamples::linspace`].
+    ///
+    /// # Errors
+    /// As [`DepthSamples::new`].
+    pub fn evenly_spaced(
+        near: f32,
+        far: f32,
+        count: usize,
+    ) -> Result<DepthSamples<'static>, Error> {
+        let mut values = [0.0; MAX_DEPTH_SAMPLES];
+        let out = values
+            .get_mut(..count)
+            .ok_or(Error::TooManyDepthSamples { count })?;
+        fill_evenly(near, far, out);
+        check_depths(out)?;
+        Ok(DepthSamples {
+            depths: Depths::Inline { values, len: count },
+        })
     }
 }
 
 /// An observed image of the view: depth (grid units along the camera z axis, the background
 /// depth where no object is seen) or mask (foreground probability, 1 = object), one value per
-/// pixel in row-major order (`v * width + u`).
+/// pixel in row-major order (`v * width + u`); as floats, or as the integers of
+/// [`FixedObservation`] (`From` converts), which the loss reads as floats pixel by pixel.
 #[derive(Clone, Copy, Debug)]
 pub enum Observation<'a> {
     /// A depth image.
     Depth(&'a [f32]),
     /// A foreground mask (1 = object, 0 = background; soft values allowed).
     Mask(&'a [f32]),
+    /// A depth image in 1/[`DEPTH_SCALE`] of a grid unit (the depth PNGs' unit): `d / 1000`.
+    DepthU16(&'a [u16]),
+    /// A foreground mask as bytes, `255` = object: `m / 255`.
+    MaskU8(&'a [u8]),
+}
+
+impl<'a> From<FixedObservation<'a>> for Observation<'a> {
+    fn from(o: FixedObservation<'a>) -> Observation<'a> {
+        match o {
+            FixedObservation::Depth(d) => Observation::DepthU16(d),
+            FixedObservation::Mask(m) => Observation::MaskU8(m),
+        }
+    }
 }
 
 impl Observation<'_> {
-    fn values(&self) -> &[f32] {
+    /// Values (one per pixel).
+    fn len(&self) -> usize {
         match self {
-            Observation::Depth(v) | Observation::Mask(v) => v,
+            Observation::Depth(v) | Observation::Mask(v) => v.len(),
+            Observation::DepthU16(v) => v.len(),
+            Observation::MaskU8(v) => v.len(),
+        }
+    }
+
+    /// Checks that float values are finite (integers always are).
+    fn check_finite(&self) -> Result<(), Error> {
+        match self {
+            Observation::Depth(v) | Observation::Mask(v) => check_finite(v, Input::Observation),
+            Observation::DepthU16(_) | Observation::MaskU8(_) => Ok(()),
         }
     }
 }
@@ -172,8 +248,8 @@ impl<'a> RaySettings<'a> {
     }
 
     /// The depth samples.
-    pub fn depths(&self) -> &'a [f32] {
-        self.depths.depths
+    pub fn depths(&self) -> &[f32] {
+        self.depths.as_slice()
     }
 
     /// The background depth `d_max`.
@@ -184,6 +260,21 @@ impl<'a> RaySettings<'a> {
     /// The weight of background pixels.
     pub fn background_weight(&self) -> f32 {
         self.background_weight
+    }
+}
+
+impl Default for RaySettings<'static> {
+    /// The project's defaults: [`DEFAULT_DEPTH_SAMPLE_COUNT`] samples over
+    /// [`DEFAULT_DEPTH_RANGE`], background depth 20, background weight 0.2.
+    fn default() -> RaySettings<'static> {
+        let (near, far) = DEFAULT_DEPTH_RANGE;
+        match DepthSamples::evenly_spaced(near, far, DEFAULT_DEPTH_SAMPLE_COUNT) {
+            Ok(depths) => RaySettings::with_defaults(depths),
+            // The defaults are valid (tested); an empty list would fail every loss call.
+            Err(_) => RaySettings::with_defaults(DepthSamples {
+                depths: Depths::Borrowed(&[]),
+            }),
+        }
     }
 }
 
@@ -244,32 +335,45 @@ enum CostKind {
 
 impl PixelCost {
     fn new(obs: &Observation<'_>, index: usize, settings: &RaySettings<'_>) -> PixelCost {
+        let depth =
+            |d: Option<f32>| PixelCost::depth(d.unwrap_or(settings.background_depth), settings);
+        let mask = |m: Option<f32>| PixelCost::mask(m.unwrap_or(0.0), settings);
         match *obs {
-            Observation::Depth(d) => {
-                let d = d.get(index).copied().unwrap_or(settings.background_depth);
-                let background = d >= settings.background_depth;
-                PixelCost {
-                    kind: CostKind::Depth(d),
-                    escape: (settings.background_depth - d).abs(),
-                    weight: if background {
-                        settings.background_weight
-                    } else {
-                        1.0
-                    },
-                }
+            Observation::Depth(d) => depth(d.get(index).copied()),
+            Observation::DepthU16(d) => {
+                depth(d.get(index).map(|&v| f32::from(v) / f32::from(DEPTH_SCALE)))
             }
-            Observation::Mask(m) => {
-                let m = m.get(index).copied().unwrap_or(0.0);
-                PixelCost {
-                    kind: CostKind::Constant(1.0 - m),
-                    escape: m,
-                    weight: if m < 0.5 {
-                        settings.background_weight
-                    } else {
-                        1.0
-                    },
-                }
-            }
+            Observation::Mask(m) => mask(m.get(index).copied()),
+            Observation::MaskU8(m) => mask(m.get(index).map(|&v| f32::from(v) / 255.0)),
+        }
+    }
+
+    /// The cost of a pixel observed at depth `d`.
+    #[inline(always)]
+    fn depth(d: f32, settings: &RaySettings<'_>) -> PixelCost {
+        let background = d >= settings.background_depth;
+        PixelCost {
+            kind: CostKind::Depth(d),
+            escape: (settings.background_depth - d).abs(),
+            weight: if background {
+                settings.background_weight
+            } else {
+                1.0
+            },
+        }
+    }
+
+    /// The cost of a pixel of foreground probability `m`.
+    #[inline(always)]
+    fn mask(m: f32, settings: &RaySettings<'_>) -> PixelCost {
+        PixelCost {
+            kind: CostKind::Constant(1.0 - m),
+            escape: m,
+            weight: if m < 0.5 {
+                settings.background_weight
+            } else {
+                1.0
+            },
         }
     }
 
@@ -295,15 +399,20 @@ struct Totals {
 fn check_view(view: &View<'_>) -> Result<(), Error> {
     view.intrinsics.validate()?;
     view.pose.validate()?;
-    let obs = view.observation.values();
+    let obs = &view.observation;
     check_len(obs.len(), view.intrinsics.pixels(), Input::Observation)?;
-    check_finite(obs, Input::Observation)
+    obs.check_finite()
 }
 
 /// The range `[lo, hi)` of sample indices whose points may read a nonzero value: the ray's
 /// interval inside the grid's padded box (a little enlarged, so rounding never drops a sample).
 #[inline]
-fn sample_range(grid: &Grid<'_>, origin: Vec3, dir: Vec3, depths: &[f32]) -> (usize, usize) {
+fn sample_range<V: Voxel>(
+    grid: &Grid<'_, V>,
+    origin: Vec3,
+    dir: Vec3,
+    depths: &[f32],
+) -> (usize, usize) {
     // Some corner is inside iff -1 < g < G on each axis: |c| < 1 + 2 / (G - 1).
     let bound = 1.0 + 1.0 / grid.scale() + 1e-4;
     let (mut t0, mut t1) = (f32::NEG_INFINITY, f32::INFINITY);
@@ -327,8 +436,8 @@ fn sample_range(grid: &Grid<'_>, origin: Vec3, dir: Vec3, depths: &[f32]) -> (us
 }
 
 /// One pass over every pixel: the loss, and with `GRAD` the gradients.
-fn sweep<const GRAD: bool>(
-    grid: &Grid<'_>,
+fn sweep<V: Voxel, const GRAD: bool>(
+    grid: &Grid<'_, V>,
     view: &View<'_>,
     settings: &RaySettings<'_>,
     grid_grad: &mut [f32],
@@ -448,7 +557,7 @@ impl Record {
 
 /// Adds `d_occ` times the trilinear weights of `cell` to the gradient buffer.
 #[inline(always)]
-fn scatter(grid: &Grid<'_>, cell: &crate::grid::Cell, d_occ: f32, grad: &mut [f32]) {
+fn scatter<V: Voxel>(grid: &Grid<'_, V>, cell: &crate::grid::Cell, d_occ: f32, grad: &mut [f32]) {
     let w = corner_weights(cell.frac);
     if grid.interior(cell) {
         let g = grid.size();
@@ -477,9 +586,13 @@ fn scatter(grid: &Grid<'_>, cell: &crate::grid::Cell, d_occ: f32, grad: &mut [f3
 /// [`Error::BufferSize`] if the observation does not have one value per pixel,
 /// [`Error::NonFinite`] for a non-finite observation or translation,
 /// [`Error::DegenerateIntrinsics`] for bad intrinsics.
-pub fn loss(grid: &Grid<'_>, view: &View<'_>, settings: &RaySettings<'_>) -> Result<f32, Error> {
+pub fn loss<V: Voxel>(
+    grid: &Grid<'_, V>,
+    view: &View<'_>,
+    settings: &RaySettings<'_>,
+) -> Result<f32, Error> {
     check_view(view)?;
-    Ok(sweep::<false>(grid, view, settings, &mut []).loss)
+    Ok(sweep::<V, false>(grid, view, settings, &mut []).loss)
 }
 
 /// The consistency loss of one view and its exact gradient: `grid_grad` (`G^3` values, laid out
@@ -488,15 +601,15 @@ pub fn loss(grid: &Grid<'_>, view: &View<'_>, settings: &RaySettings<'_>) -> Res
 ///
 /// # Errors
 /// As [`loss`], and [`Error::BufferSize`] if `grid_grad` does not have `G^3` values.
-pub fn loss_and_gradient(
-    grid: &Grid<'_>,
+pub fn loss_and_gradient<V: Voxel>(
+    grid: &Grid<'_, V>,
     view: &View<'_>,
     settings: &RaySettings<'_>,
     grid_grad: &mut [f32],
 ) -> Result<(f32, PoseGradient), Error> {
     check_view(view)?;
     check_len(grid_grad.len(), grid.values().len(), Input::GridGradient)?;
-    let totals = sweep::<true>(grid, view, settings, grid_grad);
+    let totals = sweep::<V, true>(grid, view, settings, grid_grad);
     Ok(pose_gradient(view, totals))
 }
 
@@ -506,15 +619,15 @@ pub fn loss_and_gradient(
 ///
 /// # Errors
 /// As [`loss`].
-pub fn loss_and_pose_gradient(
-    grid: &Grid<'_>,
+pub fn loss_and_pose_gradient<V: Voxel>(
+    grid: &Grid<'_, V>,
     view: &View<'_>,
     settings: &RaySettings<'_>,
 ) -> Result<(f32, PoseGradient), Error> {
     check_view(view)?;
     Ok(pose_gradient(
         view,
-        sweep::<true>(grid, view, settings, &mut []),
+        sweep::<V, true>(grid, view, settings, &mut []),
     ))
 }
 
@@ -541,8 +654,8 @@ fn pose_gradient(view: &View<'_>, totals: Totals) -> (f32, PoseGradient) {
 /// # Errors
 /// [`Error::BufferSize`] for an output of the wrong size, and the intrinsics and pose errors of
 /// [`loss`].
-pub fn expected_images(
-    grid: &Grid<'_>,
+pub fn expected_images<V: Voxel>(
+    grid: &Grid<'_, V>,
     intrinsics: &Intrinsics,
     pose: &Pose,
     settings: &RaySettings<'_>,
@@ -589,8 +702,8 @@ pub fn expected_images(
 /// # Errors
 /// [`Error::BufferSize`] if `out` does not have `N + 1` values or `(u, v)` is outside the image,
 /// and the intrinsics and pose errors of [`loss`].
-pub fn event_probabilities(
-    grid: &Grid<'_>,
+pub fn event_probabilities<V: Voxel>(
+    grid: &Grid<'_, V>,
     intrinsics: &Intrinsics,
     pose: &Pose,
     settings: &RaySettings<'_>,

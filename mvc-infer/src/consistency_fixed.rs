@@ -2,6 +2,21 @@
 //! an FPU: occupancy as bytes (`255` = 1, the int8 shape output), depth as `u16` thousandths
 //! of a grid unit (the depth PNG convention) or masks as bytes, and the per-sample work in
 //! integers only (the camera is converted to fixed point once per call, [`FixedView::new`]).
+//! [`score`] is the one call for a model's own camera and samples:
+//!
+//! ```
+//! use mvc_infer::arch::NetConfig;
+//! use mvc_infer::consistency_fixed::{self, FixedObservation};
+//! use mvc_infer::geometry::Pose;
+//! use mvc_infer::model::ModelConfig;
+//! let config = ModelConfig::new(NetConfig::TINY); // a blob's: `*model.config()`
+//! let occupancy = [0u8; 32 * 32 * 32]; // shape::predict_int8's output
+//! let depth = [20_000u16; 32 * 32]; // 1/1000 grid unit: all background
+//! let pose = Pose::look_at(0.5, 0.2, 4.0); // pose::predict_int8(..)?.pose(&config)
+//! let q16 = consistency_fixed::score(&config, &occupancy, &pose, FixedObservation::Depth(&depth))?;
+//! assert_eq!(q16, 0); // nothing there, nothing seen
+//! # Ok::<(), mvc_infer::Error>(())
+//! ```
 //!
 //! Per ray the sample positions are linear in the sample index, so the continuous grid
 //! index is `g_i = g_0 + i g_step` in Q16; trilinear weights use 16 fractional bits (each
@@ -16,6 +31,7 @@
 use crate::consistency::RaySettings;
 use crate::error::{Error, Input, check_len};
 use crate::geometry::{Intrinsics, Pose, Vec3};
+use crate::model::ModelConfig;
 
 /// Q16 one.
 const ONE: i64 = 1 << 16;
@@ -54,6 +70,15 @@ pub struct FixedView {
     background_weight: i64,
 }
 
+/// Evenly spaced depth samples and the background settings, as [`FixedView`] needs them.
+struct Samples {
+    near: f32,
+    step: f32,
+    count: usize,
+    background_depth: f32,
+    background_weight: f32,
+}
+
 fn q16(v: f32) -> i64 {
     libm::roundf(v * 65536.0) as i64
 }
@@ -75,8 +100,6 @@ impl FixedView {
         pose: &Pose,
         settings: &RaySettings<'_>,
     ) -> Result<FixedView, Error> {
-        intrinsics.validate()?;
-        pose.validate()?;
         let d = settings.depths();
         let count = d.len();
         let near = d.first().copied().unwrap_or(0.0);
@@ -91,6 +114,50 @@ impl FixedView {
         {
             return Err(Error::InvalidSetting);
         }
+        let samples = Samples {
+            near,
+            step,
+            count,
+            background_depth: settings.background_depth(),
+            background_weight: settings.background_weight(),
+        };
+        FixedView::from_samples(intrinsics, pose, &samples)
+    }
+
+    /// The view of a model's camera (its intrinsics, depth samples and background settings)
+    /// at `pose`: what [`FixedView::new`] gives for `config.ray_settings()`, without building
+    /// the sample list.
+    ///
+    /// # Errors
+    /// As [`FixedView::new`].
+    pub fn for_model(config: &ModelConfig, pose: &Pose) -> Result<FixedView, Error> {
+        let count = config.depth_count;
+        let near = config.depth_near;
+        let step = if count > 1 {
+            (config.depth_far - near) / (count - 1) as f32
+        } else {
+            0.0
+        };
+        let samples = Samples {
+            near,
+            step,
+            count,
+            background_depth: config.background_depth,
+            background_weight: config.background_weight,
+        };
+        FixedView::from_samples(&config.intrinsics, pose, &samples)
+    }
+
+    fn from_samples(
+        intrinsics: &Intrinsics,
+        pose: &Pose,
+        samples: &Samples,
+    ) -> Result<FixedView, Error> {
+        intrinsics.validate()?;
+        pose.validate()?;
+        let Samples {
+            near, step, count, ..
+        } = *samples;
         let r = pose.rotation.to_matrix();
         let origin = -r.mul_vec(pose.translation);
         // grid index per shape unit, for a 32-cell grid (the model's); see `loss` for G.
@@ -118,7 +185,7 @@ impl FixedView {
         .iter()
         .all(|v| v.is_finite() && v.x.abs() < 200.0 && v.y.abs() < 200.0 && v.z.abs() < 200.0);
         let in_range =
-            settings.background_depth().abs() < 30000.0 && settings.background_weight() < 30000.0;
+            samples.background_depth.abs() < 30000.0 && samples.background_weight < 30000.0;
         if !ok || !in_range {
             return Err(Error::InvalidSetting);
         }
@@ -134,8 +201,8 @@ impl FixedView {
             near: q16(near),
             step: q16(step),
             count,
-            background_depth: q16(settings.background_depth()),
-            background_weight: q16(settings.background_weight()),
+            background_depth: q16(samples.background_depth),
+            background_weight: q16(samples.background_weight),
         })
     }
 
@@ -273,6 +340,22 @@ pub fn loss(
     Ok((total / view.pixels().max(1) as u64).min(u64::from(u32::MAX)) as u32)
 }
 
+/// The fixed-point consistency loss (Q16, `65536` = 1) of a model's occupancy output (`G^3`
+/// bytes, `255` = 1, from [`crate::shape::predict_int8`]) seen from `pose` through the model's
+/// camera against an observation: [`FixedView::for_model`] then [`loss`], in one call.
+///
+/// # Errors
+/// As [`FixedView::new`] and [`loss`].
+pub fn score(
+    config: &ModelConfig,
+    occupancy: &[u8],
+    pose: &Pose,
+    observation: FixedObservation<'_>,
+) -> Result<u32, Error> {
+    let view = FixedView::for_model(config, pose)?;
+    loss(occupancy, config.net.grid_size(), &view, observation)
+}
+
 /// A Q16 loss as f32.
 pub fn to_f32(loss: u32) -> f32 {
     loss as f32 / 65536.0
@@ -345,5 +428,50 @@ mod tests {
             )
             .is_err()
         );
+    }
+
+    /// `score` (the model's camera and samples, no list built) is `FixedView::new` over
+    /// `config.ray_settings()` then `loss`, bit for bit; the f32 loss reads the same integer
+    /// observation as its float copy.
+    #[test]
+    fn score_is_the_view_of_the_config() {
+        let mut config = crate::model::ModelConfig::new(crate::arch::NetConfig::TINY);
+        config.depth_count = 37;
+        config.depth_far = 5.5;
+        let g = config.net.grid_size();
+        let occ: std::vec::Vec<u8> = (0..g * g * g).map(|i| (i * 7919 % 256) as u8).collect();
+        let depth: std::vec::Vec<u16> = (0..config.intrinsics.pixels())
+            .map(|i| 3000 + (i * 13 % 2000) as u16)
+            .collect();
+        let pose = Pose::look_at(0.7, 0.3, 4.0);
+        let settings = config.ray_settings().unwrap();
+        let by_hand = FixedView::new(&config.intrinsics, &pose, &settings).unwrap();
+        let obs = FixedObservation::Depth(&depth);
+        assert_eq!(
+            score(&config, &occ, &pose, obs).unwrap(),
+            loss(&occ, g, &by_hand, obs).unwrap()
+        );
+        assert!(score(&config, &occ[1..], &pose, obs).is_err());
+        let occ_f: std::vec::Vec<f32> = occ
+            .iter()
+            .map(|&b| crate::grid::byte_occupancy(b))
+            .collect();
+        let depth_f: std::vec::Vec<f32> = depth.iter().map(|&d| f32::from(d) / 1000.0).collect();
+        let view = |observation| View {
+            intrinsics: config.intrinsics,
+            pose,
+            observation,
+        };
+        let floats = consistency::loss(
+            &Grid::new(&occ_f, g).unwrap(),
+            &view(Observation::Depth(&depth_f)),
+            &settings,
+        );
+        let bytes = consistency::loss(
+            &Grid::new(&occ, g).unwrap(),
+            &view(Observation::from(obs)),
+            &settings,
+        );
+        assert_eq!(floats, bytes);
     }
 }

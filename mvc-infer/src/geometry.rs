@@ -517,8 +517,11 @@ pub fn azimuth_elevation_quaternion_jacobian(azimuth: f32, elevation: f32) -> ([
 }
 
 /// Pinhole camera intrinsics for an image of `width` x `height` pixels (see the module docs for
-/// the pixel convention).
+/// the pixel convention). With the `serde` feature it (de)serialises as a map of these six
+/// fields (`{"fu": 40.0, "fv": 40.0, "u0": 16.0, "v0": 16.0, "width": 32, "height": 32}`);
+/// a deserialised value is unchecked until [`Intrinsics::validate`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Intrinsics {
     /// Horizontal focal length, pixels.
     pub fu: f32,

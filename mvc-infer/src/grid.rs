@@ -26,10 +26,59 @@
 use crate::error::{Error, Input, check_finite, check_len};
 use crate::geometry::Vec3;
 
-/// A validated, read-only view of a cubic grid of finite values (see the module docs).
+/// The occupancy (in `[0, 1]`) of an occupancy byte (`255` = 1, the int8 shape network's
+/// output): `byte * (1 / 255)`, the one conversion of [`u8`] grids and
+/// [`crate::shape::occupancy_to_f32`].
+#[inline(always)]
+pub fn byte_occupancy(byte: u8) -> f32 {
+    f32::from(byte) * (1.0 / 255.0)
+}
+
+/// What a grid may hold: `f32` values, or occupancy bytes read through [`byte_occupancy`]
+/// (so a device can run the f32 consistency loss and refinement on the int8 shape network's
+/// output without a `4 G^3`-byte float copy of it).
+pub trait Voxel: Copy + sealed::Sealed {
+    /// The value as f32.
+    fn value(self) -> f32;
+    /// Checks a grid's values.
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] for a NaN or infinite f32.
+    fn check(values: &[Self]) -> Result<(), Error>;
+}
+
+impl Voxel for f32 {
+    #[inline(always)]
+    fn value(self) -> f32 {
+        self
+    }
+    fn check(values: &[f32]) -> Result<(), Error> {
+        check_finite(values, Input::Grid)
+    }
+}
+
+impl Voxel for u8 {
+    #[inline(always)]
+    fn value(self) -> f32 {
+        byte_occupancy(self)
+    }
+    fn check(_: &[u8]) -> Result<(), Error> {
+        Ok(())
+    }
+}
+
+mod sealed {
+    /// Only `f32` and `u8` grids.
+    pub trait Sealed {}
+    impl Sealed for f32 {}
+    impl Sealed for u8 {}
+}
+
+/// A validated, read-only view of a cubic grid of finite values (see the module docs): `f32`
+/// values, or occupancy bytes ([`Voxel`]).
 #[derive(Clone, Copy, Debug)]
-pub struct Grid<'a> {
-    values: &'a [f32],
+pub struct Grid<'a, V: Voxel = f32> {
+    values: &'a [V],
     size: usize,
     /// `(G - 1) / 2`: continuous index per shape-frame unit.
     scale: f32,
@@ -57,13 +106,13 @@ pub struct Sample {
     pub corners: [(Option<usize>, f32); 8],
 }
 
-impl<'a> Grid<'a> {
+impl<'a, V: Voxel> Grid<'a, V> {
     /// A grid of `size` cells a side over `values` (`size^3` of them, see the module docs).
     ///
     /// # Errors
     /// [`Error::GridTooSmall`] for `size < 2`, [`Error::BufferSize`] for a wrong length,
     /// [`Error::NonFinite`] for a NaN or infinite value.
-    pub fn new(values: &'a [f32], size: usize) -> Result<Grid<'a>, Error> {
+    pub fn new(values: &'a [V], size: usize) -> Result<Grid<'a, V>, Error> {
         if size < 2 {
             return Err(Error::GridTooSmall { size });
         }
@@ -76,7 +125,7 @@ impl<'a> Grid<'a> {
                 actual: values.len(),
             })?;
         check_len(values.len(), cells, Input::Grid)?;
-        check_finite(values, Input::Grid)?;
+        V::check(values)?;
         Ok(Grid {
             values,
             size,
@@ -90,7 +139,7 @@ impl<'a> Grid<'a> {
     }
 
     /// The values, `G^3` of them.
-    pub fn values(&self) -> &'a [f32] {
+    pub fn values(&self) -> &'a [V] {
         self.values
     }
 
@@ -152,20 +201,20 @@ impl<'a> Grid<'a> {
             let v = self.values;
             // In range: interior() bounds every corner index by G^3 - 1.
             return [
-                v[b],
-                v[b + 1],
-                v[b + sy],
-                v[b + sy + 1],
-                v[b + sz],
-                v[b + sz + 1],
-                v[b + sz + sy],
-                v[b + sz + sy + 1],
+                v[b].value(),
+                v[b + 1].value(),
+                v[b + sy].value(),
+                v[b + sy + 1].value(),
+                v[b + sz].value(),
+                v[b + sz + 1].value(),
+                v[b + sz + sy].value(),
+                v[b + sz + sy + 1].value(),
             ];
         }
         let mut out = [0.0; 8];
         for (corner, o) in out.iter_mut().enumerate() {
             if let Some(i) = self.corner_index(c, corner) {
-                *o = self.values[i];
+                *o = self.values[i].value();
             }
         }
         out
@@ -309,6 +358,26 @@ mod tests {
     }
 
     #[test]
+    fn byte_grids_read_as_their_float_copies() {
+        let bytes: std::vec::Vec<u8> = (0..64u32).map(|i| (i * 37 % 256) as u8).collect();
+        let floats: std::vec::Vec<f32> = bytes.iter().map(|&b| byte_occupancy(b)).collect();
+        let (gb, gf) = (
+            Grid::new(&bytes, 4).unwrap(),
+            Grid::new(&floats, 4).unwrap(),
+        );
+        for p in [
+            Vec3::new(0.1, -0.2, 0.3),
+            Vec3::new(-1.2, 0.9, 1.1),
+            Vec3::new(0.99, 0.99, -0.99),
+        ] {
+            assert_eq!(gb.sample(p), gf.sample(p));
+        }
+        assert_eq!(byte_occupancy(255), 1.0);
+        assert_eq!(byte_occupancy(0), 0.0);
+        assert!((byte_occupancy(128) - 128.0 / 255.0).abs() < 1e-7);
+    }
+
+    #[test]
     fn bad_grids_are_errors() {
         assert_eq!(
             Grid::new(&[0.0], 1).unwrap_err(),
@@ -321,6 +390,6 @@ mod tests {
         let mut v = [0.0; 8];
         v[3] = f32::NAN;
         assert!(matches!(Grid::new(&v, 2), Err(Error::NonFinite { .. })));
-        assert!(Grid::new(&[], usize::MAX).is_err());
+        assert!(Grid::<f32>::new(&[], usize::MAX).is_err());
     }
 }

@@ -15,21 +15,21 @@
 //!   validate, read tensors in place); [`kernels`]: the f32 and int8 layer kernels;
 //!   [`forward`] and [`arena`]: the layer walk inside one caller-provided arena;
 //! - [`shape`] and [`pose`]: the entry points (image to occupancy, image to pose hypotheses);
+//!   [`pose_head`]: the one definition of how the pose heads' outputs become angles;
 //!   [`refine`]: pose refinement by gradient steps on the consistency loss.
 //!
 //! `docs/INFERENCE.md` has the API in one page, the arena sizes, the accuracy and the speed.
 //!
 //! # Example
 //! ```
-//! use mvc_infer::consistency::{self, DepthSamples, Observation, RaySettings, View};
+//! use mvc_infer::consistency::{self, Observation, RaySettings, View};
 //! use mvc_infer::geometry::{Intrinsics, Pose};
 //! use mvc_infer::grid::Grid;
 //!
 //! let g = 32;
 //! let occupancy = vec![0.1f32; g * g * g]; // a faint fog filling the cube
 //! let grid = Grid::new(&occupancy, g)?;
-//! let mut buf = [0.0f32; 80];
-//! let settings = RaySettings::with_defaults(DepthSamples::linspace(2.0, 6.0, &mut buf)?);
+//! let settings = RaySettings::default(); // 80 depth samples in [2, 6], background 20 and 0.2
 //! let mask = vec![0.0f32; 32 * 32]; // the camera saw nothing
 //! let view = View {
 //!     intrinsics: Intrinsics::DEFAULT,
@@ -64,6 +64,7 @@ pub mod kernels;
 mod math;
 pub mod model;
 pub mod pose;
+pub mod pose_head;
 pub mod refine;
 pub mod shape;
 

@@ -17,15 +17,14 @@
 //! # let _ = (best, camera); Ok(()) }
 //! ```
 
-use core::f32::consts::TAU;
-
-use crate::arch::{PoseHead, TRANSLATION_RANGE};
+use crate::arch::PoseHead;
 use crate::arena::plan;
 use crate::error::Error;
 use crate::forward::{self, F32Exec, Int8Exec, NoObserver, Observer, Scratch};
-use crate::geometry::{DEFAULT_DISTANCE, Pose, Quat, Vec3};
+use crate::geometry::{Pose, Quat, Vec3};
 use crate::kernels::{f32::output, lut};
 use crate::model::{Model, ModelConfig, Net, Precision, Role, layer_layout};
+use crate::pose_head;
 use crate::shape::{input_f32, input_int8};
 
 /// The most hypotheses a model may have (as [`crate::arch::NetConfig::is_valid`] allows).
@@ -130,22 +129,25 @@ impl PoseFixed {
             .hypotheses
             .iter()
             .map(|h| Hypothesis {
-                azimuth: f32::from(h.azimuth) / 65536.0 * TAU,
-                elevation: n.elevation_min + n.elevation_range * f32::from(h.elevation) / 65535.0,
+                azimuth: pose_head::azimuth_from_fixed(h.azimuth),
+                elevation: pose_head::elevation_from_fixed(h.elevation, n),
                 probability: f32::from(h.probability) / 65535.0,
             })
             .collect();
-        let translation = match self.translation {
-            Some(t) => {
-                let f = |v: u16| TRANSLATION_RANGE * (2.0 * f32::from(v) / 65535.0 - 1.0);
-                Vec3::new(f(t[0]), f(t[1]), DEFAULT_DISTANCE + f(t[2]))
-            }
-            None => Vec3::new(0.0, 0.0, DEFAULT_DISTANCE),
-        };
+        let translation = self.translation.map_or(
+            pose_head::DEFAULT_TRANSLATION,
+            pose_head::translation_from_fixed,
+        );
         PosePrediction {
             hypotheses,
             translation,
         }
+    }
+
+    /// The camera pose of the most probable hypothesis, in floats: what
+    /// `self.to_prediction(config).pose()` gives.
+    pub fn pose(&self, config: &ModelConfig) -> Pose {
+        self.to_prediction(config).pose()
     }
 }
 
@@ -223,33 +225,23 @@ pub fn predict_f32_observed(
     let sum: f32 = logits.iter().map(|&l| crate::math::expf(l - max)).sum();
     let mut hypotheses = heapless::Vec::new();
     for i in 0..k.min(MAX_HYPOTHESES) {
-        let s = output(
-            crate::arch::Activation::Sigmoid,
-            az.get(i).copied().unwrap_or(0.0),
-        );
-        let mut azimuth = TAU * s + TAU * i as f32 / k as f32;
-        if azimuth >= TAU {
-            azimuth -= TAU;
-        }
-        let e = output(
-            crate::arch::Activation::Sigmoid,
-            el.get(i).copied().unwrap_or(0.0),
-        );
+        let sigmoid = |v: &[f32]| {
+            output(
+                crate::arch::Activation::Sigmoid,
+                v.get(i).copied().unwrap_or(0.0),
+            )
+        };
         let probability = crate::math::expf(logits.get(i).copied().unwrap_or(max) - max) / sum;
         let _ = hypotheses.push(Hypothesis {
-            azimuth,
-            elevation: c.net.elevation_min + c.net.elevation_range * e,
+            azimuth: pose_head::wrap_azimuth(pose_head::azimuth(sigmoid(az), i, k)),
+            elevation: pose_head::elevation(sigmoid(el), &c.net),
             probability,
         });
     }
-    let translation = match trans {
-        Some(t) => {
-            let f =
-                |i: usize| TRANSLATION_RANGE * crate::math::tanhf(t.get(i).copied().unwrap_or(0.0));
-            Vec3::new(f(0), f(1), DEFAULT_DISTANCE + f(2))
-        }
-        None => Vec3::new(0.0, 0.0, DEFAULT_DISTANCE),
-    };
+    let translation = trans.map_or(pose_head::DEFAULT_TRANSLATION, |t| {
+        let tanh = |i: usize| crate::math::tanhf(t.get(i).copied().unwrap_or(0.0));
+        pose_head::translation([tanh(0), tanh(1), tanh(2)])
+    });
     Ok(PosePrediction {
         hypotheses,
         translation,
@@ -325,11 +317,8 @@ pub fn predict_int8_observed(
     }
     let mut hypotheses = heapless::Vec::new();
     for i in 0..k {
-        // sigmoid (65535 = 1) in 1/65536 turns, plus k / K of a turn, modulo a turn.
-        let s = (u32::from(az[i]) * 65536 + 32767) / 65535;
-        let offset = (i as u32 * 65536) / k as u32;
         let _ = hypotheses.push(HypothesisFixed {
-            azimuth: ((s + offset) & 0xFFFF) as u16,
+            azimuth: pose_head::azimuth_fixed(az[i], i, k),
             elevation: el[i],
             probability: prob[i],
         });

@@ -1,5 +1,5 @@
 //! Pose refinement: a few gradient steps on the consistency loss with respect to the pose,
-//! using the analytic pose gradient of [`crate::consistency::loss_and_gradient`].
+//! using the analytic pose gradient of [`crate::consistency::loss_and_pose_gradient`].
 //!
 //! The rotation moves in its tangent space: with `G = dL/dR` and `M = R^T G`, the gradient
 //! for `R' = R exp([w]_x)` is `dL/dw = (M_21 - M_12, M_02 - M_20, M_10 - M_01)`; a step turns
@@ -8,29 +8,33 @@
 //! the step sizes halve (backtracking, at most [`MAX_HALVINGS`] times), and after a kept step
 //! they grow by half again. So the loss never increases.
 //!
+//! [`refine_model`] is the one call for a model's output (the occupancy bytes of the int8
+//! shape network, or the f32 one's floats) through the model's camera and depth samples;
+//! [`refine`] takes a grid, a view and settings of one's own. Neither needs a buffer: the
+//! loss reads occupancy bytes directly (`Grid<u8>`) and the pose gradient needs no `G^3`
+//! occupancy gradient.
+//!
 //! ```
-//! use mvc_infer::consistency::{DepthSamples, Observation, RaySettings, View};
-//! use mvc_infer::geometry::{Intrinsics, Pose};
-//! use mvc_infer::grid::Grid;
+//! use mvc_infer::arch::NetConfig;
+//! use mvc_infer::consistency_fixed::FixedObservation;
+//! use mvc_infer::geometry::Pose;
+//! use mvc_infer::model::ModelConfig;
 //! use mvc_infer::refine::{self, RefineSettings};
-//! let g = 8;
-//! let occ = vec![0.5f32; g * g * g];
-//! let grid = Grid::new(&occ, g)?;
-//! let mut buf = [0.0f32; 20];
-//! let settings = RaySettings::with_defaults(DepthSamples::linspace(2.0, 6.0, &mut buf)?);
-//! let mask = vec![1.0f32; 32 * 32];
-//! let view = View { intrinsics: Intrinsics::DEFAULT, pose: Pose::look_at(0.3, 0.1, 4.0),
-//!                   observation: Observation::Mask(&mask) };
-//! let mut scratch = vec![0.0f32; g * g * g];
-//! let r = refine::refine(&grid, &view, &settings, &RefineSettings::default(), &mut scratch)?;
+//! let config = ModelConfig::new(NetConfig::TINY); // a blob's: `*model.config()`
+//! let occupancy = vec![128u8; 32 * 32 * 32]; // shape::predict_int8's output
+//! let mask = vec![255u8; 32 * 32]; // the object fills the view
+//! let start = Pose::look_at(0.3, 0.1, 4.0); // pose::predict_int8(..)?.pose(&config)
+//! let opts = RefineSettings { steps: 3, ..RefineSettings::default() };
+//! let r = refine::refine_model(&config, &occupancy, start, FixedObservation::Mask(&mask), &opts)?;
 //! assert!(r.loss <= r.initial_loss);
 //! # Ok::<(), mvc_infer::Error>(())
 //! ```
 
-use crate::consistency::{self, RaySettings, View};
-use crate::error::{Error, Input, check_len};
+use crate::consistency::{self, Observation, RaySettings, View};
+use crate::error::{Error, Input};
 use crate::geometry::{Pose, Quat, Vec3};
-use crate::grid::Grid;
+use crate::grid::{Grid, Voxel};
+use crate::model::ModelConfig;
 
 /// Most halvings of the step sizes in one step.
 pub const MAX_HALVINGS: usize = 8;
@@ -70,20 +74,41 @@ pub struct Refined {
     pub accepted: usize,
 }
 
-/// Refines `view.pose` against `view.observation`. `scratch` holds the occupancy gradient
-/// (`G^3` values, overwritten), or is empty: only the pose gradient is used, so an empty
-/// `scratch` gives the same result without the `G^3` buffer
-/// ([`consistency::loss_and_pose_gradient`]; what a device with little RAM passes).
+/// Refines `pose` against an observation through a model's camera: the occupancy grid is the
+/// model's shape output (`G^3` bytes from [`crate::shape::predict_int8`] or floats from
+/// [`crate::shape::predict_f32`]), the observation a depth or mask image of the model's
+/// intrinsics (floats, or the integers of a
+/// [`crate::consistency_fixed::FixedObservation`]), the depth samples and background settings
+/// the model's ([`ModelConfig::ray_settings`]).
 ///
 /// # Errors
-/// As [`consistency::loss_and_gradient`]; [`Error::NonFinite`] or
+/// As [`Grid::new`] for the occupancy, and as [`refine`].
+pub fn refine_model<'o, V: Voxel>(
+    config: &ModelConfig,
+    occupancy: &[V],
+    pose: Pose,
+    observation: impl Into<Observation<'o>>,
+    opts: &RefineSettings,
+) -> Result<Refined, Error> {
+    let grid = Grid::new(occupancy, config.net.grid_size())?;
+    let view = View {
+        intrinsics: config.intrinsics,
+        pose,
+        observation: observation.into(),
+    };
+    refine(&grid, &view, &config.ray_settings()?, opts)
+}
+
+/// Refines `view.pose` against `view.observation`.
+///
+/// # Errors
+/// As [`consistency::loss_and_pose_gradient`]; [`Error::NonFinite`] or
 /// [`Error::InvalidSetting`] for non-finite or negative step sizes.
-pub fn refine(
-    grid: &Grid<'_>,
+pub fn refine<V: Voxel>(
+    grid: &Grid<'_, V>,
     view: &View<'_>,
     settings: &RaySettings<'_>,
     opts: &RefineSettings,
-    scratch: &mut [f32],
 ) -> Result<Refined, Error> {
     if !opts.rotation_step.is_finite() || !opts.translation_step.is_finite() {
         return Err(Error::NonFinite {
@@ -93,9 +118,6 @@ pub fn refine(
     if opts.rotation_step < 0.0 || opts.translation_step < 0.0 {
         return Err(Error::InvalidSetting);
     }
-    if !scratch.is_empty() {
-        check_len(scratch.len(), grid.values().len(), Input::GridGradient)?;
-    }
     let mut pose = view.pose;
     let mut current = View { pose, ..*view };
     let initial_loss = consistency::loss(grid, &current, settings)?;
@@ -104,12 +126,7 @@ pub fn refine(
     let mut accepted = 0;
     for _ in 0..opts.steps {
         current.pose = pose;
-        let (_, grad) = if scratch.is_empty() {
-            consistency::loss_and_pose_gradient(grid, &current, settings)?
-        } else {
-            scratch.iter_mut().for_each(|g| *g = 0.0);
-            consistency::loss_and_gradient(grid, &current, settings, scratch)?
-        };
+        let (_, grad) = consistency::loss_and_pose_gradient(grid, &current, settings)?;
         let m = pose
             .rotation
             .to_matrix()
@@ -170,7 +187,6 @@ pub fn refine(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::consistency::{DepthSamples, Observation};
     use crate::geometry::Intrinsics;
 
     /// An asymmetric object: a box seat, a back on one side, a leg block (a chair-like shape).
@@ -194,11 +210,8 @@ mod tests {
         let g = 32;
         let occ = chair(g);
         let grid = Grid::new(&occ, g).unwrap();
-        let mut buf = [0.0f32; 80];
-        let settings =
-            RaySettings::with_defaults(DepthSamples::linspace(2.0, 6.0, &mut buf).unwrap());
+        let settings = RaySettings::default();
         let k = Intrinsics::DEFAULT;
-        let mut scratch = std::vec![0.0f32; g * g * g];
         let mut improved = 0;
         let cases = [
             (0.5f32, 0.3f32, (0.1f32, 0.05f32)),
@@ -221,9 +234,7 @@ mod tests {
                 steps: 30,
                 ..RefineSettings::default()
             };
-            let r = refine(&grid, &view, &settings, &opts, &mut scratch).unwrap();
-            // Without the occupancy gradient buffer: the same refinement, bit for bit.
-            assert_eq!(refine(&grid, &view, &settings, &opts, &mut []).unwrap(), r);
+            let r = refine(&grid, &view, &settings, &opts).unwrap();
             let (e0, e1) = (
                 start.rotation.angle_to(truth.rotation),
                 r.pose.rotation.angle_to(truth.rotation),
@@ -244,6 +255,69 @@ mod tests {
         assert!(
             improved >= 3,
             "rotation error halved in {improved} of 4 cases"
+        );
+    }
+
+    /// `refine_model` on occupancy bytes and an integer observation is `refine` on their float
+    /// copies, bit for bit.
+    #[test]
+    fn model_call_on_bytes_equals_the_float_copy() {
+        let config = ModelConfig::new(crate::arch::NetConfig::TINY);
+        let g = config.net.grid_size();
+        let bytes: std::vec::Vec<u8> = chair(g)
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                if v > 0.0 {
+                    200 + (i % 50) as u8
+                } else {
+                    (i % 7) as u8
+                }
+            })
+            .collect();
+        let mut floats = std::vec![0.0f32; bytes.len()];
+        crate::shape::occupancy_to_f32(&bytes, &mut floats);
+        let k = config.intrinsics;
+        let grid = Grid::new(&floats, g).unwrap();
+        let settings = config.ray_settings().unwrap();
+        let truth = Pose::look_at(1.0, 0.2, 4.0);
+        let mut depth = std::vec![0.0f32; k.pixels()];
+        consistency::expected_images(&grid, &k, &truth, &settings, &mut depth, &mut []).unwrap();
+        let depth_q: std::vec::Vec<u16> = depth
+            .iter()
+            .map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16)
+            .collect();
+        let depth_f: std::vec::Vec<f32> = depth_q.iter().map(|&d| f32::from(d) / 1000.0).collect();
+        let start = Pose::look_at(1.1, 0.25, 4.0);
+        let opts = RefineSettings {
+            steps: 4,
+            ..RefineSettings::default()
+        };
+        let view = View {
+            intrinsics: k,
+            pose: start,
+            observation: Observation::Depth(&depth_f),
+        };
+        let by_hand = refine(&grid, &view, &settings, &opts).unwrap();
+        assert!(by_hand.accepted > 0);
+        let fixed = crate::consistency_fixed::FixedObservation::Depth(&depth_q);
+        let one_call = refine_model(&config, &bytes, start, fixed, &opts).unwrap();
+        assert_eq!(one_call, by_hand);
+        assert_eq!(
+            refine_model(&config, &floats, start, Observation::Depth(&depth_f), &opts).unwrap(),
+            by_hand
+        );
+        // Wrong sizes are errors, not panics.
+        assert!(refine_model(&config, &bytes[1..], start, fixed, &opts).is_err());
+        let short = crate::consistency_fixed::FixedObservation::Depth(&depth_q[1..]);
+        assert!(refine_model(&config, &bytes, start, short, &opts).is_err());
+        let bad = RefineSettings {
+            rotation_step: -1.0,
+            ..opts
+        };
+        assert_eq!(
+            refine_model(&config, &bytes, start, fixed, &bad),
+            Err(Error::InvalidSetting)
         );
     }
 }

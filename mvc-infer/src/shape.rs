@@ -150,9 +150,10 @@ pub fn predict_int8_observed(
     })
 }
 
-/// Occupancy bytes (`255` = 1) as f32 values in `[0, 1]`.
+/// Occupancy bytes (`255` = 1) as f32 values in `[0, 1]` ([`crate::grid::byte_occupancy`];
+/// the consistency loss and refinement also read the bytes directly, as a `Grid<u8>`).
 pub fn occupancy_to_f32(bytes: &[u8], out: &mut [f32]) {
     for (o, &b) in out.iter_mut().zip(bytes.iter()) {
-        *o = f32::from(b) / 255.0;
+        *o = crate::grid::byte_occupancy(b);
     }
 }

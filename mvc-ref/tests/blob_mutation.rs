@@ -7,7 +7,6 @@ use std::sync::OnceLock;
 use mvc_infer::model::format::{CRC_LEN, ENTRY_LEN, HEADER_LEN, TABLE_OFFSET};
 use mvc_infer::model::{Model, ModelConfig, Net, Precision, crc32};
 use mvc_infer::{pose, shape};
-use mvc_train::commands::export::TINY;
 use mvc_train::export::{self, Format};
 use proptest::prelude::*;
 
@@ -16,7 +15,7 @@ fn blobs() -> &'static [Vec<u8>; 2] {
     BLOBS.get_or_init(|| {
         let config = ModelConfig::new(mvc_infer::arch::NetConfig {
             predict_translation: true,
-            ..TINY
+            ..mvc_infer::arch::NetConfig::TINY
         });
         let s = export::random_net(&config, Net::Shape, 1);
         let p = export::random_net(&config, Net::Pose, 1);

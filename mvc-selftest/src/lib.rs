@@ -9,7 +9,7 @@
 //! 4. **consistency**: the fixed-point consistency loss of the occupancy seen from the most
 //!    probable pose against the depth observation ([`mvc_infer::consistency_fixed::loss`]);
 //! 5. **refine**: a few gradient steps on the pose against the same observation
-//!    ([`mvc_infer::refine::refine`], f32, on the occupancy as floats).
+//!    ([`mvc_infer::refine::refine_model`], f32, on the occupancy bytes).
 //!
 //! Each stage reports its time on the target's clock ([`run::Clock`]: SysTick ticks on a
 //! Cortex-M, nanoseconds on the host), the networks report the time of every layer, and each
@@ -18,8 +18,8 @@
 //! checked against the host's with a line comparison (`scripts/embed-check.sh`).
 //!
 //! The crate is `no_std`, allocation-free and forbids `unsafe`: the memory comes from the
-//! caller ([`run::Arena`]), so that a firmware can give it one static buffer, seen as `i16`
-//! for the networks and as `f32` for refinement.
+//! caller (the networks' `i16` arena; the consistency loss and refinement read the occupancy
+//! bytes and the depth observation as they are, and need no other buffer).
 #![no_std]
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
@@ -32,7 +32,7 @@ pub mod report;
 pub mod run;
 pub mod vectors;
 
-pub use run::{Arena, Clock, Failure, Occupancy, Options, Report, Stage, run};
+pub use run::{Clock, Failure, Occupancy, Options, Report, Stage, run};
 
 /// Depth observations of a test vector are `u16` in these units per grid unit
 /// ([`mvc_infer::consistency_fixed::DEPTH_SCALE`], as the dataset's depth PNGs).

@@ -5,11 +5,9 @@
 use core::fmt;
 
 use mvc_infer::arch::MAX_LAYERS;
-use mvc_infer::consistency::{Observation, View};
-use mvc_infer::consistency_fixed::{self, FixedObservation, FixedView};
+use mvc_infer::consistency_fixed::{self, FixedObservation};
 use mvc_infer::forward::Observer;
 use mvc_infer::geometry::Pose;
-use mvc_infer::grid::Grid;
 use mvc_infer::model::{Model, ModelConfig, Net, Precision};
 use mvc_infer::refine::{self, RefineSettings, Refined};
 use mvc_infer::{Error, pose, shape};
@@ -18,8 +16,6 @@ use crate::digest;
 
 /// Most layers of one network (the pose network's encoder and its heads).
 pub const MAX_NET_LAYERS: usize = MAX_LAYERS + 4;
-/// Most depth samples per ray the blob format allows (the ray settings' buffer).
-pub const MAX_DEPTH_SAMPLES: usize = 256;
 /// Refinement steps of a run (each one gradient sweep and one or more loss sweeps).
 pub const REFINE_STEPS: usize = 3;
 
@@ -27,15 +23,6 @@ pub const REFINE_STEPS: usize = 3;
 pub trait Clock {
     /// The current count.
     fn now(&mut self) -> u64;
-}
-
-/// The memory of a run: the networks' arena and the refinement's floats, which a firmware
-/// may place in the same buffer (they are never used at the same time).
-pub trait Arena {
-    /// The int8 arena, at least [`Model::arena_len`] values.
-    fn int8(&mut self) -> &mut [i16];
-    /// Floats for refinement, at least [`refine_len`] values.
-    fn f32(&mut self) -> &mut [f32];
 }
 
 /// Where the occupancy grid comes from.
@@ -172,12 +159,6 @@ impl Report {
     }
 }
 
-/// Floats refinement needs: the occupancy as floats (`G^3`) and the depth observation.
-pub fn refine_len(config: &ModelConfig) -> usize {
-    let g = config.net.grid_size();
-    g * g * g + config.intrinsics.pixels()
-}
-
 /// Times the layers of one network: the count since the previous layer output is added to
 /// the reported layer's.
 struct LayerClock<'c, C: Clock> {
@@ -209,11 +190,10 @@ impl<C: Clock> Observer for LayerClock<'_, C> {
 ///
 /// # Errors
 /// The first stage that fails, with its error: a blob that does not parse or is not int8,
-/// inputs or buffers of the wrong size (an arena shorter than [`Model::arena_len`], or than
-/// [`refine_len`] floats when refining).
+/// inputs or buffers of the wrong size (an arena shorter than [`Model::arena_len`]).
 pub fn run<C: Clock>(
     inputs: &Inputs<'_>,
-    arena: &mut dyn Arena,
+    arena: &mut [i16],
     occupancy: Occupancy<'_>,
     options: &Options,
     clock: &mut C,
@@ -272,8 +252,7 @@ pub fn run<C: Clock>(
 
     if options.refine {
         let start = clock.now();
-        let r = refine_pose(&config, pose, occupancy, inputs.depth, arena.f32())
-            .map_err(fail(Stage::Refine))?;
+        let r = refine_pose(&config, pose, occupancy, inputs.depth).map_err(fail(Stage::Refine))?;
         report.refined = Some(r);
         mark(
             &mut report,
@@ -294,7 +273,7 @@ pub fn run<C: Clock>(
 fn shape_stage<C: Clock>(
     model: &Model<'_>,
     image: &[u8],
-    arena: &mut dyn Arena,
+    arena: &mut [i16],
     out: &mut [u8],
     clock: &mut C,
 ) -> Result<LayerTicks, Error> {
@@ -303,7 +282,7 @@ fn shape_stage<C: Clock>(
         clock,
         ticks: LayerTicks::default(),
     };
-    shape::predict_int8_observed(model, image, arena.int8(), out, &mut lc)?;
+    shape::predict_int8_observed(model, image, arena, out, &mut lc)?;
     Ok(lc.ticks)
 }
 
@@ -313,7 +292,7 @@ fn shape_stage<C: Clock>(
 fn pose_stage<C: Clock>(
     model: &Model<'_>,
     image: &[u8],
-    arena: &mut dyn Arena,
+    arena: &mut [i16],
     clock: &mut C,
 ) -> Result<(LayerTicks, Pose, u32), Error> {
     let mut lc = LayerClock {
@@ -321,17 +300,18 @@ fn pose_stage<C: Clock>(
         clock,
         ticks: LayerTicks::default(),
     };
-    let fixed = pose::predict_int8_observed(model, image, arena.int8(), &mut lc)?;
+    let fixed = pose::predict_int8_observed(model, image, arena, &mut lc)?;
     let pose = fixed.to_prediction(model.config()).pose();
     Ok((lc.ticks, pose, digest::pose(&fixed)))
 }
 
 /// The fixed-point consistency loss (Q16) of an occupancy grid (`G^3` bytes) seen from
 /// `pose` against a depth observation (the config's intrinsics, [`crate::DEPTH_SCALE`]
-/// units), with the config's depth samples and background settings: the consistency stage.
+/// units), with the config's depth samples and background settings: the consistency stage
+/// ([`consistency_fixed::score`]).
 ///
 /// # Errors
-/// As [`FixedView::new`] and [`consistency_fixed::loss`] (wrong sizes, a bad pose).
+/// As [`consistency_fixed::score`] (wrong sizes, a bad pose).
 #[inline(never)]
 pub fn consistency_stage(
     config: &ModelConfig,
@@ -339,12 +319,7 @@ pub fn consistency_stage(
     occupancy: &[u8],
     depth: &[u16],
 ) -> Result<u32, Error> {
-    let mut samples = [0.0f32; MAX_DEPTH_SAMPLES];
-    let buf = samples.get_mut(..config.depth_count).unwrap_or(&mut []);
-    let settings = config.ray_settings(buf)?;
-    let view = FixedView::new(&config.intrinsics, pose, &settings)?;
-    let g = config.net.grid_size();
-    consistency_fixed::loss(occupancy, g, &view, FixedObservation::Depth(depth))
+    consistency_fixed::score(config, occupancy, pose, FixedObservation::Depth(depth))
 }
 
 /// Records a stage's time and digest.
@@ -355,42 +330,26 @@ fn mark(report: &mut Report, stage: Stage, start: u64, end: u64, digest: u32) {
     });
 }
 
-/// Refines `pose` on the occupancy (as floats) against the depth observation, in `floats`.
+/// Refines `pose` on the occupancy bytes against the depth observation
+/// ([`refine::refine_model`]: no float copy of either).
 #[inline(never)]
 fn refine_pose(
     config: &ModelConfig,
     pose: Pose,
     occupancy: &[u8],
     depth: &[u16],
-    floats: &mut [f32],
 ) -> Result<Refined, Error> {
-    let g = config.net.grid_size();
-    let cells = g * g * g;
-    let short = Error::BufferSize {
-        input: mvc_infer::error::Input::Arena,
-        expected: refine_len(config),
-        actual: floats.len(),
-    };
-    let (grid_values, rest) = floats.split_at_mut_checked(cells).ok_or(short)?;
-    let depth_f = rest.get_mut(..depth.len()).ok_or(short)?;
-    shape::occupancy_to_f32(occupancy, grid_values);
-    for (o, &d) in depth_f.iter_mut().zip(depth) {
-        *o = f32::from(d) / crate::DEPTH_SCALE;
-    }
-    let grid = Grid::new(grid_values, g)?;
-    let mut samples = [0.0f32; MAX_DEPTH_SAMPLES];
-    let buf = samples.get_mut(..config.depth_count).unwrap_or(&mut []);
-    let settings = config.ray_settings(buf)?;
-    let view = View {
-        intrinsics: config.intrinsics,
-        pose,
-        observation: Observation::Depth(depth_f),
-    };
     let opts = RefineSettings {
         steps: REFINE_STEPS,
         ..RefineSettings::default()
     };
-    refine::refine(&grid, &view, &settings, &opts, &mut [])
+    refine::refine_model(
+        config,
+        occupancy,
+        pose,
+        FixedObservation::Depth(depth),
+        &opts,
+    )
 }
 
 #[cfg(test)]
@@ -411,16 +370,6 @@ mod tests {
         }
     }
 
-    struct Heap(Vec<i16>, Vec<f32>);
-    impl Arena for Heap {
-        fn int8(&mut self) -> &mut [i16] {
-            &mut self.0
-        }
-        fn f32(&mut self) -> &mut [f32] {
-            &mut self.1
-        }
-    }
-
     fn vector() -> (Vec<u8>, Vec<u16>) {
         let image = (0..32 * 32 * 3).map(|i| (i * 7 % 256) as u8).collect();
         let depth = (0..32 * 32)
@@ -429,9 +378,8 @@ mod tests {
         (image, depth)
     }
 
-    fn heap(blob: &[u8]) -> Heap {
-        let m = Model::parse(blob).unwrap();
-        Heap(vec![0; m.arena_len()], vec![0.0; refine_len(m.config())])
+    fn heap(blob: &[u8]) -> Vec<i16> {
+        vec![0; Model::parse(blob).unwrap().arena_len()]
     }
 
     #[test]
@@ -505,7 +453,7 @@ mod tests {
             depth: &depth,
         };
         // The stage at which a run of `inputs` in `arena` fails.
-        let mut failing = |inputs: &Inputs<'_>, arena: &mut Heap| {
+        let mut failing = |inputs: &Inputs<'_>, arena: &mut [i16]| {
             let r = run(
                 inputs,
                 arena,
@@ -521,11 +469,8 @@ mod tests {
             ..inputs
         };
         let mut short = heap(TINY_INT8);
-        short.0.pop();
+        short.pop();
         assert_eq!(failing(&inputs, &mut short), Stage::Shape);
-        let mut short = heap(TINY_INT8);
-        short.1.pop();
-        assert_eq!(failing(&inputs, &mut short), Stage::Refine);
         let short_depth = Inputs {
             depth: &depth[1..],
             ..inputs

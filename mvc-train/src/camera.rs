@@ -18,41 +18,25 @@ use anyhow::{Result, anyhow, bail};
 use mvc_infer::geometry::{DEFAULT_DISTANCE, Intrinsics, Pose, Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
-/// Pinhole intrinsics as stored in JSON.
+/// Pinhole intrinsics as stored in JSON: [`Intrinsics`]' own fields (`fu`, `fv`, `u0`,
+/// `v0`, `width`, `height`, its `serde` feature), checked by [`IntrinsicsJson::to_intrinsics`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct IntrinsicsJson {
-    /// Horizontal focal length, pixels.
-    pub fu: f32,
-    /// Vertical focal length, pixels.
-    pub fv: f32,
-    /// Principal point, horizontal, pixels from the left edge.
-    pub u0: f32,
-    /// Principal point, vertical, pixels from the top edge.
-    pub v0: f32,
-    /// Image width, pixels.
-    pub width: usize,
-    /// Image height, pixels.
-    pub height: usize,
-}
+#[serde(transparent)]
+pub struct IntrinsicsJson(pub Intrinsics);
 
 impl From<Intrinsics> for IntrinsicsJson {
     fn from(k: Intrinsics) -> Self {
-        IntrinsicsJson {
-            fu: k.fu,
-            fv: k.fv,
-            u0: k.u0,
-            v0: k.v0,
-            width: k.width,
-            height: k.height,
-        }
+        IntrinsicsJson(k)
     }
 }
 
 impl IntrinsicsJson {
     /// The validated intrinsics; `source` names the file for errors.
     pub fn to_intrinsics(&self, source: &Path) -> Result<Intrinsics> {
-        Intrinsics::new(self.fu, self.fv, self.u0, self.v0, self.width, self.height)
-            .map_err(|e| anyhow!("{}: intrinsics: {e}", source.display()))
+        self.0
+            .validate()
+            .map_err(|e| anyhow!("{}: intrinsics: {e}", source.display()))?;
+        Ok(self.0)
     }
 }
 
@@ -140,6 +124,10 @@ pub struct CameraJson {
 mod tests {
     use super::*;
 
+    fn j_intrinsics() -> serde_json::Value {
+        serde_json::json!({"fu": 40.0, "fv": 40.0, "u0": 16.0, "v0": 16.0, "width": 32, "height": 32})
+    }
+
     #[test]
     fn poses_parse_both_ways_and_reject_ambiguity() {
         let p = Path::new("c.json");
@@ -167,10 +155,15 @@ mod tests {
             ..PoseJson::default()
         };
         assert!(zero.to_pose(p).unwrap_err().to_string().contains("zero"));
-        let bad = IntrinsicsJson {
+        let bad = IntrinsicsJson(Intrinsics {
             fu: 0.0,
-            ..IntrinsicsJson::from(Intrinsics::DEFAULT)
-        };
+            ..Intrinsics::DEFAULT
+        });
         assert!(bad.to_intrinsics(p).is_err());
+        // The JSON keeps the six field names.
+        let k = serde_json::to_value(IntrinsicsJson(Intrinsics::DEFAULT)).unwrap();
+        assert_eq!(k, j_intrinsics());
+        let back: IntrinsicsJson = serde_json::from_value(k).unwrap();
+        assert_eq!(back.to_intrinsics(p).unwrap(), Intrinsics::DEFAULT);
     }
 }

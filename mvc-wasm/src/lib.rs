@@ -31,10 +31,10 @@ use core::fmt::{self, Write};
 use core::ptr::addr_of_mut;
 
 use mem::{Range, view, view_mut};
+use mvc_infer::consistency_fixed::{self, FixedObservation};
 use mvc_infer::geometry::{Pose, Quat, Vec3};
 use mvc_infer::model::{Model, Precision};
 use mvc_infer::{pose as pose_net, shape as shape_net};
-use mvc_selftest::run::consistency_stage;
 use mvc_selftest::vectors::{pose_floats, pose_len};
 
 /// Why the last call failed.
@@ -198,7 +198,9 @@ fn consistency_call(occupancy: Range, depth: Range, pose: Pose) -> Result<i32, A
     check(s, &[(occupancy, 1, "occupancy"), (depth, 2, "depth")])?;
     // Safety: checked as above (read-only views).
     let (occ, depth) = unsafe { (view::<u8>(occupancy), view::<u16>(depth)) };
-    let q16 = consistency_stage(s.model.config(), &pose, occ, depth).map_err(ApiError::Infer)?;
+    let q16 =
+        consistency_fixed::score(s.model.config(), occ, &pose, FixedObservation::Depth(depth))
+            .map_err(ApiError::Infer)?;
     Ok(i32::try_from(q16).unwrap_or(i32::MAX))
 }
 

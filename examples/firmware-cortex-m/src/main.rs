@@ -80,7 +80,7 @@ fn selftest(out: &mut hio::HostStream) -> Result<(), i32> {
         refine: cfg!(has_fpu),
     };
     let start = clock.now();
-    let result = run(&inputs, &mut mem.arena, occupancy, &options, &mut clock);
+    let result = run(&inputs, mem.arena, occupancy, &options, &mut clock);
     let total = clock.now() - start;
     match result {
         Ok(r) => {

@@ -15,6 +15,12 @@ use crate::consistency::{
 use crate::error::Error;
 use crate::geometry::Intrinsics;
 
+/// The pixel value that is 1 at the networks' input: the trainer feeds `pixel / PIXEL_MAX`,
+/// and a blob's default normalisation is `pixel * INPUT_SCALE` (the same to within an ulp).
+pub const PIXEL_MAX: f32 = 255.0;
+/// The default [`ModelConfig::input_scale`] of every channel: `1 / PIXEL_MAX`.
+pub const INPUT_SCALE: f32 = 1.0 / PIXEL_MAX;
+
 /// Words in the config block.
 const WORDS: usize = 34;
 /// Bytes of the config block.
@@ -57,7 +63,7 @@ impl ModelConfig {
             depth_count: DEFAULT_DEPTH_SAMPLE_COUNT,
             background_depth: DEFAULT_BACKGROUND_DEPTH,
             background_weight: DEFAULT_BACKGROUND_WEIGHT,
-            input_scale: [1.0 / 255.0; 3],
+            input_scale: [INPUT_SCALE; 3],
             input_offset: [0.0; 3],
         }
     }
@@ -218,27 +224,21 @@ impl ModelConfig {
         }
     }
 
-    /// The depth samples of the consistency loss, written into `buf` (which must hold
-    /// `depth_count` values).
+    /// The depth samples of the consistency loss: `depth_count` values evenly spaced over
+    /// `[depth_near, depth_far]`, held inline.
     ///
     /// # Errors
-    /// [`Error::BufferSize`] for a `buf` of the wrong length, and those of
-    /// [`DepthSamples::linspace`].
-    pub fn depth_samples<'b>(&self, buf: &'b mut [f32]) -> Result<DepthSamples<'b>, Error> {
-        crate::error::check_len(
-            buf.len(),
-            self.depth_count,
-            crate::error::Input::DepthSamples,
-        )?;
-        DepthSamples::linspace(self.depth_near, self.depth_far, buf)
+    /// As [`DepthSamples::evenly_spaced`] (a validated config has none).
+    pub fn depth_samples(&self) -> Result<DepthSamples<'static>, Error> {
+        DepthSamples::evenly_spaced(self.depth_near, self.depth_far, self.depth_count)
     }
 
-    /// The loss settings of the config over depth samples written into `buf`.
+    /// The loss settings of the config: its depth samples and background settings.
     ///
     /// # Errors
     /// As [`ModelConfig::depth_samples`] and [`RaySettings::new`].
-    pub fn ray_settings<'b>(&self, buf: &'b mut [f32]) -> Result<RaySettings<'b>, Error> {
-        let depths = self.depth_samples(buf)?;
+    pub fn ray_settings(&self) -> Result<RaySettings<'static>, Error> {
+        let depths = self.depth_samples()?;
         consistency::RaySettings::new(depths, self.background_depth, self.background_weight)
     }
 }
@@ -330,8 +330,19 @@ mod tests {
             "valid sizes, but too large for 32-bit layouts"
         );
         assert_eq!(bad.validate(), Err(Error::InvalidConfig));
-        let mut buf = [0.0; 80];
-        let s = c.ray_settings(&mut buf).unwrap();
+        let s = c.ray_settings().unwrap();
         assert_eq!(s.depths().len(), 80);
+        let mut buf = [0.0; 80];
+        let by_hand = DepthSamples::linspace(2.0, 6.0, &mut buf).unwrap();
+        assert_eq!(s.depths(), by_hand.as_slice());
+        let mut most = c;
+        most.depth_count = MAX_DEPTH_SAMPLES;
+        assert_eq!(
+            most.ray_settings().unwrap().depths().len(),
+            MAX_DEPTH_SAMPLES
+        );
+        most.depth_count += 1;
+        assert_eq!(most.validate(), Err(Error::InvalidConfig));
+        assert!(most.ray_settings().is_err());
     }
 }

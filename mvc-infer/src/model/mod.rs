@@ -19,7 +19,7 @@ pub mod format;
 pub mod layout;
 mod validate;
 
-pub use config::ModelConfig;
+pub use config::{INPUT_SCALE, ModelConfig, PIXEL_MAX};
 pub use crc::{crc32, update as crc32_update};
 pub use format::{DType, Role};
 pub use layout::LayerLayout;

@@ -128,6 +128,7 @@ pub fn run(args: &Args) -> Result<()> {
         data: Some(data.clone()),
         split: Split::Test,
         align: None,
+        json: false,
         out: Some(out),
     };
     let f32_metrics = times.run("evaluate the trained networks", || {
@@ -153,6 +154,7 @@ pub fn run(args: &Args) -> Result<()> {
                 refine: 20,
                 threshold: f32_metrics.threshold,
                 out: infer_dir.clone(),
+                json: false,
             })
         },
     )?;

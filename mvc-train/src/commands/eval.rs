@@ -36,6 +36,9 @@ pub struct Args {
     /// Output folder (default: RUN/eval-SPLIT, or MODEL.eval-SPLIT).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Print the metrics (what `metrics.json` holds) as JSON on stdout, and nothing else.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Scores a run or a blob; returns the metrics and writes them with the report.
@@ -93,6 +96,10 @@ pub fn evaluate_run(args: &Args) -> Result<Metrics> {
 /// Runs `mvc eval`.
 pub fn run(args: &Args) -> Result<()> {
     let m = evaluate_run(args)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&m)?);
+        return Ok(());
+    }
     println!(
         "IoU {:.3} (threshold {:.2}); Acc_pi/6 {}; median rotation error {} deg; {} images",
         m.iou,

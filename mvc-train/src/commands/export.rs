@@ -31,19 +31,9 @@ pub enum SizeArg {
     Paper,
     /// `NetConfig::SMALL`.
     Small,
-    /// The smallest valid network (32x32 images, 2 channels everywhere): fuzzing and tests.
+    /// `NetConfig::TINY`: the smallest network (32x32 images, 2 channels everywhere).
     Tiny,
 }
-
-/// The smallest network of the family (images of 32 pixels, 2 channels per layer).
-pub const TINY: NetConfig = NetConfig {
-    image_size: 32,
-    encoder_channels: [2, 2, 2, 2, 2],
-    feature_sizes: [4, 4],
-    decoder_channels: [2, 2, 2, 2, 2],
-    hypotheses: 2,
-    ..NetConfig::PAPER
-};
 
 /// Arguments of `mvc export`.
 #[derive(Clone, Debug, ClapArgs)]
@@ -206,7 +196,7 @@ pub fn run(args: &Args) -> Result<()> {
     let net = match args.size {
         SizeArg::Paper => NetConfig::PAPER,
         SizeArg::Small => NetConfig::SMALL,
-        SizeArg::Tiny => TINY,
+        SizeArg::Tiny => NetConfig::TINY,
     };
     let config = ModelConfig::new(NetConfig {
         predict_translation: args.predict_translation,

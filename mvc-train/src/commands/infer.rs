@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, anyhow};
 use clap::Args as ClapArgs;
 use mvc_infer::consistency::{Observation, View};
-use mvc_infer::consistency_fixed::{self, FixedObservation, FixedView};
+use mvc_infer::consistency_fixed::{self, FixedObservation};
 use mvc_infer::forward::NoObserver;
 use mvc_infer::geometry::Pose;
 use mvc_infer::grid::Grid;
@@ -48,6 +48,9 @@ pub struct Args {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
+    /// Print the results (what `pose.json` holds) as JSON on stdout, and nothing else.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Serialize)]
@@ -101,6 +104,12 @@ struct PoseJson {
 
 /// Runs `mvc infer`.
 pub fn run(args: &Args) -> Result<()> {
+    // With --json, stdout carries the JSON document alone.
+    let say = |line: std::fmt::Arguments<'_>| {
+        if !args.json {
+            println!("{line}");
+        }
+    };
     let blob = std::fs::read(&args.model)
         .with_context(|| format!("{}: cannot read", args.model.display()))?;
     let model = Model::parse(&blob).map_err(|e| anyhow!("{}: {e}", args.model.display()))?;
@@ -118,9 +127,8 @@ pub fn run(args: &Args) -> Result<()> {
     if let Some(obs_path) = &args.observation {
         let k = config.intrinsics;
         let obs = read_observation(obs_path, args.kind, &k)?;
-        let mut buf = vec![0.0f32; config.depth_count];
         let settings = config
-            .ray_settings(&mut buf)
+            .ray_settings()
             .map_err(|e| anyhow!("model config: {e}"))?;
         let observation = match args.kind {
             Kind::Depth => Observation::Depth(&obs),
@@ -138,8 +146,6 @@ pub fn run(args: &Args) -> Result<()> {
             .iter()
             .map(|v| (v * 255.0).round().clamp(0.0, 255.0) as u8)
             .collect();
-        let fixed_view =
-            FixedView::new(&k, &pose, &settings).map_err(|e| anyhow!("fixed-point view: {e}"))?;
         let (depth_q, mask_q): (Vec<u16>, Vec<u8>) = match args.kind {
             Kind::Depth => (
                 obs.iter()
@@ -158,24 +164,23 @@ pub fn run(args: &Args) -> Result<()> {
             Kind::Depth => FixedObservation::Depth(&depth_q),
             Kind::Mask => FixedObservation::Mask(&mask_q),
         };
-        let fixed = consistency_fixed::loss(&occ_bytes, g, &fixed_view, fixed_obs)
+        let fixed = consistency_fixed::score(&config, &occ_bytes, &pose, fixed_obs)
             .map_err(|e| anyhow!("fixed-point loss: {e}"))?;
-        println!(
+        say(format_args!(
             "consistency loss {loss:.6} (fixed point {:.6})",
             consistency_fixed::to_f32(fixed)
-        );
+        ));
         let refined = if args.refine > 0 {
             let opts = RefineSettings {
                 steps: args.refine,
                 ..RefineSettings::default()
             };
-            let mut scratch = vec![0.0f32; g * g * g];
-            let r = refine::refine(&grid, &view, &settings, &opts, &mut scratch)
+            let r = refine::refine(&grid, &view, &settings, &opts)
                 .map_err(|e| anyhow!("refinement: {e}"))?;
-            println!(
+            say(format_args!(
                 "refined in {} of {} steps: loss {:.6} -> {:.6}",
                 r.accepted, args.refine, r.initial_loss, r.loss
-            );
+            ));
             pose = r.pose;
             Some(RefinedJson {
                 steps: args.refine,
@@ -213,10 +218,14 @@ pub fn run(args: &Args) -> Result<()> {
     let render =
         render_voxels::render(&grid, &config.intrinsics.scaled(4.0), &pose, args.threshold);
     io::write_png(&args.out.join("render.png"), &render)?;
-    println!(
-        "wrote voxels.npy, pose.json and render.png to {}",
-        args.out.display()
-    );
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&json)?);
+    } else {
+        println!(
+            "wrote voxels.npy, pose.json and render.png to {}",
+            args.out.display()
+        );
+    }
     Ok(())
 }
 
@@ -273,6 +282,7 @@ mod tests {
                 refine: 3,
                 threshold: 0.5,
                 out: out.clone(),
+                json: false,
             })
             .unwrap();
             let v = io::read_npy(&out.join("voxels.npy")).unwrap();
@@ -297,6 +307,7 @@ mod tests {
             refine: 0,
             threshold: 0.5,
             out: dir.path().join("x"),
+            json: false,
         })
         .unwrap_err();
         assert!(format!("{e:#}").contains("bad.mvc"), "{e:#}");

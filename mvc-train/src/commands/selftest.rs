@@ -14,7 +14,7 @@ use clap::Args as ClapArgs;
 use mvc_infer::model::Model;
 use mvc_infer::shape;
 use mvc_selftest::report;
-use mvc_selftest::run::{self, Arena, Clock, Inputs, Occupancy, Options, refine_len};
+use mvc_selftest::run::{self, Clock, Inputs, Occupancy, Options};
 use mvc_selftest::vectors;
 
 use crate::data::procedural::Category;
@@ -43,18 +43,6 @@ struct Nanos(Instant);
 impl Clock for Nanos {
     fn now(&mut self) -> u64 {
         self.0.elapsed().as_nanos() as u64
-    }
-}
-
-/// Separate heap buffers for the networks and refinement.
-struct Heap(Vec<i16>, Vec<f32>);
-
-impl Arena for Heap {
-    fn int8(&mut self) -> &mut [i16] {
-        &mut self.0
-    }
-    fn f32(&mut self) -> &mut [f32] {
-        &mut self.1
     }
 }
 
@@ -114,7 +102,7 @@ pub fn run(args: &Args) -> Result<()> {
     let c = *model.config();
     let g = c.net.grid_size();
     let mut occupancy = vec![0u8; g * g * g];
-    let mut heap = Heap(vec![0; model.arena_len()], vec![0.0; refine_len(&c)]);
+    let mut arena = vec![0i16; model.arena_len()];
     let inputs = Inputs {
         model: &blob,
         image: &image,
@@ -122,7 +110,7 @@ pub fn run(args: &Args) -> Result<()> {
     };
     let report = run::run(
         &inputs,
-        &mut heap,
+        &mut arena,
         Occupancy::Predict(&mut occupancy),
         &Options { refine: true },
         &mut Nanos(Instant::now()),
@@ -131,7 +119,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut text = String::new();
     report::write(&mut text, &report, "ns")?;
     io::write_atomic(&dir.join(vectors::OCCUPANCY), &occupancy)?;
-    let pose = mvc_infer::pose::predict_int8(&model, &image, &mut heap.0)
+    let pose = mvc_infer::pose::predict_int8(&model, &image, &mut arena)
         .map_err(|e| anyhow!("pose: {e}"))?
         .to_prediction(&c);
     let mut floats = vec![0.0f32; vectors::pose_len(pose.hypotheses.len())];
@@ -147,11 +135,10 @@ pub fn run(args: &Args) -> Result<()> {
         bail!("--repeat must be at least 1");
     }
     let mut out = vec![0u8; g * g * g];
-    shape::predict_int8(&model, &image, &mut heap.0, &mut out)
-        .map_err(|e| anyhow!("shape: {e}"))?;
+    shape::predict_int8(&model, &image, &mut arena, &mut out).map_err(|e| anyhow!("shape: {e}"))?;
     let t = Instant::now();
     for _ in 0..args.repeat {
-        shape::predict_int8(&model, &image, &mut heap.0, &mut out)
+        shape::predict_int8(&model, &image, &mut arena, &mut out)
             .map_err(|e| anyhow!("shape: {e}"))?;
     }
     let ms = t.elapsed().as_secs_f64() * 1e3 / args.repeat as f64;

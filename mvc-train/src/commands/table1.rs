@@ -162,6 +162,7 @@ pub fn run(args: &Args) -> Result<()> {
             data: None,
             split: Split::Test,
             align: None,
+            json: false,
             out: None,
         })?;
         let c = Cell {

@@ -1,15 +1,11 @@
 //! The pose network `f_p` (SPEC section 4): the encoder of [`NetConfig::pose_layers`], then
-//! the heads of [`NetConfig::pose_heads`] on the feature:
-//! - azimuth of hypothesis k: `2 pi sigmoid(z_k) + 2 pi k / K` (radians)
-//! - elevation: `el_min + el_range sigmoid(z_k)` (radians)
-//! - probabilities: `softmax(logits)` over the K hypotheses
-//! - translation (only with `predict_translation`): `(0, 0, DEFAULT_DISTANCE) +
-//!   TRANSLATION_RANGE tanh(z)` (grid units, camera frame)
+//! the heads of [`NetConfig::pose_heads`] on the feature, decoded by [`mvc_infer::pose_head`]
+//! (azimuth and elevation of each of the K hypotheses, the translation when predicted; the
+//! backward multiplies by the same maps' slopes), and `softmax(logits)` over the hypotheses.
 
 use anyhow::{Result, bail, ensure};
-use core::f32::consts::TAU;
-use mvc_infer::arch::{Layer, NetConfig, Op, PoseHead, TRANSLATION_RANGE};
-use mvc_infer::geometry::DEFAULT_DISTANCE;
+use mvc_infer::arch::{Layer, NetConfig, Op, PoseHead};
+use mvc_infer::pose_head;
 
 use super::stack::Stack;
 use super::table::{LayerSlots, Table};
@@ -146,7 +142,7 @@ impl PoseNet {
         self.feature.extend_from_slice(feature);
         let f = self.config.feature_size();
         let k = self.config.hypotheses;
-        let (el_min, el_range) = (self.config.elevation_min, self.config.elevation_range);
+        let net = self.config;
         for h in &mut self.heads {
             let n = h.outputs();
             let shape = LinearShape {
@@ -165,22 +161,21 @@ impl PoseNet {
             match h.kind {
                 PoseHead::Azimuth => {
                     for (i, (v, &a)) in h.value.iter_mut().zip(&h.act).enumerate() {
-                        *v = TAU * a + TAU * (i % k) as f32 / k as f32;
+                        *v = pose_head::azimuth(a, i % k, k);
                     }
                 }
                 PoseHead::Elevation => {
                     h.value
                         .iter_mut()
                         .zip(&h.act)
-                        .for_each(|(v, &a)| *v = el_min + el_range * a);
+                        .for_each(|(v, &a)| *v = pose_head::elevation(a, &net));
                 }
                 PoseHead::Logits => {
                     softmax_forward(&mut h.value, &h.act, n);
                 }
                 PoseHead::Translation => {
                     for (i, (v, &a)) in h.value.iter_mut().zip(&h.act).enumerate() {
-                        let base = if i % 3 == 2 { DEFAULT_DISTANCE } else { 0.0 };
-                        *v = base + TRANSLATION_RANGE * a;
+                        *v = pose_head::translation_axis(i % 3, a);
                     }
                 }
             }
@@ -236,7 +231,7 @@ impl PoseNet {
                 t.len()
             );
         }
-        let el_range = self.config.elevation_range;
+        let el_gain = pose_head::elevation_gain(&self.config);
         self.d_feature.clear();
         self.d_feature.resize(batch * f, 0.0);
         self.d_part.resize(batch * f, 0.0);
@@ -246,12 +241,16 @@ impl PoseNet {
             self.d_z.resize(batch * n, 0.0);
             // d loss / d activation output, then through the activation.
             match (h.kind, grad.translation) {
-                (PoseHead::Azimuth, _) => scaled(&mut self.d_z, grad.azimuth, TAU),
-                (PoseHead::Elevation, _) => scaled(&mut self.d_z, grad.elevation, el_range),
+                (PoseHead::Azimuth, _) => {
+                    scaled(&mut self.d_z, grad.azimuth, pose_head::AZIMUTH_GAIN)
+                }
+                (PoseHead::Elevation, _) => scaled(&mut self.d_z, grad.elevation, el_gain),
                 (PoseHead::Logits, _) => {
                     softmax_backward(&mut self.d_z, grad.probabilities, &h.value, n)
                 }
-                (PoseHead::Translation, Some(t)) => scaled(&mut self.d_z, t, TRANSLATION_RANGE),
+                (PoseHead::Translation, Some(t)) => {
+                    scaled(&mut self.d_z, t, pose_head::TRANSLATION_GAIN)
+                }
                 (PoseHead::Translation, None) => self.d_z.fill(0.0),
             }
             activation_backward(h.layer.activation, &mut self.d_z, &h.act);

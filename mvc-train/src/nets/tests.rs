@@ -4,15 +4,14 @@
 use super::*;
 use crate::optim::Adam;
 
-/// A tiny network of the same structure (32x32 images; the grid stays 32^3).
-const TINY: NetConfig = NetConfig {
-    image_size: 32,
+/// [`NetConfig::TINY`] with unequal channel counts, 3 hypotheses and the translation head.
+const NET: NetConfig = NetConfig {
     encoder_channels: [2, 3, 3, 4, 4],
     feature_sizes: [6, 5],
     decoder_channels: [4, 3, 2, 2, 2],
     hypotheses: 3,
     predict_translation: true,
-    ..NetConfig::PAPER
+    ..NetConfig::TINY
 };
 
 /// `batch` distinct images: a smooth pattern that differs per image and channel, plus noise
@@ -100,7 +99,7 @@ fn paper_sizes_match_arch() {
 
 #[test]
 fn eval_uses_running_statistics() {
-    let mut net = ShapeNet::new(&TINY, 3).unwrap();
+    let mut net = ShapeNet::new(&NET, 3).unwrap();
     let x = images(2, 32, 1);
     let stats0 = net.weights().stats().to_vec();
     let train0 = net.forward(&x, 2, Mode::Train).unwrap()[..100].to_vec();
@@ -126,7 +125,7 @@ fn eval_uses_running_statistics() {
 
 #[test]
 fn bad_inputs_are_refused() {
-    let mut net = ShapeNet::new(&TINY, 0).unwrap();
+    let mut net = ShapeNet::new(&NET, 0).unwrap();
     assert!(net.backward(&[0.0]).is_err(), "backward before forward");
     let x = images(2, 32, 0);
     assert!(net.forward(&x[1..], 2, Mode::Train).is_err());
@@ -144,7 +143,7 @@ fn bad_inputs_are_refused() {
     let mut pose = PoseNet::new(
         &NetConfig {
             predict_translation: false,
-            ..TINY
+            ..NET
         },
         0,
     )
@@ -162,7 +161,7 @@ fn bad_inputs_are_refused() {
         ShapeNet::new(
             &NetConfig {
                 image_size: 48,
-                ..TINY
+                ..NET
             },
             0
         )
@@ -182,10 +181,10 @@ fn networks_are_send_and_sync() {
 /// gradient bit.
 fn step_bits(batch: usize) -> Vec<u32> {
     let x = images(batch, 32, 7);
-    let mut shape = ShapeNet::new(&TINY, 11).unwrap();
+    let mut shape = ShapeNet::new(&NET, 11).unwrap();
     let occ = shape.forward(&x, batch, Mode::Train).unwrap().to_vec();
     shape.backward(&pattern(occ.len(), 1)).unwrap();
-    let mut pose = PoseNet::new(&TINY, 12).unwrap();
+    let mut pose = PoseNet::new(&NET, 12).unwrap();
     let out = pose.forward(&x, batch, Mode::Train).unwrap();
     let mut bits: Vec<u32> = occ
         .iter()
@@ -193,7 +192,7 @@ fn step_bits(batch: usize) -> Vec<u32> {
         .chain(out.probabilities)
         .map(|v| v.to_bits())
         .collect();
-    let k = batch * TINY.hypotheses;
+    let k = batch * NET.hypotheses;
     let (a, e, p, t) = (
         pattern(k, 2),
         pattern(k, 3),
@@ -255,7 +254,7 @@ fn dot(a: &[f32], b: &[f32]) -> f64 {
 #[test]
 fn shape_network_gradient_matches_a_directional_difference() {
     let x = images(3, 32, 5);
-    let mut net = ShapeNet::new(&TINY, 21).unwrap();
+    let mut net = ShapeNet::new(&NET, 21).unwrap();
     let r = pattern(3 * 32 * 32 * 32, 9);
     net.forward(&x, 3, Mode::Train).unwrap();
     net.backward(&r).unwrap();
@@ -277,8 +276,8 @@ fn shape_network_gradient_matches_a_directional_difference() {
 #[test]
 fn pose_network_gradient_matches_a_directional_difference() {
     let x = images(4, 32, 6);
-    let mut net = PoseNet::new(&TINY, 22).unwrap();
-    let k = 4 * TINY.hypotheses;
+    let mut net = PoseNet::new(&NET, 22).unwrap();
+    let k = 4 * NET.hypotheses;
     let (ra, re, rp, rt) = (pattern(k, 1), pattern(k, 2), pattern(k, 3), pattern(12, 4));
     let loss_of = |o: PoseOutput<'_>| {
         dot(o.azimuth, &ra)
@@ -335,7 +334,7 @@ fn check_directional(
 /// error falls clearly.
 #[test]
 fn adam_steps_reduce_a_simple_loss() {
-    let mut net = ShapeNet::new(&TINY, 5).unwrap();
+    let mut net = ShapeNet::new(&NET, 5).unwrap();
     let g = 32usize;
     let target: Vec<f32> = (0..g * g * g)
         .map(|i| {

@@ -3,6 +3,7 @@
 //! mask as observations; the shape's own view may be among them, as in the original code).
 
 use anyhow::{Result, bail};
+use mvc_infer::model::PIXEL_MAX;
 use rand::{Rng, RngExt};
 
 use super::config::{ObsKind, Supervision, TrainConfig};
@@ -94,11 +95,12 @@ pub fn draw(set: &TrainSet<'_>, batch: usize, views: usize, rng: &mut impl Rng) 
     }
 }
 
-/// Appends a view's RGB (HWC bytes) as `(3, H, W)` values in [0, 1].
+/// Appends a view's RGB (HWC bytes) as `(3, H, W)` values in [0, 1] (`pixel / PIXEL_MAX`,
+/// the normalisation a blob records, [`mvc_infer::model::INPUT_SCALE`]).
 pub fn push_chw(out: &mut Vec<f32>, view: &ViewData) {
     let hw = view.rgb.len() / 3;
     for c in 0..3 {
-        out.extend((0..hw).map(|p| f32::from(view.rgb[3 * p + c]) / 255.0));
+        out.extend((0..hw).map(|p| f32::from(view.rgb[3 * p + c]) / PIXEL_MAX));
     }
 }
 
