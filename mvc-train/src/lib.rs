@@ -13,5 +13,6 @@ pub mod nets;
 pub mod nn;
 pub mod optim;
 pub mod plot;
+pub mod progress;
 pub mod render_voxels;
 pub mod train;

@@ -19,6 +19,8 @@ enum Command {
     Consistency(commands::consistency::Args),
     /// Write a .mvc model blob (f32 or int8) and its quantization report.
     Export(commands::export::Args),
+    /// Bring weights trained elsewhere (PyTorch, safetensors) into a run folder.
+    Import(commands::import::Args),
     /// Run a .mvc model on an image: voxels, pose, a render; score and refine against an observation.
     Infer(commands::infer::Args),
     /// Make and inspect datasets: synth, meshes, photos, preview.
@@ -39,6 +41,7 @@ fn main() {
         Command::Demo(a) => commands::demo::run(a),
         Command::Consistency(a) => commands::consistency::run(a),
         Command::Export(a) => commands::export::run(a),
+        Command::Import(a) => commands::import::run(a),
         Command::Infer(a) => commands::infer::run(a),
         Command::Data(a) => commands::data::run(a),
         Command::Train(a) => commands::train::run(a),

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use clap::{Args as ClapArgs, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use mvc_infer::geometry::ELEVATION_RANGE_DEG;
 
 use crate::data::dataset::{Dataset, DepthFormat, LoadSummary, Split, WriteSummary};
@@ -147,15 +147,9 @@ pub enum DataCommand {
     },
 }
 
-/// A progress bar with an ETA on stderr.
+/// A progress bar with an ETA ([`crate::progress::bar`]: lines on stdout in a log).
 pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
-    let bar = ProgressBar::new(len);
-    if let Ok(style) = ProgressStyle::with_template(
-        "{prefix:>8} [{bar:40.cyan/blue}] {pos}/{len} elapsed {elapsed_precise} ETA {eta_precise}",
-    ) {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar.set_prefix(what.to_string());
+    let bar = crate::progress::bar(len, what);
     bar.enable_steady_tick(Duration::from_millis(200));
     bar
 }

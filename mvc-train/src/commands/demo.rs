@@ -10,7 +10,6 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::Args as ClapArgs;
-use indicatif::ProgressBar;
 
 use crate::commands::consistency::Kind;
 use crate::commands::{eval as eval_cmd, export as export_cmd, infer as infer_cmd};
@@ -89,7 +88,7 @@ pub fn run(args: &Args) -> Result<()> {
             cfg.view.supersample = 2;
         }
         if !data.join("dataset.json").exists() {
-            let bar = ProgressBar::new(instances as u64);
+            let bar = crate::progress::bar(instances as u64, "data");
             synth::write_dataset(&cfg, &data, &bar)?;
             bar.finish_and_clear();
         }

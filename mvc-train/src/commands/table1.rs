@@ -103,7 +103,7 @@ fn ensure_data(cfg: &SynthConfig, dir: &Path, quiet: bool) -> Result<()> {
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
-        ProgressBar::new(cfg.instances as u64)
+        crate::progress::bar(cfg.instances as u64, "data")
     };
     synth::write_dataset(cfg, dir, &bar)?;
     bar.finish_and_clear();

@@ -14,7 +14,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use serde::{Deserialize, Serialize};
 
 use super::batch::TrainSet;
@@ -24,6 +24,7 @@ use crate::checkpoint::{self, Checkpoint, Tensor};
 use crate::data::dataset::{Dataset, Split};
 use crate::io;
 use crate::plot::{self, Series};
+use crate::progress;
 
 /// File names inside a run folder.
 pub const CHECKPOINT: &str = "checkpoint.safetensors";
@@ -128,17 +129,10 @@ pub fn run(
 
     let total = trainer.config().iters;
     let bar = if show_progress {
-        ProgressBar::new(total as u64)
+        progress::bar(total as u64, "train")
     } else {
         ProgressBar::hidden()
     };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} {per_sec} ETA {eta} {msg}",
-        )
-        .map_err(|e| anyhow!("{e}"))?
-        .progress_chars("=> "),
-    );
     bar.set_position(trainer.iteration() as u64);
     watch_ctrl_c();
     INTERRUPTED.store(false, Ordering::SeqCst);
@@ -172,7 +166,7 @@ pub fn run(
         .with_context(|| format!("{}: cannot write", out.join(LOG).display()))?;
         last = Some(stats);
         bar.set_position(trainer.iteration() as u64);
-        bar.set_message(format!("loss {:.4}", stats.total));
+        bar.set_message(loss_message(&stats));
         let done = trainer.iteration();
         interrupted = INTERRUPTED.load(Ordering::SeqCst);
         if done % every == 0 || done == total || interrupted {
@@ -206,6 +200,25 @@ pub fn run(
         last,
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// The progress message of a step: the total loss and its nonzero parts.
+fn loss_message(s: &StepStats) -> String {
+    let mut m = format!("loss {:.4}", s.total);
+    let parts = [
+        ("consistency", s.consistency),
+        ("prior", s.prior),
+        ("supervised", s.supervised),
+    ];
+    let shown: Vec<String> = parts
+        .iter()
+        .filter(|p| p.1 != 0.0)
+        .map(|(n, v)| format!("{n} {v:.4}"))
+        .collect();
+    if !shown.is_empty() {
+        m.push_str(&format!(" ({})", shown.join(", ")));
+    }
+    m
 }
 
 /// Opens the CSV log to append after iteration `done - 1`: rows past it (written after the
