@@ -872,5 +872,29 @@ mod tests {
             Error::UnsortedDepthSamples
         );
         assert!(RaySettings::new(DepthSamples::new(&d).unwrap(), 20.0, -1.0).is_err());
+        // Inline samples: the same values as a linspace, and the same checks.
+        let mut buf = [0.0; DEFAULT_DEPTH_SAMPLE_COUNT];
+        let by_hand = DepthSamples::linspace(2.0, 6.0, &mut buf).unwrap();
+        assert_eq!(RaySettings::default().depths(), by_hand.as_slice());
+        assert_eq!(
+            DepthSamples::evenly_spaced(2.0, 6.0, 0).unwrap_err(),
+            Error::EmptyDepthSamples
+        );
+        assert_eq!(
+            DepthSamples::evenly_spaced(2.0, 6.0, MAX_DEPTH_SAMPLES + 1).unwrap_err(),
+            Error::TooManyDepthSamples {
+                count: MAX_DEPTH_SAMPLES + 1
+            }
+        );
+        assert_eq!(
+            DepthSamples::evenly_spaced(6.0, 2.0, 3).unwrap_err(),
+            Error::UnsortedDepthSamples
+        );
+        // An integer observation of the wrong size is an error too.
+        let short = View {
+            observation: Observation::MaskU8(&[255; 3]),
+            ..view
+        };
+        assert!(loss(&grid, &short, &settings).is_err());
     }
 }

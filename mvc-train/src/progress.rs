@@ -38,6 +38,16 @@ pub fn bar(len: u64, what: &str) -> ProgressBar {
     }
 }
 
+/// Ends a bar of [`bar`]: clears it from a terminal; in a log, prints its last line (100%)
+/// if a draw has not already.
+pub fn finish(bar: &ProgressBar) {
+    if std::io::stdout().is_terminal() {
+        bar.finish_and_clear();
+    } else {
+        bar.finish();
+    }
+}
+
 /// A bar that prints [`LINE_PERCENT`] lines to `out` (see [`bar`]).
 fn lines(len: u64, what: &str, out: Box<dyn Sink>) -> ProgressBar {
     let term = LineTerm {

@@ -60,16 +60,12 @@ fn images(n: usize) -> (Vec<Vec<u8>>, Vec<f32>) {
     let mut chw = Vec::new();
     let mut rgb = Vec::new();
     for i in 0..n {
-        let img = mvc_train::io::read_png(&fixture().join(format!("image_{i}.png"))).unwrap();
-        assert_eq!((img.width, img.channels), (64, 3));
+        let path = fixture().join(format!("image_{i}.png"));
+        let img = export_cmd::read_rgb(&path, 64).unwrap();
         for c in 0..3 {
-            chw.extend(
-                img.data
-                    .chunks_exact(3)
-                    .map(|p| f32::from(p[c]) / PIXEL_MAX),
-            );
+            chw.extend(img.chunks_exact(3).map(|p| f32::from(p[c]) / PIXEL_MAX));
         }
-        rgb.push(img.data);
+        rgb.push(img);
     }
     (rgb, chw)
 }
@@ -90,6 +86,14 @@ fn args(weights: PathBuf, data: &Path, out: PathBuf) -> import::Args {
         supervision: Supervision::GtPose,
         obs: ObsKind::Depth,
         seed: 0,
+    }
+}
+
+/// The message of an import that must fail.
+fn refused(args: &import::Args) -> String {
+    match import::import(args) {
+        Ok(_) => panic!("{} was accepted", args.weights.display()),
+        Err(e) => e.to_string(),
     }
 }
 
@@ -166,17 +170,10 @@ fn pytorch_weights_import_run_and_export_faithfully() {
     }
     let d = worst(&blob_occ, &get("occupancy"), 1e-2);
     assert!(d < 1e-4, "f32 blob differs from PyTorch by {d}");
+    // The bar of tests/export_parity.rs for a trained model.
     let a = report.agreement.unwrap();
-    println!(
-        "int8 vs f32: mean IoU {:.4} (min {:.4}), {:.1}% within 5 degrees",
-        a.mean_iou,
-        a.min_iou,
-        100.0 * a.fraction_within_5_deg
-    );
-    assert!(
-        a.mean_iou >= 0.95 && a.fraction_within_5_deg >= 0.95,
-        "{a:?}"
-    );
+    println!("int8 vs f32 on the fixture's images: {a:?}");
+    assert!(a.mean_iou >= 0.95 && a.fraction_within_5_deg >= 0.95);
 
     // Round trip: the run's weights.safetensors holds the state dict's tensors, bit for bit
     // (without PyTorch's BatchNorm counters).
@@ -226,9 +223,7 @@ fn bad_state_dicts_are_refused_with_every_problem_named() {
     nan.2[..4].copy_from_slice(&f32::NAN.to_le_bytes());
     let bad = tmp.path().join("bad.safetensors");
     write(&bad, &t);
-    let e = import::import(&args(bad.clone(), &data, tmp.path().join("run")))
-        .unwrap_err()
-        .to_string();
+    let e = refused(&args(bad.clone(), &data, tmp.path().join("run")));
     println!("{e}");
     for needle in [
         "bad.safetensors",
@@ -249,7 +244,7 @@ fn bad_state_dicts_are_refused_with_every_problem_named() {
         config: NetSize::Paper,
         ..args(good.clone(), &data, tmp.path().join("run"))
     };
-    let e = import::import(&paper).unwrap_err().to_string();
+    let e = refused(&paper);
     assert!(
         e.contains("expected [8, 3, 3, 3]") && e.contains("fit --config small"),
         "{e}"
@@ -261,13 +256,9 @@ fn bad_state_dicts_are_refused_with_every_problem_named() {
         (Dtype::F32, vec![3], vec![0; 12]),
     );
     write(&bad, &t);
-    let e = import::import(&args(bad, &data, tmp.path().join("run")))
-        .unwrap_err()
-        .to_string();
+    let e = refused(&args(bad, &data, tmp.path().join("run")));
     assert!(e.contains("--supervision no-rot-trans"), "{e}");
     // Not a dataset.
-    let e = import::import(&args(good, &data, tmp.path().join("run")))
-        .unwrap_err()
-        .to_string();
+    let e = refused(&args(good, &data, tmp.path().join("run")));
     assert!(e.contains("dataset.json"), "{e}");
 }

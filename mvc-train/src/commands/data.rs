@@ -211,7 +211,7 @@ fn run_command(cmd: &DataCommand) -> Result<()> {
             };
             let bar = progress_bar(*instances as u64, "synth");
             let w = synth::write_dataset(&cfg, out, &bar);
-            bar.finish_and_clear();
+            crate::progress::finish(&bar);
             print_written(&w?, out);
         }
         DataCommand::Meshes {
@@ -231,7 +231,7 @@ fn run_command(cmd: &DataCommand) -> Result<()> {
             };
             let bar = progress_bar(0, "meshes");
             let r = meshes::convert(input, out, &cfg, &bar);
-            bar.finish_and_clear();
+            crate::progress::finish(&bar);
             print_converted(r?, out, "meshes");
         }
         DataCommand::Photos {
@@ -242,7 +242,7 @@ fn run_command(cmd: &DataCommand) -> Result<()> {
         } => {
             let bar = progress_bar(0, "photos");
             let r = photos::convert(input, out, category.as_deref(), *seed, &bar);
-            bar.finish_and_clear();
+            crate::progress::finish(&bar);
             print_converted(r?, out, "instances");
         }
         DataCommand::Preview {

@@ -90,7 +90,7 @@ pub fn run(args: &Args) -> Result<()> {
         if !data.join("dataset.json").exists() {
             let bar = crate::progress::bar(instances as u64, "data");
             synth::write_dataset(&cfg, &data, &bar)?;
-            bar.finish_and_clear();
+            crate::progress::finish(&bar);
         }
         println!(
             "{instances} {} instances, 5 views each, in {}",

@@ -106,7 +106,7 @@ fn ensure_data(cfg: &SynthConfig, dir: &Path, quiet: bool) -> Result<()> {
         crate::progress::bar(cfg.instances as u64, "data")
     };
     synth::write_dataset(cfg, dir, &bar)?;
-    bar.finish_and_clear();
+    crate::progress::finish(&bar);
     Ok(())
 }
 
