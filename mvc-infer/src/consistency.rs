@@ -63,6 +63,8 @@ pub struct DepthSamples<'a> {
     depths: Depths<'a>,
 }
 
+// Inline on purpose: no allocation in `no_std`, and a list is 512 bytes at most.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug)]
 enum Depths<'a> {
     Borrowed(&'a [f32]),
