@@ -184,14 +184,13 @@ fn rust_state_dict(dir: &Path) -> (PathBuf, Tensors) {
     let mut source =
         mvc_train::train::trainer::Trainer::new(TrainConfig { seed: 9, ..cfg }).unwrap();
     // Running statistics that are not the initial 0 and 1.
-    for w in [
-        source.shape_net_mut().weights_mut(),
-        source.pose_net_mut().weights_mut(),
-    ] {
-        for (i, v) in w.stats_mut().iter_mut().enumerate() {
+    let vary = |stats: &mut [f32]| {
+        for (i, v) in stats.iter_mut().enumerate() {
             *v = 0.5 + (i % 7) as f32 * 0.25;
         }
-    }
+    };
+    vary(source.shape_net_mut().weights_mut().stats_mut());
+    vary(source.pose_net_mut().weights_mut().stats_mut());
     let path = dir.join("exported.safetensors");
     run::export_weights(&source, &path).unwrap();
     let (mut t, _) = read(&path);
