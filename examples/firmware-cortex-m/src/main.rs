@@ -66,7 +66,7 @@ fn selftest(out: &mut hio::HostStream) -> Result<(), i32> {
     ))?;
     w(writeln!(out, "clock systick {CORE_HZ} Hz"))?;
     // Safety: the one call of the program.
-    let mut mem = unsafe { memory::take() };
+    let mem = unsafe { memory::take() };
     #[cfg(not(given_occupancy))]
     let occupancy = Occupancy::Predict(mem.occupancy);
     #[cfg(given_occupancy)]
