@@ -66,7 +66,7 @@ fn selftest(out: &mut hio::HostStream) -> Result<(), i32> {
     ))?;
     w(writeln!(out, "clock systick {CORE_HZ} Hz"))?;
     // Safety: the one call of the program.
-    let mut mem = unsafe { memory::take() };
+    let mem = unsafe { memory::take() };
     #[cfg(not(given_occupancy))]
     let occupancy = Occupancy::Predict(mem.occupancy);
     #[cfg(given_occupancy)]
@@ -80,7 +80,7 @@ fn selftest(out: &mut hio::HostStream) -> Result<(), i32> {
         refine: cfg!(has_fpu),
     };
     let start = clock.now();
-    let result = run(&inputs, &mut mem.arena, occupancy, &options, &mut clock);
+    let result = run(&inputs, mem.arena, occupancy, &options, &mut clock);
     let total = clock.now() - start;
     match result {
         Ok(r) => {

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use clap::{Args as ClapArgs, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use mvc_infer::geometry::ELEVATION_RANGE_DEG;
 
 use crate::data::dataset::{Dataset, DepthFormat, LoadSummary, Split, WriteSummary};
@@ -147,15 +147,9 @@ pub enum DataCommand {
     },
 }
 
-/// A progress bar with an ETA on stderr.
+/// A progress bar with an ETA ([`crate::progress::bar`]: lines on stdout in a log).
 pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
-    let bar = ProgressBar::new(len);
-    if let Ok(style) = ProgressStyle::with_template(
-        "{prefix:>8} [{bar:40.cyan/blue}] {pos}/{len} elapsed {elapsed_precise} ETA {eta_precise}",
-    ) {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar.set_prefix(what.to_string());
+    let bar = crate::progress::bar(len, what);
     bar.enable_steady_tick(Duration::from_millis(200));
     bar
 }
@@ -217,7 +211,7 @@ fn run_command(cmd: &DataCommand) -> Result<()> {
             };
             let bar = progress_bar(*instances as u64, "synth");
             let w = synth::write_dataset(&cfg, out, &bar);
-            bar.finish_and_clear();
+            crate::progress::finish(&bar);
             print_written(&w?, out);
         }
         DataCommand::Meshes {
@@ -237,7 +231,7 @@ fn run_command(cmd: &DataCommand) -> Result<()> {
             };
             let bar = progress_bar(0, "meshes");
             let r = meshes::convert(input, out, &cfg, &bar);
-            bar.finish_and_clear();
+            crate::progress::finish(&bar);
             print_converted(r?, out, "meshes");
         }
         DataCommand::Photos {
@@ -248,7 +242,7 @@ fn run_command(cmd: &DataCommand) -> Result<()> {
         } => {
             let bar = progress_bar(0, "photos");
             let r = photos::convert(input, out, category.as_deref(), *seed, &bar);
-            bar.finish_and_clear();
+            crate::progress::finish(&bar);
             print_converted(r?, out, "instances");
         }
         DataCommand::Preview {

@@ -103,10 +103,10 @@ fn ensure_data(cfg: &SynthConfig, dir: &Path, quiet: bool) -> Result<()> {
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
-        ProgressBar::new(cfg.instances as u64)
+        crate::progress::bar(cfg.instances as u64, "data")
     };
     synth::write_dataset(cfg, dir, &bar)?;
-    bar.finish_and_clear();
+    crate::progress::finish(&bar);
     Ok(())
 }
 
@@ -162,6 +162,7 @@ pub fn run(args: &Args) -> Result<()> {
             data: None,
             split: Split::Test,
             align: None,
+            json: false,
             out: None,
         })?;
         let c = Cell {
