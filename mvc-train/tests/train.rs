@@ -24,12 +24,16 @@ fn tiny(n: usize, seed: u64) -> SynthConfig {
     cfg
 }
 
+/// The defaults at small sizes, with a constant learning rate: the cosine decay's horizon is
+/// `iters`, so a run made shorter to stand for an interrupted one (below) would decay
+/// differently; an interrupted run resumed with the same `iters` is bit-identical either way.
 fn small(supervision: Supervision, obs: ObsKind, iters: usize) -> TrainConfig {
     TrainConfig {
         net: NetSize::Small,
         iters,
         seed: 5,
         checkpoint_every: 10,
+        lr_final: 1.0,
         ..TrainConfig::new(supervision, obs)
     }
 }

@@ -227,3 +227,29 @@ impl TrainConfig {
         self.prior_weight > 0.0 && self.drop_prior_after.is_none_or(|n| it < n)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_learning_rate_decays_by_a_half_cosine() {
+        let cfg = TrainConfig {
+            lr: 1e-3,
+            lr_final: 0.05,
+            iters: 101,
+            ..TrainConfig::new(Supervision::NoRot, ObsKind::Depth)
+        };
+        assert_eq!(cfg.lr_at(0), 1e-3);
+        assert!((cfg.lr_at(100) - 5e-5).abs() < 1e-9);
+        assert!((cfg.lr_at(50) - 0.525e-3).abs() < 1e-8);
+        assert!((1..101).all(|i| cfg.lr_at(i) < cfg.lr_at(i - 1)));
+        // Past the end (a resumed run with more iterations) it stays at the final rate.
+        assert_eq!(cfg.lr_at(500), cfg.lr_at(100));
+        let constant = TrainConfig {
+            lr_final: 1.0,
+            ..cfg
+        };
+        assert!((0..200).all(|i| constant.lr_at(i) == 1e-3));
+    }
+}

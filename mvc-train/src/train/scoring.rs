@@ -14,6 +14,7 @@
 
 use anyhow::{Result, anyhow};
 use mvc_infer::consistency::{self, Observation, RaySettings, View};
+use mvc_infer::consistency_fixed::DEPTH_SCALE;
 use mvc_infer::geometry::{Intrinsics, Pose};
 use mvc_infer::grid::Grid;
 use rayon::prelude::*;
@@ -67,9 +68,19 @@ pub fn score(
         .iter()
         .map(|c| {
             let k = &c.intrinsics;
-            let (img, depth) = match c.observation {
-                Observation::Depth(d) => (d, true),
-                Observation::Mask(m) => (m, false),
+            // Floats as the loss reads them (the integer forms are the fixed-point images).
+            let (img, depth): (Vec<f32>, bool) = match c.observation {
+                Observation::Depth(d) => (d.to_vec(), true),
+                Observation::Mask(m) => (m.to_vec(), false),
+                Observation::DepthU16(d) => (
+                    d.iter()
+                        .map(|&v| f32::from(v) / f32::from(DEPTH_SCALE))
+                        .collect(),
+                    true,
+                ),
+                Observation::MaskU8(m) => {
+                    (m.iter().map(|&v| f32::from(v) / 255.0).collect(), false)
+                }
             };
             if img.len() != k.width * k.height {
                 return Err(anyhow!(
@@ -81,7 +92,7 @@ pub fn score(
             }
             Ok((
                 quarter_camera(k),
-                quarter_image(img, k.width, k.height),
+                quarter_image(&img, k.width, k.height),
                 depth,
             ))
         })
