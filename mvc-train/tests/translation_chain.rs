@@ -125,7 +125,7 @@ fn translation_head_gradient_matches_finite_differences() {
         analytic.iter().any(|g| g.abs() > 1e-3),
         "a vanishing gradient checks nothing: {analytic:?}"
     );
-    for c in 0..3 {
+    for (c, &want) in analytic.iter().enumerate() {
         let h = 1e-3;
         let i = spec.range.start + c;
         let base = net.weights().params()[i];
@@ -136,9 +136,9 @@ fn translation_head_gradient_matches_finite_differences() {
         net.weights_mut().params_mut()[i] = base;
         let fd = (lp - lm) / (2.0 * h);
         assert!(
-            (fd - analytic[c]).abs() < 0.05 * analytic[c].abs().max(fd.abs()) + 1e-3,
+            (fd - want).abs() < 0.05 * want.abs().max(fd.abs()) + 1e-3,
             "translation.bias[{c}]: analytic {} vs finite difference {fd} (t = {t0:?})",
-            analytic[c]
+            want
         );
     }
 }
