@@ -84,4 +84,9 @@ fn json_output_and_progress_lines() {
     let json: serde_json::Value = serde_json::from_str(&text).unwrap();
     assert!(json["iou"].as_f64().is_some(), "{json}");
     assert!(json["images"].as_u64().unwrap() > 0, "{json}");
+    let baseline = json["baseline"]["iou"].as_f64();
+    assert!(
+        baseline.is_some_and(|v| v > 0.0 && v <= 1.0),
+        "every evaluation reports the mean-shape baseline: {json}"
+    );
 }

@@ -204,6 +204,12 @@ fn report(
             fmt(m.median_rotation_error_deg, 1)
         ));
     }
+    if let Some(b) = f.baseline {
+        s.push_str(&format!(
+            "| mean-shape baseline (the training shapes' mean for every image) | {:.3} | - | - |\n",
+            b.iou
+        ));
+    }
     s.push_str("\n| stage | wall time |\n|---|---|\n");
     for (name, t) in &times.stages {
         s.push_str(&format!("| {name} | {t:.0} s |\n"));

@@ -101,9 +101,10 @@ pub fn run(args: &Args) -> Result<()> {
         return Ok(());
     }
     println!(
-        "IoU {:.3} (threshold {:.2}); Acc_pi/6 {}; median rotation error {} deg; {} images",
+        "IoU {:.3} (threshold {:.2}; mean-shape baseline {}); Acc_pi/6 {}; median rotation error {} deg; {} images",
         m.iou,
         m.threshold,
+        m.baseline.map_or("-".into(), |b| format!("{:.3}", b.iou)),
         m.acc_pi_6.map_or("-".into(), |v| format!("{v:.3}")),
         m.median_rotation_error_deg
             .map_or("-".into(), |v| format!("{v:.1}")),

@@ -13,10 +13,10 @@ use indicatif::ProgressBar;
 use serde::{Deserialize, Serialize};
 
 use crate::commands::eval as eval_cmd;
-use crate::data::dataset::Split;
+use crate::data::dataset::{Dataset, Split};
 use crate::data::procedural::Category;
 use crate::data::synth::{self, DEFAULT_TRANSLATION, SynthConfig};
-use crate::eval::paper;
+use crate::eval::{baseline, paper};
 use crate::io;
 use crate::train::config::{NetSize, ObsKind, Supervision, TrainConfig};
 use crate::train::run;
@@ -69,6 +69,10 @@ pub struct Cell {
     pub median_rotation_error_deg: Option<f32>,
     /// Test mean translation error.
     pub mean_translation_error: Option<f32>,
+    /// Test IoU of the mean-shape baseline on the cell's data (absent in records written
+    /// before it existed; the table computes it from the data then).
+    #[serde(default)]
+    pub baseline_iou: Option<f32>,
 }
 
 /// The cells, in the paper's column order (3-D supervision has one column; it is trained on
@@ -119,19 +123,25 @@ pub fn run(args: &Args) -> Result<()> {
     let (centred_dir, translated_dir) = (out.join("data"), out.join("data-translated"));
     ensure_data(&base, &centred_dir, args.quiet)?;
     ensure_data(&translated, &translated_dir, args.quiet)?;
+    let baseline_of = |dir: &Path| -> Result<Option<f32>> {
+        let (d, _) = Dataset::load(dir, None)?;
+        Ok(baseline::mean_shape_baseline(&d.instances, Split::Test).map(|b| b.iou))
+    };
+    let baselines = (baseline_of(&centred_dir)?, baseline_of(&translated_dir)?);
     let mut cells = Vec::new();
     for (sup, obs) in CELLS {
         let name = cell_name(sup, obs);
         let dir = out.join("runs").join(&name);
         let record = dir.join("table1-cell.json");
-        let data = if sup == Supervision::NoRotTrans {
-            &translated_dir
+        let (data, baseline_iou) = if sup == Supervision::NoRotTrans {
+            (&translated_dir, baselines.1)
         } else {
-            &centred_dir
+            (&centred_dir, baselines.0)
         };
         let mut cell: Option<Cell> = io::read_json(&record).ok();
-        if cell.as_ref().is_some_and(|c| c.iterations >= args.iters) {
+        if let Some(c) = cell.as_mut().filter(|c| c.iterations >= args.iters) {
             println!("{name}: done");
+            c.baseline_iou = c.baseline_iou.or(baseline_iou);
             cells.extend(cell);
             continue;
         }
@@ -174,6 +184,7 @@ pub fn run(args: &Args) -> Result<()> {
             acc_pi_6: m.acc_pi_6,
             median_rotation_error_deg: m.median_rotation_error_deg,
             mean_translation_error: m.mean_translation_error,
+            baseline_iou: m.baseline.map(|b| b.iou),
         };
         io::write_json(&record, &c)?;
         println!(
@@ -208,12 +219,12 @@ pub fn markdown(cells: &[Cell], args: &Args) -> String {
         "Table 1 on the built-in benchmark, category **{cat}** ({} instances, 5 views each, seed {}; {} iterations per cell at lr {}, `--config {:?}`).\n\n",
         args.instances, args.seed, args.iters, args.lr, args.config
     );
-    s.push_str("| setting | obs | IoU (ours) | IoU (paper) | Acc_pi/6 (ours) | Acc_pi/6 (paper) | median err deg (ours) | median err (paper) | train time |\n|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| setting | obs | IoU (ours) | mean-shape baseline IoU | IoU (paper) | Acc_pi/6 (ours) | Acc_pi/6 (paper) | median err deg (ours) | median err (paper) | mean translation err | train time |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     for c in cells {
         let p = paper::cell(cat, c.supervision, c.obs);
         let pp = p.and_then(|p| p.pose);
         s.push_str(&format!(
-            "| {} | {} | {:.3} | {} | {} | {} | {} | {} | {:.0} min |\n",
+            "| {} | {} | {:.3} | {} | {} | {} | {} | {} | {} | {} | {:.0} min |\n",
             label(c.supervision),
             if c.supervision == Supervision::ThreeD {
                 "-".to_string()
@@ -221,11 +232,13 @@ pub fn markdown(cells: &[Cell], args: &Args) -> String {
                 format!("{:?}", c.obs).to_lowercase()
             },
             c.iou,
+            f(c.baseline_iou, 3),
             f(p.map(|p| p.iou), 2),
             f(c.acc_pi_6, 3),
             f(pp.map(|x| x.0), 2),
             f(c.median_rotation_error_deg, 1),
             f(pp.map(|x| x.1), 1),
+            f(c.mean_translation_error, 3),
             c.train_seconds / 60.0
         ));
     }

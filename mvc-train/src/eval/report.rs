@@ -43,6 +43,16 @@ pub fn markdown(m: &Metrics, setting: Option<(Supervision, ObsKind)>, category: 
     );
     let p = setting.and_then(|(sup, obs)| paper::cell(category, sup, obs));
     let _ = writeln!(s, "| IoU | {:.3} | {} |", m.iou, opt(p.map(|p| p.iou), 2));
+    if let Some(b) = m.baseline {
+        let _ = writeln!(
+            s,
+            "| IoU of the mean-shape baseline (the {} training shapes' mean, threshold {:.2}) | {:.3} ({:+.3}) | - |",
+            b.train_objects,
+            b.threshold,
+            b.iou,
+            m.iou - b.iou
+        );
+    }
     let _ = writeln!(
         s,
         "| Acc_pi/6 | {} | {} |",

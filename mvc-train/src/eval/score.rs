@@ -10,6 +10,7 @@ use mvc_infer::geometry::Quat;
 use serde::{Deserialize, Serialize};
 
 use super::align::{self, Alignment};
+use super::baseline::{self, MeanShapeBaseline};
 use super::predict::{PosePrediction, Predictor};
 use crate::data::dataset::{Dataset, Instance, Split, ViewData};
 use crate::metrics;
@@ -89,6 +90,10 @@ pub struct Metrics {
     pub threshold: f32,
     /// Mean IoU on the validation split at that threshold.
     pub val_iou: f32,
+    /// The mean-shape baseline on the same split (`None` without training voxels, and in
+    /// metrics written before it existed).
+    #[serde(default)]
+    pub baseline: Option<MeanShapeBaseline>,
     /// Fraction of rotation errors under 30 degrees.
     pub acc_pi_6: Option<f32>,
     /// Median rotation error, degrees.
@@ -184,7 +189,7 @@ pub fn evaluate(predictor: &mut dyn Predictor, dir: &Path, opts: &EvalOptions) -
         }
     }
     let val_shapes = aligned_shapes(predictor, &val_views, &a)?;
-    let thresholds: Vec<f32> = (1..20).map(|i| i as f32 * 0.05).collect();
+    let thresholds: Vec<f32> = baseline::thresholds().collect();
     let mean_iou = |shapes: &[Vec<f32>], truths: &[Vec<f32>], th: f32| {
         shapes
             .iter()
@@ -260,6 +265,7 @@ pub fn evaluate(predictor: &mut dyn Predictor, dir: &Path, opts: &EvalOptions) -
         iou: per_image.iter().map(|s| s.iou).sum::<f32>() / n.max(1) as f32,
         threshold,
         val_iou,
+        baseline: baseline::mean_shape_baseline(&data.instances, opts.split),
         acc_pi_6: (!errors.is_empty()).then(|| metrics::accuracy_pi_6(&errors)),
         median_rotation_error_deg: (!errors.is_empty()).then(|| metrics::median(&errors)),
         mean_translation_error: (!trans.is_empty())
