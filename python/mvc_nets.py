@@ -305,7 +305,7 @@ def train_fixture(nets, config, steps, generator):
             print(f"step {step}: shape {shape_loss.item():.4f} pose {pose_loss.item():.4f}")
 
 
-def make_fixture(out, config_name="small", steps=300, images=8, stride=23):
+def make_fixture(out, config_name="small", steps=300, images=20, stride=23):
     import os
 
     os.makedirs(out, exist_ok=True)

@@ -108,7 +108,6 @@ fn worst(a: &[f32], b: &[f32], floor: f32) -> f32 {
 }
 
 #[test]
-#[ignore = "needs python/fixture/ (python python/mvc_nets.py fixture python/fixture)"]
 fn pytorch_weights_reproduce_pytorch_and_export_faithfully() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");

@@ -48,6 +48,10 @@ pub struct Args {
     /// Hide the progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// Train nothing: write the table of the cells finished so far (the others listed as not
+    /// yet trained), as for a table that spans sessions.
+    #[arg(long)]
+    pub table_only: bool,
 }
 
 /// One row of the table: a setting and observation, our scores and the run's cost.
@@ -145,6 +149,10 @@ pub fn run(args: &Args) -> Result<()> {
             cells.extend(cell);
             continue;
         }
+        if args.table_only {
+            println!("{name}: not yet trained");
+            continue;
+        }
         let cfg = TrainConfig {
             net: args.config,
             lr: args.lr,
@@ -194,6 +202,9 @@ pub fn run(args: &Args) -> Result<()> {
         cell = Some(c);
         cells.extend(cell);
     }
+    if cells.len() < CELLS.len() && !args.table_only {
+        anyhow::bail!("{}: some cells are missing", out.display());
+    }
     io::write_json(&out.join("table1.json"), &cells)?;
     let md = markdown(&cells, args);
     io::write_atomic(&out.join("table1.md"), md.as_bytes())?;
@@ -211,7 +222,17 @@ fn label(sup: Supervision) -> &'static str {
     }
 }
 
-/// The table as Markdown, ours beside the paper's.
+/// The observation column: none for 3-D supervision.
+fn obs_label(sup: Supervision, obs: ObsKind) -> String {
+    if sup == Supervision::ThreeD {
+        "-".to_string()
+    } else {
+        format!("{obs:?}").to_lowercase()
+    }
+}
+
+/// The table as Markdown, ours beside the paper's (a row per cell of [`CELLS`]; the cells not
+/// in `cells` are listed as not yet trained).
 pub fn markdown(cells: &[Cell], args: &Args) -> String {
     let cat = args.category.name();
     let f = |v: Option<f32>, d: usize| v.map_or("-".to_string(), |v| format!("{v:.d$}"));
@@ -220,17 +241,25 @@ pub fn markdown(cells: &[Cell], args: &Args) -> String {
         args.instances, args.seed, args.iters, args.lr, args.config
     );
     s.push_str("| setting | obs | IoU (ours) | mean-shape baseline IoU | IoU (paper) | Acc_pi/6 (ours) | Acc_pi/6 (paper) | median err deg (ours) | median err (paper) | mean translation err | train time |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
-    for c in cells {
-        let p = paper::cell(cat, c.supervision, c.obs);
+    for (sup, obs) in CELLS {
+        let p = paper::cell(cat, sup, obs);
+        let Some(c) = cells.iter().find(|c| (c.supervision, c.obs) == (sup, obs)) else {
+            let pp = p.and_then(|p| p.pose);
+            s.push_str(&format!(
+                "| {} | {} | not yet trained | | {} | | {} | | {} | | |\n",
+                label(sup),
+                obs_label(sup, obs),
+                f(p.map(|p| p.iou), 2),
+                f(pp.map(|x| x.0), 2),
+                f(pp.map(|x| x.1), 1),
+            ));
+            continue;
+        };
         let pp = p.and_then(|p| p.pose);
         s.push_str(&format!(
             "| {} | {} | {:.3} | {} | {} | {} | {} | {} | {} | {} | {:.0} min |\n",
             label(c.supervision),
-            if c.supervision == Supervision::ThreeD {
-                "-".to_string()
-            } else {
-                format!("{:?}", c.obs).to_lowercase()
-            },
+            obs_label(c.supervision, c.obs),
             c.iou,
             f(c.baseline_iou, 3),
             f(p.map(|p| p.iou), 2),
@@ -243,4 +272,51 @@ pub fn markdown(cells: &[Cell], args: &Args) -> String {
         ));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    #[test]
+    fn a_partial_table_lists_every_cell_with_the_missing_ones_marked() {
+        let args = Cli::parse_from(["table1", "--category", "chair", "--table-only"]).args;
+        let done = Cell {
+            supervision: Supervision::NoRot,
+            obs: ObsKind::Depth,
+            iterations: 10,
+            train_seconds: 60.0,
+            iou: 0.4,
+            acc_pi_6: Some(0.8),
+            median_rotation_error_deg: Some(9.0),
+            mean_translation_error: None,
+            baseline_iou: Some(0.3),
+        };
+        let md = markdown(&[done], &args);
+        let rows: Vec<&str> = md
+            .lines()
+            .filter(|l| l.starts_with("| multi") || l.starts_with("| 3-D"))
+            .collect();
+        assert_eq!(rows.len(), CELLS.len(), "{md}");
+        assert_eq!(
+            md.matches("not yet trained").count(),
+            CELLS.len() - 1,
+            "{md}"
+        );
+        let row = rows.iter().find(|r| r.contains("0.400")).unwrap();
+        assert!(
+            row.contains("| 0.300 |") && row.contains("| 0.43 |"),
+            "ours, baseline, paper: {row}"
+        );
+        for r in &rows {
+            assert_eq!(r.matches('|').count(), 12, "11 columns: {r}");
+        }
+    }
 }
