@@ -42,8 +42,8 @@ use crate::error::{Error, Input, check_finite, check_len};
 use crate::geometry::{Intrinsics, Mat3, Pose, Vec3};
 use crate::grid::{Grid, Voxel, corner_weights, interpolate};
 
-/// The largest number of depth samples per ray (the per-ray sweep keeps a 44-byte record per
-/// sample on the stack: 5.5 KiB).
+/// The largest number of depth samples per ray (the per-ray sweep keeps a 48-byte record per
+/// sample on the stack: 6 KiB).
 pub const MAX_DEPTH_SAMPLES: usize = 128;
 /// The default depth range of the samples (grid units): the object at distance 4 spans [3, 5].
 pub const DEFAULT_DEPTH_RANGE: (f32, f32) = (2.0, 6.0);

@@ -7,7 +7,7 @@
 //! 2. **shape**: the occupancy grid of the image ([`mvc_infer::shape::predict_int8`]);
 //! 3. **pose**: the pose hypotheses of the image ([`mvc_infer::pose::predict_int8`]);
 //! 4. **consistency**: the fixed-point consistency loss of the occupancy seen from the most
-//!    probable pose against the depth observation ([`mvc_infer::consistency_fixed::loss`]);
+//!    probable pose against the depth observation ([`mvc_infer::consistency_fixed::score`]);
 //! 5. **refine**: a few gradient steps on the pose against the same observation
 //!    ([`mvc_infer::refine::refine_model`], f32, on the occupancy bytes).
 //!
