@@ -301,7 +301,7 @@ fn pose_stage<C: Clock>(
         ticks: LayerTicks::default(),
     };
     let fixed = pose::predict_int8_observed(model, image, arena, &mut lc)?;
-    let pose = fixed.to_prediction(model.config()).pose();
+    let pose = fixed.pose(model.config());
     Ok((lc.ticks, pose, digest::pose(&fixed)))
 }
 
