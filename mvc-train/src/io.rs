@@ -21,10 +21,61 @@ pub struct Array {
     pub data: Vec<f32>,
 }
 
+/// The shape an NPY header announces and the bytes after the header, when the header can be
+/// read this far (otherwise the NPY reader reports what is wrong).
+fn npy_shape(bytes: &[u8]) -> Option<(Vec<u64>, usize, usize)> {
+    if !bytes.starts_with(b"\x93NUMPY") {
+        return None;
+    }
+    let (len, start): (usize, usize) = match *bytes.get(6)? {
+        1 => (
+            usize::from(u16::from_le_bytes([*bytes.get(8)?, *bytes.get(9)?])),
+            10,
+        ),
+        _ => {
+            let b = bytes.get(8..12)?;
+            (u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize, 12)
+        }
+    };
+    let end = start.checked_add(len)?;
+    let header = std::str::from_utf8(bytes.get(start..end)?).ok()?;
+    let item = |key: &str| {
+        let at = header.find(key)? + key.len();
+        Some(header[at..].trim_start_matches([' ', '\'', '"', ':']))
+    };
+    let dims = item("shape")?.strip_prefix('(')?;
+    let dims = &dims[..dims.find(')')?];
+    let shape = dims
+        .split(',')
+        .map(str::trim)
+        .filter(|d| !d.is_empty())
+        .map(|d| d.trim_end_matches('L').parse::<u64>().ok())
+        .collect::<Option<Vec<u64>>>()?;
+    // The item size is the dtype's trailing number ('<f4': 4); 1 when it has none.
+    let descr = item("descr")?;
+    let descr = &descr[..descr.find(['\'', '"']).unwrap_or(descr.len())];
+    let digits = descr.trim_start_matches(|c: char| !c.is_ascii_digit());
+    let item_size = digits.parse::<usize>().unwrap_or(1).max(1);
+    Some((shape, item_size, bytes.len() - end))
+}
+
 /// Reads an NPY file of any real or boolean dtype (`f4`, `f8`, `u1`, `i1`, `u2`, `i2`, `i4`,
-/// `i8`, `b1`) into `f32`, C order.
+/// `i8`, `b1`) into `f32`, C order. The header's shape is checked against the file's length
+/// before any value is read.
 pub fn read_npy(path: &Path) -> Result<Array> {
     let bytes = fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    if let Some((shape, item_size, data_bytes)) = npy_shape(&bytes) {
+        let needed = shape
+            .iter()
+            .try_fold(1u64, |n, &d| n.checked_mul(d))
+            .and_then(|n| n.checked_mul(item_size as u64));
+        if needed.is_none_or(|n| n > data_bytes as u64) {
+            bail!(
+                "{}: the header's shape {shape:?} needs more than the {data_bytes} bytes of data the file holds ({item_size} bytes per value)",
+                path.display()
+            );
+        }
+    }
     let npy = npyz::NpyFile::new(&bytes[..])
         .with_context(|| format!("{}: not a valid NPY file", path.display()))?;
     if npy.order() != npyz::Order::C {
@@ -165,7 +216,13 @@ pub struct PngImage {
     pub bit_depth: u8,
 }
 
-/// Reads a PNG (grey, grey + alpha, RGB or RGBA; palettes expanded; 8 or 16 bits).
+/// The largest decoded PNG [`read_png`] accepts, bytes (64 MiB: a 4096 x 4096 RGBA image;
+/// the datasets' images are 64 x 64 and 32 x 32). A header announcing more is refused before
+/// the pixel buffer is allocated.
+pub const MAX_PNG_BYTES: usize = 64 << 20;
+
+/// Reads a PNG (grey, grey + alpha, RGB or RGBA; palettes expanded; 8 or 16 bits), at most
+/// [`MAX_PNG_BYTES`] decoded.
 pub fn read_png(path: &Path) -> Result<PngImage> {
     let file = File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
     let mut decoder = png::Decoder::new(BufReader::new(file));
@@ -173,7 +230,17 @@ pub fn read_png(path: &Path) -> Result<PngImage> {
     let mut reader = decoder
         .read_info()
         .with_context(|| format!("{}: not a valid PNG", path.display()))?;
-    let mut buf = vec![0; reader.output_buffer_size().unwrap_or(0)];
+    let size = reader.output_buffer_size();
+    if size.is_none_or(|n| n > MAX_PNG_BYTES) {
+        let info = reader.info();
+        bail!(
+            "{}: the header says {}x{} pixels, more than the {MAX_PNG_BYTES} bytes decoded this program accepts (io::MAX_PNG_BYTES)",
+            path.display(),
+            info.width,
+            info.height
+        );
+    }
+    let mut buf = vec![0; size.unwrap_or(0)];
     let info = reader
         .next_frame(&mut buf)
         .with_context(|| format!("{}: truncated or corrupt PNG data", path.display()))?;
@@ -366,6 +433,46 @@ mod tests {
         assert!(e.contains("missing.npy"), "{e}");
     }
 
+    /// A header whose shape is larger than the file (or whose element count overflows) is
+    /// refused before anything is read or allocated (an overflowing shape panicked).
+    #[test]
+    fn npy_shapes_beyond_the_file_length_are_refused() {
+        /// A version 1.0 NPY file of `<f4` values with the header's shape text `shape`.
+        fn npy(shape: &str, data: &[u8]) -> Vec<u8> {
+            let mut h = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
+            while (10 + h.len() + 1) % 64 != 0 {
+                h.push(' ');
+            }
+            h.push('\n');
+            let mut b = b"\x93NUMPY\x01\x00".to_vec();
+            b.extend((h.len() as u16).to_le_bytes());
+            b.extend(h.as_bytes());
+            b.extend(data);
+            b
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let data: Vec<u8> = [1.0f32; 6].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let ok = dir.path().join("ok.npy");
+        fs::write(&ok, npy("(2, 3)", &data)).unwrap();
+        assert_eq!(read_npy(&ok).unwrap().shape, vec![2, 3]);
+        for (name, shape) in [
+            ("big.npy", "(1000000000000,)"),
+            (
+                "overflow.npy",
+                "(1099511627776, 1099511627776, 1099511627776)",
+            ),
+            ("short.npy", "(2, 4)"),
+        ] {
+            let bad = dir.path().join(name);
+            fs::write(&bad, npy(shape, &data)).unwrap();
+            let e = read_npy(&bad).unwrap_err().to_string();
+            assert!(
+                e.contains(name) && e.contains("needs more than the 24 bytes"),
+                "{name}: {e}"
+            );
+        }
+    }
+
     #[test]
     fn png_round_trip_and_truncation() {
         let dir = tempfile::tempdir().unwrap();
@@ -388,5 +495,30 @@ mod tests {
         fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
         let e = read_png(&cut).unwrap_err().to_string();
         assert!(e.contains("cut.png"), "{e}");
+    }
+
+    /// A PNG whose header claims 65535 x 65535 RGBA pixels at 16 bits (34 GB) is refused
+    /// before the pixel buffer is allocated (it was allocated from the header).
+    #[test]
+    fn png_sizes_beyond_the_limit_are_refused_before_allocating() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("small.png");
+        write_png16(&p, 2, 1, &[1000, 65535]).unwrap();
+        let mut bytes = fs::read(&p).unwrap();
+        // IHDR: length (4), "IHDR" (4), width, height, bit depth, colour type, ..., CRC.
+        let ihdr = 8;
+        assert_eq!(&bytes[ihdr + 4..ihdr + 8], b"IHDR");
+        bytes[ihdr + 8..ihdr + 12].copy_from_slice(&65535u32.to_be_bytes());
+        bytes[ihdr + 12..ihdr + 16].copy_from_slice(&65535u32.to_be_bytes());
+        bytes[ihdr + 17] = 6; // RGBA
+        let crc = crc32fast::hash(&bytes[ihdr + 4..ihdr + 21]);
+        bytes[ihdr + 21..ihdr + 25].copy_from_slice(&crc.to_be_bytes());
+        let huge = dir.path().join("huge.png");
+        fs::write(&huge, &bytes).unwrap();
+        let e = read_png(&huge).unwrap_err().to_string();
+        assert!(
+            e.contains("huge.png") && e.contains("65535x65535") && e.contains("bytes decoded"),
+            "{e}"
+        );
     }
 }

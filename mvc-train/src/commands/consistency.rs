@@ -8,7 +8,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args as ClapArgs, ValueEnum};
 use mvc_infer::consistency::{
     self, DEFAULT_BACKGROUND_DEPTH, DEFAULT_BACKGROUND_WEIGHT, DEFAULT_DEPTH_RANGE,
-    DEFAULT_DEPTH_SAMPLE_COUNT, DepthSamples, Observation, RaySettings, View,
+    DEFAULT_DEPTH_SAMPLE_COUNT, DepthSamples, MAX_DEPTH_SAMPLES, Observation, RaySettings, View,
 };
 use mvc_infer::geometry::Intrinsics;
 use mvc_infer::grid::Grid;
@@ -142,6 +142,13 @@ pub fn read_observation(path: &Path, kind: Kind, k: &Intrinsics) -> Result<Vec<f
 
 /// Runs `mvc consistency`.
 pub fn run(args: &Args) -> Result<()> {
+    // Checked before anything is read or allocated.
+    if !(1..=MAX_DEPTH_SAMPLES).contains(&args.samples) {
+        bail!(
+            "--samples {}: must be 1 to {MAX_DEPTH_SAMPLES} (mvc_infer::consistency::MAX_DEPTH_SAMPLES)",
+            args.samples
+        );
+    }
     let (shape, g, voxels) = read_voxels(&args.voxels)?;
     let grid = Grid::new(&voxels, g).map_err(|e| anyhow!("{}: {e}", args.voxels.display()))?;
     let cam: CameraJson = io::read_json(&args.camera)?;

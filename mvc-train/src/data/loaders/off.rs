@@ -10,11 +10,17 @@ use mvc_infer::geometry::Vec3;
 use super::obj::default_albedo;
 use crate::data::mesh::Mesh;
 
+/// The fewest bytes a vertex line of an OFF file takes (`0 0 0` and its line end).
+pub const MIN_VERTEX_BYTES: usize = 6;
+/// The fewest bytes a face line of an OFF file takes (`3 0 1 2` and its line end).
+pub const MIN_FACE_BYTES: usize = 8;
+
 /// Parses OFF text; `path` names the source in errors.
 ///
 /// # Errors
-/// An error naming the file and line: a missing header, bad counts, a malformed vertex or
-/// face, or a face index out of range.
+/// An error naming the file and line: a missing header, bad counts (among them counts more
+/// than the text's length can hold, checked before anything is allocated), a malformed
+/// vertex or face, or a face index out of range.
 pub fn parse(text: &str, path: &Path) -> Result<Mesh> {
     let mut lines = text
         .lines()
@@ -55,6 +61,21 @@ pub fn parse(text: &str, path: &Path) -> Result<Mesh> {
     })?;
     let nf = parse_count(counts_line.1.get(1))
         .with_context(|| format!("{}: line {}: bad face count", path.display(), counts_line.0))?;
+    // Bound the counts by what the file can hold before reserving anything: a vertex takes at
+    // least 6 bytes ("0 0 0" and its line end), a face at least 8 ("3 0 1 2" and its line
+    // end; the last line may lack its end).
+    let needed = nv.checked_mul(MIN_VERTEX_BYTES).and_then(|v| {
+        nf.checked_mul(MIN_FACE_BYTES)
+            .and_then(|f| v.checked_add(f))
+    });
+    if needed.is_none_or(|b| b > text.len() + 1) {
+        bail!(
+            "{}: line {}: the header claims {nv} vertices and {nf} faces, more than the file's {} bytes can hold (a vertex takes at least {MIN_VERTEX_BYTES} bytes, a face {MIN_FACE_BYTES})",
+            path.display(),
+            counts_line.0,
+            text.len()
+        );
+    }
     let mut mesh = Mesh::new();
     let part = mesh.add_part(default_albedo(0));
     mesh.positions.reserve(nv);
@@ -148,10 +169,37 @@ mod tests {
         );
         assert!(parse("PLY\n", Path::new("x.off")).is_err());
         assert!(
-            parse("OFF\n3 1 0\n0 0 0\n", Path::new("short.off"))
+            parse("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n", Path::new("short.off"))
                 .unwrap_err()
                 .to_string()
                 .contains("ends before")
         );
+    }
+
+    /// A 30-byte file claiming 3e9 or 1e18 vertices is refused before anything is reserved
+    /// (it aborted on a 48 GB allocation, or panicked with "capacity overflow").
+    #[test]
+    fn counts_beyond_the_file_length_are_refused_before_allocating() {
+        for header in [
+            "OFF\n3000000000 1 0\n0 0 0\n",
+            "OFF 1000000000000000000 0 0\n",
+        ] {
+            let e = parse(header, Path::new("huge.off"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("huge.off")
+                    && e.contains("more than the file's")
+                    && e.contains("bytes can hold"),
+                "{e}"
+            );
+        }
+        let e = parse("OFF\n3 18446744073709551615 0\n", Path::new("faces.off"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("faces.off") && e.contains("can hold"), "{e}");
+        // A file exactly as long as its counts need still parses (no final line end).
+        let tight = "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2";
+        assert_eq!(parse(tight, Path::new("t.off")).unwrap().triangles.len(), 1);
     }
 }

@@ -199,6 +199,37 @@ fn header(bytes: &[u8]) -> Result<(Vec<Element>, Encoding, usize)> {
     ))
 }
 
+/// The fewest bytes one row of an element takes: in binary the sizes of its scalars and of
+/// its lists' counts (a list may be empty); in ASCII two per number (a digit and a separator).
+fn min_row_bytes(e: &Element, encoding: Encoding) -> usize {
+    e.properties
+        .iter()
+        .map(|p| match encoding {
+            Encoding::Ascii => 2,
+            _ => p.list_count.unwrap_or(p.ty).size(),
+        })
+        .sum()
+}
+
+/// Checks that the elements' row counts fit in the `body_len` bytes after the header before
+/// any row is read (the last ASCII number may lack its separator).
+fn check_counts(elements: &[Element], encoding: Encoding, body_len: usize) -> Result<()> {
+    let mut needed = 0usize;
+    for e in elements {
+        let row = min_row_bytes(e, encoding);
+        let total = e.count.checked_mul(row).and_then(|b| b.checked_add(needed));
+        match total {
+            Some(t) if t <= body_len + 1 => needed = t,
+            _ => bail!(
+                "element '{}' claims {} rows of at least {row} bytes each, more than the {body_len} bytes after the header can hold",
+                e.name,
+                e.count
+            ),
+        }
+    }
+    Ok(())
+}
+
 /// Parses PLY bytes; `path` names the source in errors.
 ///
 /// # Errors
@@ -211,10 +242,18 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Mesh> {
         pos: 0,
         encoding,
     };
+    check_counts(&elements, encoding, body.bytes.len()).map_err(bad)?;
     let mut mesh = Mesh::new();
     let part = mesh.add_part(default_albedo(0));
     let mut faces: Vec<Vec<u32>> = Vec::new();
     for e in &elements {
+        if e.properties.is_empty() {
+            // Rows of nothing: no data to read, whatever the count says.
+            if e.name == "vertex" && e.count > 0 {
+                return Err(bad(anyhow!("the vertex element lacks x, y or z")));
+            }
+            continue;
+        }
         let xyz = ["x", "y", "z"].map(|n| {
             e.properties
                 .iter()
@@ -232,7 +271,8 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Mesh> {
                     if !(0.0..=1e6).contains(&n) {
                         return Err(bad(anyhow!("{}: bad list length {n}", context())));
                     }
-                    let mut items = Vec::with_capacity(n as usize);
+                    let remaining = body.bytes.len().saturating_sub(body.pos);
+                    let mut items = Vec::with_capacity((n as usize).min(remaining));
                     for _ in 0..n as usize {
                         items.push(body.next(prop.ty).with_context(context).map_err(bad)?);
                     }
@@ -331,5 +371,33 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("vertex 8"), "{e}");
+    }
+
+    /// Element counts beyond what the file's length can hold are refused before any row is
+    /// read, and an element without properties is not looped over (1e18 empty rows hung).
+    #[test]
+    fn counts_beyond_the_file_length_are_refused() {
+        for (format, body) in [("ascii", "0 0 0\n"), ("binary_little_endian", "")] {
+            let text = format!(
+                "ply\nformat {format} 1.0\nelement vertex 3000000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n{body}"
+            );
+            let e = parse(text.as_bytes(), Path::new("huge.ply"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("huge.ply") && e.contains("3000000000 rows") && e.contains("can hold"),
+                "{e}"
+            );
+        }
+        let empty = format!(
+            "ply\nformat ascii 1.0\nelement junk 1000000000000000000\n{HEADER}0 0 0 9\n1 0 0 9\n1 1 0 9\n0 1 0 9\n4 0 1 2 3\n"
+        );
+        let m = parse(empty.as_bytes(), Path::new("empty_rows.ply")).unwrap();
+        assert_eq!(m.triangles.len(), 2);
+        let overflow = "ply\nformat binary_little_endian 1.0\nelement vertex 18446744073709551615\nproperty double x\nproperty double y\nproperty double z\nend_header\n";
+        let e = parse(overflow.as_bytes(), Path::new("o.ply"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("o.ply") && e.contains("can hold"), "{e}");
     }
 }
