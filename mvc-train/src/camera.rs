@@ -31,11 +31,19 @@ impl From<Intrinsics> for IntrinsicsJson {
 }
 
 impl IntrinsicsJson {
-    /// The validated intrinsics; `source` names the file for errors.
+    /// The validated intrinsics (finite, positive focal lengths, a non-empty image);
+    /// `source` names the file for errors.
     pub fn to_intrinsics(&self, source: &Path) -> Result<Intrinsics> {
         self.0
             .validate()
             .map_err(|e| anyhow!("{}: intrinsics: {e}", source.display()))?;
+        let Intrinsics { fu, fv, .. } = self.0;
+        if !(fu > 0.0 && fv > 0.0) {
+            bail!(
+                "{}: intrinsics: the focal lengths fu {fu} and fv {fv} must be positive",
+                source.display()
+            );
+        }
         Ok(self.0)
     }
 }

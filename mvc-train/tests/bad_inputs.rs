@@ -10,8 +10,13 @@ use std::process::Command;
 mod common;
 
 use common::fixtures;
-use mvc_train::data::dataset::Dataset;
+use indicatif::ProgressBar;
+use mvc_train::data::dataset::{Dataset, Meta};
+use mvc_train::data::procedural::Category;
+use mvc_train::data::synth::{self, SynthConfig};
 use mvc_train::io;
+use mvc_train::train::config::{NetSize, ObsKind, Supervision, TrainConfig};
+use mvc_train::train::run;
 
 /// Runs the `mvc` binary: (exit code, stdout and stderr together).
 fn mvc(args: &[&str]) -> (Option<i32>, String) {
@@ -29,6 +34,32 @@ fn mvc(args: &[&str]) -> (Option<i32>, String) {
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
+}
+
+/// A tiny benchmark: `n` cars, `views` views each, no RGB supersampling.
+fn tiny(n: usize, views: usize, seed: u64) -> SynthConfig {
+    let mut cfg = SynthConfig::new(Category::Car, n, seed);
+    cfg.view.views = views;
+    cfg.view.supersample = 1;
+    cfg
+}
+
+fn write_tiny(dir: &Path, n: usize, views: usize, seed: u64) -> SynthConfig {
+    let cfg = tiny(n, views, seed);
+    synth::write_dataset(&cfg, dir, &ProgressBar::hidden()).unwrap();
+    cfg
+}
+
+/// Small networks, a few iterations.
+fn small(iters: usize) -> TrainConfig {
+    TrainConfig {
+        net: NetSize::Small,
+        iters,
+        seed: 2,
+        checkpoint_every: 1000,
+        lr_final: 1.0,
+        ..TrainConfig::new(Supervision::NoRot, ObsKind::Depth)
+    }
 }
 
 /// A 30-byte OFF claiming 3e9 vertices aborted `mvc data meshes` (a 48 GB allocation) and with
@@ -188,5 +219,214 @@ fn consistency_refuses_npy_and_png_headers_beyond_the_file() {
     assert!(
         text.contains("huge.png") && text.contains("65535x65535") && text.contains("bytes decoded"),
         "{text}"
+    );
+}
+
+/// Occupancy outside [0, 1] printed a loss of -5.4e24; a negative focal length was accepted.
+#[test]
+fn consistency_refuses_occupancy_outside_0_1_and_non_positive_focal_lengths() {
+    for (occupancy, focal, what) in [
+        (1.5, 40.0, "occupancy must be in [0, 1]"),
+        (-0.25, 40.0, "occupancy must be in [0, 1]"),
+        (1.0, -40.0, "must be positive"),
+    ] {
+        let tmp = tempfile::tempdir().unwrap();
+        consistency_inputs(tmp.path(), occupancy, focal);
+        let (code, text) = consistency(tmp.path(), &[]);
+        let file = if focal > 0.0 { "v.npy" } else { "c.json" };
+        assert_eq!(code, Some(1), "{text}");
+        assert!(text.contains(file) && text.contains(what), "{text}");
+    }
+}
+
+/// Bad `mvc train` flags stop it before anything is read or written, naming the flag, the
+/// value and the allowed range (`--lr NaN` trained into NaN weights, `--lr -0.1` uphill,
+/// `--prior-weight NaN` ended with exit 0 and a run that could not be used).
+#[test]
+fn train_refuses_bad_rates_and_weights_before_writing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let data = tmp.path().join("no_data_needed");
+    for (flag, value, range) in [
+        ("--lr", "NaN", "finite number above 0"),
+        ("--lr", "-0.1", "finite number above 0"),
+        ("--lr", "0", "finite number above 0"),
+        ("--disc-lr", "inf", "finite number above 0"),
+        ("--prior-weight", "NaN", "finite number, 0 or more"),
+        ("--prior-weight", "-1", "finite number, 0 or more"),
+        ("--translation-prior", "-1", "finite number, 0 or more"),
+        ("--background-weight", "-0.5", "finite number, 0 or more"),
+        ("--samples", "100000000000", "2 to 128"),
+    ] {
+        let (code, text) = mvc(&[
+            "train",
+            "--data",
+            s(&data),
+            "--out",
+            s(&out),
+            "--quiet",
+            &format!("{flag}={value}"),
+        ]);
+        assert_eq!(code, Some(1), "{flag} {value}: {text}");
+        assert!(
+            text.contains(&format!("{flag} {value}")) && text.contains(range),
+            "{flag} {value}: {text}"
+        );
+        assert!(!out.exists(), "{flag} {value} created the run folder");
+    }
+}
+
+/// `--views 100` on a dataset of 2 views was silently reduced to 2.
+#[test]
+fn train_refuses_more_views_than_the_data_has() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    write_tiny(&data, 6, 2, 1);
+    let (code, text) = mvc(&[
+        "train",
+        "--data",
+        s(&data),
+        "--out",
+        s(&tmp.path().join("run")),
+        "--config",
+        "small",
+        "--quiet",
+        "--iters",
+        "2",
+        "--views",
+        "100",
+    ]);
+    assert_eq!(code, Some(1), "{text}");
+    assert!(
+        text.contains("--views 100") && text.contains("the 2 views"),
+        "{text}"
+    );
+}
+
+/// Rewrites every depth PNG of a dataset from `round(d * 1000)` to `round(d * 1000) * factor`
+/// (exact in 16 bits), and maps its background value `from` to `to` (grid units).
+fn rewrite_depths(dir: &Path, meta: &mut Meta, factor: u16, background: Option<(f32, f32)>) {
+    let scale = meta.depth_png_scale;
+    for entry in fs::read_dir(dir).unwrap() {
+        let inst = entry.unwrap().path();
+        if !inst.is_dir() {
+            continue;
+        }
+        for f in fs::read_dir(&inst).unwrap() {
+            let p = f.unwrap().path();
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            if !(name.starts_with("depth_") && name.ends_with(".png")) {
+                continue;
+            }
+            let img = io::read_png(&p).unwrap();
+            let data: Vec<u16> = img
+                .data
+                .iter()
+                .map(|&v| match background {
+                    Some((from, to)) if v == (from * scale) as u16 => (to * scale) as u16,
+                    _ => v,
+                })
+                .map(|v| v * factor)
+                .collect();
+            io::write_png16(&p, img.width, img.height, &data).unwrap();
+        }
+    }
+    meta.depth_png_scale = scale * f32::from(factor);
+    if let Some((_, to)) = background {
+        meta.background_depth = to;
+    }
+    io::write_json(&dir.join("dataset.json"), meta).unwrap();
+}
+
+fn log_rows(run: &Path) -> Vec<String> {
+    fs::read_to_string(run.join(run::LOG))
+        .unwrap()
+        .lines()
+        .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+        .collect()
+}
+
+/// `depth_png_scale` of dataset.json was ignored: a dataset written at another scale trained
+/// on misread depths. The same depths stored at scales 1000 and 2000 now load bit for bit the
+/// same and train to the same log.
+#[test]
+fn two_depth_scales_load_and_train_the_same() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    write_tiny(&a, 8, 3, 4);
+    write_tiny(&b, 8, 3, 4);
+    let mut meta: Meta = io::read_json(&b.join("dataset.json")).unwrap();
+    rewrite_depths(&b, &mut meta, 2, None);
+    let (da, _) = Dataset::load(&a, None).unwrap();
+    let (db, sb) = Dataset::load(&b, None).unwrap();
+    assert!(sb.skipped.is_empty(), "{sb}");
+    assert_eq!(db.meta.depth_png_scale, 2000.0);
+    let bits = |d: &Dataset| -> Vec<u32> {
+        d.instances
+            .iter()
+            .flat_map(|i| &i.views)
+            .flat_map(|v| v.depth.as_ref().unwrap().iter().map(|x| x.to_bits()))
+            .collect()
+    };
+    assert!(!bits(&da).is_empty());
+    assert!(
+        bits(&da) == bits(&db),
+        "the two scales load different depths"
+    );
+    let cfg = small(4);
+    run::run(cfg.clone(), &a, &tmp.path().join("ra"), false, false).unwrap();
+    run::run(cfg, &b, &tmp.path().join("rb"), false, false).unwrap();
+    assert_eq!(
+        log_rows(&tmp.path().join("ra")),
+        log_rows(&tmp.path().join("rb"))
+    );
+}
+
+/// `background_depth` of dataset.json was ignored by the trainer (it used 20 whatever the
+/// data said). Now a run trains against the dataset's, and a value the readers cannot honour
+/// is refused naming the file and the field.
+#[test]
+fn the_datasets_background_depth_is_used_or_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    write_tiny(&data, 6, 3, 5);
+    let original: Meta = io::read_json(&data.join("dataset.json")).unwrap();
+    let mut meta = original.clone();
+    rewrite_depths(&data, &mut meta, 1, Some((20.0, 30.0)));
+    let out = tmp.path().join("run");
+    run::run(small(2), &data, &out, false, false).unwrap();
+    let info: run::RunInfo = io::read_json(&out.join(run::RUN_JSON)).unwrap();
+    assert_eq!(info.config.background_depth, 30.0);
+
+    for (field, scale, background) in [
+        ("depth_png_scale", 0.0, 30.0),
+        ("depth_png_scale", -1000.0, 30.0),
+        ("background_depth", 1000.0, -5.0),
+    ] {
+        let bad = Meta {
+            depth_png_scale: scale,
+            background_depth: background,
+            ..meta.clone()
+        };
+        io::write_json(&data.join("dataset.json"), &bad).unwrap();
+        let e = format!("{:#}", Dataset::load(&data, None).unwrap_err());
+        assert!(
+            e.contains("dataset.json") && e.contains(field) && e.contains("above 0"),
+            "{e}"
+        );
+    }
+    // Nearer than the farthest depth sample (6): background and object cannot be told apart.
+    let near = Meta {
+        background_depth: 5.0,
+        ..meta.clone()
+    };
+    io::write_json(&data.join("dataset.json"), &near).unwrap();
+    let e = format!(
+        "{:#}",
+        run::run(small(2), &data, &tmp.path().join("run2"), false, false).unwrap_err()
+    );
+    assert!(
+        e.contains("dataset.json") && e.contains("background_depth 5") && e.contains("beyond"),
+        "{e}"
     );
 }

@@ -76,7 +76,7 @@ struct PoseGradientJson {
     azimuth_elevation_per_radian: Option<[f32; 2]>,
 }
 
-/// Reads a voxel grid NPY: shape (G, G, G) with any number of leading 1s.
+/// Reads a voxel grid NPY: shape (G, G, G) with any number of leading 1s, occupancy in [0, 1].
 pub fn read_voxels(path: &Path) -> Result<(Vec<usize>, usize, Vec<f32>)> {
     let a = io::read_npy(path)?;
     let dims: Vec<usize> = a.shape.iter().copied().skip_while(|&d| d == 1).collect();
@@ -85,6 +85,17 @@ pub fn read_voxels(path: &Path) -> Result<(Vec<usize>, usize, Vec<f32>)> {
             "{}: voxels must have shape (G, G, G) (leading 1s allowed), found {:?}",
             path.display(),
             a.shape
+        );
+    }
+    if let Some((i, v)) = a
+        .data
+        .iter()
+        .enumerate()
+        .find(|(_, v)| !(0.0..=1.0).contains(*v))
+    {
+        bail!(
+            "{}: voxel {i} is {v}; occupancy must be in [0, 1]",
+            path.display()
         );
     }
     Ok((a.shape, dims[0], a.data))

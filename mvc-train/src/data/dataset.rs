@@ -202,6 +202,47 @@ pub struct Dataset {
     pub instances: Vec<Instance>,
 }
 
+/// Reads and checks `dataset.json` of the dataset in `dir`: its format and version, a grid of
+/// at least 2 cells a side, valid intrinsics, and a `depth_png_scale` and `background_depth`
+/// the readers can honour (finite and above 0).
+///
+/// # Errors
+/// When the file is missing or invalid, naming it and the field.
+pub fn read_meta(dir: &Path) -> Result<Meta> {
+    let meta_path = dir.join("dataset.json");
+    let meta: Meta = io::read_json(&meta_path)?;
+    if meta.format != FORMAT {
+        bail!(
+            "{}: format is '{}', expected '{FORMAT}'",
+            meta_path.display(),
+            meta.format
+        );
+    }
+    if meta.version > VERSION {
+        bail!(
+            "{}: version {} is newer than this program's {VERSION}",
+            meta_path.display(),
+            meta.version
+        );
+    }
+    if meta.grid_size < 2 {
+        bail!("{}: grid_size must be at least 2", meta_path.display());
+    }
+    meta.intrinsics.to_intrinsics(&meta_path)?;
+    for (name, v) in [
+        ("depth_png_scale", meta.depth_png_scale),
+        ("background_depth", meta.background_depth),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            bail!(
+                "{}: {name} is {v}; it must be a finite number above 0",
+                meta_path.display()
+            );
+        }
+    }
+    Ok(meta)
+}
+
 impl Dataset {
     /// Loads the instances of `split` (all splits for `None`) of the dataset in `dir` into
     /// memory, in parallel. Bad instances are skipped and listed in the summary.
@@ -209,26 +250,7 @@ impl Dataset {
     /// # Errors
     /// When `dataset.json` is missing or invalid (instances' errors are skipped instead).
     pub fn load(dir: &Path, split: Option<Split>) -> Result<(Dataset, LoadSummary)> {
-        let meta_path = dir.join("dataset.json");
-        let meta: Meta = io::read_json(&meta_path)?;
-        if meta.format != FORMAT {
-            bail!(
-                "{}: format is '{}', expected '{FORMAT}'",
-                meta_path.display(),
-                meta.format
-            );
-        }
-        if meta.version > VERSION {
-            bail!(
-                "{}: version {} is newer than this program's {VERSION}",
-                meta_path.display(),
-                meta.version
-            );
-        }
-        if meta.grid_size < 2 {
-            bail!("{}: grid_size must be at least 2", meta_path.display());
-        }
-        meta.intrinsics.to_intrinsics(&meta_path)?;
+        let meta = read_meta(dir)?;
         let wanted: Vec<(Split, &String)> = [Split::Train, Split::Val, Split::Test]
             .into_iter()
             .filter(|s| split.is_none_or(|w| w == *s))

@@ -157,15 +157,16 @@ fn read_mask(path: &Path, k: &Intrinsics) -> Result<Vec<f32>> {
     Ok(values)
 }
 
-/// Reads a depth image: `depth_k.png` (16-bit) or `depth_k.npy`, if either exists.
-fn read_depth(dir: &Path, k_index: usize, k: &Intrinsics) -> Result<Option<Vec<f32>>> {
+/// Reads a depth image: `depth_k.png` (16-bit, `round(depth * scale)`, the dataset's
+/// `depth_png_scale`) or `depth_k.npy`, if either exists.
+fn read_depth(dir: &Path, k_index: usize, k: &Intrinsics, scale: f32) -> Result<Option<Vec<f32>>> {
     let png = view_file(dir, "depth", k_index, "png");
     let npy = view_file(dir, "depth", k_index, "npy");
     let values = if png.exists() {
         let img = io::read_png(&png)?;
         if img.bit_depth != 16 || img.channels != 1 {
             bail!(
-                "{}: a depth PNG must be 16-bit greyscale (depth x {DEPTH_PNG_SCALE})",
+                "{}: a depth PNG must be 16-bit greyscale (depth x {scale})",
                 png.display()
             );
         }
@@ -179,10 +180,7 @@ fn read_depth(dir: &Path, k_index: usize, k: &Intrinsics) -> Result<Option<Vec<f
                 k.height
             );
         }
-        img.data
-            .iter()
-            .map(|&v| f32::from(v) / DEPTH_PNG_SCALE)
-            .collect()
+        img.data.iter().map(|&v| f32::from(v) / scale).collect()
     } else if npy.exists() {
         let a = io::read_npy(&npy)?;
         if a.data.len() != k.pixels() {
@@ -258,7 +256,7 @@ pub fn read_instance(dir: &Path, name: &str, split: Split, meta: &Meta) -> Resul
             view_file(&d, "mask", k, "npy")
         };
         let mask = read_mask(&mask_path, &intrinsics)?;
-        let depth = read_depth(&d, k, &intrinsics)?;
+        let depth = read_depth(&d, k, &intrinsics, meta.depth_png_scale)?;
         let true_pose = match &poses {
             Some(p) => Some(
                 *p.get(k)

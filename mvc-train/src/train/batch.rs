@@ -19,8 +19,9 @@ pub struct TrainSet<'a> {
 
 impl<'a> TrainSet<'a> {
     /// The training split of `data`, checked against `cfg`: at least two views per instance
-    /// (one for multi-view settings is not enough), depth images for depth observations, true
-    /// poses for `gt-pose`, voxels for `3d`. `source` names the dataset in errors.
+    /// (one for multi-view settings is not enough) and at least `cfg.views`, depth images for
+    /// depth observations, true poses for `gt-pose`, voxels for `3d`. `source` names the
+    /// dataset in errors.
     ///
     /// # Errors
     /// When no instance is usable, naming the first problem.
@@ -55,6 +56,19 @@ impl<'a> TrainSet<'a> {
             if let Some(p) = problem {
                 bail!("{source}: instance {} {p}", inst.name);
             }
+        }
+        // Verification views are drawn without repeats: not more than an instance has.
+        if cfg.supervision != Supervision::ThreeD
+            && let Some(few) = instances.iter().min_by_key(|i| i.views.len())
+            && cfg.views > few.views.len()
+        {
+            bail!(
+                "--views {}: more than the {} views instance {} of {source} has (use --views {} or fewer)",
+                cfg.views,
+                few.views.len(),
+                few.name,
+                few.views.len()
+            );
         }
         Ok(TrainSet {
             instances,

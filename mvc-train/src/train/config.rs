@@ -1,5 +1,6 @@
 //! The training settings (the `mvc train` flags), saved with every run and checkpoint.
 
+use anyhow::{Result, bail};
 use clap::ValueEnum;
 use mvc_infer::arch::NetConfig;
 use serde::{Deserialize, Serialize};
@@ -185,6 +186,63 @@ impl TrainConfig {
             scale_priors: true,
             lr_final: DEFAULT_LR_FINAL,
         }
+    }
+
+    /// Checks the settings a user gives (the `mvc train` flags), before anything is
+    /// allocated or written: learning rates finite and above 0, weights finite and not
+    /// negative, a batch of at least 2, at least 1 view, 2 to
+    /// [`mvc_infer::consistency::MAX_DEPTH_SAMPLES`] depth samples over a range with
+    /// `near < far`, and a finite prior elevation range.
+    ///
+    /// # Errors
+    /// The first bad setting, naming its flag, its value and the allowed range.
+    pub fn validate(&self) -> Result<()> {
+        for (flag, v) in [("--lr", self.lr), ("--disc-lr", self.disc_lr)] {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("{flag} {v}: a learning rate must be a finite number above 0");
+            }
+        }
+        for (flag, v) in [
+            ("--prior-weight", self.prior_weight),
+            ("--translation-prior", self.translation_prior_weight),
+            ("--background-weight", self.background_weight),
+            ("--lr-final", self.lr_final),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                bail!("{flag} {v}: must be a finite number, 0 or more");
+            }
+        }
+        let (lo, hi) = self.prior_elevation_deg;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            bail!("--prior-elevation {lo},{hi}: must be finite, MIN below MAX");
+        }
+        if self.batch < 2 {
+            bail!(
+                "--batch {}: must be at least 2 (BatchNorm needs it)",
+                self.batch
+            );
+        }
+        if self.views < 1 {
+            bail!("--views must be at least 1");
+        }
+        let most = mvc_infer::consistency::MAX_DEPTH_SAMPLES;
+        if !(2..=most).contains(&self.depth_samples) {
+            bail!(
+                "--samples {}: must be 2 to {most} (mvc_infer::consistency::MAX_DEPTH_SAMPLES)",
+                self.depth_samples
+            );
+        }
+        let (near, far) = self.depth_range;
+        if !(near.is_finite() && far.is_finite() && near < far) {
+            bail!("depth range {near}..{far}: must be finite with near < far");
+        }
+        if !(self.background_depth.is_finite() && self.background_depth > far) {
+            bail!(
+                "background depth {}: must be finite and beyond the farthest depth sample ({far})",
+                self.background_depth
+            );
+        }
+        Ok(())
     }
 
     /// The networks' sizes for this run (the translation head only where it is unknown).

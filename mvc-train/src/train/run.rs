@@ -21,7 +21,7 @@ use super::batch::TrainSet;
 use super::config::TrainConfig;
 use super::trainer::{RECALIBRATION_BATCHES, StepStats, Trainer};
 use crate::checkpoint::{self, Checkpoint, Tensor};
-use crate::data::dataset::{Dataset, Split};
+use crate::data::dataset::{self, Dataset, Split};
 use crate::io;
 use crate::plot::{self, Series};
 use crate::progress;
@@ -74,19 +74,31 @@ fn watch_ctrl_c() {
 }
 
 /// Trains `config` on the dataset in `data`, in the run folder `out` (created; with `resume`,
-/// continued from its checkpoint up to `config.iters`).
+/// continued from its checkpoint up to `config.iters`). The depth of background pixels is the
+/// dataset's (`background_depth` of its `dataset.json`).
 ///
 /// # Errors
-/// Bad data or settings, a run folder that exists without `resume` (or is missing with it), a
-/// non-finite loss (the last good checkpoint stays on disk), or an I/O failure.
+/// Bad data or settings ([`TrainConfig::validate`], checked before anything is written), a run
+/// folder that exists without `resume` (or is missing with it), a non-finite loss (the last
+/// good checkpoint stays on disk), or an I/O failure.
 pub fn run(
-    config: TrainConfig,
+    mut config: TrainConfig,
     data: &Path,
     out: &Path,
     resume: bool,
     show_progress: bool,
 ) -> Result<Outcome> {
     let start = Instant::now();
+    config.validate()?;
+    let meta = dataset::read_meta(data)?;
+    config.background_depth = meta.background_depth;
+    config.validate().with_context(|| {
+        format!(
+            "{}: background_depth {} cannot be used",
+            data.join("dataset.json").display(),
+            meta.background_depth
+        )
+    })?;
     let ck_path = out.join(CHECKPOINT);
     let mut trainer = if resume {
         let ck = checkpoint::load(&ck_path)?;

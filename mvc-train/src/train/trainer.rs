@@ -104,17 +104,9 @@ impl Trainer {
     /// Fresh networks and optimisers for `config`, all seeded from `config.seed`.
     ///
     /// # Errors
-    /// If the settings are invalid.
+    /// If the settings are invalid ([`TrainConfig::validate`]).
     pub fn new(config: TrainConfig) -> Result<Trainer> {
-        ensure!(
-            config.batch >= 2,
-            "--batch must be at least 2 (BatchNorm needs it)"
-        );
-        ensure!(config.views >= 1, "--views must be at least 1");
-        ensure!(
-            config.depth_samples >= 2 && config.depth_range.0 < config.depth_range.1,
-            "depth samples: need at least 2 and near < far"
-        );
+        config.validate()?;
         let net = config.net_config();
         let s = config.seed.wrapping_mul(4);
         let shape = ShapeNet::new(&net, s.wrapping_add(1))?;
