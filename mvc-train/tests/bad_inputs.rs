@@ -11,6 +11,7 @@ mod common;
 
 use common::fixtures;
 use indicatif::ProgressBar;
+use mvc_train::checkpoint;
 use mvc_train::data::dataset::{Dataset, Meta};
 use mvc_train::data::procedural::Category;
 use mvc_train::data::synth::{self, SynthConfig};
@@ -429,4 +430,108 @@ fn the_datasets_background_depth_is_used_or_refused() {
         e.contains("dataset.json") && e.contains("background_depth 5") && e.contains("beyond"),
         "{e}"
     );
+}
+
+/// One missing `depth_1.png` failed the whole run with "has no depth images"; a missing
+/// `rgb_1.png` silently cut the instance's views. Each is now reported by its path and only
+/// its instance is skipped.
+#[test]
+fn a_missing_file_of_one_view_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let cfg = write_tiny(&data, 8, 3, 6);
+    let meta: Meta = io::read_json(&data.join("dataset.json")).unwrap();
+    let (a, b) = (&meta.splits.train[0], &meta.splits.train[1]);
+    fs::remove_file(data.join(a).join("depth_1.png")).unwrap();
+    fs::remove_file(data.join(b).join("rgb_1.png")).unwrap();
+    let (d, summary) = Dataset::load(&data, None).unwrap();
+    assert_eq!(d.instances.len(), cfg.instances - 2, "{summary}");
+    let text = summary.to_string();
+    for (inst, file) in [(a, "depth_1.png"), (b, "rgb_1.png")] {
+        let path = data.join(inst).join(file);
+        assert!(
+            text.lines()
+                .any(|l| l.contains(&path.display().to_string()) && l.contains("missing")),
+            "{file}: {text}"
+        );
+    }
+    // The run trains on the rest.
+    run::run(small(2), &data, &tmp.path().join("run"), false, false).unwrap();
+}
+
+/// A run stopped by a non-finite loss says where its last finite checkpoint is, and that
+/// checkpoint loads with finite tensors; when none was written it says so (it claimed "the
+/// last good checkpoint", which did not exist).
+#[test]
+fn a_diverged_run_keeps_its_last_finite_checkpoint() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    write_tiny(&data, 6, 3, 7);
+    for every in [1000, 1] {
+        let out = tmp.path().join(format!("run{every}"));
+        // A finite but absurd learning rate: the weights overflow within a few steps.
+        let cfg = TrainConfig {
+            lr: 1e30,
+            disc_lr: 1e30,
+            checkpoint_every: every,
+            ..small(50)
+        };
+        let e = format!(
+            "{:#}",
+            run::run(cfg, &data, &out, false, false).unwrap_err()
+        );
+        let ck = out.join(run::CHECKPOINT);
+        assert!(e.contains("training stopped"), "{e}");
+        if every == 1000 {
+            assert!(!ck.exists());
+            assert!(e.contains("no finite checkpoint was written"), "{e}");
+        } else {
+            let saved = checkpoint::load(&ck).unwrap();
+            assert!(
+                saved
+                    .tensors
+                    .iter()
+                    .all(|t| t.data.iter().all(|v| v.is_finite())),
+                "the kept checkpoint holds non-finite values"
+            );
+            let it = saved.meta["iteration"].as_u64().unwrap();
+            assert!(
+                e.contains(&format!(
+                    "the last finite checkpoint (iteration {it}) is {}",
+                    ck.display()
+                )),
+                "{e}"
+            );
+        }
+    }
+}
+
+/// Each kill during a checkpoint write left a `.checkpoint.safetensors.tmp<PID>` that was
+/// never removed; the next start of the same run now removes them (fresh or resumed), and a
+/// refused start over another run touches nothing.
+#[test]
+fn stale_temporaries_are_removed_at_the_next_start() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    write_tiny(&data, 6, 3, 8);
+    let out = tmp.path().join("run");
+    fs::create_dir_all(&out).unwrap();
+    let litter = [".checkpoint.safetensors.tmp4242", ".log.csv.tmp17"];
+    for f in litter {
+        fs::write(out.join(f), b"half a checkpoint").unwrap();
+    }
+    fs::write(out.join("notes.txt"), b"mine").unwrap();
+    run::run(small(2), &data, &out, false, false).unwrap();
+    for f in litter {
+        assert!(!out.join(f).exists(), "{f} is still there");
+    }
+    assert!(out.join("notes.txt").exists());
+    // A fresh start over the finished run is refused and leaves its files alone.
+    let kept = out.join(".checkpoint.safetensors.tmp99");
+    fs::write(&kept, b"x").unwrap();
+    assert!(run::run(small(2), &data, &out, false, false).is_err());
+    assert!(kept.exists());
+    // A resume removes it.
+    run::run(small(4), &data, &out, true, false).unwrap();
+    assert!(!kept.exists());
 }

@@ -228,6 +228,22 @@ pub fn read_instance(dir: &Path, name: &str, split: Split, meta: &Meta) -> Resul
     for k in 0.. {
         let rgb_path = view_file(&d, "rgb", k, "png");
         if !rgb_path.exists() {
+            // The views end at the first missing RGB, unless a later file says otherwise.
+            let later = [
+                view_file(&d, "rgb", k + 1, "png"),
+                view_file(&d, "mask", k, "png"),
+                view_file(&d, "mask", k, "npy"),
+                view_file(&d, "depth", k, "png"),
+                view_file(&d, "depth", k, "npy"),
+                view_file(&d, "camera", k, "json"),
+            ];
+            if let Some(other) = later.iter().find(|p| p.exists()) {
+                bail!(
+                    "{}: missing (view {k} has other files, such as {})",
+                    rgb_path.display(),
+                    other.display()
+                );
+            }
             break;
         }
         let rgb = io::read_png(&rgb_path)?.to_rgb8();
@@ -250,10 +266,11 @@ pub fn read_instance(dir: &Path, name: &str, split: Split, meta: &Meta) -> Resul
             default_k
         };
         let mask_png = view_file(&d, "mask", k, "png");
-        let mask_path = if mask_png.exists() {
+        let mask_npy = view_file(&d, "mask", k, "npy");
+        let mask_path = if mask_png.exists() || !mask_npy.exists() {
             mask_png
         } else {
-            view_file(&d, "mask", k, "npy")
+            mask_npy
         };
         let mask = read_mask(&mask_path, &intrinsics)?;
         let depth = read_depth(&d, k, &intrinsics, meta.depth_png_scale)?;
@@ -274,6 +291,33 @@ pub fn read_instance(dir: &Path, name: &str, split: Split, meta: &Meta) -> Resul
     }
     if views.is_empty() {
         bail!("{}: no views (rgb_0.png is missing)", d.display());
+    }
+    // Depth images for some views but not all: a file is missing (a photo set has none).
+    if let Some(with) = views.iter().position(|v| v.depth.is_some())
+        && let Some(without) = views.iter().position(|v| v.depth.is_none())
+    {
+        bail!(
+            "{}: missing (view {with} has {})",
+            view_file(&d, "depth", without, "png").display(),
+            [
+                view_file(&d, "depth", with, "png"),
+                view_file(&d, "depth", with, "npy")
+            ]
+            .iter()
+            .find(|p| p.exists())
+            .map_or_else(String::new, |p| p.display().to_string())
+        );
+    }
+    if let Some(p) = &poses
+        && p.len() > views.len()
+    {
+        bail!(
+            "{}: missing ({} lists {} poses, but the views end at {})",
+            view_file(&d, "rgb", views.len(), "png").display(),
+            poses_file.display(),
+            p.len(),
+            views.len()
+        );
     }
     let vox_path = d.join("voxels.npy");
     let voxels = if vox_path.exists() {

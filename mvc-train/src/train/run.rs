@@ -73,14 +73,77 @@ fn watch_ctrl_c() {
     });
 }
 
+/// Removes the temporary files that writes killed midway left in the run folder `out`
+/// (`.checkpoint.safetensors.tmp<PID>` and the like, see [`io::write_atomic`]); returns how
+/// many there were.
+///
+/// # Errors
+/// When one cannot be removed (naming it).
+pub fn remove_stale_temporaries(out: &Path) -> Result<usize> {
+    let Ok(entries) = fs::read_dir(out) else {
+        return Ok(0);
+    };
+    let prefixes = [CHECKPOINT, LOG, RUN_JSON, WEIGHTS, CURVES].map(|n| format!(".{n}.tmp"));
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if prefixes.iter().any(|p| name.starts_with(p.as_str())) {
+            let path = entry.path();
+            fs::remove_file(&path).with_context(|| {
+                format!(
+                    "{}: cannot remove this temporary file of an interrupted write",
+                    path.display()
+                )
+            })?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}
+
+/// Saves the trainer's checkpoint to `path` unless a tensor holds a non-finite value (then
+/// the checkpoint on disk, the last finite one, is kept and the error says so).
+fn save_finite(trainer: &Trainer, path: &Path, last_saved: Option<usize>) -> Result<()> {
+    let ck = trainer.checkpoint()?;
+    if let Some(t) = ck
+        .tensors
+        .iter()
+        .find(|t| t.data.iter().any(|v| !v.is_finite()))
+    {
+        bail!(
+            "training stopped: tensor `{}` is not finite at iteration {}; {}",
+            t.name,
+            trainer.iteration(),
+            kept_checkpoint(path, last_saved)
+        );
+    }
+    checkpoint::save(path, &ck)
+}
+
+/// Where the last finite checkpoint is, for an error that stops a run.
+fn kept_checkpoint(path: &Path, last_saved: Option<usize>) -> String {
+    match last_saved {
+        Some(it) => format!(
+            "the last finite checkpoint (iteration {it}) is {}",
+            path.display()
+        ),
+        None => format!(
+            "no finite checkpoint was written, so there is none in {}",
+            path.display()
+        ),
+    }
+}
+
 /// Trains `config` on the dataset in `data`, in the run folder `out` (created; with `resume`,
 /// continued from its checkpoint up to `config.iters`). The depth of background pixels is the
-/// dataset's (`background_depth` of its `dataset.json`).
+/// dataset's (`background_depth` of its `dataset.json`). Temporary files of writes killed
+/// midway in an earlier invocation are removed at the start.
 ///
 /// # Errors
 /// Bad data or settings ([`TrainConfig::validate`], checked before anything is written), a run
-/// folder that exists without `resume` (or is missing with it), a non-finite loss (the last
-/// good checkpoint stays on disk), or an I/O failure.
+/// folder that exists without `resume` (or is missing with it), a non-finite loss or weight
+/// (the last finite checkpoint stays on disk, and the error says where it is or that none was
+/// written), or an I/O failure.
 pub fn run(
     mut config: TrainConfig,
     data: &Path,
@@ -125,6 +188,13 @@ pub fn run(
             .with_context(|| format!("{}: cannot create folder", out.display()))?;
         Trainer::new(config.clone())?
     };
+    let removed = remove_stale_temporaries(out)?;
+    if removed > 0 {
+        eprintln!(
+            "removed {removed} temporary file(s) of interrupted writes from {}",
+            out.display()
+        );
+    }
     io::write_json(
         &out.join(RUN_JSON),
         &RunInfo {
@@ -151,6 +221,8 @@ pub fn run(
     let every = trainer.config().checkpoint_every.max(1);
     let mut last = None;
     let mut interrupted = false;
+    // The iteration of the checkpoint on disk, if any (a resume starts from one).
+    let mut last_saved = resume.then(|| trainer.iteration());
     while trainer.iteration() < total {
         let stats = match trainer.step(&set) {
             Ok(s) => s,
@@ -158,8 +230,9 @@ pub fn run(
                 bar.abandon();
                 log.flush().ok();
                 return Err(e.context(format!(
-                    "training stopped; the last good checkpoint is {}",
-                    ck_path.display()
+                    "training stopped at iteration {}; {}",
+                    trainer.iteration(),
+                    kept_checkpoint(&ck_path, last_saved)
                 )));
             }
         };
@@ -184,7 +257,8 @@ pub fn run(
         if done % every == 0 || done == total || interrupted {
             log.flush()
                 .with_context(|| format!("{}: cannot write", out.join(LOG).display()))?;
-            checkpoint::save(&ck_path, &trainer.checkpoint()?)?;
+            save_finite(&trainer, &ck_path, last_saved)?;
+            last_saved = Some(done);
         }
         if interrupted {
             bar.abandon_with_message(format!(
@@ -202,7 +276,7 @@ pub fn run(
         // resumed run still ends bit-identical to an uninterrupted one. A resume with nothing
         // left to do recalibrates again (to the same values) and leaves a complete run folder.
         trainer.recalibrate(&set, RECALIBRATION_BATCHES)?;
-        checkpoint::save(&ck_path, &trainer.checkpoint()?)?;
+        save_finite(&trainer, &ck_path, last_saved)?;
         export_weights(&trainer, &out.join(WEIGHTS))?;
         plot_log(&out.join(LOG), &out.join(CURVES))?;
     }
