@@ -440,7 +440,7 @@ mod tests {
         /// A version 1.0 NPY file of `<f4` values with the header's shape text `shape`.
         fn npy(shape: &str, data: &[u8]) -> Vec<u8> {
             let mut h = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
-            while (10 + h.len() + 1) % 64 != 0 {
+            while !(10 + h.len() + 1).is_multiple_of(64) {
                 h.push(' ');
             }
             h.push('\n');
