@@ -8,7 +8,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args as ClapArgs, ValueEnum};
 use mvc_infer::consistency::{
     self, DEFAULT_BACKGROUND_DEPTH, DEFAULT_BACKGROUND_WEIGHT, DEFAULT_DEPTH_RANGE,
-    DEFAULT_DEPTH_SAMPLE_COUNT, DepthSamples, Observation, RaySettings, View,
+    DEFAULT_DEPTH_SAMPLE_COUNT, DepthSamples, MAX_DEPTH_SAMPLES, Observation, RaySettings, View,
 };
 use mvc_infer::geometry::Intrinsics;
 use mvc_infer::grid::Grid;
@@ -76,7 +76,7 @@ struct PoseGradientJson {
     azimuth_elevation_per_radian: Option<[f32; 2]>,
 }
 
-/// Reads a voxel grid NPY: shape (G, G, G) with any number of leading 1s.
+/// Reads a voxel grid NPY: shape (G, G, G) with any number of leading 1s, occupancy in [0, 1].
 pub fn read_voxels(path: &Path) -> Result<(Vec<usize>, usize, Vec<f32>)> {
     let a = io::read_npy(path)?;
     let dims: Vec<usize> = a.shape.iter().copied().skip_while(|&d| d == 1).collect();
@@ -85,6 +85,17 @@ pub fn read_voxels(path: &Path) -> Result<(Vec<usize>, usize, Vec<f32>)> {
             "{}: voxels must have shape (G, G, G) (leading 1s allowed), found {:?}",
             path.display(),
             a.shape
+        );
+    }
+    if let Some((i, v)) = a
+        .data
+        .iter()
+        .enumerate()
+        .find(|(_, v)| !(0.0..=1.0).contains(*v))
+    {
+        bail!(
+            "{}: voxel {i} is {v}; occupancy must be in [0, 1]",
+            path.display()
         );
     }
     Ok((a.shape, dims[0], a.data))
@@ -142,6 +153,13 @@ pub fn read_observation(path: &Path, kind: Kind, k: &Intrinsics) -> Result<Vec<f
 
 /// Runs `mvc consistency`.
 pub fn run(args: &Args) -> Result<()> {
+    // Checked before anything is read or allocated.
+    if !(1..=MAX_DEPTH_SAMPLES).contains(&args.samples) {
+        bail!(
+            "--samples {}: must be 1 to {MAX_DEPTH_SAMPLES} (mvc_infer::consistency::MAX_DEPTH_SAMPLES)",
+            args.samples
+        );
+    }
     let (shape, g, voxels) = read_voxels(&args.voxels)?;
     let grid = Grid::new(&voxels, g).map_err(|e| anyhow!("{}: {e}", args.voxels.display()))?;
     let cam: CameraJson = io::read_json(&args.camera)?;
