@@ -124,108 +124,140 @@ impl NetConfig {
             && self.elevation_range.is_finite()
     }
 
-    fn encoder(&self, layers: &mut Vec<Layer, MAX_LAYERS>) {
+    /// Appends the encoder's layers (shared by both networks) to `layers`.
+    const fn encoder<const N: usize>(&self, layers: &mut LayerList<N>) {
         let mut cin = 3;
         let mut size = self.image_size;
-        for &cout in &self.encoder_channels {
-            push(
-                layers,
-                Layer::new(Op::Conv2d { cin, cout, size }, true, Activation::LeakyRelu),
-            );
-            push(
-                layers,
-                Layer::new(
-                    Op::MaxPool2d {
-                        channels: cout,
-                        size,
-                    },
-                    false,
-                    Activation::Identity,
-                ),
-            );
+        let mut b = 0;
+        while b < ENCODER_BLOCKS {
+            let cout = self.encoder_channels[b];
+            layers.push(Layer::new(
+                Op::Conv2d { cin, cout, size },
+                true,
+                Activation::LeakyRelu,
+            ));
+            layers.push(Layer::new(
+                Op::MaxPool2d {
+                    channels: cout,
+                    size,
+                },
+                false,
+                Activation::Identity,
+            ));
             cin = cout;
             size /= 2;
+            b += 1;
         }
         let mut inputs = cin * size * size;
-        for &outputs in &self.feature_sizes {
-            push(
-                layers,
-                Layer::new(Op::Dense { inputs, outputs }, true, Activation::LeakyRelu),
-            );
+        let mut d = 0;
+        while d < self.feature_sizes.len() {
+            let outputs = self.feature_sizes[d];
+            layers.push(Layer::new(
+                Op::Dense { inputs, outputs },
+                true,
+                Activation::LeakyRelu,
+            ));
             inputs = outputs;
+            d += 1;
         }
+    }
+
+    /// The shape network's layers, input to output, as a list built in const context (the
+    /// one definition behind [`NetConfig::shape_layers`]).
+    pub(crate) const fn shape_list(&self) -> LayerList<MAX_LAYERS> {
+        let mut layers = LayerList::new();
+        self.encoder(&mut layers);
+        let d = &self.decoder_channels;
+        let start = DECODER_START * DECODER_START * DECODER_START;
+        layers.push(Layer::new(
+            Op::Dense {
+                inputs: self.feature_size(),
+                outputs: d[0] * start,
+            },
+            true,
+            Activation::Relu,
+        ));
+        let mut size = DECODER_START;
+        let mut u = 0;
+        while u < DECODER_UPSAMPLES {
+            layers.push(Layer::new(
+                Op::ConvTranspose3d {
+                    cin: d[u],
+                    cout: d[u + 1],
+                    size,
+                },
+                true,
+                Activation::Relu,
+            ));
+            size *= 2;
+            u += 1;
+        }
+        layers.push(Layer::new(
+            Op::Conv3d {
+                cin: d[DECODER_UPSAMPLES],
+                cout: 1,
+                size,
+            },
+            false,
+            Activation::Occupancy,
+        ));
+        layers
     }
 
     /// The shape network's layers, input to output.
     pub fn shape_layers(&self) -> Vec<Layer, MAX_LAYERS> {
-        let mut layers = Vec::new();
-        self.encoder(&mut layers);
-        let d = &self.decoder_channels;
-        let start = DECODER_START * DECODER_START * DECODER_START;
-        push(
-            &mut layers,
-            Layer::new(
-                Op::Dense {
-                    inputs: self.feature_size(),
-                    outputs: d[0] * start,
-                },
-                true,
-                Activation::Relu,
-            ),
-        );
-        let mut size = DECODER_START;
-        for w in d.windows(2) {
-            push(
-                &mut layers,
-                Layer::new(
-                    Op::ConvTranspose3d {
-                        cin: w[0],
-                        cout: w[1],
-                        size,
-                    },
-                    true,
-                    Activation::Relu,
-                ),
-            );
-            size *= 2;
-        }
-        push(
-            &mut layers,
-            Layer::new(
-                Op::Conv3d {
-                    cin: d[DECODER_UPSAMPLES],
-                    cout: 1,
-                    size,
-                },
-                false,
-                Activation::Occupancy,
-            ),
-        );
-        layers
+        self.shape_list().to_vec()
     }
 
     /// The pose network's encoder layers (its heads are [`NetConfig::pose_heads`]).
     pub fn pose_layers(&self) -> Vec<Layer, MAX_LAYERS> {
-        let mut layers = Vec::new();
+        let mut layers = LayerList::<MAX_LAYERS>::new();
         self.encoder(&mut layers);
-        layers
+        layers.to_vec()
+    }
+
+    /// The number of pose heads: 3, or 4 with the translation head.
+    pub const fn pose_head_count(&self) -> usize {
+        if self.predict_translation { 4 } else { 3 }
+    }
+
+    /// Pose head `i` in storage order (`None` past [`NetConfig::pose_head_count`]): a dense
+    /// layer on the feature.
+    pub const fn pose_head(&self, i: usize) -> Option<(PoseHead, Layer)> {
+        let k = self.hypotheses;
+        let (head, outputs, act) = match i {
+            0 => (PoseHead::Azimuth, k, Activation::Sigmoid),
+            1 => (PoseHead::Elevation, k, Activation::Sigmoid),
+            2 => (PoseHead::Logits, k, Activation::Identity),
+            3 if self.predict_translation => (PoseHead::Translation, 3, Activation::Tanh),
+            _ => return None,
+        };
+        let inputs = self.feature_size();
+        Some((head, Layer::new(Op::Dense { inputs, outputs }, false, act)))
     }
 
     /// The pose network's heads, each a dense layer on the feature, in storage order.
     pub fn pose_heads(&self) -> Vec<(PoseHead, Layer), 4> {
         let mut heads = Vec::new();
-        let inputs = self.feature_size();
-        let k = self.hypotheses;
-        let mut add = |h: PoseHead, outputs: usize, act: Activation| {
-            let _ = heads.push((h, Layer::new(Op::Dense { inputs, outputs }, false, act)));
-        };
-        add(PoseHead::Azimuth, k, Activation::Sigmoid);
-        add(PoseHead::Elevation, k, Activation::Sigmoid);
-        add(PoseHead::Logits, k, Activation::Identity);
-        if self.predict_translation {
-            add(PoseHead::Translation, 3, Activation::Tanh);
+        let mut i = 0;
+        while let Some(h) = self.pose_head(i) {
+            let _ = heads.push(h);
+            i += 1;
         }
         heads
+    }
+
+    /// The pose network's layers as one list built in const context: the encoder (the first
+    /// [`NetConfig::pose_layers`]`.len()`), then the heads.
+    pub(crate) const fn pose_list(&self) -> LayerList<{ MAX_LAYERS + 4 }> {
+        let mut layers = LayerList::new();
+        self.encoder(&mut layers);
+        let mut i = 0;
+        while let Some((_, l)) = self.pose_head(i) {
+            layers.push(l);
+            i += 1;
+        }
+        layers
     }
 
     /// Parameters of the shape network (as the trainer holds them, BatchNorm included).
@@ -262,9 +294,61 @@ impl NetConfig {
     }
 }
 
-fn push(layers: &mut Vec<Layer, MAX_LAYERS>, layer: Layer) {
-    // MAX_LAYERS bounds every network of this family (5 * 2 + 2 + 1 + 4 + 1 = 18 layers).
-    let _ = layers.push(layer);
+/// Up to `N` layers held inline, which const functions can build (a `heapless::Vec` cannot be
+/// pushed to in const context). [`MAX_LAYERS`] bounds every network of this family
+/// (5 * 2 + 2 + 1 + 4 + 1 = 18 shape layers; the pose network's encoder and up to 4 heads).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LayerList<const N: usize> {
+    layers: [Layer; N],
+    len: usize,
+}
+
+impl<const N: usize> LayerList<N> {
+    /// An empty list.
+    const fn new() -> LayerList<N> {
+        let unused = Layer::new(
+            Op::MaxPool2d {
+                channels: 0,
+                size: 0,
+            },
+            false,
+            Activation::Identity,
+        );
+        LayerList {
+            layers: [unused; N],
+            len: 0,
+        }
+    }
+
+    /// Appends `layer` (dropped when the list is full, which no network of the family fills).
+    const fn push(&mut self, layer: Layer) {
+        if self.len < N {
+            self.layers[self.len] = layer;
+            self.len += 1;
+        }
+    }
+
+    /// The number of layers.
+    pub(crate) const fn len(&self) -> usize {
+        self.len
+    }
+
+    /// The layers.
+    pub(crate) const fn as_slice(&self) -> &[Layer] {
+        match self.layers.split_at_checked(self.len) {
+            Some((layers, _)) => layers,
+            None => &self.layers,
+        }
+    }
+
+    /// The layers as a `heapless::Vec`.
+    fn to_vec<const M: usize>(self) -> Vec<Layer, M> {
+        let mut v = Vec::new();
+        for &l in self.as_slice() {
+            let _ = v.push(l);
+        }
+        v
+    }
 }
 
 /// What a pose head predicts.

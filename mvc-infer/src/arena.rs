@@ -19,7 +19,7 @@
 //! their input, so the decoder never holds its `32^3 x 8` volume (SPEC section 8). The stage
 //! holds up to four rows of int8 weights widened to `i16` ([`STAGE_MAX`] values at most).
 
-use crate::arch::{Layer, Op};
+use crate::arch::Op;
 use crate::model::{LayerLayout, ModelConfig, Net, Precision, layer_layout};
 
 /// The largest staged weight block of the int8 path, in `i16` values (32 KiB).
@@ -44,19 +44,33 @@ pub struct Plan {
     pub total: usize,
 }
 
+/// The larger of two sizes (`Ord::max` is not a `const fn`).
+const fn max(a: usize, b: usize) -> usize {
+    if a > b { a } else { b }
+}
+
+/// The smaller of two sizes.
+const fn min(a: usize, b: usize) -> usize {
+    if a < b { a } else { b }
+}
+
 /// Rows staged at once for an int8 layer: as many as fit [`STAGE_MAX`], rounded down to a
 /// multiple of the x86-64 panel height when at least one panel fits (on every target, so
 /// that the plan is the same everywhere).
-pub fn block_rows(l: &LayerLayout) -> usize {
+pub const fn block_rows(l: &LayerLayout) -> usize {
     use crate::kernels::int8::PANEL_I16;
     if l.reduction == 0 {
         return 0;
     }
     let fit = STAGE_MAX / l.reduction;
     if fit >= PANEL_I16 && l.rows >= PANEL_I16 {
-        (fit / PANEL_I16 * PANEL_I16).min(l.rows.next_multiple_of(PANEL_I16))
+        min(
+            fit / PANEL_I16 * PANEL_I16,
+            l.rows.next_multiple_of(PANEL_I16),
+        )
     } else {
-        fit.clamp(1, l.rows.max(1))
+        // `fit` clamped to `1..=max(rows, 1)`.
+        min(max(fit, 1), max(l.rows, 1))
     }
 }
 
@@ -64,7 +78,7 @@ pub fn block_rows(l: &LayerLayout) -> usize {
 /// staged at once when the weights are staged one parity class at a time (each output
 /// voxel reads only its class's eighth of every row), if that makes whole panels. (Used by
 /// the x86-64 kernels; planned for on every target.)
-pub fn parity_block_rows(l: &LayerLayout) -> Option<usize> {
+pub const fn parity_block_rows(l: &LayerLayout) -> Option<usize> {
     use crate::kernels::int8::PANEL_I16;
     let cols = l.reduction / 8;
     let split = matches!(l.layer.op, Op::ConvTranspose3d { .. })
@@ -72,12 +86,18 @@ pub fn parity_block_rows(l: &LayerLayout) -> Option<usize> {
         && l.reduction.is_multiple_of(16)
         && cols > 0;
     let fit = if split { STAGE_MAX / cols } else { 0 };
-    (fit >= PANEL_I16)
-        .then(|| (fit / PANEL_I16 * PANEL_I16).min(l.rows.next_multiple_of(PANEL_I16)))
+    if fit >= PANEL_I16 {
+        Some(min(
+            fit / PANEL_I16 * PANEL_I16,
+            l.rows.next_multiple_of(PANEL_I16),
+        ))
+    } else {
+        None
+    }
 }
 
 /// The values of one output slice of a 3-D layer.
-fn plane_len(l: &LayerLayout) -> usize {
+const fn plane_len(l: &LayerLayout) -> usize {
     match l.layer.op {
         Op::ConvTranspose3d { size, .. } => l.output_len / (2 * size),
         Op::Conv3d { size, .. } => l.output_len / size,
@@ -89,7 +109,7 @@ fn plane_len(l: &LayerLayout) -> usize {
 /// sizes let it run planar ([`crate::kernels::planar`]). The plan then gives the ring of
 /// its input slices room for planar slices, on every target (so that the arena is the same
 /// function of the config everywhere), whether or not the precision's kernels use them.
-pub fn planar_final(l: &LayerLayout) -> bool {
+pub const fn planar_final(l: &LayerLayout) -> bool {
     match l.layer.op {
         Op::Conv3d { size, cin, .. } => {
             l.rows == 1 && crate::kernels::planar::usable(size, crate::model::layout::padded(cin))
@@ -100,79 +120,92 @@ pub fn planar_final(l: &LayerLayout) -> bool {
 
 /// The values per slot of the ring holding the final layer's input slices (`plane` values
 /// each, or a planar slice when [`planar_final`]).
-pub fn ring1_slot(last: &LayerLayout, plane: usize) -> usize {
+pub const fn ring1_slot(last: &LayerLayout, plane: usize) -> usize {
     match last.layer.op {
-        Op::Conv3d { size, cin, .. } if planar_final(last) => {
-            crate::kernels::planar::slice_len(size, crate::model::layout::padded(cin)).max(plane)
-        }
+        Op::Conv3d { size, cin, .. } if planar_final(last) => max(
+            crate::kernels::planar::slice_len(size, crate::model::layout::padded(cin)),
+            plane,
+        ),
         _ => plane,
     }
 }
 
-/// The arena plan of one network.
-pub fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan {
-    let list: heapless::Vec<Layer, { crate::arch::MAX_LAYERS + 4 }> = match net {
-        Net::Shape => config.net.shape_layers().iter().copied().collect(),
-        Net::Pose => crate::model::pose_list(config),
-    };
-    let streamed = if net == Net::Shape {
-        STREAMED.min(list.len())
+/// The arena plan of one network. A `const fn` of the network sizes (`config.net`; no other
+/// field of the config matters) and the precision, so that a firmware can size a static
+/// arena at compile time (see [`crate::arch::NetConfig::arena_len`]).
+pub const fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan {
+    let shape = matches!(net, Net::Shape);
+    let n = if shape {
+        config.net.shape_list().len()
     } else {
-        0
+        config.net.pose_list().len()
     };
-    let encoder = config.net.pose_layers().len();
-    let int8 = precision == Precision::Int8;
+    let streamed = if shape { min(STREAMED, n) } else { 0 };
+    let encoder = n - if shape {
+        0
+    } else {
+        config.net.pose_head_count()
+    };
+    let int8 = matches!(precision, Precision::Int8);
     let image = config.net.image_size * config.net.image_size * 4;
     // Lengths held by each buffer, and which holds the current activation (true = A).
     let (mut a_len, mut b_len, mut in_a) = (image, 0usize, true);
     let mut stage_len = 0;
     let mut heads = 0;
-    for i in 0..list.len() {
+    let mut i = 0;
+    while i < n {
         let Some(l) = layer_layout(config, net, i) else {
+            i += 1;
             continue;
         };
         if int8 {
-            stage_len = stage_len.max(block_rows(&l) * l.reduction);
+            stage_len = max(stage_len, block_rows(&l) * l.reduction);
             if let Some(rows) = parity_block_rows(&l) {
-                stage_len = stage_len.max(rows * l.reduction / 8);
+                stage_len = max(stage_len, rows * l.reduction / 8);
             }
         }
-        if i + streamed >= list.len() {
-            continue;
-        }
-        if net == Net::Pose && i >= encoder {
+        if i + streamed >= n {
+            // Streamed: planned below.
+        } else if !shape && i >= encoder {
             // Heads all read the feature and write side by side into the other buffer.
             heads += l.output_len;
             if in_a {
-                b_len = b_len.max(heads);
+                b_len = max(b_len, heads);
             } else {
-                a_len = a_len.max(heads);
+                a_len = max(a_len, heads);
             }
-            continue;
-        }
-        if in_a {
-            b_len = b_len.max(l.output_len);
         } else {
-            a_len = a_len.max(l.output_len);
+            if in_a {
+                b_len = max(b_len, l.output_len);
+            } else {
+                a_len = max(a_len, l.output_len);
+            }
+            in_a = !in_a;
         }
-        in_a = !in_a;
+        i += 1;
     }
     let mut p = Plan {
         a: b_len,
+        stage: 0,
         stage_len,
-        ..Plan::default()
+        rings: [0; 3],
+        ring_planes: [0; 3],
+        total: 0,
     };
     let mut end = b_len + a_len;
     if streamed == STREAMED {
-        let n = list.len();
-        let ls = [n - 3, n - 2, n - 1].map(|i| layer_layout(config, net, i));
-        if let [Some(l0), Some(l1), Some(l2)] = ls {
+        let ls = (
+            layer_layout(config, net, n - 3),
+            layer_layout(config, net, n - 2),
+            layer_layout(config, net, n - 1),
+        );
+        if let (Some(l0), Some(l1), Some(l2)) = ls {
             let rings = [
                 3 * plane_len(&l0),
                 3 * ring1_slot(&l2, plane_len(&l1)),
                 if int8 { plane_len(&l2) } else { 0 },
             ];
-            let total: usize = rings.iter().sum();
+            let total = rings[0] + rings[1] + rings[2];
             let start = if !in_a {
                 l0.input_len
             } else if total <= b_len {
@@ -182,7 +215,7 @@ pub fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan {
             };
             p.rings = [start, start + rings[0], start + rings[0] + rings[1]];
             p.ring_planes = [plane_len(&l0), plane_len(&l1), plane_len(&l2)];
-            end = end.max(start + total);
+            end = max(end, start + total);
         }
     }
     p.stage = end;
@@ -190,14 +223,14 @@ pub fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan {
     p
 }
 
-/// Elements of arena the network needs (`f32` values for [`Precision::F32`], `i16` values
-/// for [`Precision::Int8`]).
-pub fn arena_len(config: &ModelConfig, precision: Precision, net: Net) -> usize {
+/// Elements of arena one network needs (`f32` values for [`Precision::F32`], `i16` values
+/// for [`Precision::Int8`]). A `const fn` of `config.net` and the precision.
+pub const fn arena_len(config: &ModelConfig, precision: Precision, net: Net) -> usize {
     plan(config, precision, net).total
 }
 
-/// Bytes of arena the network needs.
-pub fn arena_bytes(config: &ModelConfig, precision: Precision, net: Net) -> usize {
+/// Bytes of arena one network needs. A `const fn`, as [`arena_len`].
+pub const fn arena_bytes(config: &ModelConfig, precision: Precision, net: Net) -> usize {
     let size = match precision {
         Precision::F32 => 4,
         Precision::Int8 => 2,
@@ -205,12 +238,60 @@ pub fn arena_bytes(config: &ModelConfig, precision: Precision, net: Net) -> usiz
     arena_len(config, precision, net) * size
 }
 
+impl crate::arch::NetConfig {
+    /// Elements of arena that both networks of a model with these sizes and `precision` need
+    /// (`f32` values for [`Precision::F32`], `i16` for [`Precision::Int8`]): the larger of
+    /// [`arena_len`] for the shape and pose networks. [`Model::arena_len`] of every such
+    /// model is this value (it calls this function), so a firmware that knows its model's
+    /// sizes at compile time can size a static arena without a build script:
+    ///
+    /// ```
+    /// use mvc_infer::arch::NetConfig;
+    /// use mvc_infer::model::{Model, Precision};
+    /// use mvc_infer::{arena, shape};
+    ///
+    /// /// The arena of an int8 model of the `TINY` sizes, in `i16` values.
+    /// const ARENA_I16: usize = NetConfig::TINY.arena_len(Precision::Int8);
+    /// /// The firmware's RAM: a type whose size is known at compile time, to put in a
+    /// /// `static` (behind the firmware's own cell or mutex) or on the stack.
+    /// struct Memory {
+    ///     arena: [i16; ARENA_I16],
+    ///     occupancy: [u8; 32 * 32 * 32],
+    /// }
+    /// // One network's arena, also in const context.
+    /// const POSE_I16: usize = arena::arena_len(
+    ///     &mvc_infer::model::ModelConfig::new(NetConfig::TINY),
+    ///     Precision::Int8,
+    ///     mvc_infer::model::Net::Pose,
+    /// );
+    /// const _: () = assert!(POSE_I16 <= ARENA_I16);
+    ///
+    /// fn run(blob: &[u8], image: &[u8], mem: &mut Memory) -> Result<(), mvc_infer::Error> {
+    ///     let model = Model::parse(blob)?;
+    ///     // A blob of the TINY sizes needs exactly `ARENA_I16` values; a larger model gets
+    ///     // `Error::BufferSize` for the arena from the predict calls.
+    ///     debug_assert!(model.config().net != NetConfig::TINY || model.arena_len() == ARENA_I16);
+    ///     shape::predict_int8(&model, image, &mut mem.arena, &mut mem.occupancy)
+    /// }
+    /// # let _ = run;
+    /// ```
+    ///
+    /// [`Model::arena_len`]: crate::model::Model::arena_len
+    pub const fn arena_len(&self, precision: Precision) -> usize {
+        let config = ModelConfig::new(*self);
+        max(
+            arena_len(&config, precision, Net::Shape),
+            arena_len(&config, precision, Net::Pose),
+        )
+    }
+}
+
 impl crate::model::Model<'_> {
     /// Elements of arena that both networks of this model need (`f32` for an f32 model,
-    /// `i16` for an int8 one): the larger of [`arena_len`] for the shape and pose networks.
+    /// `i16` for an int8 one): [`crate::arch::NetConfig::arena_len`] of its network sizes
+    /// (the larger of [`arena_len`] for the shape and pose networks), which is a `const fn`.
     pub fn arena_len(&self) -> usize {
-        let (c, p) = (self.config(), self.precision());
-        arena_len(c, p, Net::Shape).max(arena_len(c, p, Net::Pose))
+        self.config().net.arena_len(self.precision())
     }
 }
 

@@ -71,10 +71,20 @@ impl LayerLayout {
     /// The layout of `layers[index]` (`None` for an index out of range). A dense layer's
     /// layout depends on its neighbours (a flatten before it, a reshape after it); the last
     /// layer of a list writes an unpadded output.
-    pub fn of(layers: &[Layer], index: usize) -> Option<LayerLayout> {
-        let layer = *layers.get(index)?;
-        let prev = index.checked_sub(1).and_then(|i| layers.get(i));
-        let next = layers.get(index + 1);
+    pub const fn of(layers: &[Layer], index: usize) -> Option<LayerLayout> {
+        if index >= layers.len() {
+            return None;
+        }
+        let layer = layers[index];
+        let prev = match index.checked_sub(1) {
+            Some(i) => Some(layers[i].op),
+            None => None,
+        };
+        let next = if index + 1 < layers.len() {
+            Some(layers[index + 1].op)
+        } else {
+            None
+        };
         let last = next.is_none();
         let mut l = LayerLayout::empty(layer);
         match layer.op {
@@ -89,14 +99,14 @@ impl LayerLayout {
                 l.output_len = (size / 2) * (size / 2) * padded(channels);
             }
             Op::Dense { inputs, outputs } => {
-                if let Some(Op::MaxPool2d { channels, size }) = prev.map(|p| p.op) {
+                if let Some(Op::MaxPool2d { channels, size }) = prev {
                     let side = size / 2;
                     l.flatten = Some((side, channels));
                     l.reduction = side * side * padded(channels);
                 } else {
                     l.reduction = padded(inputs);
                 }
-                if let Some(Op::ConvTranspose3d { cin, .. }) = next.map(|n| n.op) {
+                if let Some(Op::ConvTranspose3d { cin, .. }) = next {
                     let cells = DECODER_START * DECODER_START * DECODER_START;
                     l.reshape = Some(cin);
                     l.rows = cells * padded(cin);
@@ -126,10 +136,13 @@ impl LayerLayout {
     }
 
     /// The layout of a pose head (a dense layer on the feature, last of its list).
-    pub fn head(layer: Layer) -> LayerLayout {
+    pub const fn head(layer: Layer) -> LayerLayout {
         let one = [layer];
         // A one-layer list always has index 0.
-        LayerLayout::of(&one, 0).unwrap_or(LayerLayout::empty(layer))
+        match LayerLayout::of(&one, 0) {
+            Some(l) => l,
+            None => LayerLayout::empty(layer),
+        }
     }
 
     /// A layout with no sizes yet.

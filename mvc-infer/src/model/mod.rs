@@ -210,26 +210,27 @@ impl<'a> Model<'a> {
 /// The pose network's layers as one list: the encoder, then the heads.
 pub(crate) fn pose_list(config: &ModelConfig) -> heapless::Vec<Layer, { MAX_LAYERS + 4 }> {
     let mut list = heapless::Vec::new();
-    for l in config.net.pose_layers() {
-        let _ = list.push(l);
-    }
-    for (_, l) in config.net.pose_heads() {
+    for &l in config.net.pose_list().as_slice() {
         let _ = list.push(l);
     }
     list
 }
 
 /// The kernel layout of layer `index` of `net` (pose: encoder layers, then the heads).
-pub fn layer_layout(config: &ModelConfig, net: Net, index: usize) -> Option<LayerLayout> {
+/// A `const fn`, so that the arena plan ([`crate::arena`]) is one too.
+pub const fn layer_layout(config: &ModelConfig, net: Net, index: usize) -> Option<LayerLayout> {
     match net {
-        Net::Shape => LayerLayout::of(&config.net.shape_layers(), index),
+        Net::Shape => LayerLayout::of(config.net.shape_list().as_slice(), index),
         Net::Pose => {
-            let list = pose_list(config);
-            let encoder = config.net.pose_layers().len();
-            if index < encoder {
-                LayerLayout::of(&list, index)
+            let list = config.net.pose_list();
+            let heads = config.net.pose_head_count();
+            let layers = list.as_slice();
+            if index + heads < layers.len() {
+                LayerLayout::of(layers, index)
+            } else if index < layers.len() {
+                Some(LayerLayout::head(layers[index]))
             } else {
-                list.get(index).map(|l| LayerLayout::head(*l))
+                None
             }
         }
     }
