@@ -300,6 +300,90 @@ mod tests {
     use super::*;
     use crate::arch::NetConfig;
 
+    /// Both networks' int8 arena per preset, evaluated in const context (`docs/EMBEDDING.md`
+    /// gives these figures).
+    const PAPER_I16: usize = NetConfig::PAPER.arena_len(Precision::Int8);
+    const SMALL_I16: usize = NetConfig::SMALL.arena_len(Precision::Int8);
+    const TINY_I16: usize = NetConfig::TINY.arena_len(Precision::Int8);
+    /// A static sized by the const fn (the compiler evaluates the whole plan).
+    static TINY_ARENA: [i16; TINY_I16] = [0; TINY_I16];
+    /// One network's plan in const context.
+    const TINY_POSE: Plan = plan(
+        &ModelConfig::new(NetConfig::TINY),
+        Precision::Int8,
+        Net::Pose,
+    );
+
+    #[test]
+    fn const_sizes_are_the_runtime_sizes() {
+        assert_eq!(
+            [PAPER_I16, SMALL_I16, TINY_I16, TINY_ARENA.len()],
+            [72192, 40960, 10368, 10368]
+        );
+        let tiny = ModelConfig::new(NetConfig::TINY);
+        assert_eq!(TINY_POSE, plan(&tiny, Precision::Int8, Net::Pose));
+        for net in [NetConfig::PAPER, NetConfig::SMALL, NetConfig::TINY] {
+            for predict_translation in [false, true] {
+                let net = NetConfig {
+                    predict_translation,
+                    ..net
+                };
+                // Only the network sizes matter, not the camera or loss settings.
+                let c = ModelConfig {
+                    depth_count: 7,
+                    background_depth: 9.0,
+                    ..ModelConfig::new(net)
+                };
+                for p in [Precision::F32, Precision::Int8] {
+                    let both = arena_len(&c, p, Net::Shape).max(arena_len(&c, p, Net::Pose));
+                    assert_eq!(net.arena_len(p), both, "{net:?} {p:?}");
+                    let size = if p == Precision::Int8 { 2 } else { 4 };
+                    assert_eq!(
+                        arena_bytes(&c, p, Net::Pose),
+                        size * arena_len(&c, p, Net::Pose)
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn parsed_models_need_the_const_size() {
+        // The fuzz seeds: models of the TINY sizes, int8 without the translation head, f32
+        // with it.
+        const F32_NET: NetConfig = NetConfig {
+            predict_translation: true,
+            ..NetConfig::TINY
+        };
+        const F32: usize = F32_NET.arena_len(Precision::F32);
+        const INT8_POSE: usize = arena_len(
+            &ModelConfig::new(NetConfig::TINY),
+            Precision::Int8,
+            Net::Pose,
+        );
+        let image = std::vec![100u8; 32 * 32 * 3];
+
+        let m =
+            crate::model::Model::parse(include_bytes!("../../fuzz/seeds/tiny-int8.mvc")).unwrap();
+        assert_eq!(
+            (m.config().net, m.precision()),
+            (NetConfig::TINY, Precision::Int8)
+        );
+        assert_eq!(m.arena_len(), TINY_I16);
+        // The const size is enough to run; one value less for the pose network is not.
+        let mut arena = [0i16; TINY_I16];
+        crate::pose::predict_int8(&m, &image, &mut arena).unwrap();
+        let short = &mut arena[..INT8_POSE - 1];
+        assert!(crate::pose::predict_int8(&m, &image, short).is_err());
+
+        let m =
+            crate::model::Model::parse(include_bytes!("../../fuzz/seeds/tiny-f32.mvc")).unwrap();
+        assert_eq!((m.config().net, m.precision()), (F32_NET, Precision::F32));
+        assert_eq!(m.arena_len(), F32);
+        let mut arena = [0.0f32; F32];
+        crate::pose::predict_f32(&m, &image, &mut arena).unwrap();
+    }
+
     #[test]
     fn paper_int8_shape_fits_160_kib() {
         let c = ModelConfig::new(NetConfig::PAPER);
