@@ -1,7 +1,8 @@
 //! Build script: picks the board's `memory.x`, and turns a test-vector folder (made by
 //! `mvc selftest`, see `mvc_selftest::vectors`) into `$OUT_DIR/vectors.rs`: the blob and
-//! image as `include_bytes!`, the depth observation as a `u16` array, and the buffer sizes
-//! the embedded model needs (computed here with `mvc-infer`, so the static arena is exactly
+//! image as `include_bytes!`, the depth observation as a `u16` array, and the model's network
+//! sizes as a `NetConfig` preset (`NET`), from which `src/memory.rs` sizes the static arena
+//! and grid at compile time with `mvc-infer`'s const fns (so the arena is exactly
 //! `Model::arena_len` long).
 //!
 //! The folder is `$MVC_VECTORS`, by default `../../target/selftest/paper` (mps2) or
@@ -11,7 +12,8 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::{env, fs};
 
-use mvc_infer::model::{Model, Net, Precision};
+use mvc_infer::arch::NetConfig;
+use mvc_infer::model::Model;
 use mvc_selftest::vectors;
 
 fn fail(msg: String) -> ! {
@@ -31,6 +33,26 @@ fn read(dir: &Path, name: &str) -> (PathBuf, Vec<u8>) {
             vectors::MODEL
         )),
     }
+}
+
+/// `net` as a Rust expression naming its preset (the sizes `mvc export` and `mvc train`
+/// make), or `None` for other sizes.
+fn preset(net: &NetConfig) -> Option<String> {
+    let presets = [
+        ("PAPER", NetConfig::PAPER),
+        ("SMALL", NetConfig::SMALL),
+        ("TINY", NetConfig::TINY),
+    ];
+    let t = net.predict_translation;
+    presets
+        .into_iter()
+        .find(|(_, p)| {
+            *net == NetConfig {
+                predict_translation: t,
+                ..*p
+            }
+        })
+        .map(|(name, _)| format!("NetConfig {{ predict_translation: {t}, ..NetConfig::{name} }}"))
 }
 
 fn main() {
@@ -128,22 +150,18 @@ fn main() {
         let _ = write!(rs, "{},", u16::from_le_bytes([d[0], d[1]]));
     }
     let _ = writeln!(rs, "];");
-    if !microbit {
-        let _ = writeln!(
-            rs,
-            "/// Occupancy cells, G^3.\npub const CELLS: usize = {};",
-            g * g * g
-        );
-    }
-    // The micro:bit runs the pose network only: its arena is the pose network's.
-    let arena = if microbit {
-        mvc_infer::arena::arena_len(c, Precision::Int8, Net::Pose)
-    } else {
-        model.arena_len()
+    let Some(net) = preset(&c.net) else {
+        fail(format!(
+            "{}: network sizes {:?} are none of NetConfig::PAPER, SMALL or TINY (the firmware \
+             sizes its arena from the preset at compile time)",
+            model_path.display(),
+            c.net
+        ))
     };
     let _ = writeln!(
         rs,
-        "/// The int8 arena, i16 values.\npub const ARENA_I16: usize = {arena};"
+        "/// The model's network sizes.\npub const NET: mvc_infer::arch::NetConfig = {{\n    \
+         use mvc_infer::arch::NetConfig;\n    {net}\n}};"
     );
     if microbit {
         let (occ_path, occ) = read(&dir, vectors::OCCUPANCY);

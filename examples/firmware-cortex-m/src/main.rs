@@ -13,7 +13,7 @@ mod clock;
 mod exit;
 mod memory;
 
-/// The test vector and buffer sizes (`build.rs`).
+/// The test vector and its model's network sizes (`build.rs`).
 mod vectors {
     include!(concat!(env!("OUT_DIR"), "/vectors.rs"));
 }

@@ -5,12 +5,30 @@
 
 use core::ptr::{addr_of, addr_of_mut};
 
-use crate::vectors::ARENA_I16;
+use crate::vectors::NET;
+use mvc_infer::model::Precision;
+
+/// The int8 arena, `i16` values: what both networks of a model with the embedded model's sizes
+/// need, evaluated at compile time (it is `Model::arena_len`).
+#[cfg(not(given_occupancy))]
+const ARENA_I16: usize = NET.arena_len(Precision::Int8);
+/// The int8 arena, `i16` values. The micro:bit runs the pose network only: its arena is the
+/// pose network's.
+#[cfg(given_occupancy)]
+const ARENA_I16: usize = mvc_infer::arena::arena_len(
+    &mvc_infer::model::ModelConfig::new(NET),
+    Precision::Int8,
+    mvc_infer::model::Net::Pose,
+);
+
+/// Occupancy cells, `G^3`.
+#[cfg(not(given_occupancy))]
+const CELLS: usize = NET.grid_size().pow(3);
 
 static mut ARENA: [i16; ARENA_I16] = [0; ARENA_I16];
 
 #[cfg(not(given_occupancy))]
-static mut OCCUPANCY: [u8; crate::vectors::CELLS] = [0; crate::vectors::CELLS];
+static mut OCCUPANCY: [u8; CELLS] = [0; CELLS];
 
 /// The static buffers.
 pub struct Memory {
