@@ -28,6 +28,17 @@ pub const MAX_LAYERS: usize = 24;
 pub const ENCODER_BLOCKS: usize = 5;
 /// Transposed 3-D convolutions in the decoder (each doubles the grid side).
 pub const DECODER_UPSAMPLES: usize = 4;
+/// Layers of the encoder, the start of both networks: a conv and a max pool per block, then
+/// the two dense layers.
+pub const ENCODER_LAYERS: usize = 2 * ENCODER_BLOCKS + 2;
+/// Layers of the shape network: the encoder, the dense layer into the decoder, the transposed
+/// convolutions and the occupancy convolution.
+pub const SHAPE_LAYERS: usize = ENCODER_LAYERS + 1 + DECODER_UPSAMPLES + 1;
+// The counts are those of the lists (checked at compile time).
+const _: () = assert!(
+    NetConfig::PAPER.encoder_list().len() == ENCODER_LAYERS
+        && NetConfig::PAPER.shape_list().len() == SHAPE_LAYERS
+);
 /// The side of the decoder's first 3-D volume.
 pub const DECODER_START: usize = 2;
 /// Slope of the LeakyReLU activations.
@@ -124,8 +135,9 @@ impl NetConfig {
             && self.elevation_range.is_finite()
     }
 
-    /// Appends the encoder's layers (shared by both networks) to `layers`.
-    const fn encoder<const N: usize>(&self, layers: &mut LayerList<N>) {
+    /// The encoder's layers (the start of both networks).
+    const fn encoder_list(&self) -> LayerList {
+        let mut layers = LayerList::new();
         let mut cin = 3;
         let mut size = self.image_size;
         let mut b = 0;
@@ -160,13 +172,13 @@ impl NetConfig {
             inputs = outputs;
             d += 1;
         }
+        layers
     }
 
     /// The shape network's layers, input to output, as a list built in const context (the
     /// one definition behind [`NetConfig::shape_layers`]).
-    pub(crate) const fn shape_list(&self) -> LayerList<MAX_LAYERS> {
-        let mut layers = LayerList::new();
-        self.encoder(&mut layers);
+    pub(crate) const fn shape_list(&self) -> LayerList {
+        let mut layers = self.encoder_list();
         let d = &self.decoder_channels;
         let start = DECODER_START * DECODER_START * DECODER_START;
         layers.push(Layer::new(
@@ -211,9 +223,7 @@ impl NetConfig {
 
     /// The pose network's encoder layers (its heads are [`NetConfig::pose_heads`]).
     pub fn pose_layers(&self) -> Vec<Layer, MAX_LAYERS> {
-        let mut layers = LayerList::<MAX_LAYERS>::new();
-        self.encoder(&mut layers);
-        layers.to_vec()
+        self.encoder_list().to_vec()
     }
 
     /// The number of pose heads: 3, or 4 with the translation head.
@@ -249,9 +259,8 @@ impl NetConfig {
 
     /// The pose network's layers as one list built in const context: the encoder (the first
     /// [`NetConfig::pose_layers`]`.len()`), then the heads.
-    pub(crate) const fn pose_list(&self) -> LayerList<{ MAX_LAYERS + 4 }> {
-        let mut layers = LayerList::new();
-        self.encoder(&mut layers);
+    pub(crate) const fn pose_list(&self) -> LayerList {
+        let mut layers = self.encoder_list();
         let mut i = 0;
         while let Some((_, l)) = self.pose_head(i) {
             layers.push(l);
@@ -294,18 +303,22 @@ impl NetConfig {
     }
 }
 
-/// Up to `N` layers held inline, which const functions can build (a `heapless::Vec` cannot be
-/// pushed to in const context). [`MAX_LAYERS`] bounds every network of this family
-/// (5 * 2 + 2 + 1 + 4 + 1 = 18 shape layers; the pose network's encoder and up to 4 heads).
+/// The capacity of a [`LayerList`]: the layers of either network with the pose heads.
+const LIST_MAX: usize = MAX_LAYERS + 4;
+
+/// Up to [`LIST_MAX`] layers held inline, which const functions can build (a
+/// `heapless::Vec` cannot be pushed to in const context). [`MAX_LAYERS`] bounds every
+/// network of this family (5 * 2 + 2 + 1 + 4 + 1 = 18 shape layers; the pose network is the
+/// encoder's 12 and up to 4 heads).
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct LayerList<const N: usize> {
-    layers: [Layer; N],
+pub(crate) struct LayerList {
+    layers: [Layer; LIST_MAX],
     len: usize,
 }
 
-impl<const N: usize> LayerList<N> {
+impl LayerList {
     /// An empty list.
-    const fn new() -> LayerList<N> {
+    const fn new() -> LayerList {
         let unused = Layer::new(
             Op::MaxPool2d {
                 channels: 0,
@@ -315,14 +328,14 @@ impl<const N: usize> LayerList<N> {
             Activation::Identity,
         );
         LayerList {
-            layers: [unused; N],
+            layers: [unused; LIST_MAX],
             len: 0,
         }
     }
 
     /// Appends `layer` (dropped when the list is full, which no network of the family fills).
     const fn push(&mut self, layer: Layer) {
-        if self.len < N {
+        if self.len < LIST_MAX {
             self.layers[self.len] = layer;
             self.len += 1;
         }
@@ -341,13 +354,9 @@ impl<const N: usize> LayerList<N> {
         }
     }
 
-    /// The layers as a `heapless::Vec`.
+    /// The layers as a `heapless::Vec` (empty if `M` is too small, which no caller's is).
     fn to_vec<const M: usize>(self) -> Vec<Layer, M> {
-        let mut v = Vec::new();
-        for &l in self.as_slice() {
-            let _ = v.push(l);
-        }
-        v
+        Vec::from_slice(self.as_slice()).unwrap_or_default()
     }
 }
 

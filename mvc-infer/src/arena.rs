@@ -19,7 +19,7 @@
 //! their input, so the decoder never holds its `32^3 x 8` volume (SPEC section 8). The stage
 //! holds up to four rows of int8 weights widened to `i16` ([`STAGE_MAX`] values at most).
 
-use crate::arch::Op;
+use crate::arch::{ENCODER_LAYERS, Op, SHAPE_LAYERS};
 use crate::model::{LayerLayout, ModelConfig, Net, Precision, layer_layout};
 
 /// The largest staged weight block of the int8 path, in `i16` values (32 KiB).
@@ -136,16 +136,12 @@ pub const fn ring1_slot(last: &LayerLayout, plane: usize) -> usize {
 pub const fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan {
     let shape = matches!(net, Net::Shape);
     let n = if shape {
-        config.net.shape_list().len()
+        SHAPE_LAYERS
     } else {
-        config.net.pose_list().len()
+        ENCODER_LAYERS + config.net.pose_head_count()
     };
     let streamed = if shape { min(STREAMED, n) } else { 0 };
-    let encoder = n - if shape {
-        0
-    } else {
-        config.net.pose_head_count()
-    };
+    let encoder = ENCODER_LAYERS;
     let int8 = matches!(precision, Precision::Int8);
     let image = config.net.image_size * config.net.image_size * 4;
     // Lengths held by each buffer, and which holds the current activation (true = A).

@@ -737,7 +737,7 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
     mut sink: F,
 ) -> Result<(), Error> {
     let config = model.config();
-    let n = config.net.shape_layers().len();
+    let n = crate::arch::SHAPE_LAYERS;
     let bad = Error::InvalidConfig;
     let (Some(n3), Some(n2), Some(n1)) = (n.checked_sub(3), n.checked_sub(2), n.checked_sub(1))
     else {

@@ -153,7 +153,7 @@ impl PoseFixed {
 
 /// Offsets of the heads' outputs in the arena, in storage order, with their kinds.
 fn head_offsets(config: &ModelConfig, base: usize) -> heapless::Vec<(PoseHead, usize, usize), 4> {
-    let encoder = config.net.pose_layers().len();
+    let encoder = crate::arch::ENCODER_LAYERS;
     let mut off = base;
     let mut out = heapless::Vec::new();
     for (h, (kind, _)) in config.net.pose_heads().iter().enumerate() {
@@ -199,8 +199,8 @@ pub fn predict_f32_observed(
     let c = model.config();
     let p = plan(c, Precision::F32, Net::Pose);
     forward::check_arena(arena.len(), &p)?;
-    let encoder = c.net.pose_layers().len();
-    let total = encoder + c.net.pose_heads().len();
+    let encoder = crate::arch::ENCODER_LAYERS;
+    let total = encoder + c.net.pose_head_count();
     let (arena, _) = forward::split(arena, &p);
     input_f32(
         model,
@@ -274,8 +274,8 @@ pub fn predict_int8_observed(
     let c = model.config();
     let p = plan(c, Precision::Int8, Net::Pose);
     forward::check_arena(arena.len(), &p)?;
-    let encoder = c.net.pose_layers().len();
-    let total = encoder + c.net.pose_heads().len();
+    let encoder = crate::arch::ENCODER_LAYERS;
+    let total = encoder + c.net.pose_head_count();
     let (main, stage) = forward::split(arena, &p);
     input_int8(
         model,

@@ -91,7 +91,7 @@ pub fn predict_f32_observed(
     check_io(model, Precision::F32, occupancy.len())?;
     let p = plan(model.config(), Precision::F32, Net::Shape);
     forward::check_arena(arena.len(), &p)?;
-    let n = model.config().net.shape_layers().len();
+    let n = crate::arch::SHAPE_LAYERS;
     let (main, _) = forward::split(arena, &p);
     let a = main.get_mut(p.a..).ok_or(forward::arena_error(&p))?;
     input_f32(model, image, a)?;
@@ -131,7 +131,7 @@ pub fn predict_int8_observed(
     let g = check_io(model, Precision::Int8, occupancy.len())?;
     let p = plan(model.config(), Precision::Int8, Net::Shape);
     forward::check_arena(arena.len(), &p)?;
-    let n = model.config().net.shape_layers().len();
+    let n = crate::arch::SHAPE_LAYERS;
     let table = model.require(Net::Shape, n - 1, Role::Table)?;
     let (main, stage) = forward::split(arena, &p);
     let a = main.get_mut(p.a..).ok_or(forward::arena_error(&p))?;

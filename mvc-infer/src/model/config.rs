@@ -253,13 +253,11 @@ fn sizes_fit(n: &NetConfig) -> bool {
             .try_fold(1u64, |acc, &f| acc.checked_mul(f as u64 + 1))
             .is_some_and(|v| v < 1 << 31)
     };
-    let layers = n.shape_layers();
-    let pose = n.pose_layers();
-    let heads = n.pose_heads();
-    layers
+    let (shape, pose) = (n.shape_list(), n.pose_list());
+    shape
+        .as_slice()
         .iter()
-        .chain(pose.iter())
-        .chain(heads.iter().map(|(_, l)| l))
+        .chain(pose.as_slice())
         .all(|l| match l.op {
             Op::Conv2d { cin, cout, size } => {
                 fits(&[size, size, cin.max(cout)]) && fits(&[cin, cout, 9])

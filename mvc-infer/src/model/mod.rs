@@ -223,9 +223,8 @@ pub const fn layer_layout(config: &ModelConfig, net: Net, index: usize) -> Optio
         Net::Shape => LayerLayout::of(config.net.shape_list().as_slice(), index),
         Net::Pose => {
             let list = config.net.pose_list();
-            let heads = config.net.pose_head_count();
             let layers = list.as_slice();
-            if index + heads < layers.len() {
+            if index < crate::arch::ENCODER_LAYERS {
                 LayerLayout::of(layers, index)
             } else if index < layers.len() {
                 Some(LayerLayout::head(layers[index]))
@@ -237,11 +236,13 @@ pub const fn layer_layout(config: &ModelConfig, net: Net, index: usize) -> Optio
 }
 
 /// Whether a layer ends its network with a nonlinearity read through a table (int8: it
-/// requantizes to 16 bits and has a [`Role::Table`]).
-pub fn is_final(net: Net, index: usize, config: &ModelConfig) -> bool {
+/// requantizes to 16 bits and has a [`Role::Table`]). The layer counts are the same for every
+/// config ([`crate::arch::SHAPE_LAYERS`], [`crate::arch::ENCODER_LAYERS`]); `_config` stays
+/// for the callers.
+pub const fn is_final(net: Net, index: usize, _config: &ModelConfig) -> bool {
     match net {
-        Net::Shape => index + 1 == config.net.shape_layers().len(),
-        Net::Pose => index >= config.net.pose_layers().len(),
+        Net::Shape => index + 1 == crate::arch::SHAPE_LAYERS,
+        Net::Pose => index >= crate::arch::ENCODER_LAYERS,
     }
 }
 

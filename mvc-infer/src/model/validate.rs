@@ -9,6 +9,7 @@ use super::format::{
 use super::{
     Model, NONE, Net, Precision, SLOTS_PER_NET, is_final, layer_layout, required_roles, slot,
 };
+use crate::arch::{ENCODER_LAYERS, SHAPE_LAYERS};
 use crate::error::Error;
 
 /// The largest reduction an int8 layer may have: `65536 * 255 * 127 < 2^31`, so the i32
@@ -144,8 +145,8 @@ fn check_layers(model: &Model<'_>) -> Result<(), Error> {
     let mut used = [[false; ROLE_COUNT]; 2 * SLOTS_PER_NET];
     for net in [Net::Shape, Net::Pose] {
         let list_len = match net {
-            Net::Shape => model.config.net.shape_layers().len(),
-            Net::Pose => super::pose_list(&model.config).len(),
+            Net::Shape => SHAPE_LAYERS,
+            Net::Pose => ENCODER_LAYERS + model.config.net.pose_head_count(),
         };
         for i in 0..list_len {
             let Some(l) = layer_layout(&model.config, net, i) else {
