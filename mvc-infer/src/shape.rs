@@ -11,7 +11,7 @@
 //! # Ok(()) }
 //! ```
 //! (`vec!` for brevity: on a device the arena is a `static` array of
-//! [`crate::arena::arena_len`] elements.)
+//! [`crate::arch::NetConfig::arena_len`] elements, a `const fn`.)
 
 use crate::arena::plan;
 use crate::error::{Error, Input, check_len};
