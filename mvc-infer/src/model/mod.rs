@@ -210,37 +210,39 @@ impl<'a> Model<'a> {
 /// The pose network's layers as one list: the encoder, then the heads.
 pub(crate) fn pose_list(config: &ModelConfig) -> heapless::Vec<Layer, { MAX_LAYERS + 4 }> {
     let mut list = heapless::Vec::new();
-    for l in config.net.pose_layers() {
-        let _ = list.push(l);
-    }
-    for (_, l) in config.net.pose_heads() {
+    for &l in config.net.pose_list().as_slice() {
         let _ = list.push(l);
     }
     list
 }
 
 /// The kernel layout of layer `index` of `net` (pose: encoder layers, then the heads).
-pub fn layer_layout(config: &ModelConfig, net: Net, index: usize) -> Option<LayerLayout> {
+/// A `const fn`, so that the arena plan ([`crate::arena`]) is one too.
+pub const fn layer_layout(config: &ModelConfig, net: Net, index: usize) -> Option<LayerLayout> {
     match net {
-        Net::Shape => LayerLayout::of(&config.net.shape_layers(), index),
+        Net::Shape => LayerLayout::of(config.net.shape_list().as_slice(), index),
         Net::Pose => {
-            let list = pose_list(config);
-            let encoder = config.net.pose_layers().len();
-            if index < encoder {
-                LayerLayout::of(&list, index)
+            let list = config.net.pose_list();
+            let layers = list.as_slice();
+            if index < crate::arch::ENCODER_LAYERS {
+                LayerLayout::of(layers, index)
+            } else if index < layers.len() {
+                Some(LayerLayout::head(layers[index]))
             } else {
-                list.get(index).map(|l| LayerLayout::head(*l))
+                None
             }
         }
     }
 }
 
 /// Whether a layer ends its network with a nonlinearity read through a table (int8: it
-/// requantizes to 16 bits and has a [`Role::Table`]).
-pub fn is_final(net: Net, index: usize, config: &ModelConfig) -> bool {
+/// requantizes to 16 bits and has a [`Role::Table`]). The layer counts are the same for every
+/// config ([`crate::arch::SHAPE_LAYERS`], [`crate::arch::ENCODER_LAYERS`]); `_config` stays
+/// for the callers.
+pub const fn is_final(net: Net, index: usize, _config: &ModelConfig) -> bool {
     match net {
-        Net::Shape => index + 1 == config.net.shape_layers().len(),
-        Net::Pose => index >= config.net.pose_layers().len(),
+        Net::Shape => index + 1 == crate::arch::SHAPE_LAYERS,
+        Net::Pose => index >= crate::arch::ENCODER_LAYERS,
     }
 }
 
