@@ -127,25 +127,35 @@ pub fn run(args: &Args) -> Result<()> {
     let (centred_dir, translated_dir) = (out.join("data"), out.join("data-translated"));
     ensure_data(&base, &centred_dir, args.quiet)?;
     ensure_data(&translated, &translated_dir, args.quiet)?;
-    let baseline_of = |dir: &Path| -> Result<Option<f32>> {
-        let (d, _) = Dataset::load(dir, None)?;
-        Ok(baseline::mean_shape_baseline(&d.instances, Split::Test).map(|b| b.iou))
-    };
-    let baselines = (baseline_of(&centred_dir)?, baseline_of(&translated_dir)?);
+    // Each dataset's baseline, loaded only for finished cells whose records predate it (a
+    // cell evaluated now gets it from its evaluation).
+    let mut baselines: [Option<Option<f32>>; 2] = [None, None];
     let mut cells = Vec::new();
     for (sup, obs) in CELLS {
         let name = cell_name(sup, obs);
         let dir = out.join("runs").join(&name);
         let record = dir.join("table1-cell.json");
-        let (data, baseline_iou) = if sup == Supervision::NoRotTrans {
-            (&translated_dir, baselines.1)
+        let (data, which) = if sup == Supervision::NoRotTrans {
+            (&translated_dir, 1)
         } else {
-            (&centred_dir, baselines.0)
+            (&centred_dir, 0)
         };
         let mut cell: Option<Cell> = io::read_json(&record).ok();
         if let Some(c) = cell.as_mut().filter(|c| c.iterations >= args.iters) {
             println!("{name}: done");
-            c.baseline_iou = c.baseline_iou.or(baseline_iou);
+            if c.baseline_iou.is_none() {
+                let b = match baselines[which] {
+                    Some(b) => b,
+                    None => {
+                        let (d, _) = Dataset::load(data, None)?;
+                        let b =
+                            baseline::mean_shape_baseline(&d.instances, Split::Test).map(|b| b.iou);
+                        *baselines[which].insert(b)
+                    }
+                };
+                c.baseline_iou = b;
+                io::write_json(&record, c)?;
+            }
             cells.extend(cell);
             continue;
         }
