@@ -81,6 +81,11 @@ pub struct Args {
     /// predicted offsets is pulled to zero.
     #[arg(long, default_value_t = crate::train::config::DEFAULT_TRANSLATION_PRIOR)]
     pub translation_prior: f32,
+    /// Weight of the shape-frame translation prior (unknown translation): the batch mean of
+    /// the offsets turned by each view's rotation into the shape frame is pulled to zero,
+    /// which keeps the shape centred in its grid (docs/TRAINING.md).
+    #[arg(long, default_value_t = crate::train::config::DEFAULT_SHAPE_TRANSLATION_PRIOR)]
+    pub shape_translation_prior: f32,
     /// Weight the priors relative to the observation's cost scale (1/16 with masks).
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub scale_priors: bool,
@@ -120,6 +125,7 @@ impl Args {
             checkpoint_every: self.checkpoint_every,
             known_rotation: self.known_rotation,
             translation_prior_weight: self.translation_prior,
+            shape_translation_prior_weight: self.shape_translation_prior,
             scale_priors: self.scale_priors,
             lr_final: self.lr_final,
             hypothesis_gradient: self

@@ -72,6 +72,9 @@ impl HypothesisGradient {
 
 /// The default weight of the translation prior ([`TrainConfig::translation_prior_weight`]).
 pub const DEFAULT_TRANSLATION_PRIOR: f32 = 1.0;
+/// The default weight of the shape-frame translation prior
+/// ([`TrainConfig::shape_translation_prior_weight`]).
+pub const DEFAULT_SHAPE_TRANSLATION_PRIOR: f32 = 0.0;
 /// The default final learning-rate fraction ([`TrainConfig::lr_final`]).
 pub const DEFAULT_LR_FINAL: f32 = 0.05;
 
@@ -141,6 +144,14 @@ pub struct TrainConfig {
     /// its grid against the cameras' heights, and its size against their distance.
     #[serde(default)]
     pub translation_prior_weight: f32,
+    /// Weight of the translation prior in the shape frame (unknown translation only): the
+    /// squared batch mean of the offsets turned into the shape frame by each view's rotation,
+    /// `R_j (t_j - t0)`, which the data's offsets (independent of the rotation) also have zero
+    /// on average. It pins the shape's place in its grid along the horizontal axes, which the
+    /// camera-frame prior cannot see: a shape moved by `s` is rendered the same with
+    /// translations `t_j - R_j^T s`, whose camera-frame mean over azimuths is about 0.
+    #[serde(default)]
+    pub shape_translation_prior_weight: f32,
     /// Whether the priors' weights are relative to the observation's cost scale: a silhouette
     /// error costs `background_depth - DEFAULT_DISTANCE` (16) with depth and 1 with a mask, so
     /// with masks the priors are weighted 1/16 as much ([`TrainConfig::prior_scale`]).
@@ -183,6 +194,7 @@ impl TrainConfig {
             known_rotation: false,
             hypothesis_gradient: HypothesisGradient::default_for(obs),
             translation_prior_weight: DEFAULT_TRANSLATION_PRIOR,
+            shape_translation_prior_weight: DEFAULT_SHAPE_TRANSLATION_PRIOR,
             scale_priors: true,
             lr_final: DEFAULT_LR_FINAL,
         }
@@ -205,6 +217,10 @@ impl TrainConfig {
         for (flag, v) in [
             ("--prior-weight", self.prior_weight),
             ("--translation-prior", self.translation_prior_weight),
+            (
+                "--shape-translation-prior",
+                self.shape_translation_prior_weight,
+            ),
             ("--background-weight", self.background_weight),
             ("--lr-final", self.lr_final),
         ] {

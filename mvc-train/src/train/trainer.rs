@@ -20,7 +20,7 @@
 use anyhow::{Context, Result, anyhow, bail, ensure};
 use mvc_infer::consistency::{DepthSamples, Observation, RaySettings, View};
 use mvc_infer::geometry::{
-    DEFAULT_DISTANCE, Pose, Quat, Vec3, azimuth_elevation_quaternion_jacobian,
+    DEFAULT_DISTANCE, Mat3, Pose, Quat, Vec3, azimuth_elevation_quaternion_jacobian,
 };
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -495,6 +495,13 @@ impl Trainer {
             if let (Some(dt), Some(t)) = (d_trans.as_mut(), trans.as_ref()) {
                 stats.total +=
                     translation_prior(t, cfg.translation_prior_weight * cfg.prior_scale(), dt);
+                let rotations: Vec<Mat3> = poses.iter().map(|p| p.rotation.to_matrix()).collect();
+                stats.total += shape_translation_prior(
+                    t,
+                    &rotations,
+                    cfg.shape_translation_prior_weight * cfg.prior_scale(),
+                    dt,
+                );
             }
             // Exact mode: the generator cost of every hypothesis, with the discriminator as
             // it is before this step's update (as the chosen ones' below).
@@ -761,9 +768,69 @@ fn translation_prior(t: &[f32], w: f32, d_trans: &mut [f32]) -> f32 {
     w * mean.iter().map(|m| m * m).sum::<f32>()
 }
 
+/// The shape-frame translation prior: `w |mean_j R_j (t_j - t0)|^2` over the batch's predicted
+/// translations `t` (`(images, 3)`) and the rotations `R_j` they are rendered with; adds its
+/// gradient with respect to the translations (the rotations held fixed) to `d_trans` and
+/// returns its value. A shape moved by `s` in its grid, with translations `t_j - R_j^T s` that
+/// render it the same, has mean `-s` here whatever the rotations.
+fn shape_translation_prior(t: &[f32], rotations: &[Mat3], w: f32, d_trans: &mut [f32]) -> f32 {
+    let n = t.len() / 3;
+    if w == 0.0 || n == 0 || rotations.len() != n {
+        return 0.0;
+    }
+    let t0 = Vec3::new(0.0, 0.0, DEFAULT_DISTANCE);
+    let offset = |j: usize| Vec3::new(t[3 * j], t[3 * j + 1], t[3 * j + 2]) - t0;
+    let mut mean = Vec3::new(0.0, 0.0, 0.0);
+    for (j, r) in rotations.iter().enumerate() {
+        mean += r.mul_vec(offset(j));
+    }
+    let mean = mean * (1.0 / n as f32);
+    for (row, r) in d_trans.chunks_exact_mut(3).zip(rotations) {
+        let g = r.transpose().mul_vec(mean).to_array();
+        for a in 0..3 {
+            row[a] += w * 2.0 * g[a] / n as f32;
+        }
+    }
+    w * mean.dot(mean)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The shape-frame prior's gradient against central differences, and its value for a
+    /// moved shape: translations `t0 - R_j^T s` give the mean `-s`, so the value `w |s|^2`.
+    #[test]
+    fn shape_translation_prior_sees_a_moved_shape_and_its_gradient_is_right() {
+        let rotations: Vec<Mat3> = [0.3f32, 1.9, 3.4, 5.0]
+            .iter()
+            .map(|&a| Quat::from_azimuth_elevation(a, 0.2 * a - 0.4).to_matrix())
+            .collect();
+        let s = Vec3::new(0.05, -0.02, 0.08);
+        let t0 = Vec3::new(0.0, 0.0, DEFAULT_DISTANCE);
+        let moved: Vec<f32> = rotations
+            .iter()
+            .flat_map(|r| (t0 - r.transpose().mul_vec(s)).to_array())
+            .collect();
+        let v = shape_translation_prior(&moved, &rotations, 2.0, &mut [0.0; 12]);
+        assert!((v - 2.0 * s.dot(s)).abs() < 1e-6, "{v}");
+        let t: Vec<f32> = vec![
+            0.1, -0.05, 4.1, -0.07, 0.02, 3.95, 0.03, 0.11, 4.02, -0.12, 0.04, 3.9,
+        ];
+        let mut g = vec![0.0f32; 12];
+        shape_translation_prior(&t, &rotations, 2.0, &mut g);
+        let h = 1e-3f32;
+        for i in 0..12 {
+            let (mut a, mut b) = (t.clone(), t.clone());
+            a[i] += h;
+            b[i] -= h;
+            let mut scratch = [0.0f32; 12];
+            let fd = (shape_translation_prior(&a, &rotations, 2.0, &mut scratch)
+                - shape_translation_prior(&b, &rotations, 2.0, &mut scratch))
+                / (2.0 * h);
+            assert!((fd - g[i]).abs() < 1e-3, "{i}: {fd} vs {}", g[i]);
+        }
+    }
 
     /// The translation prior's gradient against central differences of its value.
     #[test]
