@@ -2,8 +2,9 @@
 # embed-check.sh - the embedded checks of issue 7, run from anywhere in the repository:
 #   1. makes the test vectors (models, inputs, and the host's expected outputs) with `mvc`;
 #   2. builds the firmware for the Cortex-M4F (thumbv7em-none-eabihf, mps2-an386), the
-#      ARMv6-M image (thumbv6m-none-eabi, run on mps2-an385's Cortex-M3) and the micro:bit
-#      (Cortex-M0), runs each in QEMU with ../shared/tools/run-cortex-m.sh and compares its
+#      ARMv6-M image (thumbv6m-none-eabi, run on mps2-an385's Cortex-M3), the micro:bit
+#      (Cortex-M0) and RISC-V (riscv32imac-unknown-none-elf, QEMU's virt board), runs each in
+#      QEMU with ../shared/tools/run-cortex-m.sh or scripts/run-riscv.sh and compares its
 #      digests with the host's;
 #   3. sizes the images (llvm-size) and enforces the budgets of the paper-size int8 M4 image:
 #      flash <= 1.25 MB, RAM <= 192 KiB;
@@ -13,8 +14,9 @@
 # Writes everything under target/selftest/ and the summary to target/selftest/summary.md.
 # Fails (non-zero) on any digest difference, failed run or broken budget.
 #
-# Needs: qemu-system-arm, cc (the runner's instruction-count plugin), node >= 20, the
-# thumbv7em-none-eabihf, thumbv6m-none-eabi and wasm32-unknown-unknown targets, and
+# Needs: qemu-system-arm, qemu-system-riscv32 (Debian's qemu-system-misc), cc (the runners'
+# instruction-count plugin), node >= 20, the thumbv7em-none-eabihf, thumbv6m-none-eabi,
+# riscv32imac-unknown-none-elf and wasm32-unknown-unknown targets, and
 # llvm-size (`rustup component add llvm-tools`, else llvm-size or arm-none-eabi-size on PATH).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -87,9 +89,10 @@ fw() {
     --config "target.$target.rustflags=[\"--remap-path-prefix=$root=/mvc\"]" "$@")
   local elf=$out/fw/$name.elf
   cp "$fw_dir/target/$target/release/mvc-firmware" "$elf"
-  local status=0
+  local status=0 run=$runner
+  [[ $target == riscv32* ]] && run=$root/scripts/run-riscv.sh
   QEMU_MACHINE=$machine QEMU_CPU=$cpu QEMU_EXTRA=$extra RUN_TIMEOUT=300 \
-    "$runner" "$elf" >"$out/fw/$name.txt" 2>"$out/fw/$name.err" || status=$?
+    "$run" "$elf" >"$out/fw/$name.txt" 2>"$out/fw/$name.err" || status=$?
   [ "$status" = 0 ] || {
     cat "$out/fw/$name.txt" "$out/fw/$name.err" >&2
     die "firmware $name exited with status $status"
@@ -113,6 +116,9 @@ fw v6m thumbv6m-none-eabi paper "parse shape pose consistency" mps2-an385 cortex
 # The micro:bit's nRF51 with 32 KiB of RAM (the QFAC part; the default is 16 KiB).
 fw microbit thumbv6m-none-eabi tiny "parse pose consistency" microbit cortex-m0 \
   "-global nrf51-soc.sram-size=32768" --no-default-features --features microbit
+# RISC-V (ESP32-C3 class: rv32imac, no FPU, no SIMD): the portable kernels.
+fw riscv riscv32imac-unknown-none-elf paper "parse shape pose consistency" virt rv32 "" \
+  --no-default-features --features virt
 
 # ---------------------------------------------------------------------------------------
 step "sizes, budgets, instructions"
@@ -122,15 +128,17 @@ step "sizes, budgets, instructions"
 section() { "$size_tool" -A "$1" | awk -v s="$2" '$1 == s { print $2; f = 1 } END { if (!f) print 0 }'; }
 flash_of() {
   local e=$1
-  echo $(($(section "$e" .vector_table) + $(section "$e" .text) + $(section "$e" .rodata) + $(section "$e" .data)))
+  echo $(($(section "$e" .vector_table) + $(section "$e" .init) + $(section "$e" .init.rust) + $(section "$e" .trap) +
+    $(section "$e" .text) + $(section "$e" .rodata) + $(section "$e" .eh_frame) + $(section "$e" .data)))
 }
 stack_of() { awk '/^memory / { for (i = 1; i < NF; i++) if ($i == "stack") print $(i + 1) }' "$1"; }
 ram_of() {
   local e=$1
   echo $(($(section "$e" .data) + $(section "$e" .bss) + $(section "$e" .uninit) + $(stack_of "$out/fw/$2.txt")))
 }
-# Executed instructions per SysTick tick: -icount shift=0 is 1 ns per instruction.
-hz_of() { awk '/^clock systick/ { print $3 }' "$1"; }
+# Executed instructions per clock tick (SysTick, or RISC-V's mcycle at 1 GHz): -icount
+# shift=0 is 1 ns per instruction.
+hz_of() { awk '/^clock / { print $3 }' "$1"; }
 
 flash_budget=1310720
 ram_budget=196608
@@ -144,7 +152,8 @@ ram_budget=196608
   echo "|---|---|---|---|---|---|---|---|"
 } >>"$summary.tmp"
 for row in "m4 thumbv7em-none-eabihf mps2-an386 paper" "m4-trained thumbv7em-none-eabihf mps2-an386 trained" \
-  "v6m thumbv6m-none-eabi mps2-an385 paper" "microbit thumbv6m-none-eabi microbit tiny"; do
+  "v6m thumbv6m-none-eabi mps2-an385 paper" "microbit thumbv6m-none-eabi microbit tiny" \
+  "riscv riscv32imac-unknown-none-elf virt paper"; do
   read -r name target machine vectors <<<"$row"
   e=$out/fw/$name.elf
   fl=$(flash_of "$e")
@@ -211,6 +220,15 @@ v6m_per_tick=$((1000000000 / $(hz_of "$out/fw/v6m.txt")))
     /^layer shape/ { m += $6 }
     END { printf "thumbv6m image (no FPU, no DSP) on the Cortex-M3: shape %d instructions (%.2f per MAC), pose %d.\n", s, s / m, p }
   ' "$out/fw/v6m.txt"
+} >>"$summary.tmp"
+rv_per_tick=$((1000000000 / $(hz_of "$out/fw/riscv.txt")))
+{
+  echo
+  awk -v k="$rv_per_tick" '
+    /^time shape / { s = $3 * k } /^time pose / { p = $3 * k }
+    /^layer shape/ { m += $6 } /^layer pose/ { q += $6 }
+    END { printf "riscv32imac image (no FPU, no SIMD; portable kernels) on QEMU virt: shape %d instructions (%.2f per MAC), pose %d (%.2f per MAC).\n", s, s / m, p, p / q }
+  ' "$out/fw/riscv.txt"
 } >>"$summary.tmp"
 
 # ---------------------------------------------------------------------------------------

@@ -5,7 +5,7 @@
 //! and grid at compile time with `mvc-infer`'s const fns (so the arena is exactly
 //! `Model::arena_len` long).
 //!
-//! The folder is `$MVC_VECTORS`, by default `../../target/selftest/paper` (mps2) or
+//! The folder is `$MVC_VECTORS`, by default `../../target/selftest/paper` (mps2, virt) or
 //! `../../target/selftest/tiny` (microbit), relative to this crate.
 
 use std::fmt::Write as _;
@@ -60,16 +60,27 @@ fn main() {
     let target = env::var("TARGET").unwrap_or_default();
     let microbit = env::var_os("CARGO_FEATURE_MICROBIT").is_some();
     let mps2 = env::var_os("CARGO_FEATURE_MPS2").is_some();
-    if microbit == mps2 {
+    let virt = env::var_os("CARGO_FEATURE_VIRT").is_some();
+    if usize::from(microbit) + usize::from(mps2) + usize::from(virt) != 1 {
         fail(
-            "choose one board: feature `mps2` (default) or `microbit` (--no-default-features)"
+            "choose one board: feature `mps2` (default), or `microbit` or `virt` with \
+             --no-default-features"
                 .into(),
         );
+    }
+    let riscv = target.starts_with("riscv32");
+    if virt != riscv {
+        fail(format!(
+            "target {target}: the `virt` board is riscv32 and the others are Cortex-M (build \
+             `virt` with --target riscv32imac-unknown-none-elf)"
+        ));
     }
     println!("cargo:rustc-env=MVC_TARGET={target}");
     let here = PathBuf::from(env::var("CARGO_MANIFEST_DIR").unwrap_or_default());
     let memory = if microbit {
         "memory-microbit.x"
+    } else if virt {
+        "memory-virt.x"
     } else {
         "memory-mps2.x"
     };

@@ -1,10 +1,11 @@
 //! The firmware's RAM: one static buffer for the networks' int8 arena, the occupancy grid,
-//! and the stack's high-water mark (cortex-m-rt's `paint-stack` fills the stack with a
-//! pattern at reset; the first word below the top that still holds it bounds what the stack
-//! ever used). The consistency loss and refinement need no buffer of their own.
+//! and the stack's high-water mark (the platform fills the unused stack with a pattern before
+//! the self-test: cortex-m-rt's `paint-stack` at reset, `riscv::paint_stack` at the start of
+//! `main`). The consistency loss and refinement need no buffer of their own.
 
-use core::ptr::{addr_of, addr_of_mut};
+use core::ptr::addr_of_mut;
 
+use crate::platform;
 use crate::vectors::NET;
 use mvc_infer::model::Precision;
 
@@ -57,23 +58,15 @@ pub unsafe fn take() -> Memory {
 /// The arena's bytes, for the report.
 pub const ARENA_BYTES: usize = core::mem::size_of::<[i16; ARENA_I16]>();
 
-unsafe extern "C" {
-    /// The end of the statically allocated RAM (.data, .bss, .uninit): the stack's bottom.
-    static _stack_end: u32;
-    /// The top of the stack (the end of RAM).
-    static _stack_start: u32;
-}
-
-/// The RAM layout: (static bytes from the start of RAM, stack bytes used, stack region).
-pub fn usage(ram_start: usize) -> (usize, usize, usize) {
-    let bottom = addr_of!(_stack_end) as usize;
-    let top = addr_of!(_stack_start) as usize;
+/// The RAM layout: (static bytes from the start of the writable data, stack bytes used, stack region). The
+/// stack was painted with [`platform::STACK_PAINT`] below what was in use when it was painted;
+/// the first word from the bottom that no longer holds it bounds what the stack ever used.
+pub fn usage() -> (usize, usize, usize) {
+    let (bottom, top) = platform::stack_region();
     let mut p = bottom;
     // Safety: [bottom, top) is the stack region, mapped RAM; words are read one at a time.
-    while p < top
-        && unsafe { core::ptr::read_volatile(p as *const u32) } == cortex_m_rt::STACK_PAINT_VALUE
-    {
+    while p < top && unsafe { core::ptr::read_volatile(p as *const u32) } == platform::STACK_PAINT {
         p += 4;
     }
-    (bottom - ram_start, top - p, top - bottom)
+    (bottom - platform::ram_start(), top - p, top - bottom)
 }
