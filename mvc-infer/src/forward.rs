@@ -158,7 +158,7 @@ impl Int8Exec<'_> {
     /// Block `block`'s rows, its staged columns and whether they are staged in panels.
     fn block_of(&self, block: usize) -> (usize, usize, core::ops::Range<usize>, bool) {
         let red = self.layout.reduction;
-        let (rb, cols) = if cfg!(target_arch = "x86_64") && self.by_parity {
+        let (rb, cols) = if cfg!(mvc_panels) && self.by_parity {
             let per = red / 8;
             (block / 8, (block % 8) * per..(block % 8 + 1) * per)
         } else {
@@ -202,7 +202,7 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             activation: layout.layer.activation,
             final_layer,
         };
-        let parity_rows = if cfg!(target_arch = "x86_64") {
+        let parity_rows = if cfg!(mvc_panels) {
             parity_block_rows(&layout)
         } else {
             None
@@ -219,14 +219,14 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     }
     fn blocks(&self) -> usize {
         let rows = self.layout.rows.div_ceil(self.block_rows);
-        if cfg!(target_arch = "x86_64") && self.by_parity {
+        if cfg!(mvc_panels) && self.by_parity {
             8 * rows
         } else {
             rows
         }
     }
     fn parity(&self, block: usize) -> Option<usize> {
-        (cfg!(target_arch = "x86_64") && self.by_parity).then_some(block % 8)
+        (cfg!(mvc_panels) && self.by_parity).then_some(block % 8)
     }
     fn prepare(&self, block: usize, stage_buf: &mut [i16]) {
         let (r0, r1, cols, panels) = self.block_of(block);
@@ -261,7 +261,7 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
             lanes: &self.lanes,
         };
-        if cfg!(target_arch = "x86_64") && cols.start > 0 {
+        if cfg!(mvc_panels) && cols.start > 0 {
             let runs = runs.weights_from(cols.start);
             layer.positions(planes, &runs, stride, n, out, o0, ostride, cp);
         } else {
@@ -271,8 +271,9 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[i16]) {
         obs.int8(net, layer, offset, values);
     }
-    /// Only on x86-64 (`pmaddwd`); the Cortex-M path keeps its dot-product kernel.
-    const PLANAR: bool = cfg!(target_arch = "x86_64");
+    /// Only with the int8 SIMD kernels (`pmaddwd` on x86-64, `dot_i16x8` on wasm32 with
+    /// SIMD128); the Cortex-M path keeps its dot-product kernel.
+    const PLANAR: bool = cfg!(mvc_panels);
     fn to_planar(slot: &mut [i16], size: usize, cp: usize) {
         planar::to_planar_i16(slot, size, cp);
     }

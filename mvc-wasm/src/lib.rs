@@ -256,6 +256,23 @@ pub extern "C" fn arena_bytes() -> i32 {
     loaded().map_or_else(fail, |s| s.arena_range.len as i32)
 }
 
+/// The number of outputs in which the int8 kernels this module was built with differ from the
+/// portable kernels over `rounds` pseudo-random cases from `seed`
+/// ([`mvc_infer::kernels::check::simd_mismatches`]; 0 = bit for bit equal). Only in a build
+/// with the `kernel-check` feature.
+#[cfg(feature = "kernel-check")]
+#[unsafe(no_mangle)]
+pub extern "C" fn kernel_check(seed: u32, rounds: u32) -> i32 {
+    let n = mvc_infer::kernels::check::simd_mismatches(seed, rounds);
+    i32::try_from(n).unwrap_or(i32::MAX)
+}
+
+/// Whether this module was built with the SIMD128 kernels (1) or the portable ones (0).
+#[unsafe(no_mangle)]
+pub extern "C" fn simd() -> i32 {
+    i32::from(cfg!(target_feature = "simd128"))
+}
+
 /// Writes into a caller buffer, truncating.
 struct Truncating<'a> {
     out: &'a mut [u8],

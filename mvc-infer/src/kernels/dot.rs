@@ -24,7 +24,8 @@
 //!   `P` and `C` are and on every target.
 //! - int8 ([`block_i16`]): activations and staged weights as `i16` (zero points removed),
 //!   summed exactly in `i32`, so the loop shape changes no result. On x86-64 the loop is
-//!   written with `pmaddwd` (`kernels::x86`: LLVM does not form it from safe scalar code);
+//!   written with `pmaddwd` (`kernels::x86`: LLVM does not form it from safe scalar code),
+//!   on wasm32 with SIMD128 with `i32x4.dot_i16x8_s` (`kernels::wasm`);
 //!   on 32-bit Arm each (position, row) is one out-of-line loop over 16-bit pairs, the pattern
 //!   LLVM turns into `SMLAD`; elsewhere a plain pair loop.
 
@@ -278,7 +279,14 @@ pub fn block_i16<const P: usize, const C: usize>(
     {
         super::x86::block_i16::<P, C>(planes, runs, stride, rows)
     }
-    #[cfg(not(target_arch = "x86_64"))]
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    {
+        super::wasm::block_i16::<P, C>(planes, runs, stride, rows)
+    }
+    #[cfg(not(any(
+        target_arch = "x86_64",
+        all(target_arch = "wasm32", target_feature = "simd128")
+    )))]
     {
         block_i16_portable::<P, C>(planes, runs, stride, rows)
     }

@@ -24,16 +24,18 @@ pub fn requantize(x: i32, m: i32, n: u32) -> i64 {
     (p + (1i64 << (n - 1))) >> n
 }
 
-/// Output channels per staged panel of the int8 outer-product kernel (x86-64 only).
+/// Output channels per staged panel of the int8 outer-product kernel (x86-64 and wasm32
+/// with SIMD128 only).
 pub const PANEL_I16: usize = 8;
 
 /// Whether a layer whose blocks hold `block_rows` rows (of `reduction` values) is staged in
 /// panels for the outer-product kernel ([`stage_panels`]): only on x86-64 (where `pmaddwd`
-/// multiplies a broadcast input pair by pairs of 4 or 8 channels), and only when every block
+/// multiplies a broadcast input pair by pairs of 4 or 8 channels) and wasm32 with SIMD128
+/// (`i32x4.dot_i16x8_s`, the same operation), and only when every block
 /// is whole panels (so panels fit the stage planned for rows) and pairs do not straddle a
 /// row's end.
 pub const fn uses_panels(block_rows: usize, reduction: usize) -> bool {
-    cfg!(target_arch = "x86_64")
+    cfg!(mvc_panels)
         && block_rows >= PANEL_I16
         && block_rows.is_multiple_of(PANEL_I16)
         && reduction.is_multiple_of(2)
@@ -159,6 +161,17 @@ impl Requant<'_> {
         r.clamp(lo, hi) as i16
     }
 
+    /// [`Requant::apply_row`] for the channels of one panel (`o` and `acc` in step with
+    /// `params`). Out of line on wasm: inlined into each block size, the unrolled
+    /// requantizations cost several KB of module each.
+    #[cfg(not(target_feature = "avx2"))]
+    #[cfg_attr(target_arch = "wasm32", inline(never))]
+    pub fn apply_panel(&self, params: &[RowParams], acc: &[i32], o: &mut [i16]) {
+        for ((o, &v), rp) in o.iter_mut().zip(acc.iter()).zip(params.iter()) {
+            *o = self.apply_row(rp, v);
+        }
+    }
+
     /// The range of stored outputs: `q - z` for `q` in `-128..=127` (from 0 for ReLU), or
     /// the 16-bit range of a final layer.
     #[inline(always)]
@@ -192,7 +205,7 @@ impl Requant<'_> {
 
 /// Where one panel's outputs go: channels `base..base + w` of positions `ostride` apart
 /// with `cp` channels each.
-#[cfg(target_arch = "x86_64")]
+#[cfg(mvc_panels)]
 struct Dest8 {
     base: usize,
     w: usize,
@@ -276,7 +289,7 @@ impl Int8Layer<'_, '_> {
         cp: usize,
     ) {
         let n = n.min(BLOCK_I16);
-        #[cfg(target_arch = "x86_64")]
+        #[cfg(mvc_panels)]
         if self.panels {
             return self.panel_positions(planes, runs, stride, n, out, o0, ostride, cp);
         }
@@ -298,7 +311,7 @@ impl Int8Layer<'_, '_> {
     /// [`Int8Layer::positions`] through the staged panels ([`stage_panels`]): for each
     /// panel, its requantization parameters once, then the positions in register blocks of
     /// [`super::PANEL_POSITIONS_I16`].
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(mvc_panels)]
     #[allow(clippy::too_many_arguments)]
     fn panel_positions(
         &self,
@@ -347,10 +360,18 @@ impl Int8Layer<'_, '_> {
                     1 => self.panel_block::<1>(&sh, runs, stride, panel, params, &d, out, o),
                     2 => self.panel_block::<2>(&sh, runs, stride, panel, params, &d, out, o),
                     3 => self.panel_block::<3>(&sh, runs, stride, panel, params, &d, out, o),
+                    // (Without AVX2 a block is at most 4 positions: no code for more.)
+                    #[cfg(not(target_feature = "avx2"))]
+                    _ => self.panel_block::<4>(&sh, runs, stride, panel, params, &d, out, o),
+                    #[cfg(target_feature = "avx2")]
                     4 => self.panel_block::<4>(&sh, runs, stride, panel, params, &d, out, o),
+                    #[cfg(target_feature = "avx2")]
                     5 => self.panel_block::<5>(&sh, runs, stride, panel, params, &d, out, o),
+                    #[cfg(target_feature = "avx2")]
                     6 => self.panel_block::<6>(&sh, runs, stride, panel, params, &d, out, o),
+                    #[cfg(target_feature = "avx2")]
                     7 => self.panel_block::<7>(&sh, runs, stride, panel, params, &d, out, o),
+                    #[cfg(target_feature = "avx2")]
                     _ => self.panel_block::<8>(&sh, runs, stride, panel, params, &d, out, o),
                 }
                 p0 += m;
@@ -360,9 +381,11 @@ impl Int8Layer<'_, '_> {
     }
 
     /// `P` positions through one staged panel, requantized with `params`.
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(mvc_panels)]
     #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
+    #[cfg_attr(target_arch = "x86_64", inline(always))]
+    // (On wasm out of line: inlined, the four block sizes cost 20 KB of module.)
+    #[cfg_attr(not(target_arch = "x86_64"), inline(never))]
     fn panel_block<const P: usize>(
         &self,
         planes: &[&[i16]; 3],
@@ -375,7 +398,7 @@ impl Int8Layer<'_, '_> {
         out: &mut [i16],
         o0: usize,
     ) {
-        let sums = super::x86::panel_i16::<P>(planes, runs, stride, panel);
+        let sums = super::simd::panel_i16::<P>(planes, runs, stride, panel);
         for (p, dp) in sums.iter().enumerate() {
             let at = (o0 + p * d.ostride) * d.cp + d.base;
             let Some(o) = out.get_mut(at..at + d.w) else {
@@ -387,14 +410,13 @@ impl Int8Layer<'_, '_> {
                 o.iter_mut().zip(q).for_each(|(o, v)| *o = v as i16);
             }
             #[cfg(not(target_feature = "avx2"))]
-            for ((o, &v), rp) in o.iter_mut().zip(dp.iter()).zip(params.iter()) {
-                *o = self.requant.apply_row(rp, v);
-            }
+            self.requant.apply_panel(params, dp, o);
         }
     }
 
     #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
+    #[cfg_attr(not(target_arch = "wasm32"), inline(always))]
+    #[cfg_attr(target_arch = "wasm32", inline(never))]
     fn block<const P: usize>(
         &self,
         planes: &[&[i16]; 3],

@@ -16,13 +16,23 @@
 //! requantization and the activation; [`planar`] computes the one-channel occupancy conv
 //! along x; [`lut`] reads the int8 path's output nonlinearities.
 
+pub mod check;
 pub mod dot;
 pub mod f32;
 pub mod int8;
 pub mod lut;
 pub mod planar;
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+mod wasm;
 #[cfg(target_arch = "x86_64")]
 mod x86;
+
+/// The int8 SIMD kernels of this target (the outer-product panel, the planar group), where
+/// it has them (`cfg(mvc_panels)`).
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+use wasm as simd;
+#[cfg(target_arch = "x86_64")]
+use x86 as simd;
 
 /// Allows (the default) or forbids the f32 kernels' 512-bit registers on an x86-64 CPU
 /// with AVX-512 (the kernels are chosen at run time, see `docs/INFERENCE.md`). Both kinds

@@ -178,8 +178,55 @@ fn group_i16<const N: usize>(
     let line = 2 * (size + 2);
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     let s = super::x86::planar_group_i16::<N>(rows, weight, line, cp, x0);
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    let s = super::wasm::planar_group_i16::<N>(rows, weight, line, cp, x0);
+    #[cfg(not(any(
+        all(target_arch = "x86_64", target_feature = "avx2"),
+        all(target_arch = "wasm32", target_feature = "simd128")
+    )))]
     let s = portable_group_i16::<N>(rows, weight, line, cp, x0);
+    for (o, v) in out.iter_mut().zip(s.as_flattened()) {
+        *o = *v;
+    }
+}
+
+/// [`row_i16`] through the portable group only (what the SIMD groups must equal bit for bit;
+/// [`super::check`]).
+pub(super) fn row_i16_portable(
+    rows: &[&[i16]; 9],
+    weight: &[i16],
+    size: usize,
+    cp: usize,
+    out: &mut [i32],
+) {
+    let Some(out) = out.get_mut(..size) else {
+        return;
+    };
+    for (g, o) in out.chunks_mut(32).enumerate() {
+        with_chunks!(
+            o.len() / 8,
+            portable_row_group,
+            rows,
+            weight,
+            size,
+            cp,
+            32 * g,
+            o
+        );
+    }
+}
+
+/// `N` vectors of 8 outputs from `x0` of [`row_i16_portable`].
+#[inline(always)]
+fn portable_row_group<const N: usize>(
+    rows: &[&[i16]; 9],
+    weight: &[i16],
+    size: usize,
+    cp: usize,
+    x0: usize,
+    out: &mut [i32],
+) {
+    let s = portable_group_i16::<N>(rows, weight, 2 * (size + 2), cp, x0);
     for (o, v) in out.iter_mut().zip(s.as_flattened()) {
         *o = *v;
     }
@@ -265,7 +312,6 @@ fn portable_group_f32<const N: usize>(
 }
 
 /// The portable form of the int8 group: exact pair products per lane.
-#[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
 #[inline(always)]
 fn portable_group_i16<const N: usize>(
     rows: &[&[i16]; 9],

@@ -1,0 +1,155 @@
+//! The int8 kernels this build selects against the portable ones, bit for bit, on
+//! pseudo-random inputs: runnable on any target (`cargo test -p mvc-infer --lib kernels`
+//! natively; in Node through `mvc-wasm`'s `kernel-check` feature, `mvc-wasm/test/`), with no
+//! allocation (the operands are stack arrays).
+
+use super::dot::{block_i16, block_i16_portable};
+use super::{Run, planar};
+
+/// A xorshift32 stream.
+struct Rng(u32);
+
+impl Rng {
+    fn next(&mut self) -> u32 {
+        let mut x = self.0;
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        self.0 = x;
+        x
+    }
+
+    /// A value in `lo..=hi`, the ends more often than chance (the extreme products).
+    fn in_range(&mut self, lo: i16, hi: i16) -> i16 {
+        let r = self.next();
+        match r % 16 {
+            0 => lo,
+            1 => hi,
+            _ => {
+                let span = (i32::from(hi) - i32::from(lo) + 1) as u32;
+                (i32::from(lo) + ((r >> 4) % span) as i32) as i16
+            }
+        }
+    }
+}
+
+/// Activation planes (values `q - z` in `-255..=255`) of this many values each.
+const PLANE: usize = 720;
+/// Weight values per row (`-128..=127`).
+const RED: usize = 160;
+/// Positions per block.
+const P: usize = 4;
+/// The positions' input stride.
+const STRIDE: usize = 24;
+
+/// Compares, for `rounds` pseudo-random cases from `seed`: the dot-product block
+/// (`dot::block_i16`, the kernel of layers staged row after row) against
+/// `dot::block_i16_portable` for runs of every length from 0 to 68 (odd ones included); the
+/// outer-product panel kernel (where the build has it, `cfg(mvc_panels)`) against the same
+/// sums from the portable block; and the planar occupancy row (`planar::row_i16`) against its
+/// portable group. Returns the number of differing outputs (0 when every kernel equals the
+/// portable one).
+pub fn simd_mismatches(seed: u32, rounds: u32) -> usize {
+    let mut rng = Rng(seed | 1);
+    let mut bad = 0;
+    for round in 0..rounds {
+        let mut planes = [[0i16; PLANE]; 3];
+        for v in planes.iter_mut().flatten() {
+            *v = rng.in_range(-255, 255);
+        }
+        let mut rows = [[0i16; RED]; 8];
+        for v in rows.iter_mut().flatten() {
+            *v = rng.in_range(-128, 127);
+        }
+        let pl = [&planes[0][..], &planes[1][..], &planes[2][..]];
+        // Up to three runs; lengths cover every remainder mod 8 and mod 16.
+        let len = |r: &mut Rng, even: bool| {
+            let l = (r.next() % 69) as usize;
+            if even { l & !1 } else { l }
+        };
+        for even in [false, true] {
+            let mut runs = [Run::default(); 3];
+            let mut w0 = 0;
+            for (i, run) in runs.iter_mut().enumerate() {
+                let l = if i == 0 && !even {
+                    (round as usize) % 69
+                } else {
+                    len(&mut rng, even)
+                };
+                let input = (rng.next() as usize % 100) & if even { !1 } else { !0 };
+                *run = Run {
+                    plane: i,
+                    input,
+                    weight: w0,
+                    len: l.min(RED - w0),
+                };
+                w0 += run.len;
+            }
+            let r8: [&[i16]; 8] = core::array::from_fn(|j| &rows[j][..]);
+            let want = block_i16_portable::<P, 8>(&pl, &runs, STRIDE, r8);
+            let got = block_i16::<P, 8>(&pl, &runs, STRIDE, r8);
+            bad += count(&want, &got);
+            let got2 = block_i16::<P, 2>(&pl, &runs, STRIDE, [r8[3], r8[5]]);
+            let want2 = block_i16_portable::<P, 2>(&pl, &runs, STRIDE, [r8[3], r8[5]]);
+            bad += count(&want2, &got2);
+            #[cfg(mvc_panels)]
+            if even {
+                // The panel layout of the 8 rows: [k / 2][row][k % 2].
+                let mut panel = [0i16; 8 * RED];
+                for (k2, d) in panel.chunks_exact_mut(16).enumerate() {
+                    for (j, row) in rows.iter().enumerate() {
+                        d[2 * j] = row[2 * k2];
+                        d[2 * j + 1] = row[2 * k2 + 1];
+                    }
+                }
+                bad += count(
+                    &want,
+                    &super::simd::panel_i16::<P>(&pl, &runs, STRIDE, &panel),
+                );
+                let one = super::simd::panel_i16::<1>(&pl, &runs, STRIDE, &panel);
+                bad += count(&want[..1], &one);
+            }
+        }
+        bad += planar_mismatches(&mut rng);
+    }
+    bad
+}
+
+/// Outputs that differ between two blocks of sums.
+fn count<const C: usize>(want: &[[i32; C]], got: &[[i32; C]]) -> usize {
+    want.iter()
+        .flatten()
+        .zip(got.iter().flatten())
+        .filter(|(a, b)| a != b)
+        .count()
+}
+
+/// One planar row of 32 outputs over 8 channels (some input rows empty, as at a border).
+fn planar_mismatches(rng: &mut Rng) -> usize {
+    const SIZE: usize = 32;
+    const CP: usize = 8;
+    const ROW: usize = planar::row_len(SIZE, CP);
+    let mut lines = [[0i16; ROW]; 9];
+    for v in lines.iter_mut().flatten() {
+        *v = rng.in_range(-255, 255);
+    }
+    let mut weight = [0i16; 27 * CP];
+    for v in weight.iter_mut() {
+        *v = rng.in_range(-128, 127);
+    }
+    let skip = rng.next() as usize % 9;
+    let rows: [&[i16]; 9] =
+        core::array::from_fn(|t| if t == skip { &[][..] } else { &lines[t][..] });
+    let (mut want, mut got) = ([0i32; SIZE], [0i32; SIZE]);
+    planar::row_i16_portable(&rows, &weight, SIZE, CP, &mut want);
+    planar::row_i16(&rows, &weight, SIZE, CP, &mut got);
+    want.iter().zip(got.iter()).filter(|(a, b)| a != b).count()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn selected_kernels_equal_the_portable_ones() {
+        assert_eq!(super::simd_mismatches(7, 200), 0);
+    }
+}

@@ -1,0 +1,209 @@
+//! The wasm32 SIMD128 kernels (`core::arch::wasm32`, compiled when the build enables
+//! `simd128`: `-C target-feature=+simd128`, as `mvc-wasm/.cargo/config.toml` does): the int8
+//! kernels the x86-64 build writes with `pmaddwd`, here with `i32x4.dot_i16x8_s`, the same
+//! operation (eight 16-bit products summed in pairs into four 32-bit lanes).
+//!
+//! - [`block_i16`]: dot products of weight rows (layers staged row after row), 8 values per
+//!   step, the lanes summed at the end.
+//! - [`panel_i16`]: the outer product over a staged panel of 8 rows
+//!   ([`super::int8::stage_panels`]): each input pair of a position is splatted and
+//!   multiplied with the 8 rows' weight pairs (two vectors), accumulating 8 channels per
+//!   position with no horizontal sum.
+//! - [`planar_group_i16`]: the planar occupancy convolution's group ([`super::planar`]): one
+//!   weight pair splatted against the input pairs of 8 consecutive outputs.
+//!
+//! Integer sums are exact (wrapping `i32`), so every result equals the portable kernels'
+//! (`super::dot::block_i16_portable`, `super::planar`'s portable group) bit for bit;
+//! `mvc-wasm`'s kernel test checks it in Node. No `unsafe`: the `wasm32` intrinsics are safe
+//! functions (an instruction the engine lacks fails validation of the whole module, it is
+//! never executed), and vectors are built from arrays with `i16x8` (which LLVM emits as one
+//! `v128.load`) and read out lane by lane.
+
+use super::Run;
+use core::arch::wasm32::{
+    i16x8, i32x4_add, i32x4_dot_i16x8, i32x4_extract_lane, i32x4_shuffle, i32x4_splat, u64x2, v128,
+};
+
+/// Eight `i16` as one vector.
+#[inline(always)]
+fn load8(x: &[i16; 8]) -> v128 {
+    i16x8(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7])
+}
+
+/// The zero vector.
+#[inline(always)]
+fn zero() -> v128 {
+    u64x2(0, 0)
+}
+
+/// The four lanes of a vector.
+#[inline(always)]
+fn lanes(v: v128) -> [i32; 4] {
+    [
+        i32x4_extract_lane::<0>(v),
+        i32x4_extract_lane::<1>(v),
+        i32x4_extract_lane::<2>(v),
+        i32x4_extract_lane::<3>(v),
+    ]
+}
+
+/// The wrapping sum of a vector's four lanes.
+#[inline(always)]
+fn hsum(v: v128) -> i32 {
+    let [a, b, c, d] = lanes(v);
+    a.wrapping_add(b).wrapping_add(c.wrapping_add(d))
+}
+
+/// `s + dot(a, b)`: the pairwise 16-bit products of `a` and `b` added to `s`'s four lanes.
+#[inline(always)]
+fn madd(s: v128, a: v128, b: v128) -> v128 {
+    i32x4_add(s, i32x4_dot_i16x8(a, b))
+}
+
+/// [`super::dot::block_i16`] with SIMD128: `out[p][c] = sum over runs of input(p) . row c`,
+/// exactly (wrapping `i32`), 8 values per step and the last `len % 8` one by one. Runs
+/// outside a plane or a row are skipped.
+#[inline(always)]
+pub fn block_i16<const P: usize, const C: usize>(
+    planes: &[&[i16]; 3],
+    runs: &[Run],
+    stride: usize,
+    rows: [&[i16]; C],
+) -> [[i32; C]; P] {
+    let mut s = [[zero(); C]; P];
+    let mut t = [[0i32; C]; P];
+    for r in runs {
+        let Some(a) = super::dot::inputs::<i16, P>(planes, r, stride) else {
+            continue;
+        };
+        let mut w: [&[i16]; C] = [&[]; C];
+        if w.iter_mut().zip(rows.iter()).any(|(o, row)| {
+            *o = row.get(r.weight..r.weight + r.len).unwrap_or(&[]);
+            o.len() != r.len
+        }) {
+            continue;
+        }
+        let n = r.len / 8;
+        let a8: [&[[i16; 8]]; P] = a.map(|x| x.as_chunks::<8>().0);
+        let w8: [&[[i16; 8]]; C] = w.map(|x| x.as_chunks::<8>().0);
+        if a8.iter().any(|x| x.len() != n) || w8.iter().any(|x| x.len() != n) {
+            continue;
+        }
+        for i in 0..n {
+            let wv: [v128; C] = core::array::from_fn(|c| load8(&w8[c][i]));
+            for p in 0..P {
+                let x = load8(&a8[p][i]);
+                for c in 0..C {
+                    s[p][c] = madd(s[p][c], x, wv[c]);
+                }
+            }
+        }
+        for p in 0..P {
+            for c in 0..C {
+                let (x, y) = (
+                    a[p].get(8 * n..).unwrap_or(&[]),
+                    w[c].get(8 * n..).unwrap_or(&[]),
+                );
+                for (&u, &v) in x.iter().zip(y.iter()) {
+                    t[p][c] = t[p][c].wrapping_add(i32::from(u) * i32::from(v));
+                }
+            }
+        }
+    }
+    core::array::from_fn(|p| core::array::from_fn(|c| hsum(s[p][c]).wrapping_add(t[p][c])))
+}
+
+/// The 32-bit value holding the input pair `(a[0], a[1])` (low half first), splatted by the
+/// outer-product kernels.
+#[inline(always)]
+fn pair(a: &[i16; 2]) -> i32 {
+    (i32::from(a[1]) << 16) | i32::from(a[0] as u16)
+}
+
+/// The int8 outer-product kernel (the x86-64 `panel_i16`'s contract): `out[p][j] = sum over
+/// runs, k of input(p)[k] * w[j][run.weight + k]` for `P` positions `stride` apart and the 8
+/// rows of one staged panel (`[k / 2][j][k % 2]`). Exact (wrapping) `i32` sums. Runs outside
+/// a plane or the panel, or of odd length, are skipped (activations have an even channel
+/// count, so every run is whole pairs).
+#[inline(always)]
+pub fn panel_i16<const P: usize>(
+    planes: &[&[i16]; 3],
+    runs: &[Run],
+    stride: usize,
+    panel: &[i16],
+) -> [[i32; 8]; P] {
+    let mut s = [[zero(); 2]; P];
+    for r in runs {
+        if !r.len.is_multiple_of(2) || !r.weight.is_multiple_of(2) {
+            continue;
+        }
+        let n = r.len / 2;
+        let Some(a) = super::dot::inputs::<i16, P>(planes, r, stride) else {
+            continue;
+        };
+        let a = a.map(|x| x.as_chunks::<2>().0);
+        let Some(w) = panel.get(8 * r.weight..8 * (r.weight + r.len)) else {
+            continue;
+        };
+        let w = w.as_chunks::<8>().0;
+        if w.len() != 2 * n || a.iter().any(|x| x.len() != n) {
+            continue;
+        }
+        // Two pairs at a time: each position's two input pairs in one 64-bit load, each
+        // broadcast by a lane shuffle; then the last pair (odd `n`) splatted.
+        let (w2, _) = w.as_chunks::<4>();
+        for (i, w2) in w2.iter().enumerate() {
+            let wv: [v128; 4] = core::array::from_fn(|u| load8(&w2[u]));
+            for p in 0..P {
+                let Some(x) = a[p].get(2 * i..2 * i + 2) else {
+                    continue;
+                };
+                let x = i16x8(x[0][0], x[0][1], x[1][0], x[1][1], 0, 0, 0, 0);
+                let b0 = i32x4_shuffle::<0, 0, 0, 0>(x, x);
+                let b1 = i32x4_shuffle::<1, 1, 1, 1>(x, x);
+                s[p][0] = madd(madd(s[p][0], b0, wv[0]), b1, wv[2]);
+                s[p][1] = madd(madd(s[p][1], b0, wv[1]), b1, wv[3]);
+            }
+        }
+        for (k, wk) in w.chunks_exact(2).enumerate().skip(2 * w2.len()) {
+            let (w0, w1) = (load8(&wk[0]), load8(&wk[1]));
+            for p in 0..P {
+                let Some(x) = a[p].get(k) else {
+                    continue;
+                };
+                let x = i32x4_splat(pair(x));
+                s[p][0] = madd(s[p][0], x, w0);
+                s[p][1] = madd(s[p][1], x, w1);
+            }
+        }
+    }
+    s.map(|v| {
+        let (lo, hi) = (lanes(v[0]), lanes(v[1]));
+        [lo[0], lo[1], lo[2], lo[3], hi[0], hi[1], hi[2], hi[3]]
+    })
+}
+
+/// The planar occupancy kernel's group of `N` vectors of 8 outputs in int8
+/// ([`super::planar`]): exact `i32` sums, one weight pair splatted and multiplied with the
+/// input pairs of 8 outputs (two `dot_i16x8`s) per channel pair and tap.
+#[inline(always)]
+pub fn planar_group_i16<const N: usize>(
+    rows: &[&[i16]; 9],
+    weight: &[i16],
+    line: usize,
+    cp: usize,
+    x0: usize,
+) -> [[i32; 8]; N] {
+    let mut s = [[zero(); 2]; N];
+    super::planar::taps_i16::<N>(rows, weight, line, cp, x0, |w, x| {
+        let w = i32x4_splat(pair(&w));
+        for (s, x) in s.iter_mut().zip(x.as_chunks::<8>().0.chunks_exact(2)) {
+            s[0] = madd(s[0], load8(&x[0]), w);
+            s[1] = madd(s[1], load8(&x[1]), w);
+        }
+    });
+    s.map(|v| {
+        let (lo, hi) = (lanes(v[0]), lanes(v[1]));
+        [lo[0], lo[1], lo[2], lo[3], hi[0], hi[1], hi[2], hi[3]]
+    })
+}
