@@ -16,6 +16,13 @@
 //!    fixed-point consistency loss of an occupancy grid (bytes) seen from that pose against a
 //!    depth image (`u16` thousandths, the model's intrinsics), Q16 (`65536` = 1).
 //!
+//! 6. `refine(occupancy, len, depth, len, azimuth, elevation, tx, ty, tz, steps, out, out_len)
+//!    -> 12`: gradient steps on that pose against the depth image (`mvc_infer::refine`, f32):
+//!    writes the refined rotation quaternion `w x y z`, translation, azimuth and elevation,
+//!    the initial and final losses and the number of accepted steps (12 f32).
+//!
+//! The JavaScript package `mvc-wasm/js/` wraps these in typed functions.
+//!
 //! Every call returns a negative value on error; `error_message(out, len) -> n` then writes
 //! the reason (UTF-8, `n` bytes). Ranges are checked: inside the memory, aligned for their
 //! element type, and not overlapping the model, its arena or each other.
@@ -34,8 +41,30 @@ use mem::{Range, view, view_mut};
 use mvc_infer::consistency_fixed::{self, FixedObservation};
 use mvc_infer::geometry::{Pose, Quat, Vec3};
 use mvc_infer::model::{Model, Precision};
+use mvc_infer::pose::PosePrediction;
+use mvc_infer::refine::{self, RefineSettings};
 use mvc_infer::{pose as pose_net, shape as shape_net};
-use mvc_selftest::vectors::{pose_floats, pose_len};
+
+/// The floats of a pose prediction: per hypothesis azimuth, elevation, probability, then the
+/// translation.
+const fn pose_len(hypotheses: usize) -> usize {
+    3 * hypotheses + 3
+}
+
+/// Writes [`pose_len`] floats of `p` into `out` (as many as fit); returns how many.
+fn pose_floats(p: &PosePrediction, out: &mut [f32]) -> usize {
+    let values = p
+        .hypotheses
+        .iter()
+        .flat_map(|h| [h.azimuth, h.elevation, h.probability])
+        .chain(p.translation.to_array());
+    let mut n = 0;
+    for (o, v) in out.iter_mut().zip(values) {
+        *o = v;
+        n += 1;
+    }
+    n
+}
 
 /// Why the last call failed.
 #[derive(Clone, Copy, Debug)]
@@ -228,6 +257,110 @@ pub extern "C" fn consistency(
         Range::new(occupancy, occupancy_len),
         Range::new(depth, depth_len),
         pose,
+    )
+    .unwrap_or_else(fail)
+}
+
+/// The floats `refine` writes.
+const REFINED_LEN: usize = 12;
+
+#[allow(clippy::too_many_arguments)]
+fn refine_call(
+    occupancy: Range,
+    depth: Range,
+    pose: Pose,
+    steps: u32,
+    out: Range,
+) -> Result<i32, ApiError> {
+    let s = loaded()?;
+    check(
+        s,
+        &[
+            (occupancy, 1, "occupancy"),
+            (depth, 2, "depth"),
+            (out, 4, "output"),
+        ],
+    )?;
+    // Safety: checked valid and disjoint from each other and the state's buffers.
+    let (occ, depth, out) = unsafe {
+        (
+            view::<u8>(occupancy),
+            view::<u16>(depth),
+            view_mut::<f32>(out),
+        )
+    };
+    if out.len() < REFINED_LEN {
+        return Err(ApiError::Infer(mvc_infer::Error::BufferSize {
+            input: mvc_infer::error::Input::Output,
+            expected: 4 * REFINED_LEN,
+            actual: 4 * out.len(),
+        }));
+    }
+    let opts = RefineSettings {
+        steps: steps as usize,
+        ..RefineSettings::default()
+    };
+    let r = refine::refine_model(
+        s.model.config(),
+        occ,
+        pose,
+        FixedObservation::Depth(depth),
+        &opts,
+    )
+    .map_err(ApiError::Infer)?;
+    let q = r.pose.rotation.to_array();
+    let t = r.pose.translation.to_array();
+    let (az, el) = r.pose.rotation.azimuth_elevation();
+    let values = [
+        q[0],
+        q[1],
+        q[2],
+        q[3],
+        t[0],
+        t[1],
+        t[2],
+        az,
+        el,
+        r.initial_loss,
+        r.loss,
+        r.accepted as f32,
+    ];
+    for (o, v) in out.iter_mut().zip(values) {
+        *o = v;
+    }
+    Ok(REFINED_LEN as i32)
+}
+
+/// Refines the pose `(azimuth, elevation)` (radians), translation `t` of an occupancy grid
+/// (`G^3` bytes) against a depth image (`u16` thousandths, the model's intrinsics) with
+/// `steps` gradient steps; writes 12 f32 into `out` (quaternion `w x y z`, translation,
+/// azimuth, elevation, initial loss, loss, accepted steps). Returns 12, or -1.
+#[unsafe(no_mangle)]
+#[allow(clippy::too_many_arguments)]
+pub extern "C" fn refine(
+    occupancy: usize,
+    occupancy_len: usize,
+    depth: usize,
+    depth_len: usize,
+    azimuth: f32,
+    elevation: f32,
+    tx: f32,
+    ty: f32,
+    tz: f32,
+    steps: u32,
+    out: usize,
+    out_len: usize,
+) -> i32 {
+    let pose = Pose {
+        rotation: Quat::from_azimuth_elevation(azimuth, elevation),
+        translation: Vec3::new(tx, ty, tz),
+    };
+    refine_call(
+        Range::new(occupancy, occupancy_len),
+        Range::new(depth, depth_len),
+        pose,
+        steps,
+        Range::new(out, out_len),
     )
     .unwrap_or_else(fail)
 }

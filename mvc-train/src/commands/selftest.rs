@@ -142,10 +142,16 @@ pub fn run(args: &Args) -> Result<()> {
             .map_err(|e| anyhow!("shape: {e}"))?;
     }
     let ms = t.elapsed().as_secs_f64() * 1e3 / args.repeat as f64;
-    let native = format!("shape_int8_ms {ms:.3}\n");
+    let t = Instant::now();
+    for _ in 0..args.repeat {
+        mvc_infer::pose::predict_int8(&model, &image, &mut arena)
+            .map_err(|e| anyhow!("pose: {e}"))?;
+    }
+    let pose_ms = t.elapsed().as_secs_f64() * 1e3 / args.repeat as f64;
+    let native = format!("shape_int8_ms {ms:.3}\npose_int8_ms {pose_ms:.3}\n");
     io::write_atomic(&dir.join(vectors::NATIVE), native.as_bytes())?;
     println!(
-        "native shape int8: {ms:.3} ms per image (mean of {})",
+        "native shape int8: {ms:.3} ms per image, pose int8: {pose_ms:.3} ms (means of {})",
         args.repeat
     );
     println!("wrote {} (expected outputs)", dir.display());
