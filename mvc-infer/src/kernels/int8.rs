@@ -295,7 +295,13 @@ impl Int8Layer<'_, '_> {
         }
         let mut p0 = 0;
         while p0 < n {
-            let m = if n - p0 >= 4 { 4 } else { 1 };
+            // (On wasm one position at a time: its multi-position layers all take the panel
+            // path, and the 4-position block would cost 6.5 KB of module.)
+            let m = if n - p0 >= 4 && !cfg!(target_arch = "wasm32") {
+                4
+            } else {
+                1
+            };
             let shift = p0 * stride;
             let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
             let o = o0 + p0 * ostride;
