@@ -224,7 +224,7 @@ step "wasm"
 } >>"$summary.tmp"
 for profile in release size; do
   (cd "$root/mvc-wasm" && nice cargo build --profile "$profile" -q)
-  wasm=$root/mvc-wasm/target/wasm32-unknown-unknown/$profile/mvc_wasm.wasm
+  wasm=${CARGO_TARGET_DIR:-$root/mvc-wasm/target}/wasm32-unknown-unknown/$profile/mvc_wasm.wasm
   node_status=0
   MVC_WASM=$wasm MVC_VECTORS=$out/paper:$out/trained:$out/small:$out/tiny \
     node --test "$root/mvc-wasm/test/" >"$out/wasm-$profile.txt" 2>&1 || node_status=$?

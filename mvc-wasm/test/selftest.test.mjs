@@ -1,7 +1,7 @@
 // The wasm module against the host, bit for bit: for each test-vector folder made by
 // `mvc selftest` (model.mvc, image.rgb, depth.u16 and the host's occupancy.u8, pose.f32,
 // expected.txt), the module's shape, pose and consistency outputs must equal the host's.
-// Also times the shape network in Node against the host's native time (native.txt).
+// Also times the shape and pose networks in Node against the host's native times (native.txt).
 //
 //   MVC_WASM=path/to/mvc_wasm.wasm MVC_VECTORS=dir1:dir2 node --test mvc-wasm/test/
 import { test } from 'node:test';
@@ -85,19 +85,28 @@ for (const dir of dirs) {
     assert.ok(q16 >= 0, errorMessage(ex));
     assert.equal(q16, expectedValue(dir, 'consistency_q16'), 'consistency differs from the host');
 
-    // Time the shape network: Node against the host's native build.
+    // Time both networks: Node against the host's native build (means of 10 after one
+    // warm-up call each).
     const runs = 10;
-    ex.shape(imagePtr, image.length, occPtr, g ** 3);
-    const t0 = performance.now();
-    for (let i = 0; i < runs; i++) ex.shape(imagePtr, image.length, occPtr, g ** 3);
-    const ms = (performance.now() - t0) / runs;
+    const mean = (f) => {
+      f();
+      const t0 = performance.now();
+      for (let i = 0; i < runs; i++) f();
+      return (performance.now() - t0) / runs;
+    };
+    const ms = mean(() => ex.shape(imagePtr, image.length, occPtr, g ** 3));
+    const poseMs = mean(() => ex.pose(imagePtr, image.length, posePtr, 4 * poseLen));
     const nativeFile = join(dir, 'native.txt');
-    const native = existsSync(nativeFile)
-      ? Number(readFileSync(nativeFile, 'utf8').split(' ')[1])
-      : NaN;
+    const nativeOf = (key) => {
+      if (!existsSync(nativeFile)) return NaN;
+      const line = readFileSync(nativeFile, 'utf8').split('\n').find((l) => l.startsWith(`${key} `));
+      return line ? Number(line.split(' ')[1]) : NaN;
+    };
+    const [native, nativePose] = [nativeOf('shape_int8_ms'), nativeOf('pose_int8_ms')];
     console.log(
       `${dir}: shape int8 in Node ${ms.toFixed(2)} ms, native ${native.toFixed(2)} ms ` +
-        `(${(ms / native).toFixed(2)}x), arena ${ex.arena_bytes()} bytes`,
+        `(${(ms / native).toFixed(2)}x); pose ${poseMs.toFixed(3)} ms, native ${nativePose.toFixed(3)} ms ` +
+        `(${(poseMs / nativePose).toFixed(2)}x), arena ${ex.arena_bytes()} bytes`,
     );
   });
 }

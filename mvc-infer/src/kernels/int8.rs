@@ -295,9 +295,9 @@ impl Int8Layer<'_, '_> {
         }
         let mut p0 = 0;
         while p0 < n {
-            // (On wasm one position at a time: its multi-position layers all take the panel
-            // path, and the 4-position block would cost 6.5 KB of module.)
-            let m = if n - p0 >= 4 && !cfg!(target_arch = "wasm32") {
+            // (On wasm with SIMD128 one position at a time: its multi-position layers all
+            // take the panel path, and the 4-position block would cost 6.5 KB of module.)
+            let m = if n - p0 >= 4 && !(cfg!(target_arch = "wasm32") && cfg!(mvc_panels)) {
                 4
             } else {
                 1
@@ -421,8 +421,8 @@ impl Int8Layer<'_, '_> {
     }
 
     #[allow(clippy::too_many_arguments)]
-    #[cfg_attr(not(target_arch = "wasm32"), inline(always))]
-    #[cfg_attr(target_arch = "wasm32", inline(never))]
+    #[cfg_attr(not(all(target_arch = "wasm32", mvc_panels)), inline(always))]
+    #[cfg_attr(all(target_arch = "wasm32", mvc_panels), inline(never))]
     fn block<const P: usize>(
         &self,
         planes: &[&[i16]; 3],
