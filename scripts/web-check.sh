@@ -20,7 +20,7 @@ vectors=$root/target/selftest
 mvc=$root/target/release/mvc
 # The release module without weights must stay within this many bytes (the goal is 65,536:
 # docs/EMBEDDING.md says where the rest goes).
-budget=${WASM_BUDGET:-99000}
+budget=${WASM_BUDGET:-88000}
 mkdir -p "$out"
 summary=$out/summary.md
 : >"$summary.tmp"
@@ -54,7 +54,7 @@ build mvc_wasm
 build mvc_wasm_check --features kernel-check
 # The scalar module (portable kernels) for engines without SIMD: RUSTFLAGS replaces the
 # config's flags.
-RUSTFLAGS="-C target-feature=-simd128 -C llvm-args=-vectorize-loops=false" build mvc_wasm_scalar
+RUSTFLAGS="-C target-feature=-simd128" build mvc_wasm_scalar
 size=$(wc -c <"$out/mvc_wasm.wasm")
 scalar_size=$(wc -c <"$out/mvc_wasm_scalar.wasm")
 {
@@ -90,7 +90,7 @@ node_test scalar.txt MVC_WASM="$out/mvc_wasm_scalar.wasm" MVC_VECTORS="$all" \
   echo
   echo "Node: the SIMD128 kernels equal the portable ones; the ES module (predictShape, predictPose,"
   echo "score, refine) and the scalar module equal the host bit for bit for every test vector."
-  echo "Times (paper int8, Node means of 10 vs native means of 20, \`mvc selftest\`):"
+  echo "Times (paper int8, medians: Node of 20 calls after 5 warm-up calls, native of 20, \`mvc selftest\`):"
   echo
   sed -n 's|^# '"$vectors"'/\(paper: shape int8 in Node .*\)|- SIMD128: \1|p' "$out/simd.txt"
   sed -n 's|^# '"$vectors"'/\(paper: shape int8 in Node .*\)|- scalar: \1|p' "$out/scalar.txt"

@@ -176,7 +176,7 @@ async function run(name, blob) {
   render();
   $('times').textContent =
     `shape network ${shape.ms.toFixed(1)} ms, pose network ${pose.ms.toFixed(1)} ms ` +
-    `(${mvc.imageSize}x${mvc.imageSize} input, ${mvc.gridSize}^3 voxels, int8, this browser, after one warm-up call)`;
+    `(${mvc.imageSize}x${mvc.imageSize} input, ${mvc.gridSize}^3 voxels, int8, this browser, after three warm-up calls)`;
   $('numbers').textContent = JSON.stringify(
     {
       image: name,
@@ -213,11 +213,13 @@ async function main() {
     document.body.dataset.error = e.message;
     return;
   }
-  // One warm-up call of each network on a blank image, so that the times shown are those of
-  // the engine's optimised code rather than its first compilation tier.
+  // Three warm-up calls of each network on a blank image, so that the times shown are those
+  // of the engine's optimising tier rather than its first compilation.
   const blank = new Uint8Array(mvc.imageSize * mvc.imageSize * 4);
-  mvc.predictShape(blank, mvc.imageSize, mvc.imageSize);
-  mvc.predictPose(blank, mvc.imageSize, mvc.imageSize);
+  for (let i = 0; i < 3; i++) {
+    mvc.predictShape(blank, mvc.imageSize, mvc.imageSize);
+    mvc.predictPose(blank, mvc.imageSize, mvc.imageSize);
+  }
   const runSafely = (name, get) =>
     get()
       .then((blob) => run(name, blob))

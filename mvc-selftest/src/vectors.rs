@@ -10,7 +10,7 @@
 //! | [`OCCUPANCY`] | the host's shape output, `G^3` bytes `[z][y][x]` |
 //! | [`POSE`] | the host's pose as `f32`: per hypothesis azimuth, elevation, probability, then the translation ([`pose_floats`]) |
 //! | [`EXPECTED`] | the host's report ([`crate::report`]) |
-//! | [`NATIVE`] | the host's native int8 shape and pose times, `shape_int8_ms <mean>` and `pose_int8_ms <mean>` lines |
+//! | [`NATIVE`] | the host's native int8 shape and pose times, `shape_int8_ms <median>` and `pose_int8_ms <median>` lines |
 
 use mvc_infer::pose::PosePrediction;
 

@@ -85,17 +85,21 @@ for (const dir of dirs) {
     assert.ok(q16 >= 0, errorMessage(ex));
     assert.equal(q16, expectedValue(dir, 'consistency_q16'), 'consistency differs from the host');
 
-    // Time both networks: Node against the host's native build (means of 10 after one
-    // warm-up call each).
-    const runs = 10;
-    const mean = (f) => {
-      f();
-      const t0 = performance.now();
-      for (let i = 0; i < runs; i++) f();
-      return (performance.now() - t0) / runs;
+    // Time both networks: Node against the host's native build (medians of 20 calls after 5
+    // warm-up calls each, so that the engine's optimising tier runs them; native.txt holds
+    // medians too).
+    const median = (f) => {
+      for (let i = 0; i < 5; i++) f();
+      const t = [];
+      for (let i = 0; i < 20; i++) {
+        const t0 = performance.now();
+        f();
+        t.push(performance.now() - t0);
+      }
+      return t.sort((a, b) => a - b)[t.length >> 1];
     };
-    const ms = mean(() => ex.shape(imagePtr, image.length, occPtr, g ** 3));
-    const poseMs = mean(() => ex.pose(imagePtr, image.length, posePtr, 4 * poseLen));
+    const ms = median(() => ex.shape(imagePtr, image.length, occPtr, g ** 3));
+    const poseMs = median(() => ex.pose(imagePtr, image.length, posePtr, 4 * poseLen));
     const nativeFile = join(dir, 'native.txt');
     const nativeOf = (key) => {
       if (!existsSync(nativeFile)) return NaN;

@@ -32,7 +32,7 @@ pub struct Args {
     /// Render the input image and depth observation from this seed first (else read them).
     #[arg(long)]
     pub make_inputs: Option<u64>,
-    /// Runs of the shape network to time natively.
+    /// Timed runs of each network natively (their medians go to `native.txt`).
     #[arg(long, default_value_t = 10)]
     pub repeat: usize,
 }
@@ -136,22 +136,32 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let mut out = vec![0u8; g * g * g];
     shape::predict_int8(&model, &image, &mut arena, &mut out).map_err(|e| anyhow!("shape: {e}"))?;
-    let t = Instant::now();
-    for _ in 0..args.repeat {
+    // Medians of `repeat` timed calls (robust on a shared machine; the Node tests take the
+    // median too).
+    let median = |mut f: Box<dyn FnMut() -> Result<()> + '_>| -> Result<f64> {
+        let mut ms = Vec::with_capacity(args.repeat);
+        for _ in 0..args.repeat {
+            let t = Instant::now();
+            f()?;
+            ms.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        ms.sort_by(f64::total_cmp);
+        Ok(ms[ms.len() / 2])
+    };
+    let ms = median(Box::new(|| {
         shape::predict_int8(&model, &image, &mut arena, &mut out)
-            .map_err(|e| anyhow!("shape: {e}"))?;
-    }
-    let ms = t.elapsed().as_secs_f64() * 1e3 / args.repeat as f64;
-    let t = Instant::now();
-    for _ in 0..args.repeat {
+            .map(|_| ())
+            .map_err(|e| anyhow!("shape: {e}"))
+    }))?;
+    let pose_ms = median(Box::new(|| {
         mvc_infer::pose::predict_int8(&model, &image, &mut arena)
-            .map_err(|e| anyhow!("pose: {e}"))?;
-    }
-    let pose_ms = t.elapsed().as_secs_f64() * 1e3 / args.repeat as f64;
+            .map(|_| ())
+            .map_err(|e| anyhow!("pose: {e}"))
+    }))?;
     let native = format!("shape_int8_ms {ms:.3}\npose_int8_ms {pose_ms:.3}\n");
     io::write_atomic(&dir.join(vectors::NATIVE), native.as_bytes())?;
     println!(
-        "native shape int8: {ms:.3} ms per image, pose int8: {pose_ms:.3} ms (means of {})",
+        "native shape int8: {ms:.3} ms per image, pose int8: {pose_ms:.3} ms (medians of {})",
         args.repeat
     );
     println!("wrote {} (expected outputs)", dir.display());
