@@ -164,11 +164,23 @@ impl Requant<'_> {
     /// [`Requant::apply_row`] for the channels of one panel (`o` and `acc` in step with
     /// `params`). Out of line on wasm: inlined into each block size, the unrolled
     /// requantizations cost several KB of module each.
+    /// (The same arithmetic as [`Requant::apply_row`] with the output range read once.)
     #[cfg(not(target_feature = "avx2"))]
     #[cfg_attr(target_arch = "wasm32", inline(never))]
-    pub fn apply_panel(&self, params: &[RowParams], acc: &[i32], o: &mut [i16]) {
+    pub fn apply_panel(
+        &self,
+        params: &[RowParams; PANEL_I16],
+        acc: &[i32; PANEL_I16],
+        o: &mut [i16],
+    ) {
+        let (lo, hi) = self.range();
         for ((o, &v), rp) in o.iter_mut().zip(acc.iter()).zip(params.iter()) {
-            *o = self.apply_row(rp, v);
+            let x = v.saturating_add(rp.bias);
+            let (m, n) = match rp.neg {
+                Some(mn) if x < 0 => mn,
+                _ => rp.pos,
+            };
+            *o = requantize(x, m, n.clamp(1, 62) as u32).clamp(lo, hi) as i16;
         }
     }
 
