@@ -2,6 +2,7 @@
 
 use std::fmt::Write;
 
+use super::bootstrap::Interval;
 use super::paper;
 use super::score::Metrics;
 use crate::train::config::{ObsKind, Supervision};
@@ -9,6 +10,13 @@ use crate::train::config::{ObsKind, Supervision};
 /// Formats an optional number.
 fn opt(v: Option<f32>, digits: usize) -> String {
     v.map_or("-".into(), |v| format!("{v:.digits$}"))
+}
+
+/// ` [lo, hi]` of an interval, or nothing.
+fn ci(i: Option<Interval>, digits: usize) -> String {
+    i.map_or(String::new(), |i| {
+        format!(" [{:.digits$}, {:.digits$}]", i.lo, i.hi)
+    })
 }
 
 /// The report of `m`; with the training setting known, the paper's numbers for `category`
@@ -37,12 +45,28 @@ pub fn markdown(m: &Metrics, setting: Option<(Supervision, ObsKind)>, category: 
         "- binarisation threshold {:.2} (best on validation: IoU {:.3})\n",
         m.threshold, m.val_iou
     );
+    let iv = m.intervals.as_ref();
+    if let Some(iv) = iv {
+        let _ = writeln!(
+            s,
+            "Brackets: {:.0}% confidence intervals, a bootstrap over the {} objects ({} resamples, fixed seed).\n",
+            iv.level * 100.0,
+            iv.objects,
+            iv.resamples
+        );
+    }
     let _ = writeln!(
         s,
         "| measure | ours | paper (ShapeNet {category}) |\n|---|---|---|"
     );
     let p = setting.and_then(|(sup, obs)| paper::cell(category, sup, obs));
-    let _ = writeln!(s, "| IoU | {:.3} | {} |", m.iou, opt(p.map(|p| p.iou), 2));
+    let _ = writeln!(
+        s,
+        "| IoU | {:.3}{} | {} |",
+        m.iou,
+        ci(iv.map(|i| i.iou), 3),
+        opt(p.map(|p| p.iou), 2)
+    );
     if let Some(b) = m.baseline {
         let _ = writeln!(
             s,
@@ -55,14 +79,16 @@ pub fn markdown(m: &Metrics, setting: Option<(Supervision, ObsKind)>, category: 
     }
     let _ = writeln!(
         s,
-        "| Acc_pi/6 | {} | {} |",
+        "| Acc_pi/6 | {}{} | {} |",
         opt(m.acc_pi_6, 3),
+        ci(iv.and_then(|i| i.acc_pi_6), 3),
         opt(p.and_then(|p| p.pose).map(|x| x.0), 2)
     );
     let _ = writeln!(
         s,
-        "| median rotation error (deg) | {} | {} |",
+        "| median rotation error (deg) | {}{} | {} |",
         opt(m.median_rotation_error_deg, 1),
+        ci(iv.and_then(|i| i.median_rotation_error_deg), 1),
         opt(p.and_then(|p| p.pose).map(|x| x.1), 1)
     );
     let _ = writeln!(

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::align::{self, Alignment};
 use super::baseline::{self, MeanShapeBaseline};
+use super::bootstrap::{self, Intervals};
 use super::predict::{PosePrediction, Predictor};
 use crate::data::dataset::{Dataset, Instance, Split, ViewData};
 use crate::metrics;
@@ -100,6 +101,10 @@ pub struct Metrics {
     pub median_rotation_error_deg: Option<f32>,
     /// Mean translation error, when the translation is predicted.
     pub mean_translation_error: Option<f32>,
+    /// Bootstrap confidence intervals over objects of the IoU, Acc_pi/6 and the median
+    /// rotation error (`None` in metrics written before they existed).
+    #[serde(default)]
+    pub intervals: Option<Intervals>,
     /// The frame alignment `[w, x, y, z]` (predicted frame to ground truth).
     pub alignment: [f32; 4],
     /// Mean soft IoU of the alignment set, aligned and not.
@@ -270,6 +275,12 @@ pub fn evaluate(predictor: &mut dyn Predictor, dir: &Path, opts: &EvalOptions) -
         median_rotation_error_deg: (!errors.is_empty()).then(|| metrics::median(&errors)),
         mean_translation_error: (!trans.is_empty())
             .then(|| trans.iter().sum::<f32>() / trans.len() as f32),
+        intervals: bootstrap::intervals(
+            &per_image,
+            bootstrap::RESAMPLES,
+            bootstrap::LEVEL,
+            bootstrap::SEED,
+        ),
         alignment: a.to_array(),
         alignment_score: (alignment.score, alignment.identity_score),
         per_image,
