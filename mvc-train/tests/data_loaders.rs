@@ -8,8 +8,10 @@ mod common;
 
 use common::{fixtures, occupied, small_view};
 use indicatif::ProgressBar;
+use mvc_infer::geometry::Mat3;
 use mvc_train::data::dataset::Dataset;
-use mvc_train::data::loaders::meshes::{self, ConvertConfig, UpAxis};
+use mvc_train::data::loaders::meshes::{self, ConvertConfig};
+use mvc_train::data::orient::Orient;
 use mvc_train::data::procedural::Category;
 use mvc_train::data::synth::{self, SynthConfig};
 use mvc_train::data::voxelize::voxelize;
@@ -31,7 +33,7 @@ fn every_fixture_format_loads_as_a_closed_solid() {
         let mut m = meshes::read_mesh(&dir.join(file)).unwrap();
         assert_eq!(m.triangles.len(), triangles, "{file}");
         assert!(m.signed_volume() > 0.0, "{file}: outward normals expected");
-        meshes::orient_and_normalize(&mut m, UpAxis::Y, 0.0).unwrap();
+        meshes::orient_and_normalize(&mut m, &Mat3::IDENTITY).unwrap();
         let (lo, hi) = m.bounds().unwrap();
         assert!(((hi - lo).norm() - 2.0).abs() < 1e-4, "{file}");
         let vox = voxelize(&m, 32);
@@ -101,8 +103,8 @@ fn binary_stl_and_ply_match_ascii() {
 fn a_folder_with_shapenet_layouts_converts_into_a_dataset() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = ConvertConfig {
-        up: UpAxis::Y,
-        yaw_deg: 0.0,
+        orient: Orient::default(),
+        voxel_check: Default::default(),
         category: None,
         seed: 3,
         view: small_view(),
@@ -121,14 +123,7 @@ fn a_folder_with_shapenet_layouts_converts_into_a_dataset() {
     names.sort_unstable();
     assert_eq!(
         names,
-        [
-            "02958343_4d5e6f",
-            "03001627_1a2b3c",
-            "cube",
-            "pyramid",
-            "tetra",
-            "wedge"
-        ]
+        ["1a2b3c", "4d5e6f", "cube", "pyramid", "tetra", "wedge"]
     );
     assert_eq!(data.meta.source, "meshes");
     for inst in &data.instances {
@@ -174,8 +169,8 @@ fn bad_meshes_are_skipped_with_an_error_naming_the_file() {
     fs::copy(fixtures().join("meshes/tetra.off"), input.join("tetra.off")).unwrap();
     fs::write(input.join("empty.off"), "OFF\n0 0 0\n").unwrap();
     let cfg = ConvertConfig {
-        up: UpAxis::Y,
-        yaw_deg: 0.0,
+        orient: Orient::default(),
+        voxel_check: Default::default(),
         category: Some("things".into()),
         seed: 1,
         view: small_view(),

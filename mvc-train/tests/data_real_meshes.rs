@@ -9,8 +9,9 @@ mod common;
 use common::{occupied, real_meshes, small_view};
 use indicatif::ProgressBar;
 use mvc_train::data::dataset::{Dataset, Split};
-use mvc_train::data::loaders::meshes::{self, ConvertConfig, UpAxis};
+use mvc_train::data::loaders::meshes::{self, ConvertConfig};
 use mvc_train::data::mesh::Mesh;
+use mvc_train::data::orient::{Axis, Orient};
 use mvc_train::data::voxelize::voxelize;
 
 /// The real meshes load, orient and voxelize into plausible solids; the chair's voxels agree
@@ -23,11 +24,17 @@ fn real_meshes_load_and_voxelize() {
     for src in &sources {
         let mut m = meshes::read_mesh(&src.path).unwrap();
         let up = if src.name.starts_with("airplane") {
-            UpAxis::Z
+            Axis::Z
         } else {
-            UpAxis::Y
+            Axis::Y
         };
-        meshes::orient_and_normalize(&mut m, up, 0.0).unwrap();
+        let r = Orient {
+            up: Some(up),
+            ..Orient::default()
+        }
+        .matrix((Axis::Y, Axis::Z))
+        .unwrap();
+        meshes::orient_and_normalize(&mut m, &r).unwrap();
         let vox = voxelize(&m, 32);
         let n = occupied(&vox);
         assert!(n > 150 && n < 32 * 32 * 32 / 2, "{}: {n} cells", src.name);
@@ -123,8 +130,12 @@ fn real_meshes_convert_with_the_cli_options() {
     let Some(dir) = real_meshes() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let cfg = ConvertConfig {
-        up: UpAxis::Z,
-        yaw_deg: 90.0,
+        orient: Orient {
+            up: Some(Axis::Z),
+            yaw_deg: 90.0,
+            ..Orient::default()
+        },
+        voxel_check: Default::default(),
         category: None,
         seed: 2,
         view: small_view(),
@@ -139,14 +150,16 @@ fn real_meshes_convert_with_the_cli_options() {
     assert_eq!((w.instances, s.skipped.len()), (2, 0), "{s}");
     let (data, _) = Dataset::load(tmp.path(), Some(Split::Train)).unwrap();
     assert!(data.instances.iter().all(|i| i.split == Split::Train));
-    assert_eq!(
+    assert!(
         data.meta
             .generator
             .as_ref()
             .unwrap()
             .extra
-            .get("up")
-            .map(String::as_str),
-        Some("z")
+            .get("orientation")
+            .map(String::as_str)
+            .is_some_and(|o| o.ends_with("up=+z front=-y yaw=90")),
+        "{:?}",
+        data.meta.generator
     );
 }

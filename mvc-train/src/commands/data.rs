@@ -1,5 +1,5 @@
 //! `mvc data`: make and inspect datasets. `synth` generates the built-in benchmark, `meshes`
-//! converts a folder of meshes (or ShapeNet), `photos` a pose-free multi-view photo set, and
+//! converts folders of meshes (or ShapeNet) into one dataset, `merge` joins datasets, `photos` a pose-free multi-view photo set, and
 //! `preview` draws a contact sheet. Each shows a progress bar with an ETA and ends with a
 //! summary line; the work runs on a rayon pool of 4 threads per core (`--threads` to change),
 //! so that the cores keep rendering while other threads wait for their files to reach the disk.
@@ -7,16 +7,19 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::{Args as ClapArgs, Subcommand};
 use indicatif::ProgressBar;
-use mvc_infer::geometry::ELEVATION_RANGE_DEG;
+use mvc_infer::geometry::{ELEVATION_RANGE_DEG, Mat3};
 
 use crate::data::dataset::{Dataset, DepthFormat, LoadSummary, Split, WriteSummary};
 use crate::data::loaders::{meshes, photos};
+use crate::data::merge;
+use crate::data::orient::{self, Axis, Orient};
 use crate::data::preview;
 use crate::data::procedural::Category;
 use crate::data::synth::{self, DEFAULT_TRANSLATION, SynthConfig, ViewConfig};
+use crate::data::voxel_check::VoxelCheck;
 use crate::io;
 
 /// Arguments of `mvc data`.
@@ -95,23 +98,54 @@ pub enum DataCommand {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Convert a folder of meshes (OBJ, OFF, STL, PLY; ShapeNetCore v1/v2 layouts).
+    /// Convert folders of meshes (OBJ, OFF, STL, PLY; ShapeNetCore v1/v2 layouts) into one
+    /// dataset. Each orientation flag is given once (for every --in) or once per --in, in
+    /// order; `default` leaves one source at its default.
     Meshes {
-        /// Input folder.
-        #[arg(long = "in")]
-        input: PathBuf,
-        /// Which axis of the input points up.
-        #[arg(long, value_enum, default_value_t = meshes::UpAxis::Y)]
-        up: meshes::UpAxis,
-        /// Turn the objects about the up axis by this many degrees (to face +z).
-        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-        yaw: f32,
+        /// Input folder (repeat for several sources).
+        #[arg(long = "in", required = true)]
+        input: Vec<PathBuf>,
+        /// The sources' up axis: +x, -x, +y, -y, +z or -z (default +y; ShapeNet files: +y).
+        #[arg(long, allow_hyphen_values = true)]
+        up: Vec<AxisArg>,
+        /// The axis the sources' fronts face (default +z; for --up +z: -y; for -z: +y;
+        /// ShapeNet files: -z).
+        #[arg(long, allow_hyphen_values = true)]
+        front: Vec<AxisArg>,
+        /// A rotation instead of --up and --front: turns about axes by signed degrees, the first
+        /// applied first (e.g. x-90,y180).
+        #[arg(long, allow_hyphen_values = true)]
+        rotate: Vec<RotateArg>,
+        /// Then turn the objects about the up axis by this many degrees.
+        #[arg(long, allow_hyphen_values = true)]
+        yaw: Vec<f32>,
+        /// What to do with objects whose voxels are hollow or far from their silhouettes.
+        #[arg(long, value_enum, default_value_t = VoxelCheck::Warn)]
+        voxel_check: VoxelCheck,
         /// Category name for dataset.json (default: the input folder's name).
         #[arg(long)]
         category: Option<String>,
         /// Cameras and rendering.
         #[command(flatten)]
         view: ViewArgs,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Merge datasets into one (each instance keeps its files, split and provenance).
+    Merge {
+        /// The datasets (two or more; also as --in).
+        #[arg(num_args = 0..)]
+        datasets: Vec<PathBuf>,
+        /// More datasets.
+        #[arg(long = "in")]
+        input: Vec<PathBuf>,
+        /// Category name (default: the inputs' common one, else their names joined by +).
+        #[arg(long)]
+        category: Option<String>,
+        /// Draw the splits again over all instances with this seed.
+        #[arg(long)]
+        resplit: Option<u64>,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -147,6 +181,74 @@ pub enum DataCommand {
     },
 }
 
+/// A signed axis, or `default` (`--up`, `--front`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AxisArg(pub Option<Axis>);
+
+impl std::str::FromStr for AxisArg {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s.trim() == "default" {
+            return Ok(AxisArg(None));
+        }
+        s.parse().map(|a| AxisArg(Some(a)))
+    }
+}
+
+/// A rotation, or `default` (`--rotate`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RotateArg(pub Option<Mat3>);
+
+impl std::str::FromStr for RotateArg {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s.trim() == "default" {
+            return Ok(RotateArg(None));
+        }
+        orient::parse_rotation(s).map(|r| RotateArg(Some(r)))
+    }
+}
+
+/// The value of a per-source flag for source `i` of `n`: none, one for all, or one each.
+fn per_source<T: Copy>(flag: &str, values: &[T], i: usize, n: usize) -> Result<Option<T>> {
+    match values.len() {
+        0 => Ok(None),
+        1 => Ok(Some(values[0])),
+        m if m == n => Ok(Some(values[i])),
+        m => bail!(
+            "{flag} is given {m} times for {n} --in folders; give it once (for all) or once per --in"
+        ),
+    }
+}
+
+/// The orientation of each `--in` from the per-source flags.
+fn source_specs(
+    input: &[PathBuf],
+    up: &[AxisArg],
+    front: &[AxisArg],
+    rotate: &[RotateArg],
+    yaw: &[f32],
+) -> Result<Vec<meshes::SourceSpec>> {
+    let n = input.len();
+    input
+        .iter()
+        .enumerate()
+        .map(|(i, dir)| {
+            Ok(meshes::SourceSpec {
+                input: dir.clone(),
+                orient: Orient {
+                    up: per_source("--up", up, i, n)?.and_then(|a| a.0),
+                    front: per_source("--front", front, i, n)?.and_then(|a| a.0),
+                    rotate: per_source("--rotate", rotate, i, n)?.and_then(|r| r.0),
+                    yaw_deg: per_source("--yaw", yaw, i, n)?.unwrap_or(0.0),
+                },
+            })
+        })
+        .collect()
+}
+
 /// A progress bar with an ETA ([`crate::progress::bar`]: lines on stdout in a log).
 pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
     let bar = crate::progress::bar(len, what);
@@ -171,6 +273,9 @@ fn print_skipped(s: &LoadSummary) {
     for k in &s.skipped {
         eprintln!("skipped {}: {}", k.path.display(), k.reason);
     }
+    for k in &s.warnings {
+        eprintln!("warning: {}: {}", k.path.display(), k.reason);
+    }
 }
 
 /// Prints a conversion's skipped inputs (stderr) and its summary lines.
@@ -178,9 +283,10 @@ fn print_converted((w, s): (WriteSummary, LoadSummary), out: &std::path::Path, w
     print_skipped(&s);
     print_written(&w, out);
     println!(
-        "skipped {} of {} {what}",
+        "skipped {} of {} {what}; {} warnings",
         s.skipped.len(),
-        s.skipped.len() + w.instances
+        s.skipped.len() + w.instances,
+        s.warnings.len()
     );
 }
 
@@ -217,22 +323,43 @@ fn run_command(cmd: &DataCommand) -> Result<()> {
         DataCommand::Meshes {
             input,
             up,
+            front,
+            rotate,
             yaw,
+            voxel_check,
             category,
             view,
             out,
         } => {
+            let specs = source_specs(input, up, front, rotate, yaw)?;
             let cfg = meshes::ConvertConfig {
-                up: *up,
-                yaw_deg: *yaw,
+                orient: Orient::default(),
                 category: category.clone(),
                 seed: view.seed,
                 view: view.config(),
+                voxel_check: *voxel_check,
             };
             let bar = progress_bar(0, "meshes");
-            let r = meshes::convert(input, out, &cfg, &bar);
+            let r = meshes::convert_sources(&specs, out, &cfg, &bar);
             crate::progress::finish(&bar);
             print_converted(r?, out, "meshes");
+        }
+        DataCommand::Merge {
+            datasets,
+            input,
+            category,
+            resplit,
+            out,
+        } => {
+            let all: Vec<PathBuf> = datasets.iter().chain(input).cloned().collect();
+            let cfg = merge::MergeConfig {
+                category: category.clone(),
+                resplit: *resplit,
+            };
+            let bar = progress_bar(0, "merge");
+            let r = merge::merge(&all, out, &cfg, &bar);
+            crate::progress::finish(&bar);
+            print_converted(r?, out, "instances");
         }
         DataCommand::Photos {
             input,

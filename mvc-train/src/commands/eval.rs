@@ -13,7 +13,7 @@ use crate::eval::report;
 use crate::eval::score::{self, AlignMode, EvalOptions, Metrics};
 use crate::io;
 use crate::train::config::{ObsKind, Supervision};
-use crate::train::run::{RUN_JSON, RunInfo};
+use crate::train::run::RunInfo;
 
 /// Arguments of `mvc eval`.
 #[derive(Clone, Debug, ClapArgs)]
@@ -47,8 +47,11 @@ pub fn evaluate_run(args: &Args) -> Result<Metrics> {
     let (mut predictor, data, setting, default_out): (Box<dyn Predictor>, PathBuf, _, PathBuf) =
         match (&args.run, &args.model) {
             (Some(run), _) => {
-                let info: RunInfo = io::read_json(&run.join(RUN_JSON))?;
-                let data = args.data.clone().unwrap_or_else(|| info.data.clone());
+                let info = RunInfo::read(run)?;
+                let data = match &args.data {
+                    Some(d) => d.clone(),
+                    None => info.data_dir(run)?,
+                };
                 let setting = Some((info.config.supervision, info.config.obs));
                 (
                     Box::new(CheckpointPredictor::open(run)?),

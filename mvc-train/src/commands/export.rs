@@ -155,8 +155,9 @@ pub fn export_run(run: &Path, format: Format, out: &Path) -> Result<()> {
     use crate::eval::score::{self, AlignMode, EvalOptions};
     use crate::train::config::Supervision;
     let mut predictor = crate::eval::predict::CheckpointPredictor::open(run)?;
-    let info: crate::train::run::RunInfo = io::read_json(&run.join(crate::train::run::RUN_JSON))?;
-    let (images, k) = validation_images(&info.data)?;
+    let info = crate::train::run::RunInfo::read(run)?;
+    let data = info.data_dir(run)?;
+    let (images, k) = validation_images(&data)?;
     let threshold = if format == Format::Int8 {
         let own_frame = matches!(
             info.config.supervision,
@@ -172,7 +173,7 @@ pub fn export_run(run: &Path, format: Format, out: &Path) -> Result<()> {
             score_pose: false,
             ..EvalOptions::default()
         };
-        score::evaluate(&mut predictor, &info.data, &opts)?.threshold
+        score::evaluate(&mut predictor, &data, &opts)?.threshold
     } else {
         0.5
     };

@@ -233,10 +233,7 @@ pub fn import(args: &Args) -> Result<Trainer> {
         .with_context(|| format!("{}: cannot create folder", args.out.display()))?;
     io::write_json(
         &args.out.join(RUN_JSON),
-        &RunInfo {
-            data: args.data.clone(),
-            config: trainer.config().clone(),
-        },
+        &RunInfo::new(&args.data, &args.out, trainer.config().clone())?,
     )?;
     crate::checkpoint::save(&ck, &trainer.checkpoint()?)?;
     run::export_weights(&trainer, &args.out.join(WEIGHTS))?;

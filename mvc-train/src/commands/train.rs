@@ -6,26 +6,28 @@ use anyhow::{Result, bail};
 use clap::Args as ClapArgs;
 
 use crate::train::config::{HypothesisGradient, NetSize, ObsKind, Supervision, TrainConfig};
-use crate::train::run;
+use crate::train::run::{self, RunInfo};
+use clap::Parser as _;
 
 /// Arguments of `mvc train`.
 #[derive(Clone, Debug, ClapArgs)]
 pub struct Args {
-    /// Dataset folder (made by `mvc data ...`).
-    #[arg(long)]
-    pub data: PathBuf,
+    /// Dataset folder (made by `mvc data ...`; with --resume: default the run's).
+    #[arg(long, required_unless_present = "resume")]
+    pub data: Option<PathBuf>,
     /// Observation the consistency loss checks against.
     #[arg(long, value_enum, default_value = "depth")]
     pub obs: ObsKind,
     /// Supervision setting (the paper's Table 1).
     #[arg(long, value_enum, default_value = "no-rot")]
     pub supervision: Supervision,
-    /// Iterations to train to (with --resume: the new total).
-    #[arg(long, default_value_t = 10_000)]
-    pub iters: usize,
-    /// Run folder (checkpoints, log, plot, weights).
+    /// Iterations to train to (default 10000; with --resume: the new total, default the
+    /// run's).
     #[arg(long)]
-    pub out: PathBuf,
+    pub iters: Option<usize>,
+    /// Run folder (checkpoints, log, plot, weights).
+    #[arg(long, required_unless_present = "resume")]
+    pub out: Option<PathBuf>,
     /// Network sizes.
     #[arg(long, value_enum, default_value = "paper")]
     pub config: NetSize,
@@ -35,9 +37,10 @@ pub struct Args {
     /// Instances per batch.
     #[arg(long, default_value_t = 8)]
     pub batch: usize,
-    /// Continue the run in --out from its checkpoint.
-    #[arg(long)]
-    pub resume: bool,
+    /// Continue the run RUN (or --out) from its checkpoint, with the data folder and every
+    /// setting of its `run.json`: only --iters, --data and --quiet may be given beside it.
+    #[arg(long, value_name = "RUN")]
+    pub resume: Option<Option<PathBuf>>,
     /// Seed of the initialisation and of every random choice.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -90,6 +93,16 @@ pub struct Args {
     pub lr_final: f32,
 }
 
+/// The iterations of a run when --iters is not given.
+pub const DEFAULT_ITERS: usize = 10_000;
+
+/// Only to parse the defaults of [`Args`].
+#[derive(clap::Parser)]
+struct Defaults {
+    #[command(flatten)]
+    args: Args,
+}
+
 fn parse_range(s: &str) -> Result<(f32, f32), String> {
     let (a, b) = s.split_once(',').ok_or("expected MIN,MAX")?;
     let a: f32 = a.trim().parse().map_err(|e| format!("{e}"))?;
@@ -116,7 +129,7 @@ impl Args {
             background_weight: self.background_weight,
             depth_samples: self.samples,
             seed: self.seed,
-            iters: self.iters,
+            iters: self.iters.unwrap_or(DEFAULT_ITERS),
             checkpoint_every: self.checkpoint_every,
             known_rotation: self.known_rotation,
             translation_prior_weight: self.translation_prior,
@@ -130,30 +143,94 @@ impl Args {
     }
 }
 
+/// What a `mvc train` invocation trains: the settings, the data folder, the run folder and
+/// whether it resumes. With `--resume`, the settings and the data folder come from the run's
+/// `run.json` (so it works from any folder), `--iters` may raise the total, and any other
+/// training flag given must agree with the run's.
+///
+/// # Errors
+/// A missing or unreadable `run.json`, a data folder that cannot be found, or a flag that
+/// disagrees with the run being resumed.
+pub fn plan(args: &Args) -> Result<(TrainConfig, PathBuf, PathBuf, bool)> {
+    let Some(resume) = &args.resume else {
+        let (Some(data), Some(out)) = (&args.data, &args.out) else {
+            bail!("mvc train needs --data and --out (or --resume RUN)");
+        };
+        return Ok((args.config(), data.clone(), out.clone(), false));
+    };
+    let out = match (resume, &args.out) {
+        (Some(r), Some(o)) if r != o => {
+            bail!(
+                "--resume {} and --out {} name different runs; give one",
+                r.display(),
+                o.display()
+            )
+        }
+        (Some(r), _) => r.clone(),
+        (None, Some(o)) => o.clone(),
+        (None, None) => bail!("--resume needs the run folder: --resume RUN"),
+    };
+    let info = RunInfo::read(&out)?;
+    let data = match &args.data {
+        Some(d) => d.clone(),
+        None => info.data_dir(&out)?,
+    };
+    let mut config = info.config.clone();
+    if let Some(it) = args.iters {
+        config.iters = it;
+    }
+    // Flags left at their defaults say nothing; flags given must match the run.
+    let comparable = |mut c: TrainConfig| {
+        c.iters = config.iters;
+        c.background_depth = config.background_depth;
+        c
+    };
+    let given = serde_json::to_value(comparable(args.config()))?;
+    let defaults =
+        Defaults::try_parse_from(["mvc-train", "--resume"]).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let defaults = serde_json::to_value(comparable(defaults.args.config()))?;
+    let saved = serde_json::to_value(&config)?;
+    let conflicts: Vec<String> = given
+        .as_object()
+        .into_iter()
+        .flatten()
+        .filter(|(k, v)| defaults.get(k.as_str()) != Some(v) && saved.get(k.as_str()) != Some(v))
+        .map(|(k, v)| {
+            format!(
+                "{k} {v} (the run's: {})",
+                saved.get(k.as_str()).unwrap_or(&serde_json::Value::Null)
+            )
+        })
+        .collect();
+    if !conflicts.is_empty() {
+        bail!(
+            "{}: --resume continues the run with its own settings; give only --iters (and --data, --quiet) beside it; these flags disagree with the run: {}",
+            out.join(run::RUN_JSON).display(),
+            conflicts.join(", ")
+        );
+    }
+    Ok((config, data, out, true))
+}
+
 /// Runs `mvc train`.
 pub fn run(args: &Args) -> Result<()> {
-    let outcome = run::run(
-        args.config(),
-        &args.data,
-        &args.out,
-        args.resume,
-        !args.quiet,
-    )?;
+    let (config, data, out, resume) = plan(args)?;
+    let outcome = run::run(config, &data, &out, resume, !args.quiet)?;
     let last = outcome
         .last
         .map_or(String::from("-"), |s| format!("{:.4}", s.total));
     if outcome.interrupted {
         bail!(
-            "interrupted at iteration {}; resume with --resume (checkpoint in {})",
+            "interrupted at iteration {}; resume with `mvc train --resume {}`",
             outcome.iterations,
-            args.out.display()
+            out.display()
         );
     }
     println!(
         "trained {} iterations in {:.1} s; last loss {last}; run in {}",
         outcome.iterations,
         outcome.seconds,
-        args.out.display()
+        out.display()
     );
     Ok(())
 }

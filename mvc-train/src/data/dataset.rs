@@ -1,7 +1,8 @@
 //! The dataset on disk (documented for users in `docs/DATA.md`) and in memory.
 //!
 //! ```text
-//! DIR/dataset.json                 Meta: source, category, sizes, intrinsics, generator, splits
+//! DIR/dataset.json                 Meta: source, category, sizes, intrinsics, generator, splits,
+//!                                  provenance
 //! DIR/<instance>/rgb_<k>.png       64x64 RGB, object on white
 //! DIR/<instance>/depth_<k>.png     32x32 16-bit grey, round(depth * 1000); or depth_<k>.npy f32
 //! DIR/<instance>/mask_<k>.png      32x32 8-bit grey, 255 object, 0 background
@@ -163,6 +164,25 @@ pub struct Meta {
     pub generator: Option<Generator>,
     /// The instances of each split.
     pub splits: Splits,
+    /// Where each instance came from (by instance name), for converted and merged datasets.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub provenance: BTreeMap<String, Provenance>,
+}
+
+/// Where one instance of a dataset came from.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    /// The source file (a mesh), or the dataset folder it was merged from.
+    pub source: String,
+    /// How the source was turned into the shape frame (`up=+z front=-y`, `rotate=...`).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub orientation: String,
+    /// The datasets it was merged from, oldest first (empty unless merged).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub merged_from: Vec<String>,
+    /// Its name in the dataset it was merged from, when the merge renamed it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub renamed_from: Option<String>,
 }
 
 /// One view of an instance, in memory.

@@ -28,6 +28,9 @@ pub struct LoadSummary {
     pub views: usize,
     /// Inputs skipped, with their errors.
     pub skipped: Vec<Skipped>,
+    /// Inputs kept with a doubt (a voxel check, a look of being mis-oriented), and the
+    /// collection's own warnings (with the input folder as the path).
+    pub warnings: Vec<Skipped>,
 }
 
 impl fmt::Display for LoadSummary {
@@ -41,6 +44,9 @@ impl fmt::Display for LoadSummary {
         )?;
         for s in &self.skipped {
             write!(f, "\n  skipped {}: {}", s.path.display(), s.reason)?;
+        }
+        for s in &self.warnings {
+            write!(f, "\n  warning {}: {}", s.path.display(), s.reason)?;
         }
         Ok(())
     }

@@ -138,6 +138,7 @@ impl ViewConfig {
             background_depth: DEFAULT_BACKGROUND_DEPTH,
             generator: Some(self.generator(seed)),
             splits: Splits::default(),
+            provenance: Default::default(),
         }
     }
 }

@@ -1,7 +1,8 @@
 //! A training run on disk: the loop around [`Trainer::step`] with checkpoints, resume, Ctrl-C,
 //! a CSV log, a progress bar, the curves plot and the weights exported as safetensors.
 //!
-//! The run folder holds `run.json` (settings and data folder), `checkpoint.safetensors` (the
+//! The run folder holds `run.json` (every setting, and the data folder both absolute and
+//! relative to the run, [`RunInfo`]), `checkpoint.safetensors` (the
 //! whole state, every `checkpoint_every` iterations, at the end and on Ctrl-C, written
 //! atomically), `log.csv` (one row per iteration), `curves.png` and `weights.safetensors` (both
 //! networks' tensors with PyTorch-style names, `shape.encoder.0.conv.weight`, ...).
@@ -39,13 +40,101 @@ pub const CURVES: &str = "curves.png";
 
 const HEADER: &str = "iteration,total,consistency,prior,discriminator,entropy,supervised,seconds";
 
-/// What `run.json` holds.
+/// What `run.json` holds: everything `mvc train --resume RUN` and `mvc eval --run RUN` need,
+/// so that they work from any folder without repeating a flag.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunInfo {
-    /// The dataset folder trained on.
+    /// The dataset folder trained on: absolute (in runs made before this was so, as given on
+    /// the command line).
     pub data: PathBuf,
-    /// The settings.
+    /// The dataset folder relative to the run folder, when both are on one file system tree
+    /// (so a run and its data moved together still find each other).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data_from_run: Option<PathBuf>,
+    /// Every training setting (the flags of `mvc train` but `--data`, `--out`, `--quiet`).
     pub config: TrainConfig,
+}
+
+/// `to` relative to the folder `from` (both absolute), with `..` where needed; `None` when
+/// they share no root.
+fn relative_path(from: &Path, to: &Path) -> Option<PathBuf> {
+    let (a, b): (Vec<_>, Vec<_>) = (from.components().collect(), to.components().collect());
+    let common = a.iter().zip(&b).take_while(|(x, y)| x == y).count();
+    if common == 0 {
+        return None;
+    }
+    let mut rel = PathBuf::new();
+    for _ in common..a.len() {
+        rel.push("..");
+    }
+    for c in &b[common..] {
+        rel.push(c.as_os_str());
+    }
+    Some(if rel.as_os_str().is_empty() {
+        PathBuf::from(".")
+    } else {
+        rel
+    })
+}
+
+impl RunInfo {
+    /// The record of a run in the folder `run` (which exists) trained on `data` with `config`:
+    /// the data folder made absolute, and relative to the run.
+    ///
+    /// # Errors
+    /// When either folder cannot be resolved (naming it).
+    pub fn new(data: &Path, run: &Path, config: TrainConfig) -> Result<RunInfo> {
+        let abs = |p: &Path| {
+            fs::canonicalize(p)
+                .with_context(|| format!("{}: cannot resolve this folder", p.display()))
+        };
+        let (data_abs, run_abs) = (abs(data)?, abs(run)?);
+        Ok(RunInfo {
+            data_from_run: relative_path(&run_abs, &data_abs),
+            data: data_abs,
+            config,
+        })
+    }
+
+    /// Reads `RUN/run.json`.
+    ///
+    /// # Errors
+    /// When it is missing or invalid (naming it).
+    pub fn read(run: &Path) -> Result<RunInfo> {
+        io::read_json(&run.join(RUN_JSON))
+    }
+
+    /// The dataset folder of the run in `run`: the recorded absolute path if it is there, else
+    /// the path relative to the run folder, else the recorded path as it is (a relative path
+    /// of an old `run.json` is then relative to the current folder).
+    ///
+    /// # Errors
+    /// When none of them holds a `dataset.json` (the error names each place tried).
+    pub fn data_dir(&self, run: &Path) -> Result<PathBuf> {
+        let mut tried = Vec::new();
+        let mut candidates = Vec::new();
+        if self.data.is_absolute() {
+            candidates.push(self.data.clone());
+        }
+        if let Some(rel) = &self.data_from_run {
+            candidates.push(run.join(rel));
+        }
+        if !self.data.is_absolute() {
+            candidates.push(run.join(&self.data));
+            candidates.push(self.data.clone());
+        }
+        for c in candidates {
+            if c.join("dataset.json").is_file() {
+                return Ok(c);
+            }
+            tried.push(c.display().to_string());
+        }
+        bail!(
+            "{}: the dataset it trained on is not at {}; pass --data",
+            run.join(RUN_JSON).display(),
+            tried.join(" nor at ")
+        )
+    }
 }
 
 /// How a run ended.
@@ -197,10 +286,7 @@ pub fn run(
     }
     io::write_json(
         &out.join(RUN_JSON),
-        &RunInfo {
-            data: data.to_path_buf(),
-            config: trainer.config().clone(),
-        },
+        &RunInfo::new(data, out, trainer.config().clone())?,
     )?;
     let (dataset, summary) = Dataset::load(data, Some(Split::Train))?;
     if !summary.skipped.is_empty() {

@@ -1,48 +1,55 @@
 //! Folders of meshes made into datasets (`mvc data meshes`): every `.obj`, `.off`, `.stl` and
-//! `.ply` below the input folder, including the ShapeNetCore layouts v1
-//! (`<synset>/<model>/model.obj`) and v2 (`<synset>/<model>/models/model_normalized.obj`),
-//! named `<synset>_<model>`. Each mesh is turned y-up (`--up z` for z-up sources, mapping
-//! `(x, y, z) -> (x, z, -y)`, so a z-up model whose front faces -y ends facing +z), turned
-//! about y by `--yaw`, normalised, voxelized and rendered like the benchmark.
+//! `.ply` below each input folder, including the ShapeNetCore layouts v1
+//! (`<synset>/<model>/model.obj`) and v2 (`<synset>/<model>/models/model_normalized.obj`, also
+//! with the input folder being the synset folder), named by their model id. Each mesh is turned
+//! into the shape frame (y up, front +z) by its source's [`Orient`] (ShapeNet files by default
+//! from ShapeNet's frame, y up and front -z), normalised, voxelized and rendered like the
+//! benchmark; its voxels are checked ([`crate::data::voxel_check`]) and the collection's look
+//! of being upright ([`crate::data::orient::check_upright`]), with doubts listed as warnings
+//! in the summary. The cameras of an instance are drawn from its seed and its source path
+//! (input folder name and path inside it), so two conversions with one `--seed` do not share
+//! cameras, and where each instance came from is kept in `dataset.json`'s `provenance`.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use indicatif::ProgressBar;
-use mvc_infer::geometry::{Mat3, Vec3};
+use mvc_infer::geometry::Mat3;
 use rayon::prelude::*;
 
 use super::{obj, off, ply, stl};
 use crate::data::dataset::WriteSummary;
-use crate::data::dataset::{self, Converted, LoadSummary, Skipped};
+use crate::data::dataset::{self, Converted, LoadSummary, Provenance, Skipped};
 use crate::data::mesh::Mesh;
+use crate::data::orient::{self, Axis, Orient};
 use crate::data::rng::{self, Purpose};
 use crate::data::synth::{self, ViewConfig};
-
-/// Which axis of a source points up.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
-pub enum UpAxis {
-    /// y up (OBJ and ShapeNet convention; nothing to do).
-    #[default]
-    Y,
-    /// z up (CAD, Blender and many PLY/STL files).
-    Z,
-}
+use crate::data::voxel_check::{self, VoxelCheck};
 
 /// Settings of a mesh folder conversion.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ConvertConfig {
-    /// Up axis of the sources.
-    pub up: UpAxis,
-    /// Turn about the up axis after orienting, degrees (`R_y`, +x toward -z).
-    pub yaw_deg: f32,
+    /// How the sources are turned upright (for [`convert`]; [`convert_sources`] takes one per
+    /// source).
+    pub orient: Orient,
     /// The category name for `dataset.json` (default: from ShapeNet synsets or the folder name).
     pub category: Option<String>,
     /// Seed of the cameras and the splits.
     pub seed: u64,
     /// Cameras, rendering and voxels.
     pub view: ViewConfig,
+    /// What to do with objects whose voxels fail the checks.
+    pub voxel_check: VoxelCheck,
+}
+
+/// One input folder of a conversion and how its meshes are turned upright.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SourceSpec {
+    /// The folder.
+    pub input: PathBuf,
+    /// Its orientation.
+    pub orient: Orient,
 }
 
 /// A mesh file found in a folder, and the instance name it gets.
@@ -54,6 +61,23 @@ pub struct MeshSource {
     pub path: PathBuf,
     /// The ShapeNet synset, when the file sits in a ShapeNet layout.
     pub synset: Option<String>,
+    /// Whether the file sits in a ShapeNet layout (then it is in ShapeNet's frame).
+    pub shapenet: bool,
+    /// The input folder's name and the file's path inside it (`chair/a/b.obj`): the key of
+    /// its cameras.
+    pub key: String,
+}
+
+/// Whether `s` looks like a ShapeNet synset id (8 digits).
+fn is_synset(s: &str) -> bool {
+    s.len() == 8 && s.bytes().all(|b| b.is_ascii_digit())
+}
+
+/// 64-bit FNV-1a of `s`: a stable key (unlike std's hasher, the same in every build).
+fn fnv1a(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
 }
 
 const EXTENSIONS: [&str; 4] = ["obj", "off", "stl", "ply"];
@@ -109,14 +133,24 @@ pub fn discover(dir: &Path) -> Result<Vec<MeshSource>> {
             dir.display()
         );
     }
+    let dir_name = dir
+        .canonicalize()
+        .ok()
+        .and_then(|d| d.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .or_else(|| dir.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .unwrap_or_default();
     let mut out: Vec<MeshSource> = files
         .into_iter()
         .map(|path| {
             let rel = path.strip_prefix(dir).unwrap_or(&path).to_path_buf();
-            let parts: Vec<String> = rel
-                .components()
-                .map(|c| c.as_os_str().to_string_lossy().into_owned())
+            // The input folder's own name first: `--in ShapeNetCore.v2/03001627` is a synset.
+            let parts: Vec<String> = std::iter::once(dir_name.clone())
+                .chain(
+                    rel.components()
+                        .map(|c| c.as_os_str().to_string_lossy().into_owned()),
+                )
                 .collect();
+            let key = parts.join("/");
             let file = parts.last().cloned().unwrap_or_default();
             let n = parts.len();
             let shapenet = match file.as_str() {
@@ -127,33 +161,52 @@ pub fn discover(dir: &Path) -> Result<Vec<MeshSource>> {
                 _ => None,
             };
             match shapenet {
-                Some((synset, model)) => MeshSource {
-                    name: sanitize(&format!("{synset}_{model}")),
+                Some((synset, model)) if is_synset(&synset) => MeshSource {
+                    name: sanitize(&model),
                     path,
                     synset: Some(synset),
+                    shapenet: true,
+                    key,
                 },
-                None => {
+                _ => {
                     let stem = rel.with_extension("");
                     let name = sanitize(&stem.to_string_lossy());
                     MeshSource {
                         name,
                         path,
                         synset: None,
+                        shapenet: false,
+                        key,
                     }
                 }
             }
         })
         .collect();
-    // Same stem in two formats: keep both under distinct names.
-    let mut seen = std::collections::HashMap::new();
-    for s in &mut out {
-        let count = seen.entry(s.name.clone()).or_insert(0usize);
-        *count += 1;
-        if *count > 1 {
-            s.name = format!("{}_{}", s.name, extension(&s.path).unwrap_or_default());
+    // Same stem in two formats, or one model id in two synsets: keep both under distinct
+    // names.
+    dedupe(&mut out, |s| match &s.synset {
+        Some(synset) => format!("{synset}_{}", s.name),
+        None => format!("{}_{}", s.name, extension(&s.path).unwrap_or_default()),
+    });
+    Ok(out)
+}
+
+/// Renames the second and later sources of a name by `rename` (then by a counter).
+fn dedupe(sources: &mut [MeshSource], rename: impl Fn(&MeshSource) -> String) {
+    let mut seen = std::collections::HashSet::new();
+    for s in sources.iter_mut() {
+        if !seen.insert(s.name.clone()) {
+            let base = rename(s);
+            let mut name = base.clone();
+            let mut k = 2;
+            while seen.contains(&name) {
+                name = format!("{base}_{k}");
+                k += 1;
+            }
+            s.name = name.clone();
+            seen.insert(name);
         }
     }
-    Ok(out)
 }
 
 /// Reads a mesh file by its extension.
@@ -173,23 +226,20 @@ pub fn read_mesh(path: &Path) -> Result<Mesh> {
     }
 }
 
-/// Turns a mesh y-up (from `up`) and by `yaw_deg` about y, then normalises it.
+/// Turns a mesh into the shape frame by `rotation` (from [`Orient::matrix`]), then normalises
+/// it.
 ///
 /// # Errors
 /// When the mesh is degenerate.
-pub fn orient_and_normalize(mesh: &mut Mesh, up: UpAxis, yaw_deg: f32) -> Result<()> {
-    if up == UpAxis::Z {
-        mesh.map_positions(|p| Vec3::new(p.x, p.z, -p.y));
-    }
-    if yaw_deg != 0.0 {
-        let (s, c) = yaw_deg.to_radians().sin_cos();
-        mesh.rotate(&Mat3([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]));
+pub fn orient_and_normalize(mesh: &mut Mesh, rotation: &Mat3) -> Result<()> {
+    if *rotation != Mat3::IDENTITY {
+        mesh.rotate(rotation);
     }
     mesh.normalize()
 }
 
 /// The category name of a ShapeNet synset of the paper's three categories.
-fn synset_category(s: &str) -> Option<&'static str> {
+pub fn synset_category(s: &str) -> Option<&'static str> {
     match s {
         "03001627" => Some("chair"),
         "02958343" => Some("car"),
@@ -198,65 +248,216 @@ fn synset_category(s: &str) -> Option<&'static str> {
     }
 }
 
-/// Converts the meshes below `input` into a dataset in `out`, in parallel, ticking `progress`
-/// once per mesh. Bad meshes are skipped and listed in the returned summary.
+/// Converts the meshes below `input` into a dataset in `out`, turned by `cfg.orient`
+/// ([`convert_sources`] with one source).
 ///
 /// # Errors
-/// Bad settings, an input folder without meshes, no mesh converted, or an output file that
-/// cannot be written.
+/// As [`convert_sources`].
 pub fn convert(
     input: &Path,
     out: &Path,
     cfg: &ConvertConfig,
     progress: &ProgressBar,
 ) -> Result<(WriteSummary, LoadSummary)> {
+    let spec = SourceSpec {
+        input: input.to_path_buf(),
+        orient: cfg.orient.clone(),
+    };
+    convert_sources(&[spec], out, cfg, progress)
+}
+
+/// What converting one mesh gave: its instance (name, split, views) or why it was skipped,
+/// the doubts about its orientation, and the other warnings about it.
+type MeshResult = (Converted, Vec<String>, Vec<String>);
+
+/// The dataset category of the sources: `category` if given, else the paper's name of their
+/// common ShapeNet synset (or the synset id), else the first input folder's name.
+fn category_of(category: Option<&str>, sources: &[MeshSource], first: &Path) -> String {
+    if let Some(c) = category {
+        return c.to_string();
+    }
+    let synsets: Vec<&str> = sources.iter().filter_map(|s| s.synset.as_deref()).collect();
+    match synsets.first() {
+        Some(s0) if synsets.len() == sources.len() && synsets.iter().all(|s| s == s0) => {
+            synset_category(s0).map_or_else(|| s0.to_string(), str::to_string)
+        }
+        _ => first
+            .canonicalize()
+            .ok()
+            .and_then(|d| d.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .unwrap_or_else(|| "meshes".to_string()),
+    }
+}
+
+/// Converts the meshes below every input folder of `sources` (each turned upright by its own
+/// [`Orient`]) into one dataset in `out`, in parallel, ticking `progress` once per mesh. Each
+/// instance gets its own cameras (see the module doc) and a split drawn over all of them;
+/// instances whose names collide across sources are prefixed with their folder's name. Bad
+/// meshes, and with [`VoxelCheck::Skip`] bad voxels, are skipped and listed in the summary;
+/// voxel and orientation doubts are listed as its warnings.
+///
+/// # Errors
+/// Bad settings (naming the source), an input folder without meshes, no mesh converted, or
+/// an output file that cannot be written.
+pub fn convert_sources(
+    specs: &[SourceSpec],
+    out: &Path,
+    cfg: &ConvertConfig,
+    progress: &ProgressBar,
+) -> Result<(WriteSummary, LoadSummary)> {
     let start = Instant::now();
     cfg.view.validate()?;
-    let sources = discover(input)?;
+    if specs.is_empty() {
+        bail!("mvc data meshes: give at least one --in folder");
+    }
+    let mut sources: Vec<(MeshSource, Mat3, String)> = Vec::new();
+    for spec in specs {
+        let found = discover(&spec.input)?;
+        for src in found {
+            let frame = if src.shapenet && spec.orient.is_default() {
+                orient::SHAPENET
+            } else {
+                (Axis::Y, Axis::Z)
+            };
+            let m = spec
+                .orient
+                .matrix(frame)
+                .with_context(|| format!("--in {}", spec.input.display()))?;
+            let d = spec.orient.describe(frame);
+            sources.push((src, m, d));
+        }
+    }
+    let folder = |s: &MeshSource| s.key.split('/').next().unwrap_or_default().to_string();
+    {
+        let mut only: Vec<MeshSource> = sources.iter().map(|s| s.0.clone()).collect();
+        dedupe(&mut only, |s| {
+            sanitize(&format!("{}_{}", folder(s), s.name))
+        });
+        for (s, renamed) in sources.iter_mut().zip(only) {
+            s.0.name = renamed.name;
+        }
+    }
+    let plain: Vec<MeshSource> = sources.iter().map(|s| s.0.clone()).collect();
+    let category = category_of(cfg.category.as_deref(), &plain, &specs[0].input);
     let splits = dataset::assign_splits(sources.len(), cfg.seed);
     progress.set_length(sources.len() as u64);
-    let results: Vec<Converted> = sources
+    let g = cfg.view.grid_size;
+    let results: Vec<MeshResult> = sources
         .par_iter()
         .enumerate()
-        .map(|(i, src)| {
+        .map(|(i, (src, rotation, _))| {
+            let (mut doubts, mut notes) = (Vec::new(), Vec::new());
             let r = (|| -> Result<()> {
                 let mut mesh = read_mesh(&src.path)?;
-                orient_and_normalize(&mut mesh, cfg.up, cfg.yaw_deg)
+                orient_and_normalize(&mut mesh, rotation)
                     .with_context(|| format!("{}", src.path.display()))?;
-                let mut rng = rng::stream(cfg.seed, Purpose::Views, i as u64);
-                let inst =
+                let mut rng = rng::stream(cfg.seed, Purpose::Views, fnv1a(&src.key));
+                let mut inst =
                     synth::render_instance(src.name.clone(), splits[i], &mesh, &mut rng, &cfg.view);
-                dataset::write_instance(out, &inst, cfg.view.depth_format, cfg.view.grid_size)
+                let voxels = inst.voxels.clone().unwrap_or_default();
+                if let Some(shape) = orient::shape_of(&voxels, g) {
+                    doubts.extend(orient::check_upright(&category, &shape));
+                }
+                if cfg.voxel_check != VoxelCheck::Off {
+                    let mut q = voxel_check::assess(&voxels, g, &inst);
+                    if cfg.voxel_check == VoxelCheck::Fill
+                        && q.cavity_fraction > voxel_check::HOLLOW_LIMIT
+                    {
+                        let filled = voxel_check::fill_enclosed(&voxels, g);
+                        notes.push(format!(
+                            "hollow voxels filled ({:.0}% of the enclosed volume was empty)",
+                            100.0 * q.cavity_fraction
+                        ));
+                        q = voxel_check::assess(&filled, g, &inst);
+                        inst.voxels = Some(filled);
+                    }
+                    let problems = q.problems();
+                    if cfg.voxel_check == VoxelCheck::Skip && !problems.is_empty() {
+                        bail!("{} (--voxel-check skip)", problems.join("; "));
+                    }
+                    notes.extend(problems);
+                }
+                dataset::write_instance(out, &inst, cfg.view.depth_format, g)
             })();
             progress.inc(1);
-            match r {
+            let converted = match r {
                 Ok(()) => Ok((src.name.clone(), splits[i], cfg.view.views)),
                 Err(e) => Err(Skipped {
                     path: src.path.clone(),
                     reason: format!("{e:#}"),
                 }),
-            }
+            };
+            (converted, doubts, notes)
         })
         .collect();
-    let (names, summary) = dataset::gather(results, input, "meshes")?;
-    let category = cfg.category.clone().unwrap_or_else(|| {
-        let synsets: Vec<&str> = sources.iter().filter_map(|s| s.synset.as_deref()).collect();
-        match synsets.first() {
-            Some(first) if synsets.len() == sources.len() && synsets.iter().all(|s| s == first) => {
-                synset_category(first).map_or_else(|| first.to_string(), str::to_string)
+    let mut warnings = Vec::new();
+    let mut doubtful = 0usize;
+    let mut first_doubt = None;
+    let mut converted = Vec::with_capacity(results.len());
+    for ((c, doubts, notes), (src, _, _)) in results.into_iter().zip(&sources) {
+        if c.is_ok() {
+            if let Some(d) = doubts.first() {
+                doubtful += 1;
+                first_doubt.get_or_insert_with(|| format!("{}: {d}", src.name));
             }
-            _ => input.file_name().map_or_else(
-                || "meshes".to_string(),
-                |n| n.to_string_lossy().into_owned(),
-            ),
+            warnings.extend(doubts.into_iter().chain(notes).map(|reason| Skipped {
+                path: src.path.clone(),
+                reason,
+            }));
         }
-    });
+        converted.push(c);
+    }
+    let inputs: Vec<String> = specs
+        .iter()
+        .map(|s| s.input.display().to_string())
+        .collect();
+    let (names, mut summary) = dataset::gather(converted, &specs[0].input, "meshes")?;
+    if doubtful > 0 && 2 * doubtful >= names.len() {
+        warnings.insert(
+            0,
+            Skipped {
+                path: specs[0].input.clone(),
+                reason: format!(
+                    "{doubtful} of {} {category} meshes look mis-oriented (e.g. {}); check --up, --front or --rotate (docs/DATA.md lists what each common source needs)",
+                    names.len(),
+                    first_doubt.unwrap_or_default()
+                ),
+            },
+        );
+    }
+    summary.warnings = warnings;
     let mut meta = cfg.view.meta("meshes", &category, cfg.seed);
-    if let Some(g) = &mut meta.generator {
-        g.extra.insert("input".into(), input.display().to_string());
-        g.extra
-            .insert("up".into(), format!("{:?}", cfg.up).to_lowercase());
-        g.extra.insert("yaw_deg".into(), cfg.yaw_deg.to_string());
+    if let Some(gn) = &mut meta.generator {
+        gn.extra.insert("input".into(), inputs.join(", "));
+        let orientations: Vec<String> = specs
+            .iter()
+            .map(|s| {
+                format!(
+                    "{}: {}",
+                    s.input.display(),
+                    s.orient.describe((Axis::Y, Axis::Z))
+                )
+            })
+            .collect();
+        gn.extra
+            .insert("orientation".into(), orientations.join("; "));
+        gn.extra.insert(
+            "voxel_check".into(),
+            format!("{:?}", cfg.voxel_check).to_lowercase(),
+        );
+    }
+    let kept: std::collections::HashSet<&str> = names.iter().map(|n| n.0.as_str()).collect();
+    for (src, _, orientation) in &sources {
+        if kept.contains(src.name.as_str()) {
+            meta.provenance.insert(
+                src.name.clone(),
+                Provenance {
+                    source: src.path.display().to_string(),
+                    orientation: orientation.clone(),
+                    ..Provenance::default()
+                },
+            );
+        }
     }
     let w = dataset::finish(out, meta, &names, summary.views, start)?;
     Ok((w, summary))
