@@ -1,12 +1,15 @@
 //! Checks of a converted object's ground-truth voxels against the object itself: a *hollow*
-//! voxelization (a polygon soup, or faces wound inconsistently, defeat the inside test of
-//! [`super::voxelize`], leaving only the surface layer) encloses empty cells that no path of
-//! empty cells joins to the grid's border; voxels *far from the silhouettes* (parts lost or
+//! voxelization (a polygon soup, double-sided faces or faces wound inconsistently defeat the
+//! inside test of [`super::voxelize`], leaving only the surface layer) encloses empty cells
+//! that no path of empty cells joins to the grid's border, in the mesh's surface voxelized
+//! conservatively (so that no gap lets the outside in, [`enclosed_by_surface`]); voxels *far from the silhouettes* (parts lost or
 //! invented) render, from the instance's own cameras, to masks unlike the mesh's.
 
 use mvc_infer::grid::Grid;
 
 use super::dataset::Instance;
+use super::mesh::Mesh;
+use super::voxelize::voxelize_with;
 use crate::render_voxels;
 
 /// What to do with an object whose voxels fail a check (`mvc data meshes --voxel-check`).
@@ -112,20 +115,32 @@ pub fn enclosed(voxels: &[f32], g: usize) -> Vec<bool> {
         .collect()
 }
 
-/// The grid with its enclosed empty cells filled.
-pub fn fill_enclosed(voxels: &[f32], g: usize) -> Vec<f32> {
+/// The cells of `mesh` (normalised) that its surface encloses: empty cells of its surface
+/// voxelized conservatively (every cell whose whole cube meets a triangle, which no 6-connected
+/// path of empty cells can cross) that no such path joins to the border.
+pub fn enclosed_by_surface(mesh: &Mesh, g: usize) -> Vec<bool> {
+    enclosed(&voxelize_with(mesh, g, 0.5), g)
+}
+
+/// `voxels` with the cells `mesh`'s surface encloses filled ([`enclosed_by_surface`]).
+pub fn fill_enclosed(mesh: &Mesh, voxels: &[f32], g: usize) -> Vec<f32> {
     voxels
         .iter()
-        .zip(enclosed(voxels, g))
+        .zip(enclosed_by_surface(mesh, g))
         .map(|(&v, e)| if e { 1.0 } else { v })
         .collect()
 }
 
-/// The measures of `voxels` (`[z][y][x]`, side `g`) against the views of `inst` (their masks
-/// and true poses; views without a pose are left out).
-pub fn assess(voxels: &[f32], g: usize, inst: &Instance) -> Quality {
-    let cavities = enclosed(voxels, g).iter().filter(|&&e| e).count();
+/// The measures of `voxels` (`[z][y][x]`, side `g`) of `mesh` against the mesh's surface and
+/// the views of `inst` (their masks and true poses; views without a pose are left out).
+pub fn assess(mesh: &Mesh, voxels: &[f32], g: usize, inst: &Instance) -> Quality {
+    let inside = enclosed_by_surface(mesh, g);
     let occupied = voxels.iter().filter(|&&v| v >= 0.5).count();
+    let cavities = voxels
+        .iter()
+        .zip(&inside)
+        .filter(|(v, e)| **e && **v < 0.5)
+        .count();
     let cavity_fraction = cavities as f32 / (cavities + occupied).max(1) as f32;
     let (mut sum, mut n) = (0.0f32, 0usize);
     if let Ok(grid) = Grid::new(voxels, g) {
@@ -178,7 +193,11 @@ mod tests {
         let s = shell(g, 2, 9);
         let inside = enclosed(&s, g).iter().filter(|&&e| e).count();
         assert_eq!(inside, 6 * 6 * 6);
-        let solid = fill_enclosed(&s, g);
+        let solid: Vec<f32> = s
+            .iter()
+            .zip(enclosed(&s, g))
+            .map(|(&v, e)| if e { 1.0 } else { v })
+            .collect();
         assert_eq!(solid.iter().filter(|&&v| v == 1.0).count(), 8 * 8 * 8);
         assert_eq!(enclosed(&solid, g).iter().filter(|&&e| e).count(), 0);
         // A hole in the shell lets the outside in: nothing is enclosed.

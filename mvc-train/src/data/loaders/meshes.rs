@@ -359,16 +359,16 @@ pub fn convert_sources(
                     doubts.extend(orient::check_upright(&category, &shape));
                 }
                 if cfg.voxel_check != VoxelCheck::Off {
-                    let mut q = voxel_check::assess(&voxels, g, &inst);
+                    let mut q = voxel_check::assess(&mesh, &voxels, g, &inst);
                     if cfg.voxel_check == VoxelCheck::Fill
                         && q.cavity_fraction > voxel_check::HOLLOW_LIMIT
                     {
-                        let filled = voxel_check::fill_enclosed(&voxels, g);
+                        let filled = voxel_check::fill_enclosed(&mesh, &voxels, g);
                         notes.push(format!(
                             "hollow voxels filled ({:.0}% of the enclosed volume was empty)",
                             100.0 * q.cavity_fraction
                         ));
-                        q = voxel_check::assess(&filled, g, &inst);
+                        q = voxel_check::assess(&mesh, &filled, g, &inst);
                         inst.voxels = Some(filled);
                     }
                     let problems = q.problems();
