@@ -247,7 +247,7 @@ fn upright_objects_pass_the_orientation_check_and_flipped_ones_fail() {
         let s = orient::shape_of(&v, g).unwrap();
         let d = orient::check_upright(category, &s);
         // Upside down (a half turn about z): the source's up is -y.
-        let sf = orient::shape_of(&flipped(&m, Axis::Y.neg(), Axis::Z), g).unwrap();
+        let sf = orient::shape_of(&flipped(&m, Axis::Y.flip(), Axis::Z), g).unwrap();
         let df = orient::check_upright(category, &sf);
         // On its side: the source's up is +x.
         let ss = orient::shape_of(&flipped(&m, Axis::X, Axis::Z), g).unwrap();
@@ -348,7 +348,7 @@ fn meshes_in_every_orientation_convert_upright() {
     // Without the flags the (procedural, clearly standing) chair is judged mis-oriented.
     let boxy = synth::mesh(Category::Chair, 9, 0).unwrap();
     let mut a = vec!["data".to_string(), "meshes".to_string()];
-    for (k, up) in [Axis::Y.neg(), Axis::X, Axis::Z.neg(), Axis::X.neg()]
+    for (k, up) in [Axis::Y.flip(), Axis::X, Axis::Z.flip(), Axis::X.flip()]
         .iter()
         .enumerate()
     {

@@ -115,17 +115,17 @@ pub fn merge(
     for (dir, m) in inputs.iter().zip(&metas).skip(1) {
         check_compatible((&inputs[0], &metas[0]), (dir, m))?;
     }
-    if cfg.resplit.is_some() {
-        if let Some((dir, _)) = inputs.iter().zip(&metas).find(|(_, m)| {
+    if cfg.resplit.is_some()
+        && let Some((dir, _)) = inputs.iter().zip(&metas).find(|(_, m)| {
             m.generator
                 .as_ref()
                 .is_some_and(|g| g.translation_range > 0.0)
-        }) {
-            bail!(
-                "{}: --resplit cannot be used: this dataset translates its training views only (validation and test views are centred), so its instances must keep their splits",
-                dir.join("dataset.json").display()
-            );
-        }
+        })
+    {
+        bail!(
+            "{}: --resplit cannot be used: this dataset translates its training views only (validation and test views are centred), so its instances must keep their splits",
+            dir.join("dataset.json").display()
+        );
     }
 
     // Every instance: (input index, old name, split, new name).

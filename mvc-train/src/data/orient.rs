@@ -46,7 +46,7 @@ impl Axis {
     };
 
     /// The opposite direction.
-    pub fn neg(self) -> Axis {
+    pub fn flip(self) -> Axis {
         Axis {
             positive: !self.positive,
             ..self
@@ -67,11 +67,11 @@ impl Axis {
     pub fn all() -> [Axis; 6] {
         [
             Axis::X,
-            Axis::X.neg(),
+            Axis::X.flip(),
             Axis::Y,
-            Axis::Y.neg(),
+            Axis::Y.flip(),
             Axis::Z,
-            Axis::Z.neg(),
+            Axis::Z.flip(),
         ]
     }
 }
@@ -110,10 +110,10 @@ impl FromStr for Axis {
 pub fn axis_rotation(axis: usize, deg: f32) -> Mat3 {
     // Exact for multiples of 90 degrees, so that turned grids stay on the grid.
     let (s, c) = match deg.rem_euclid(360.0) {
-        d if d == 0.0 => (0.0, 1.0),
-        d if d == 90.0 => (1.0, 0.0),
-        d if d == 180.0 => (0.0, -1.0),
-        d if d == 270.0 => (-1.0, 0.0),
+        0.0 => (0.0, 1.0),
+        90.0 => (1.0, 0.0),
+        180.0 => (0.0, -1.0),
+        270.0 => (-1.0, 0.0),
         d => d.to_radians().sin_cos(),
     };
     match axis {
@@ -164,7 +164,7 @@ pub fn parse_rotation(s: &str) -> Result<Mat3, String> {
 /// smallest turn putting `up` on `+y` brings to `+z`.
 pub fn default_front(up: Axis) -> Axis {
     match (up.index, up.positive) {
-        (2, true) => Axis::Y.neg(),
+        (2, true) => Axis::Y.flip(),
         (2, false) => Axis::Y,
         _ => Axis::Z,
     }
@@ -388,8 +388,8 @@ mod tests {
     fn axes_parse_and_print() {
         assert_eq!("+x".parse::<Axis>().unwrap(), Axis::X);
         assert_eq!("y".parse::<Axis>().unwrap(), Axis::Y);
-        assert_eq!("-Z".parse::<Axis>().unwrap(), Axis::Z.neg());
-        assert_eq!(Axis::Z.neg().to_string(), "-z");
+        assert_eq!("-Z".parse::<Axis>().unwrap(), Axis::Z.flip());
+        assert_eq!(Axis::Z.flip().to_string(), "-z");
         let e = "w".parse::<Axis>().unwrap_err();
         assert!(e.contains("`w`") && e.contains("+x"), "{e}");
     }
@@ -416,7 +416,7 @@ mod tests {
             }
         }
         assert_eq!(n, 24);
-        let e = frame_matrix(Axis::Y, Axis::Y.neg())
+        let e = frame_matrix(Axis::Y, Axis::Y.flip())
             .unwrap_err()
             .to_string();
         assert!(e.contains("--up +y") && e.contains("--front -y"), "{e}");
