@@ -518,3 +518,24 @@ pub fn plot_log(log: &Path, png: &Path) -> Result<()> {
         (900, 250 * panels.len() as u32 + 50),
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn relative_paths_climb_to_the_common_folder() {
+        let rel = |a: &str, b: &str| relative_path(Path::new(a), Path::new(b));
+        assert_eq!(
+            rel("/w/p/runs/r", "/w/p/data"),
+            Some(PathBuf::from("../../data"))
+        );
+        assert_eq!(
+            rel("/w/p", "/w/p/data/car"),
+            Some(PathBuf::from("data/car"))
+        );
+        assert_eq!(rel("/w/p", "/w/p"), Some(PathBuf::from(".")));
+        assert_eq!(rel("/a/b", "/c"), Some(PathBuf::from("../../c")));
+        assert_eq!(rel("a", "b"), None);
+    }
+}
