@@ -7,7 +7,7 @@ use anyhow::{Result, bail, ensure};
 use mvc_infer::arch::{Layer, NetConfig, Op, PoseHead};
 use mvc_infer::pose_head;
 
-use super::stack::Stack;
+use super::stack::{LayerTime, Stack};
 use super::table::{LayerSlots, Table};
 use super::weights::{LayerParams, Weights};
 use super::{check_images, layer_names};
@@ -288,6 +288,11 @@ impl PoseNet {
     /// The flat buffers, writable.
     pub fn weights_mut(&mut self) -> &mut Weights {
         &mut self.weights
+    }
+
+    /// Wall-clock time of every encoder layer of [`NetConfig::pose_layers`] (the heads are not timed) in the last forward and backward, in arch order.
+    pub fn layer_times(&self) -> Vec<LayerTime> {
+        self.stack.layer_times()
     }
 
     /// Every encoder layer of [`NetConfig::pose_layers`] with its tensors, in that order.

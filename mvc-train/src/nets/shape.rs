@@ -4,7 +4,7 @@
 use anyhow::{Result, ensure};
 use mvc_infer::arch::{Layer, NetConfig};
 
-use super::stack::Stack;
+use super::stack::{LayerTime, Stack};
 use super::table::Table;
 use super::weights::{LayerParams, Weights};
 use super::{check_images, layer_names};
@@ -101,6 +101,11 @@ impl ShapeNet {
     /// The flat buffers, writable.
     pub fn weights_mut(&mut self) -> &mut Weights {
         &mut self.weights
+    }
+
+    /// Wall-clock time of every layer of [`NetConfig::shape_layers`] in the last forward and backward, in arch order.
+    pub fn layer_times(&self) -> Vec<LayerTime> {
+        self.stack.layer_times()
     }
 
     /// Every layer of [`NetConfig::shape_layers`] with its tensors, in that order.

@@ -15,6 +15,7 @@
 //! whatever the size of the rayon pool (with one thread the shards run one after the other).
 
 use core::ops::Range;
+use std::time::Instant;
 
 use mvc_infer::arch::{Activation, Layer, Op};
 use rayon::prelude::*;
@@ -53,6 +54,18 @@ fn two_mut(buf: &mut [f32], a: Range<usize>, b: Range<usize>) -> (&mut [f32], &m
     (&mut lo[a], &mut hi[..b.len()])
 }
 
+/// Wall-clock seconds one layer took in the last forward and the last backward (BatchNorm
+/// and activation included), for profiling (`examples/layer_profile.rs`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LayerTime {
+    /// The layer (its operation and sizes).
+    pub layer: Option<Layer>,
+    /// Seconds of the last forward.
+    pub forward: f64,
+    /// Seconds of the last backward (0 before any).
+    pub backward: f64,
+}
+
 /// One layer and what its forward saved.
 #[derive(Clone, Debug)]
 struct Stage {
@@ -63,6 +76,8 @@ struct Stage {
     pre: Vec<f32>,
     /// `(batch, output_len)`: after BatchNorm and activation (empty when neither).
     post: Vec<f32>,
+    /// The last forward's and backward's wall-clock time.
+    time: LayerTime,
 }
 
 impl Stage {
@@ -112,6 +127,10 @@ impl Stack {
                 saved: BnSaved::default(),
                 pre: Vec::new(),
                 post: Vec::new(),
+                time: LayerTime {
+                    layer: Some(*l),
+                    ..LayerTime::default()
+                },
             })
             .collect();
         Stack {
@@ -129,6 +148,11 @@ impl Stack {
     /// The slots of layer `i` (in arch order).
     pub fn slots(&self, i: usize) -> &LayerSlots {
         &self.stages[i].slots
+    }
+
+    /// Each layer's time in the last forward and backward, in arch order.
+    pub fn layer_times(&self) -> Vec<LayerTime> {
+        self.stages.iter().map(|s| s.time).collect()
     }
 
     /// The last forward's batch and mode.
@@ -158,6 +182,7 @@ impl Stack {
         for i in 0..self.stages.len() {
             let (done, rest) = self.stages.split_at_mut(i);
             let x: &[f32] = done.last().map_or(&self.input, |s| s.output());
+            let start = Instant::now();
             stage_forward(
                 &mut rest[0],
                 x,
@@ -167,6 +192,7 @@ impl Stack {
                 stats,
                 &mut self.scratch,
             );
+            rest[0].time.forward = start.elapsed().as_secs_f64();
         }
         self.stages.last().map_or(&self.input, |s| s.output())
     }
@@ -200,6 +226,7 @@ impl Stack {
                 batch * stage.layer.input_len(),
             );
             let d_in = (i > 0).then(|| &mut self.d_b[..n_in]);
+            let start = Instant::now();
             stage_backward(
                 stage,
                 &mut self.d_a[..n_out],
@@ -211,6 +238,7 @@ impl Stack {
                 &mut self.shard_grads,
                 &mut self.scratch,
             );
+            self.stages[i].time.backward = start.elapsed().as_secs_f64();
             core::mem::swap(&mut self.d_a, &mut self.d_b);
         }
         // Shard reduction, in shard order.
