@@ -5,12 +5,15 @@
 //! ```sh
 //! cargo run --release -p mvc-train --example layer_profile [-- STEPS]
 //! ```
-//! Each figure is the **minimum** over `STEPS` (default 20) steps, which filters out other
-//! processes' load on a shared machine. FLOP: forward `2 MACs` per image, backward `4 MACs`
-//! (`2 MACs` for the first layer, whose input gradient is not computed). The ceiling is the
-//! rate of one `Par::Seq` faer product of the layer's forward shape `(M, K, N)` with half the
-//! batch in `N` (one shard per core), times 2 cores: what the layer's forward would reach if it
-//! were that one product per core and nothing else.
+//! Each figure is the **minimum** over `STEPS` (default 20) steps, wall-clock and, in
+//! parentheses, CPU time of the process (all threads: on a machine shared with other work the
+//! wall-clock of a layer includes the time its threads wait for a core, its CPU time much
+//! less so; with `RAYON_NUM_THREADS=1` the CPU time is the layer's work on one core). The
+//! GFLOP/s are per CPU second. FLOP: forward `2 MACs` per image, backward `4 MACs` (`2 MACs`
+//! for the first layer, whose input gradient is not computed). The ceiling is the rate, per
+//! core and in CPU time, of one `Par::Seq` faer product of the layer's forward shape
+//! `(M, K, N)` with half the batch in `N` (one shard per core): what the layer's forward would
+//! reach if it were that one product per core and nothing else.
 
 use std::time::Instant;
 
@@ -18,7 +21,7 @@ use anyhow::Result;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 use mvc_infer::arch::{Layer, NetConfig, Op};
-use mvc_train::nets::{LayerTime, PoseGrad, PoseNet, ShapeNet};
+use mvc_train::nets::{LayerTime, PoseGrad, PoseNet, ShapeNet, process_cpu_seconds as cpu_seconds};
 use mvc_train::nn::Mode;
 
 const SHAPE_BATCH: usize = 8;
@@ -44,22 +47,23 @@ fn forward_shape(layer: &Layer, images: usize) -> Option<(usize, usize, usize)> 
     }
 }
 
-/// GFLOP/s of one sequential faer product of `(m, k, n)`, the best of a few repetitions.
+/// GFLOP/s of one sequential faer product of `(m, k, n)` in CPU time (robust to other load),
+/// the best of a few repetitions.
 fn gemm_rate((m, k, n): (usize, usize, usize)) -> f64 {
     let a = values(m * k, 5, 1.0, -0.5);
     let b = values(k * n, 6, 1.0, -0.5);
     let mut d = vec![0.0f32; m * n];
-    let reps = (2e8 / (2.0 * (m * k * n) as f64)).clamp(3.0, 200.0) as usize;
+    let reps = (1e9 / (2.0 * (m * k * n) as f64)).clamp(3.0, 200.0) as usize;
     let mut best = f64::INFINITY;
     for _ in 0..5 {
-        let start = Instant::now();
+        let start = cpu_seconds();
         for _ in 0..reps {
             let dst = MatMut::from_column_major_slice_mut(&mut d, n, m).transpose_mut();
             let lhs = MatRef::from_row_major_slice(&a, m, k);
             let rhs = MatRef::from_row_major_slice(&b, k, n);
             matmul(dst, Accum::Replace, lhs, rhs, 1.0, Par::Seq);
         }
-        best = best.min(start.elapsed().as_secs_f64() / reps as f64);
+        best = best.min((cpu_seconds() - start) / reps as f64);
     }
     2.0 * (m * k * n) as f64 / best / 1e9
 }
@@ -85,16 +89,18 @@ fn keep_min(best: &mut Vec<LayerTime>, now: Vec<LayerTime>) {
     for (b, n) in best.iter_mut().zip(now) {
         b.forward = b.forward.min(n.forward);
         b.backward = b.backward.min(n.backward);
+        b.forward_cpu = b.forward_cpu.min(n.forward_cpu);
+        b.backward_cpu = b.backward_cpu.min(n.backward_cpu);
     }
 }
 
 fn table(name: &str, times: &[LayerTime], batch: usize) {
     println!("\n{name}, batch {batch}");
     println!(
-        "| layer | forward ms | GFLOP/s | backward ms | GFLOP/s | GEMM ceiling GFLOP/s (M x K x N per core) |"
+        "| layer | forward ms (CPU ms) | GFLOP/s per CPU s | backward ms (CPU ms) | GFLOP/s per CPU s | GEMM ceiling GFLOP/s per core (M x K x N) |"
     );
     println!("|---|---:|---:|---:|---:|---|");
-    let (mut tf, mut tb, mut flop) = (0.0, 0.0, 0.0);
+    let (mut tf, mut tb, mut cf, mut cb, mut flop) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for (i, t) in times.iter().enumerate() {
         let Some(layer) = t.layer else { continue };
         let macs = (layer.macs() * batch) as f64;
@@ -107,31 +113,46 @@ fn table(name: &str, times: &[LayerTime], batch: usize) {
             }
         };
         let ceiling = forward_shape(&layer, batch / 2).map_or("-".to_string(), |s| {
-            format!("{:.0} ({} x {} x {})", 2.0 * gemm_rate(s), s.0, s.1, s.2)
+            format!("{:.0} ({} x {} x {})", gemm_rate(s), s.0, s.1, s.2)
         });
         println!(
-            "| {} | {:.2} | {} | {:.2} | {} | {} |",
+            "| {} | {:.2} ({:.2}) | {} | {:.2} ({:.2}) | {} | {} |",
             label(&layer),
             t.forward * 1e3,
-            rate(ff, t.forward),
+            t.forward_cpu * 1e3,
+            rate(ff, t.forward_cpu),
             t.backward * 1e3,
-            rate(fb, t.backward),
+            t.backward_cpu * 1e3,
+            rate(fb, t.backward_cpu),
             ceiling
         );
         tf += t.forward;
         tb += t.backward;
+        cf += t.forward_cpu;
+        cb += t.backward_cpu;
         flop += ff + fb;
     }
     println!(
-        "| **sum** | {:.2} | | {:.2} | | {:.1} GFLOP/s over forward + backward |",
+        "| **sum** | {:.2} ({:.2}) | | {:.2} ({:.2}) | | {:.1} GFLOP/s per CPU second over forward + backward |",
         tf * 1e3,
+        cf * 1e3,
         tb * 1e3,
-        flop / (tf + tb) / 1e9
+        cb * 1e3,
+        flop / (cf + cb) / 1e9
     );
 }
 
 fn main() -> Result<()> {
-    let steps: usize = std::env::args().nth(1).map_or(Ok(20), |s| s.parse())?;
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if let [g, m, k, n] = args.as_slice()
+        && g == "gemm"
+    {
+        let s = (m.parse()?, k.parse()?, n.parse()?);
+        let r = gemm_rate(s);
+        println!("{s:?}: {r:.1} GFLOP/s (one core, CPU time)");
+        return Ok(());
+    }
+    let steps: usize = args.first().map_or(Ok(20), |s| s.parse())?;
     let cfg = NetConfig::PAPER;
     let s = cfg.image_size;
     let mut shape = ShapeNet::new(&cfg, 1)?;
@@ -142,8 +163,10 @@ fn main() -> Result<()> {
     let d_pose = values(POSE_BATCH * cfg.hypotheses, 4, 0.1, -0.05);
     let (mut best_shape, mut best_pose) = (Vec::new(), Vec::new());
     let mut best_step = f64::INFINITY;
-    for _ in 0..steps + 1 {
+    let mut cpu = 0.0;
+    for step in 0..steps + 1 {
         let start = Instant::now();
+        let c0 = cpu_seconds();
         shape.forward(&shape_images, SHAPE_BATCH, Mode::Train)?;
         shape.weights_mut().zero_grad();
         shape.backward(&d_occupancy)?;
@@ -156,6 +179,9 @@ fn main() -> Result<()> {
             translation: None,
         })?;
         best_step = best_step.min(start.elapsed().as_secs_f64());
+        if step > 0 {
+            cpu += cpu_seconds() - c0;
+        }
         keep_min(&mut best_shape, shape.layer_times());
         keep_min(&mut best_pose, pose.layer_times());
     }
@@ -166,6 +192,10 @@ fn main() -> Result<()> {
         best_step * 1e3,
         flop / best_step / 1e9,
         flop / 1e9
+    );
+    println!(
+        "CPU time per step (all threads, mean): {:.1} ms",
+        cpu / steps as f64 * 1e3
     );
     table("shape network", &best_shape, SHAPE_BATCH);
     table("pose network (encoder)", &best_pose, POSE_BATCH);

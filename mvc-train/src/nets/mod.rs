@@ -51,7 +51,7 @@ mod weights;
 pub use discriminator::{Discriminator, softplus};
 pub use pose::{PoseGrad, PoseNet, PoseOutput, head_name};
 pub use shape::ShapeNet;
-pub use stack::{LayerTime, SHARDS};
+pub use stack::{LayerTime, SHARDS, process_cpu_seconds};
 pub use table::{Buffer, TensorSpec};
 pub use weights::{BnParams, LayerParams, Weights};
 

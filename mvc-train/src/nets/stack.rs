@@ -54,16 +54,36 @@ fn two_mut(buf: &mut [f32], a: Range<usize>, b: Range<usize>) -> (&mut [f32], &m
     (&mut lo[a], &mut hi[..b.len()])
 }
 
-/// Wall-clock seconds one layer took in the last forward and the last backward (BatchNorm
-/// and activation included), for profiling (`examples/layer_profile.rs`).
+/// Seconds one layer took in the last forward and the last backward (BatchNorm and
+/// activation included), for profiling (`examples/layer_profile.rs`): wall-clock, and CPU
+/// time of the whole process (all threads; on a machine shared with other work the CPU time
+/// is the steadier measure of the work done).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct LayerTime {
     /// The layer (its operation and sizes).
     pub layer: Option<Layer>,
-    /// Seconds of the last forward.
+    /// Wall-clock seconds of the last forward.
     pub forward: f64,
-    /// Seconds of the last backward (0 before any).
+    /// Wall-clock seconds of the last backward (0 before any).
     pub backward: f64,
+    /// Process CPU seconds of the last forward.
+    pub forward_cpu: f64,
+    /// Process CPU seconds of the last backward.
+    pub backward_cpu: f64,
+}
+
+/// CPU seconds the process has used (all threads), `CLOCK_PROCESS_CPUTIME_ID`.
+pub fn process_cpu_seconds() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // Safety: `t` is a valid, writable timespec and the call writes only it.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut t) };
+    if rc != 0 {
+        return 0.0;
+    }
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
 }
 
 /// One layer and what its forward saved.
@@ -182,7 +202,7 @@ impl Stack {
         for i in 0..self.stages.len() {
             let (done, rest) = self.stages.split_at_mut(i);
             let x: &[f32] = done.last().map_or(&self.input, |s| s.output());
-            let start = Instant::now();
+            let (start, cpu) = (Instant::now(), process_cpu_seconds());
             stage_forward(
                 &mut rest[0],
                 x,
@@ -193,6 +213,7 @@ impl Stack {
                 &mut self.scratch,
             );
             rest[0].time.forward = start.elapsed().as_secs_f64();
+            rest[0].time.forward_cpu = process_cpu_seconds() - cpu;
         }
         self.stages.last().map_or(&self.input, |s| s.output())
     }
@@ -226,7 +247,7 @@ impl Stack {
                 batch * stage.layer.input_len(),
             );
             let d_in = (i > 0).then(|| &mut self.d_b[..n_in]);
-            let start = Instant::now();
+            let (start, cpu) = (Instant::now(), process_cpu_seconds());
             stage_backward(
                 stage,
                 &mut self.d_a[..n_out],
@@ -239,6 +260,7 @@ impl Stack {
                 &mut self.scratch,
             );
             self.stages[i].time.backward = start.elapsed().as_secs_f64();
+            self.stages[i].time.backward_cpu = process_cpu_seconds() - cpu;
             core::mem::swap(&mut self.d_a, &mut self.d_b);
         }
         // Shard reduction, in shard order.

@@ -24,9 +24,9 @@
 //! A 3-D input is processed in slabs of whole planes so that the column matrices stay under
 //! [`SLAB_VALUES`] floats (in L2 cache); they are recomputed in the backward instead of kept.
 
-use super::Scratch;
 use super::gemm::{View, gemm};
 use super::im2col::{Patches, col2im_add, im2col};
+use super::{Scratch, lane_sum};
 
 /// Upper bound on one slab's column matrix (floats), unless a single plane needs more.
 pub const SLAB_VALUES: usize = 1 << 17;
@@ -193,7 +193,7 @@ pub fn conv_backward(
     let plane = shape.side * shape.side;
     // 1. db += sum of dout over positions.
     for (db, row) in d_bias.iter_mut().zip(d_out.chunks_exact(vol.max(1))) {
-        *db += row.iter().sum::<f32>();
+        *db += lane_sum(row);
     }
     if shape.adjoint() {
         conv_backward_adjoint(d_input, d_weight, d_out, input, weight, shape, scratch);

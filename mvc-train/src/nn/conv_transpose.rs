@@ -11,9 +11,9 @@
 //!
 //! Slabs of input planes keep `C` and `D` under [`crate::nn::conv::SLAB_VALUES`] floats.
 
-use super::Scratch;
 use super::conv::SLAB_VALUES;
 use super::gemm::{View, gemm};
+use super::{Scratch, lane_sum};
 
 /// One transposed convolution's sizes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -110,23 +110,20 @@ fn scatter_row(out: &mut [f32], c: [&[f32]; 4]) {
     }
 }
 
-/// The adjoint of [`scatter_row`]: `c_kx[x] = d[2x - 1 + kx]`, 0 outside.
+/// The adjoint of [`scatter_row`]: `c_kx[x] = d[2x - 1 + kx]`, 0 outside: `c1` and `c2` are
+/// the even and odd values of `d`, `c0` is `c2` one later and `c3` is `c1` one earlier
+/// (written as a de-interleave and two copies, which vectorise).
 fn gather_row(c: [&mut [f32]; 4], d: &[f32]) {
     let n = c[1].len();
     let [c0, c1, c2, c3] = c;
-    c0[0] = 0.0;
-    c3[n - 1] = 0.0;
-    for x in 0..n {
-        let (e, o) = (d[2 * x], d[2 * x + 1]);
-        c1[x] = e;
-        c2[x] = o;
-        if x + 1 < n {
-            c0[x + 1] = o;
-        }
-        if x >= 1 {
-            c3[x - 1] = e;
-        }
+    for ((e, o), pair) in c1.iter_mut().zip(c2.iter_mut()).zip(d.chunks_exact(2)) {
+        *e = pair[0];
+        *o = pair[1];
     }
+    c0[0] = 0.0;
+    c0[1..].copy_from_slice(&c2[..n - 1]);
+    c3[..n - 1].copy_from_slice(&c1[1..]);
+    c3[n - 1] = 0.0;
 }
 
 /// `out = conv_transpose(input, weight) + bias` for one image (see the module docs).
@@ -202,7 +199,7 @@ pub fn conv_transpose_backward(
     let (n, vol) = (s.side, s.side.pow(3));
     // 1. db += sum of dout.
     for (db, row) in d_bias.iter_mut().zip(d_out.chunks_exact((8 * vol).max(1))) {
-        *db += row.iter().sum::<f32>();
+        *db += lane_sum(row);
     }
     let mut d_input = d_input;
     let w = View::new(weight, s.cin, s.cout * 64);

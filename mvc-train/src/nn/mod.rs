@@ -35,6 +35,21 @@ pub use linear::{LinearShape, linear_backward, linear_forward};
 pub use maxpool::{maxpool2_backward, maxpool2_forward};
 pub use softmax::{softmax_backward, softmax_forward};
 
+/// The sum of `x` in `f32` over 16 interleaved lanes, then the lanes in order: vectorises
+/// (a plain `iter().sum()` is one serial chain of adds), and the order is fixed, so the result
+/// depends only on `x`.
+pub fn lane_sum(x: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 16];
+    let chunks = x.chunks_exact(16);
+    let tail: f32 = chunks.remainder().iter().sum();
+    for c in chunks {
+        for (a, v) in acc.iter_mut().zip(c) {
+            *a += v;
+        }
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
 /// Reusable work buffers for the im2col-based layers (one per thread), so that a training step
 /// allocates nothing once warmed up.
 #[derive(Clone, Debug, Default)]
