@@ -97,17 +97,31 @@ fn four_rows(buf: &mut [f32], c: usize, width: usize, n: usize) -> [&mut [f32]; 
 
 /// Adds the four `kx` rows `c0..c3` into an output row of `2n`: `out[2x - 1 + kx] += c_kx[x]`,
 /// i.e. `out[2m] += c1[m] + c3[m - 1]` and `out[2m + 1] += c2[m] + c0[m + 1]`.
+///
+/// One pass over the row (the sums in the same order as two passes: `(out + c1) + c3`).
 fn scatter_row(out: &mut [f32], c: [&[f32]; 4]) {
     let [c0, c1, c2, c3] = c;
     let n = c1.len();
-    for ((o, &a), &b) in out.chunks_exact_mut(2).zip(c1).zip(c2) {
-        o[0] += a;
-        o[1] += b;
+    if n == 1 {
+        out[0] += c1[0];
+        out[1] += c2[0];
+        return;
     }
-    for ((o, &a), &b) in out[1..2 * n - 1].chunks_exact_mut(2).zip(&c0[1..]).zip(c3) {
-        o[0] += a;
-        o[1] += b;
+    out[0] += c1[0];
+    out[1] = out[1] + c2[0] + c0[1];
+    let inner = out[2..2 * n - 2]
+        .chunks_exact_mut(2)
+        .zip(&c1[1..n - 1])
+        .zip(&c2[1..n - 1])
+        .zip(&c3[..n - 2])
+        .zip(&c0[2..]);
+    for ((((o, &a), &b), &p), &q) in inner {
+        o[0] = o[0] + a + p;
+        o[1] = o[1] + b + q;
     }
+    let m = n - 1;
+    out[2 * m] = out[2 * m] + c1[m] + c3[m - 1];
+    out[2 * m + 1] += c2[m];
 }
 
 /// The adjoint of [`scatter_row`]: `c_kx[x] = d[2x - 1 + kx]`, 0 outside: `c1` and `c2` are
