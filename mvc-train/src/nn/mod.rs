@@ -91,3 +91,18 @@ impl Scratch {
         (&mut self.a[..a], &mut self.b[..b], &mut self.c[..c])
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::lane_sum;
+
+    /// Lengths around the 16 lanes, on integers (exact in any order) and in a fixed order.
+    #[test]
+    fn lane_sum_adds_every_value() {
+        for n in [0, 1, 15, 16, 17, 33, 1000] {
+            let x: Vec<f32> = (0..n).map(|i| (i % 7) as f32 - 3.0).collect();
+            let want: f32 = x.iter().sum();
+            assert_eq!(lane_sum(&x), want, "length {n}");
+        }
+    }
+}
