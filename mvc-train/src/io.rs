@@ -2,7 +2,7 @@
 //! error names the file and says what is wrong with it.
 
 use std::fs::{self, File};
-use std::io::{BufReader, BufWriter, Read, Write};
+use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -64,7 +64,12 @@ fn npy_shape(bytes: &[u8]) -> Option<(Vec<u64>, usize, usize)> {
 /// before any value is read.
 pub fn read_npy(path: &Path) -> Result<Array> {
     let bytes = fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    if let Some((shape, item_size, data_bytes)) = npy_shape(&bytes) {
+    parse_npy(&bytes, path)
+}
+
+/// Parses an NPY file held in memory, as [`read_npy`]; `path` names it in errors.
+pub fn parse_npy(bytes: &[u8], path: &Path) -> Result<Array> {
+    if let Some((shape, item_size, data_bytes)) = npy_shape(bytes) {
         let needed = shape
             .iter()
             .try_fold(1u64, |n, &d| n.checked_mul(d))
@@ -76,7 +81,7 @@ pub fn read_npy(path: &Path) -> Result<Array> {
             );
         }
     }
-    let npy = npyz::NpyFile::new(&bytes[..])
+    let npy = npyz::NpyFile::new(bytes)
         .with_context(|| format!("{}: not a valid NPY file", path.display()))?;
     if npy.order() != npyz::Order::C {
         bail!(
@@ -364,11 +369,13 @@ fn encode_png(
 
 /// Reads and parses a JSON document.
 pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
-    let mut text = String::new();
-    File::open(path)
-        .and_then(|mut f| f.read_to_string(&mut text))
-        .with_context(|| format!("{}: cannot read", path.display()))?;
-    serde_json::from_str(&text)
+    let bytes = fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    parse_json(&bytes, path)
+}
+
+/// Parses a JSON document held in memory; `path` names it in errors.
+pub fn parse_json<T: serde::de::DeserializeOwned>(bytes: &[u8], path: &Path) -> Result<T> {
+    serde_json::from_slice(bytes)
         .with_context(|| format!("{}: invalid JSON document", path.display()))
 }
 

@@ -18,7 +18,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use mvc_infer::geometry::{Intrinsics, Pose};
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
@@ -203,14 +203,26 @@ pub struct Dataset {
 }
 
 /// Reads and checks `dataset.json` of the dataset in `dir`: its format and version, a grid of
-/// at least 2 cells a side, valid intrinsics, and a `depth_png_scale` and `background_depth`
-/// the readers can honour (finite and above 0).
+/// at least 2 cells a side, valid intrinsics, a `depth_png_scale` and `background_depth`
+/// the readers can honour (finite and above 0), and instance names that are folder names
+/// (a name such as `../x` or `/home` would read outside the dataset).
 ///
 /// # Errors
 /// When the file is missing or invalid, naming it and the field.
 pub fn read_meta(dir: &Path) -> Result<Meta> {
     let meta_path = dir.join("dataset.json");
-    let meta: Meta = io::read_json(&meta_path)?;
+    let bytes = std::fs::read(&meta_path)
+        .with_context(|| format!("{}: cannot read", meta_path.display()))?;
+    parse_meta(&bytes, &meta_path)
+}
+
+/// Parses and checks a `dataset.json` held in memory, as [`read_meta`]; `meta_path` names it
+/// in errors.
+///
+/// # Errors
+/// As [`read_meta`].
+pub fn parse_meta(bytes: &[u8], meta_path: &Path) -> Result<Meta> {
+    let meta: Meta = io::parse_json(bytes, meta_path)?;
     if meta.format != FORMAT {
         bail!(
             "{}: format is '{}', expected '{FORMAT}'",
@@ -228,7 +240,7 @@ pub fn read_meta(dir: &Path) -> Result<Meta> {
     if meta.grid_size < 2 {
         bail!("{}: grid_size must be at least 2", meta_path.display());
     }
-    meta.intrinsics.to_intrinsics(&meta_path)?;
+    meta.intrinsics.to_intrinsics(meta_path)?;
     for (name, v) in [
         ("depth_png_scale", meta.depth_png_scale),
         ("background_depth", meta.background_depth),
@@ -238,6 +250,21 @@ pub fn read_meta(dir: &Path) -> Result<Meta> {
                 "{}: {name} is {v}; it must be a finite number above 0",
                 meta_path.display()
             );
+        }
+    }
+    for split in [Split::Train, Split::Val, Split::Test] {
+        for name in meta.splits.names(split) {
+            let mut parts = Path::new(name).components();
+            let plain = matches!(
+                (parts.next(), parts.next()),
+                (Some(std::path::Component::Normal(_)), None)
+            );
+            if !plain || name.contains(['/', '\\']) {
+                bail!(
+                    "{}: instance name {name:?} is not a folder name (no '/', '\\', '..' or absolute paths)",
+                    meta_path.display()
+                );
+            }
         }
     }
     Ok(meta)

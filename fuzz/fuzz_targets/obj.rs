@@ -1,0 +1,17 @@
+//! The OBJ (through tobj, after the face-index check) mesh reader on arbitrary bytes: a mesh or an error naming the file, never a
+//! panic, an overflow (the runs use debug assertions) or an allocation the file cannot back.
+//! A mesh that loads is then oriented and normalised as `mvc data meshes` does.
+#![no_main]
+
+use std::path::Path;
+
+use libfuzzer_sys::fuzz_target;
+use mvc_train::data::loaders::meshes::{UpAxis, orient_and_normalize};
+use mvc_train::data::loaders::obj;
+
+fuzz_target!(|data: &[u8]| {
+    let mesh = obj::parse(data, Path::new("fuzz.obj"));
+    if let Ok(mut mesh) = mesh {
+        let _ = orient_and_normalize(&mut mesh, UpAxis::Z, 30.0);
+    }
+});
