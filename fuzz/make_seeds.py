@@ -177,3 +177,17 @@ write_seeds('dataset', {
     'photos': pack(photos),
     'bad-name': pack(dict(one_view, **{'dataset.json': json.dumps(dict(meta, splits={'train': ['../a'], 'val': [], 'test': []}))})),
 })
+
+# The consistency target: header (g, w, h, samples, mode, 3 spare), camera, depth range,
+# background, refine step, pose, then occupancy and observation (see its docs).
+random.seed(7)
+cons = {}
+for mode in range(8):
+    g, w, h, n = 4, 4, 4, 8
+    head = bytes([g, w, h, n, mode * 2 + (mode & 1), 0, 0, 0])
+    head += struct.pack('<9f', 4.0, 4.0, 2.0, 2.0, 2.0, 6.0, 20.0, 0.2, 0.05)
+    head += struct.pack('<7f', 0.96, 0.1, 0.2, 0.1, 0.0, 0.0, 4.0)
+    occ = bytes(random.getrandbits(8) for _ in range(g ** 3))
+    obs = b''.join(struct.pack('<H', random.choice([3500, 4200, 20000])) for _ in range(w * h))
+    cons['mode-%d' % mode] = head + occ + obs
+write_seeds('consistency', cons)

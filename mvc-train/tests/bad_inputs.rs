@@ -242,7 +242,8 @@ fn consistency_refuses_occupancy_outside_0_1_and_non_positive_focal_lengths() {
 
 /// Bad `mvc train` flags stop it before anything is read or written, naming the flag, the
 /// value and the allowed range (`--lr NaN` trained into NaN weights, `--lr -0.1` uphill,
-/// `--prior-weight NaN` ended with exit 0 and a run that could not be used).
+/// `--prior-weight NaN` ended with exit 0 and a run that could not be used; `--batch` had no
+/// upper bound).
 #[test]
 fn train_refuses_bad_rates_and_weights_before_writing() {
     let tmp = tempfile::tempdir().unwrap();
@@ -258,6 +259,9 @@ fn train_refuses_bad_rates_and_weights_before_writing() {
         ("--translation-prior", "-1", "finite number, 0 or more"),
         ("--background-weight", "-0.5", "finite number, 0 or more"),
         ("--samples", "100000000000", "2 to 128"),
+        ("--batch", "80000000000", "2 to 1024"),
+        ("--batch", "1025", "2 to 1024"),
+        ("--batch", "1", "2 to 1024"),
     ] {
         let (code, text) = mvc(&[
             "train",

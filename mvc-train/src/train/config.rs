@@ -74,6 +74,10 @@ impl HypothesisGradient {
 pub const DEFAULT_TRANSLATION_PRIOR: f32 = 1.0;
 /// The default final learning-rate fraction ([`TrainConfig::lr_final`]).
 pub const DEFAULT_LR_FINAL: f32 = 0.05;
+/// The largest `--batch` accepted (the paper trains with 8 to 32; each instance of a batch
+/// holds its views' activations, so a batch from a typo such as 80000000000 would try to
+/// allocate them all).
+pub const MAX_BATCH: usize = 1024;
 
 /// Network sizes by name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
@@ -190,7 +194,7 @@ impl TrainConfig {
 
     /// Checks the settings a user gives (the `mvc train` flags), before anything is
     /// allocated or written: learning rates finite and above 0, weights finite and not
-    /// negative, a batch of at least 2, at least 1 view, 2 to
+    /// negative, a batch of 2 to [`MAX_BATCH`], at least 1 view, 2 to
     /// [`mvc_infer::consistency::MAX_DEPTH_SAMPLES`] depth samples over a range with
     /// `near < far`, and a finite prior elevation range.
     ///
@@ -216,9 +220,9 @@ impl TrainConfig {
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
             bail!("--prior-elevation {lo},{hi}: must be finite, MIN below MAX");
         }
-        if self.batch < 2 {
+        if !(2..=MAX_BATCH).contains(&self.batch) {
             bail!(
-                "--batch {}: must be at least 2 (BatchNorm needs it)",
+                "--batch {}: must be 2 to {MAX_BATCH} (at least 2 for BatchNorm; train::config::MAX_BATCH)",
                 self.batch
             );
         }
