@@ -539,3 +539,31 @@ fn stale_temporaries_are_removed_at_the_next_start() {
     run::run(small(4), &data, &out, true, false).unwrap();
     assert!(!kept.exists());
 }
+
+/// An instance name such as `../a` or `/home` in `dataset.json` was joined to the dataset
+/// folder, so the loader read folders outside it. Now only folder names are accepted.
+#[test]
+fn instance_names_must_be_folder_names() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    fs::create_dir_all(&data).unwrap();
+    let out = tmp.path().join("run");
+    for name in ["../a", "/home", "a/b", "a\\b", ".", "..", ""] {
+        let meta = serde_json::json!({
+            "format": "mvc-dataset", "version": 1, "source": "synth", "category": "car",
+            "rgb_size": 64, "grid_size": 32, "depth_png_scale": 1000.0, "background_depth": 20.0,
+            "intrinsics": {"fu": 40.0, "fv": 40.0, "u0": 16.0, "v0": 16.0, "width": 32, "height": 32},
+            "splits": {"train": ["car_00000", name], "val": [], "test": []}
+        });
+        fs::write(data.join("dataset.json"), meta.to_string()).unwrap();
+        let e = format!("{:#}", Dataset::load(&data, None).unwrap_err());
+        assert!(
+            e.contains("dataset.json") && e.contains(&format!("{name:?} is not a folder name")),
+            "{name}: {e}"
+        );
+        let (code, text) = mvc(&["train", "--data", s(&data), "--out", s(&out), "--quiet"]);
+        assert_eq!(code, Some(1), "{name}: {text}");
+        assert!(text.contains("is not a folder name"), "{name}: {text}");
+        assert!(!out.exists(), "{name}: the run folder was made");
+    }
+}
