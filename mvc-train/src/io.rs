@@ -21,9 +21,14 @@ pub struct Array {
     pub data: Vec<f32>,
 }
 
-/// The shape an NPY header announces and the bytes after the header, when the header can be
-/// read this far (otherwise the NPY reader reports what is wrong).
-fn npy_shape(bytes: &[u8]) -> Option<(Vec<u64>, usize, usize)> {
+/// The deepest bracket nesting an NPY header may have: a plain array's header is a dict
+/// holding a tuple (2); structured dtypes, which [`read_npy`] refuses anyway, nest deeper.
+/// The header parser of `npyz` backtracks exponentially on nested brackets (a 203-byte file
+/// whose header opens 26 braces took minutes), so deeper headers are refused before it runs.
+pub const MAX_NPY_HEADER_DEPTH: usize = 4;
+
+/// The header text of an NPY file and where its data starts, when the file has that much.
+fn npy_header(bytes: &[u8]) -> Option<(&str, usize)> {
     if !bytes.starts_with(b"\x93NUMPY") {
         return None;
     }
@@ -39,6 +44,30 @@ fn npy_shape(bytes: &[u8]) -> Option<(Vec<u64>, usize, usize)> {
     };
     let end = start.checked_add(len)?;
     let header = std::str::from_utf8(bytes.get(start..end)?).ok()?;
+    Some((header, end))
+}
+
+/// The deepest nesting of `(`, `[` and `{` in `text` (closing brackets end one level, whichever
+/// kind they are).
+fn bracket_depth(text: &str) -> usize {
+    let (mut depth, mut deepest) = (0usize, 0usize);
+    for c in text.chars() {
+        match c {
+            '(' | '[' | '{' => {
+                depth += 1;
+                deepest = deepest.max(depth);
+            }
+            ')' | ']' | '}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    deepest
+}
+
+/// The shape an NPY header announces and the bytes after the header, when the header can be
+/// read this far (otherwise the NPY reader reports what is wrong).
+fn npy_shape(bytes: &[u8]) -> Option<(Vec<u64>, usize, usize)> {
+    let (header, end) = npy_header(bytes)?;
     let item = |key: &str| {
         let at = header.find(key)? + key.len();
         Some(header[at..].trim_start_matches([' ', '\'', '"', ':']))
@@ -69,6 +98,15 @@ pub fn read_npy(path: &Path) -> Result<Array> {
 
 /// Parses an NPY file held in memory, as [`read_npy`]; `path` names it in errors.
 pub fn parse_npy(bytes: &[u8], path: &Path) -> Result<Array> {
+    if let Some((header, _)) = npy_header(bytes) {
+        let depth = bracket_depth(header);
+        if depth > MAX_NPY_HEADER_DEPTH {
+            bail!(
+                "{}: the NPY header nests brackets {depth} deep, more than the {MAX_NPY_HEADER_DEPTH} this program reads (io::MAX_NPY_HEADER_DEPTH; a plain array needs 2)",
+                path.display()
+            );
+        }
+    }
     if let Some((shape, item_size, data_bytes)) = npy_shape(bytes) {
         let needed = shape
             .iter()
@@ -442,6 +480,38 @@ mod tests {
 
     /// A header whose shape is larger than the file (or whose element count overflows) is
     /// refused before anything is read or allocated (an overflowing shape panicked).
+    #[test]
+    fn deeply_nested_npy_headers_are_refused_at_once() {
+        // The fuzzer's input (fuzz/seeds/npy/nested-braces): 25 levels of braces. npyz's
+        // header parser took minutes on it; 5 to 2000 levels are now refused, 4 still parse.
+        let found: &[u8] = include_bytes!("../../fuzz/seeds/npy/nested-braces");
+        let start = std::time::Instant::now();
+        let e = format!("{:#}", parse_npy(found, Path::new("x.npy")).unwrap_err());
+        assert!(
+            e.contains("x.npy: the NPY header nests brackets 25 deep"),
+            "{e}"
+        );
+        for depth in [5, 2000] {
+            let mut h = "{".repeat(depth - 1);
+            h.push_str("'descr': '<f4', 'fortran_order': False, 'shape': (1,), }");
+            let mut b = b"\x93NUMPY\x01\x00".to_vec();
+            b.extend((h.len() as u16).to_le_bytes());
+            b.extend(h.as_bytes());
+            b.extend(1.0f32.to_le_bytes());
+            let e = format!("{:#}", parse_npy(&b, Path::new("x.npy")).unwrap_err());
+            assert!(e.contains(&format!("nests brackets {depth} deep")), "{e}");
+        }
+        assert!(start.elapsed().as_secs_f32() < 1.0, "{:?}", start.elapsed());
+        // A plain header nests 2 deep; up to MAX_NPY_HEADER_DEPTH reaches npyz's own checks.
+        let h = "{'descr': '<f4', 'fortran_order': False, 'shape': (1,), 'x': [[1]]}";
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend((h.len() as u16).to_le_bytes());
+        b.extend(h.as_bytes());
+        b.extend(1.0f32.to_le_bytes());
+        let r = parse_npy(&b, Path::new("x.npy"));
+        assert!(r.as_ref().is_ok_and(|a| a.data == [1.0]), "{r:?}");
+    }
+
     #[test]
     fn npy_shapes_beyond_the_file_length_are_refused() {
         /// A version 1.0 NPY file of `<f4` values with the header's shape text `shape`.
