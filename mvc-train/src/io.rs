@@ -23,8 +23,9 @@ pub struct Array {
 
 /// The deepest bracket nesting an NPY header may have: a plain array's header is a dict
 /// holding a tuple (2); structured dtypes, which [`read_npy`] refuses anyway, nest deeper.
-/// The header parser of `npyz` backtracks exponentially on nested brackets (a 203-byte file
-/// whose header opens 26 braces took minutes), so deeper headers are refused before it runs.
+/// The header parser of `npyz` slows down sharply with nested brackets (a 203-byte file
+/// nesting 25 braces ran past the fuzzer's 10 s timeout), so deeper headers are refused
+/// before it runs.
 pub const MAX_NPY_HEADER_DEPTH: usize = 4;
 
 /// The header text of an NPY file and where its data starts, when the file has that much.
@@ -483,7 +484,7 @@ mod tests {
     #[test]
     fn deeply_nested_npy_headers_are_refused_at_once() {
         // The fuzzer's input (fuzz/seeds/npy/nested-braces): 25 levels of braces. npyz's
-        // header parser took minutes on it; 5 to 2000 levels are now refused, 4 still parse.
+        // header parser ran past the fuzzer's 10 s timeout on it; 5 to 2000 levels are refused.
         let found: &[u8] = include_bytes!("../../fuzz/seeds/npy/nested-braces");
         let start = std::time::Instant::now();
         let e = format!("{:#}", parse_npy(found, Path::new("x.npy")).unwrap_err());
