@@ -26,6 +26,12 @@ use mvc_selftest::run::Inputs;
 use mvc_selftest::{Clock, Occupancy, Options, report, run};
 use platform::{BOARD, CLOCK, CORE_HZ};
 
+impl Clock for platform::Clock {
+    fn now(&mut self) -> u64 {
+        platform::Clock::now(self)
+    }
+}
+
 /// Status when semihosting output cannot be opened.
 const NO_OUTPUT: i32 = 2;
 /// Status when the report cannot be written.

@@ -9,7 +9,6 @@ use core::sync::atomic::{AtomicU32, Ordering};
 use cortex_m::peripheral::SYST;
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::exception;
-use mvc_selftest::Clock;
 
 /// The reload value: the counter runs `RELOAD..=0`, `2^24` ticks a wrap.
 const RELOAD: u32 = 0x00FF_FFFF;
@@ -46,8 +45,9 @@ impl SysTickClock {
     }
 }
 
-impl Clock for SysTickClock {
-    fn now(&mut self) -> u64 {
+impl SysTickClock {
+    /// Ticks since [`SysTickClock::start`] (the self-test's `mvc_selftest::Clock` is this).
+    pub fn now(&mut self) -> u64 {
         let mut t = loop {
             let wraps = WRAPS.load(Ordering::Relaxed);
             let current = SYST::get_current();

@@ -4,6 +4,7 @@
 mod clock;
 mod exit;
 
+pub use clock::SysTickClock as Clock;
 pub use exit::exit;
 
 /// The board's name in the report.
@@ -38,7 +39,7 @@ pub fn stdout() -> Option<Out> {
 }
 
 /// Starts the clock, or the status to exit with.
-pub fn clock() -> Result<clock::SysTickClock, i32> {
+pub fn clock() -> Result<Clock, i32> {
     let cp = cortex_m::Peripherals::take().ok_or(NO_PERIPHERALS)?;
     Ok(clock::SysTickClock::start(cp.SYST))
 }

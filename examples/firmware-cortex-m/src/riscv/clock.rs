@@ -1,13 +1,12 @@
 //! The `mcycle` clock: the 64-bit cycle counter (under QEMU's `-icount shift=0`, one count per
 //! executed instruction).
 
-use mvc_selftest::Clock;
-
 /// The running cycle counter.
 pub struct CycleClock;
 
-impl Clock for CycleClock {
-    fn now(&mut self) -> u64 {
+impl CycleClock {
+    /// Cycles since reset (the self-test's `mvc_selftest::Clock` is this).
+    pub fn now(&mut self) -> u64 {
         riscv::register::mcycle::read64()
     }
 }

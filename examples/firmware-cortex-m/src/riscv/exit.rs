@@ -29,12 +29,28 @@ pub fn exit(code: i32) -> ! {
     }
 }
 
+#[cfg(not(feature = "panic-free-proof"))]
 #[panic_handler]
 fn panic(info: &PanicInfo<'_>) -> ! {
     if let Ok(mut out) = hio::hstdout() {
         let _ = writeln!(out, "error panic: {info}");
     }
     exit(PANIC)
+}
+
+/// The proof that no panic is reachable (feature `panic-free-proof`): the handler calls a
+/// function that exists nowhere, so the link fails, naming
+/// `mvc_firmware_panic_is_reachable`, if and only if the optimised program still contains a
+/// path to a panic.
+#[cfg(feature = "panic-free-proof")]
+#[panic_handler]
+fn panic(_: &PanicInfo<'_>) -> ! {
+    unsafe extern "C" {
+        /// Deliberately undefined.
+        fn mvc_firmware_panic_is_reachable() -> !;
+    }
+    // Safety: never runs; the program does not link if this is reachable.
+    unsafe { mvc_firmware_panic_is_reachable() }
 }
 
 /// Every exception (an illegal instruction, a misaligned or faulting access...).

@@ -5,6 +5,7 @@
 mod clock;
 mod exit;
 
+pub use clock::CycleClock as Clock;
 pub use exit::exit;
 
 /// The board's name in the report.
@@ -28,7 +29,7 @@ pub fn stdout() -> Option<Out> {
 }
 
 /// Starts the clock (it cannot fail here).
-pub fn clock() -> Result<clock::CycleClock, i32> {
+pub fn clock() -> Result<Clock, i32> {
     Ok(clock::CycleClock)
 }
 
