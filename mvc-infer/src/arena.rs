@@ -99,8 +99,15 @@ pub const fn parity_block_rows(l: &LayerLayout) -> Option<usize> {
 /// The values of one output slice of a 3-D layer.
 const fn plane_len(l: &LayerLayout) -> usize {
     match l.layer.op {
-        Op::ConvTranspose3d { size, .. } => l.output_len / (2 * size),
-        Op::Conv3d { size, .. } => l.output_len / size,
+        // `checked_div`: sizes are never 0 in a valid config; no division-by-zero panic path.
+        Op::ConvTranspose3d { size, .. } => match l.output_len.checked_div(2 * size) {
+            Some(v) => v,
+            None => 0,
+        },
+        Op::Conv3d { size, .. } => match l.output_len.checked_div(size) {
+            Some(v) => v,
+            None => 0,
+        },
         _ => l.output_len,
     }
 }

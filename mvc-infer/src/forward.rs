@@ -218,7 +218,8 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         })
     }
     fn blocks(&self) -> usize {
-        let rows = self.layout.rows.div_ceil(self.block_rows);
+        // `block_rows >= 1` (set so above); `max(1)` again keeps a division-by-zero panic out.
+        let rows = self.layout.rows.div_ceil(self.block_rows.max(1));
         if cfg!(mvc_panels) && self.by_parity {
             8 * rows
         } else {
@@ -706,16 +707,18 @@ pub(crate) fn carve<'x, A, const N: usize>(
     regions: [(usize, usize); N],
 ) -> Option<[&'x mut [A]; N]> {
     let mut order: [usize; N] = core::array::from_fn(|i| i);
-    order.sort_unstable_by_key(|&i| regions[i].0);
+    order.sort_unstable_by_key(|&i| regions.get(i).map_or(0, |r| r.0));
     let mut out: [&'x mut [A]; N] = core::array::from_fn(|_| Default::default());
     let mut pos = 0;
+    // `get`, not indexing: `order` holds `0..N`, but the compiler cannot see it (no panic
+    // path in the firmware).
     for &i in &order {
-        let (off, len) = regions[i];
+        let &(off, len) = regions.get(i)?;
         let gap = off.checked_sub(pos)?;
         let tmp = core::mem::take(&mut arena);
         let (_, rest) = tmp.split_at_mut_checked(gap)?;
         let (r, rest) = rest.split_at_mut_checked(len)?;
-        out[i] = r;
+        *out.get_mut(i)? = r;
         arena = rest;
         pos = off + len;
     }

@@ -125,15 +125,17 @@ impl PoseFixed {
     /// The prediction in floats (radians, probabilities summing to about 1).
     pub fn to_prediction(&self, config: &ModelConfig) -> PosePrediction {
         let n = &config.net;
-        let hypotheses = self
-            .hypotheses
-            .iter()
-            .map(|h| Hypothesis {
+        // Pushed, not collected: `heapless`'s `collect` panics on overflow; both vectors hold
+        // `MAX_HYPOTHESES`, so every push fits.
+        let mut hypotheses = heapless::Vec::new();
+        for h in &self.hypotheses {
+            let pushed = hypotheses.push(Hypothesis {
                 azimuth: pose_head::azimuth_from_fixed(h.azimuth),
                 elevation: pose_head::elevation_from_fixed(h.elevation, n),
                 probability: f32::from(h.probability) / 65535.0,
-            })
-            .collect();
+            });
+            debug_assert!(pushed.is_ok(), "as many float hypotheses as fixed ones");
+        }
         let translation = self.translation.map_or(
             pose_head::DEFAULT_TRANSLATION,
             pose_head::translation_from_fixed,

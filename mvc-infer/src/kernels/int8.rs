@@ -158,7 +158,8 @@ impl Requant<'_> {
         };
         let r = requantize(x, m, n.clamp(1, 62) as u32);
         let (lo, hi) = self.range();
-        r.clamp(lo, hi) as i16
+        // `max` then `min`, not `clamp`: the same for `lo <= hi`, and no panic path.
+        r.max(lo).min(hi) as i16
     }
 
     /// [`Requant::apply_row`] for the channels of one panel (`o` and `acc` in step with
@@ -180,7 +181,7 @@ impl Requant<'_> {
                 Some(mn) if x < 0 => mn,
                 _ => rp.pos,
             };
-            *o = requantize(x, m, n.clamp(1, 62) as u32).clamp(lo, hi) as i16;
+            *o = requantize(x, m, n.clamp(1, 62) as u32).max(lo).min(hi) as i16;
         }
     }
 

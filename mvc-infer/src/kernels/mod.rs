@@ -288,18 +288,25 @@ pub fn maxpool2d<T: Copy + PartialOrd>(input: &[T], size: usize, cp: usize, out:
         return;
     }
     let max = |m: T, v: T| if v > m { v } else { m };
-    let rows = input.chunks_exact(2 * row.max(1));
+    // Saturating: a chunk size that cannot wrap to 0 (no panic path).
+    let rows = input.chunks_exact(row.max(1).saturating_mul(2));
+    // Halves by `len() / 2` (provably in bounds, no panic path): `two` is `2 * row` long
+    // (`size >= 1` whenever a row is taken), `t` and `b` are `2 * cp`.
     for (o, two) in out.chunks_exact_mut(orow.max(1)).take(half).zip(rows) {
-        let (top, bottom) = two.split_at(row);
-        let pairs = top.chunks_exact(2 * cp).zip(bottom.chunks_exact(2 * cp));
+        let (top, bottom) = two.split_at(two.len() / 2);
+        let pair = cp.saturating_mul(2);
+        let pairs = top.chunks_exact(pair).zip(bottom.chunks_exact(pair));
         for (o, (t, b)) in o.chunks_exact_mut(cp).zip(pairs) {
-            let (t0, t1) = t.split_at(cp);
-            let (b0, b1) = b.split_at(cp);
+            let (t0, t1) = t.split_at(t.len() / 2);
+            let (b0, b1) = b.split_at(b.len() / 2);
             #[cfg(target_arch = "x86_64")]
             pool8(o, [t0, t1, b0, b1], max);
             #[cfg(not(target_arch = "x86_64"))]
-            for (c, o) in o.iter_mut().enumerate() {
-                *o = max(max(max(t0[c], t1[c]), b0[c]), b1[c]);
+            for (o, ((&a, &b), (&c, &d))) in o
+                .iter_mut()
+                .zip(t0.iter().zip(t1.iter()).zip(b0.iter().zip(b1.iter())))
+            {
+                *o = max(max(max(a, b), c), d);
             }
         }
     }

@@ -12,6 +12,7 @@ const SYS_EXIT_EXTENDED: usize = 0x20;
 const APPLICATION_EXIT: usize = 0x20026;
 
 /// The status of a panic.
+#[cfg(not(feature = "panic-free-proof"))]
 pub const PANIC: i32 = 101;
 /// The status of an exception (a fault).
 pub const FAULT: i32 = 102;
