@@ -465,7 +465,9 @@ fn sweep<V: Voxel, const GRAD: bool>(
             let ray = k.ray(u, v);
             let dir = r.mul_vec(ray);
             let (lo, hi) = sample_range(grid, origin, dir, depths);
-            let visited = &depths[lo..hi];
+            // `get`: `sample_range` gives `lo <= hi <= depths.len()` (no panic path).
+            debug_assert!(lo <= hi && hi <= depths.len(), "sample range in the depths");
+            let visited = depths.get(lo..hi).unwrap_or_default();
 
             // Forward: L_p = sum_i P_{i-1} o_i psi_i + P_N psi_{N+1}.
             let mut trans = 1.0f32;
@@ -514,8 +516,8 @@ fn sweep<V: Voxel, const GRAD: bool>(
             let (mut g_sum, mut gd_sum) = (Vec3::ZERO, Vec3::ZERO);
             for (n, (&d, rec)) in visited.iter().zip(records.iter()).enumerate().rev() {
                 let d_occ = -rec.trans * s * coef;
-                if n > 0 {
-                    s = (cost.at(d) - cost.at(visited[n - 1])) + rec.x * s;
+                if let Some(&prev) = n.checked_sub(1).and_then(|m| visited.get(m)) {
+                    s = (cost.at(d) - cost.at(prev)) + rec.x * s;
                 }
                 let Some(cell) = rec.cell else {
                     continue;

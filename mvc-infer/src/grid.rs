@@ -198,23 +198,31 @@ impl<'a, V: Voxel> Grid<'a, V> {
         if self.interior(c) {
             let b = self.flat(c);
             let (sy, sz) = (g, g * g);
-            let v = self.values;
-            // In range: interior() bounds every corner index by G^3 - 1.
+            // In range: interior() bounds every corner index by G^3 - 1 (`get`, so that the
+            // compiler, which cannot see it, links no panic path).
+            let at = |i: usize| self.values.get(i).map_or(0.0, |x| x.value());
+            debug_assert!(
+                b + sz + sy + 1 < self.values.len(),
+                "interior cell in the grid"
+            );
             return [
-                v[b].value(),
-                v[b + 1].value(),
-                v[b + sy].value(),
-                v[b + sy + 1].value(),
-                v[b + sz].value(),
-                v[b + sz + 1].value(),
-                v[b + sz + sy].value(),
-                v[b + sz + sy + 1].value(),
+                at(b),
+                at(b + 1),
+                at(b + sy),
+                at(b + sy + 1),
+                at(b + sz),
+                at(b + sz + 1),
+                at(b + sz + sy),
+                at(b + sz + sy + 1),
             ];
         }
         let mut out = [0.0; 8];
         for (corner, o) in out.iter_mut().enumerate() {
-            if let Some(i) = self.corner_index(c, corner) {
-                *o = self.values[i].value();
+            if let Some(x) = self
+                .corner_index(c, corner)
+                .and_then(|i| self.values.get(i))
+            {
+                *o = x.value();
             }
         }
         out
