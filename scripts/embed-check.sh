@@ -10,7 +10,10 @@
 #      flash <= 1.25 MB, RAM <= 192 KiB;
 #   4. turns SysTick counts into executed instructions per layer and per network (checked
 #      against the runner's exact `insns:` total) and instructions per multiply-add;
-#   5. builds mvc-wasm, reports its size and runs the Node test against the host bit for bit.
+#   5. builds mvc-wasm, reports its size and runs the Node test against the host bit for bit;
+#   6. builds the plain inference example (`mvc-plain`: parse, shape, pose, print) for the M4,
+#      runs it, compares its pose and occupied-voxel count with the host's, sizes it, and
+#      links it with `--features panic-free-proof` (fails if any panic is reachable).
 # Writes everything under target/selftest/ and the summary to target/selftest/summary.md.
 # Fails (non-zero) on any digest difference, failed run or broken budget.
 #
@@ -86,7 +89,7 @@ fw() {
   # Source paths are remapped (panic locations are in .rodata), so that the image, and
   # the flash figures, do not depend on where the repository is cloned.
   (cd "$fw_dir" && MVC_VECTORS=$out/$vectors nice cargo build --release -q --target "$target" \
-    --config "target.$target.rustflags=[\"--remap-path-prefix=$root=/mvc\"]" "$@")
+    --config "target.$target.rustflags=[\"--remap-path-prefix=$root=/mvc\"]" --bin mvc-firmware "$@")
   local elf=$out/fw/$name.elf
   cp "$fw_dir/target/$target/release/mvc-firmware" "$elf"
   local status=0 run=$runner
@@ -121,6 +124,49 @@ fw riscv riscv32imac-unknown-none-elf paper "parse shape pose consistency" virt 
   --no-default-features --features virt
 
 # ---------------------------------------------------------------------------------------
+# The plain inference example (src/bin/mvc-plain.rs) on the M4: what an embedder's image
+# costs. Its output must match the host's pose (pose.f32: the most probable hypothesis, first
+# of equals, and the translation, as f32 bits) and occupancy grid (occupancy.u8: bytes >= 128).
+plain_build() { # extra cargo args...
+  (cd "$fw_dir" && MVC_VECTORS=$out/paper nice cargo build --release -q --target thumbv7em-none-eabihf \
+    --config "target.thumbv7em-none-eabihf.rustflags=[\"--remap-path-prefix=$root=/mvc\"]" \
+    --bin mvc-plain "$@")
+}
+step "plain inference firmware (thumbv7em-none-eabihf on mps2-an386)"
+plain_build
+plain_elf=$out/fw/plain.elf
+cp "$fw_dir/target/thumbv7em-none-eabihf/release/mvc-plain" "$plain_elf"
+plain_status=0
+QEMU_MACHINE=mps2-an386 QEMU_CPU=cortex-m4 QEMU_EXTRA= RUN_TIMEOUT=300 \
+  "$runner" "$plain_elf" >"$out/fw/plain.txt" 2>"$out/fw/plain.err" || plain_status=$?
+[ "$plain_status" = 0 ] || {
+  cat "$out/fw/plain.txt" "$out/fw/plain.err" >&2
+  die "firmware plain exited with status $plain_status"
+}
+grep -qx ok "$out/fw/plain.txt" || die "firmware plain: no final ok"
+"$(dirname "$size_tool")/llvm-nm" "$plain_elf" 2>/dev/null | grep -q mvc_selftest &&
+  die "firmware plain: links mvc-selftest code"
+k=$(awk '/^model / { for (i = 1; i < NF; i++) if ($i == "hypotheses") print $(i + 1) }' "$out/paper/expected.txt")
+read -r -a words <<<"$(od -An -v -tx4 "$out/paper/pose.f32" | tr '\n' ' ')"
+best=$(od -An -v -tf4 "$out/paper/pose.f32" | tr -s ' ' '\n' | grep . |
+  awk -v k="$k" 'NR % 3 == 0 && NR <= 3 * k { i = NR / 3 - 1; if (!n || $1 > m) { m = $1; b = i; n = 1 } } END { print b }')
+want="bits pose ${words[3 * best]} ${words[3 * best + 1]} translation ${words[3 * k]} ${words[3 * k + 1]} ${words[3 * k + 2]}"
+got=$(grep -m1 '^bits pose ' "$out/fw/plain.txt" || true)
+[ "$got" = "$want" ] || die "firmware plain: '$got', host: '$want'"
+grep -q "^pose hypothesis $best of $k " "$out/fw/plain.txt" || die "firmware plain: not hypothesis $best of $k"
+cells=$(wc -c <"$out/paper/occupancy.u8")
+occupied=$(od -An -v -tu1 "$out/paper/occupancy.u8" | awk '{ for (i = 1; i <= NF; i++) if ($i >= 128) n++ } END { print n + 0 }')
+grep -q "^occupied $occupied of $cells " "$out/fw/plain.txt" ||
+  die "firmware plain: '$(grep -m1 '^occupied' "$out/fw/plain.txt")', host: $occupied of $cells"
+# The proof of no panics: the panic handler calls an undefined function, so the link fails
+# if any panic path is reachable from the plain example.
+step "plain firmware, panic-free link (--features panic-free-proof)"
+plain_build --features panic-free-proof 2>"$out/fw/plain-proof.err" || {
+  grep -E 'undefined symbol|error' "$out/fw/plain-proof.err" >&2 || cat "$out/fw/plain-proof.err" >&2
+  die "the plain firmware has a reachable panic (the panic-free-proof link failed)"
+}
+
+# ---------------------------------------------------------------------------------------
 step "sizes, budgets, instructions"
 # Section sizes (llvm-size -A): flash = vector table + .text + .rodata + .data's initial
 # values; RAM = .data + .bss + .uninit (the arena and the grid are statics in .bss) + the
@@ -151,7 +197,7 @@ ram_budget=196608
   echo "| image | target | QEMU machine | vectors | digests | flash B | RAM B (static + stack) | executed insns |"
   echo "|---|---|---|---|---|---|---|---|"
 } >>"$summary.tmp"
-for row in "m4 thumbv7em-none-eabihf mps2-an386 paper" "m4-trained thumbv7em-none-eabihf mps2-an386 trained" \
+for row in "plain thumbv7em-none-eabihf mps2-an386 paper" "m4 thumbv7em-none-eabihf mps2-an386 paper" "m4-trained thumbv7em-none-eabihf mps2-an386 trained" \
   "v6m thumbv6m-none-eabi mps2-an385 paper" "microbit thumbv6m-none-eabi microbit tiny" \
   "riscv riscv32imac-unknown-none-elf virt paper"; do
   read -r name target machine vectors <<<"$row"
@@ -160,8 +206,9 @@ for row in "m4 thumbv7em-none-eabihf mps2-an386 paper" "m4-trained thumbv7em-non
   st=$(stack_of "$out/fw/$name.txt")
   ram=$(ram_of "$e" "$name")
   insns=$(awk '/^insns:/ { print $2 }' "$out/fw/$name.err")
-  stages=$(grep -c '^digest ' "$out/fw/$name.txt")
-  echo "| $name | $target | $machine | $vectors | $stages equal | $fl | $ram ($((ram - st)) + $st) | $insns |" >>"$summary.tmp"
+  stages="$(grep -c '^digest ' "$out/fw/$name.txt") equal"
+  [ "$name" = plain ] && stages="pose, voxel count equal"
+  echo "| $name | $target | $machine | $vectors | $stages | $fl | $ram ($((ram - st)) + $st) | $insns |" >>"$summary.tmp"
 done
 
 m4=$out/fw/m4.txt
@@ -182,6 +229,27 @@ shipped=$((m4_flash - inputs))
 echo "Flash without the self-test's inputs ($inputs B): $shipped <= 1250000 (decimal 1.25 MB)." >>"$summary.tmp"
 [ "$shipped" -le 1250000 ] || die "code + weights $shipped B > 1,250,000 B"
 [ "$m4_ram" -le "$ram_budget" ] || die "RAM $m4_ram B > $ram_budget B"
+
+# The plain example: code + weights = its flash less the image it carries as its input (an
+# embedder's image comes from a camera). Issue 14 asks for <= 1,200,000 B with 8 KB to spare
+# (<= 1,191,808 B); the int8 paper-size blob alone is 1,172,756 B, so that does not hold yet.
+# Enforced: what holds now with about 12 KB of headroom (measured 1,217,480 B on 2026-12-21).
+plain_budget=1230000
+plain_flash=$(flash_of "$plain_elf")
+plain_image=$(wc -c <"$out/paper/image.rgb")
+plain_blob=$(wc -c <"$out/paper/model.mvc")
+plain_cw=$((plain_flash - plain_image))
+plain_ram=$(ram_of "$plain_elf" plain)
+{
+  echo
+  echo "Plain inference example (\`mvc-plain\`, M4, paper int8): flash $plain_flash B = code + weights" \
+    "$plain_cw B (the blob $plain_blob B, code and constants $((plain_cw - plain_blob)) B) + the input image" \
+    "$plain_image B; budget $plain_cw <= $plain_budget (issue 14's target, 1,191,808 B, not met: the blob" \
+    "alone is $plain_blob B). RAM $plain_ram B (static $((plain_ram - $(stack_of "$out/fw/plain.txt"))) +" \
+    "stack $(stack_of "$out/fw/plain.txt")). Panic-free link (\`--features panic-free-proof\`): passed."
+  grep -E '^(pose|translation|occupied|time) ' "$out/fw/plain.txt" | sed 's/^/    /'
+} >>"$summary.tmp"
+[ "$plain_cw" -le "$plain_budget" ] || die "plain firmware code + weights $plain_cw B > $plain_budget B"
 
 # SysTick ticks -> instructions, checked against the plugin's exact count: the timed part
 # (`time total`) is all but the start-up (painting the stack region), the stack scan and
