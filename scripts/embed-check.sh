@@ -206,8 +206,8 @@ for row in "plain thumbv7em-none-eabihf mps2-an386 paper" "m4 thumbv7em-none-eab
   st=$(stack_of "$out/fw/$name.txt")
   ram=$(ram_of "$e" "$name")
   insns=$(awk '/^insns:/ { print $2 }' "$out/fw/$name.err")
-  stages="$(grep -c '^digest ' "$out/fw/$name.txt") equal"
-  [ "$name" = plain ] && stages="pose, voxel count equal"
+  stages="$(grep -c '^digest ' "$out/fw/$name.txt" || true) equal"
+  [ "$name" != plain ] || stages="pose, voxel count equal"
   echo "| $name | $target | $machine | $vectors | $stages | $fl | $ram ($((ram - st)) + $st) | $insns |" >>"$summary.tmp"
 done
 
