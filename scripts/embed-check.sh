@@ -13,7 +13,8 @@
 #   5. builds mvc-wasm, reports its size and runs the Node test against the host bit for bit;
 #   6. builds the plain inference example (`mvc-plain`: parse, shape, pose, print) for the M4,
 #      runs it, compares its pose and occupied-voxel count with the host's, sizes it, and
-#      links it with `--features panic-free-proof` (fails if any panic is reachable).
+#      links it with `--features panic-free-proof` (fails if any panic is reachable); every
+#      other image must not link `panic_fmt` (no reachable panic either).
 # Writes everything under target/selftest/ and the summary to target/selftest/summary.md.
 # Fails (non-zero) on any digest difference, failed run or broken budget.
 #
@@ -78,6 +79,20 @@ nice "$mvc" train --data "$out/data" --config paper --iters 10 --checkpoint-ever
 make_vectors trained --run "$out/run-trained"
 
 # ---------------------------------------------------------------------------------------
+# No reachable panic in an image: every panic goes through core::panicking::panic_fmt, so an
+# image without that symbol has none (the normal build's equivalent of the plain example's
+# panic-free-proof link below, for every target).
+nm_tool=$(dirname "$size_tool")/llvm-nm
+command -v "$nm_tool" >/dev/null 2>&1 || nm_tool=$(command -v llvm-nm || command -v arm-none-eabi-nm || true)
+no_panic() { # ELF NAME
+  [ -n "$nm_tool" ] || die "no llvm-nm (rustup component add llvm-tools)"
+  # grep reads all of nm's output (no -q: with pipefail, nm's SIGPIPE would hide a match).
+  if "$nm_tool" "$1" | grep panic_fmt >/dev/null; then
+    die "firmware $2: a panic is reachable (panic_fmt is linked; docs/EMBEDDING.md shows how to find the call sites)"
+  fi
+}
+
+# ---------------------------------------------------------------------------------------
 # Firmware: build one image, run it in QEMU, compare with the host.
 # The report's `digest` and `value` lines must each equal the host's line for the same
 # stage, and every stage in $stages must be there.
@@ -92,6 +107,7 @@ fw() {
     --config "target.$target.rustflags=[\"--remap-path-prefix=$root=/mvc\"]" --bin mvc-firmware "$@")
   local elf=$out/fw/$name.elf
   cp "$fw_dir/target/$target/release/mvc-firmware" "$elf"
+  no_panic "$elf" "$name"
   local status=0 run=$runner
   [[ $target == riscv32* ]] && run=$root/scripts/run-riscv.sh
   QEMU_MACHINE=$machine QEMU_CPU=$cpu QEMU_EXTRA=$extra RUN_TIMEOUT=300 \
@@ -136,6 +152,7 @@ step "plain inference firmware (thumbv7em-none-eabihf on mps2-an386)"
 plain_build
 plain_elf=$out/fw/plain.elf
 cp "$fw_dir/target/thumbv7em-none-eabihf/release/mvc-plain" "$plain_elf"
+no_panic "$plain_elf" plain
 plain_status=0
 QEMU_MACHINE=mps2-an386 QEMU_CPU=cortex-m4 QEMU_EXTRA= RUN_TIMEOUT=300 \
   "$runner" "$plain_elf" >"$out/fw/plain.txt" 2>"$out/fw/plain.err" || plain_status=$?
@@ -144,8 +161,7 @@ QEMU_MACHINE=mps2-an386 QEMU_CPU=cortex-m4 QEMU_EXTRA= RUN_TIMEOUT=300 \
   die "firmware plain exited with status $plain_status"
 }
 grep -qx ok "$out/fw/plain.txt" || die "firmware plain: no final ok"
-"$(dirname "$size_tool")/llvm-nm" "$plain_elf" 2>/dev/null | grep -q mvc_selftest &&
-  die "firmware plain: links mvc-selftest code"
+if "$nm_tool" "$plain_elf" | grep mvc_selftest >/dev/null; then die "firmware plain: links mvc-selftest code"; fi
 k=$(awk '/^model / { for (i = 1; i < NF; i++) if ($i == "hypotheses") print $(i + 1) }' "$out/paper/expected.txt")
 read -r -a words <<<"$(od -An -v -tx4 "$out/paper/pose.f32" | tr '\n' ' ')"
 best=$(od -An -v -tf4 "$out/paper/pose.f32" | tr -s ' ' '\n' | grep . |
