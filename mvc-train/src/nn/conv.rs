@@ -26,7 +26,7 @@
 
 use super::gemm::{View, gemm};
 use super::im2col::{Patches, col2im_add, im2col};
-use super::{Scratch, lane_sum};
+use super::Scratch;
 
 /// Upper bound on one slab's column matrix (floats), unless a single plane needs more.
 pub const SLAB_VALUES: usize = 1 << 17;
@@ -193,7 +193,7 @@ pub fn conv_backward(
     let plane = shape.side * shape.side;
     // 1. db += sum of dout over positions.
     for (db, row) in d_bias.iter_mut().zip(d_out.chunks_exact(vol.max(1))) {
-        *db += lane_sum(row);
+        *db += row.iter().sum::<f32>();
     }
     if shape.adjoint() {
         conv_backward_adjoint(d_input, d_weight, d_out, input, weight, shape, scratch);

@@ -13,7 +13,7 @@
 
 use super::conv::SLAB_VALUES;
 use super::gemm::{View, gemm};
-use super::{Scratch, lane_sum};
+use super::Scratch;
 
 /// One transposed convolution's sizes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -213,7 +213,7 @@ pub fn conv_transpose_backward(
     let (n, vol) = (s.side, s.side.pow(3));
     // 1. db += sum of dout.
     for (db, row) in d_bias.iter_mut().zip(d_out.chunks_exact((8 * vol).max(1))) {
-        *db += lane_sum(row);
+        *db += row.iter().sum::<f32>();
     }
     let mut d_input = d_input;
     let w = View::new(weight, s.cin, s.cout * 64);

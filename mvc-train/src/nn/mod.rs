@@ -35,21 +35,6 @@ pub use linear::{LinearShape, linear_backward, linear_forward};
 pub use maxpool::{maxpool2_backward, maxpool2_forward};
 pub use softmax::{softmax_backward, softmax_forward};
 
-/// The sum of `x` in `f32` over 16 interleaved lanes, then the lanes in order: vectorises
-/// (a plain `iter().sum()` is one serial chain of adds), and the order is fixed, so the result
-/// depends only on `x`.
-pub fn lane_sum(x: &[f32]) -> f32 {
-    let mut acc = [0.0f32; 16];
-    let chunks = x.chunks_exact(16);
-    let tail: f32 = chunks.remainder().iter().sum();
-    for c in chunks {
-        for (a, v) in acc.iter_mut().zip(c) {
-            *a += v;
-        }
-    }
-    acc.iter().sum::<f32>() + tail
-}
-
 /// Reusable work buffers for the im2col-based layers (one per thread), so that a training step
 /// allocates nothing once warmed up.
 #[derive(Clone, Debug, Default)]
@@ -89,20 +74,5 @@ impl Scratch {
             }
         }
         (&mut self.a[..a], &mut self.b[..b], &mut self.c[..c])
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::lane_sum;
-
-    /// Lengths around the 16 lanes, on integers (exact in any order) and in a fixed order.
-    #[test]
-    fn lane_sum_adds_every_value() {
-        for n in [0, 1, 15, 16, 17, 33, 1000] {
-            let x: Vec<f32> = (0..n).map(|i| (i % 7) as f32 - 3.0).collect();
-            let want: f32 = x.iter().sum();
-            assert_eq!(lane_sum(&x), want, "length {n}");
-        }
     }
 }
