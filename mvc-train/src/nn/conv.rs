@@ -24,9 +24,9 @@
 //! A 3-D input is processed in slabs of whole planes so that the column matrices stay under
 //! [`SLAB_VALUES`] floats (in L2 cache); they are recomputed in the backward instead of kept.
 
+use super::Scratch;
 use super::gemm::{View, gemm};
 use super::im2col::{Patches, col2im_add, im2col};
-use super::Scratch;
 
 /// Upper bound on one slab's column matrix (floats), unless a single plane needs more.
 pub const SLAB_VALUES: usize = 1 << 17;

@@ -11,9 +11,9 @@
 //!
 //! Slabs of input planes keep `C` and `D` under [`crate::nn::conv::SLAB_VALUES`] floats.
 
+use super::Scratch;
 use super::conv::SLAB_VALUES;
 use super::gemm::{View, gemm};
-use super::Scratch;
 
 /// One transposed convolution's sizes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
