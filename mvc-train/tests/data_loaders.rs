@@ -158,7 +158,7 @@ fn bad_meshes_are_skipped_with_an_error_naming_the_file() {
     let bad = fixtures().join("bad/bad_index.obj");
     let e = format!("{:#}", meshes::read_mesh(&bad).unwrap_err());
     assert!(
-        e.contains("bad_index.obj") && e.contains("out of bounds"),
+        e.contains("bad_index.obj") && e.contains("out of range"),
         "{e}"
     );
 
