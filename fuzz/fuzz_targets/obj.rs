@@ -6,12 +6,16 @@
 use std::path::Path;
 
 use libfuzzer_sys::fuzz_target;
-use mvc_train::data::loaders::meshes::{UpAxis, orient_and_normalize};
+use mvc_train::data::loaders::meshes::orient_and_normalize;
 use mvc_train::data::loaders::obj;
+use mvc_train::data::orient::axis_rotation;
 
 fuzz_target!(|data: &[u8]| {
     let mesh = obj::parse(data, Path::new("fuzz.obj"));
     if let Ok(mut mesh) = mesh {
-        let _ = orient_and_normalize(&mut mesh, UpAxis::Z, 30.0);
+        let _ = orient_and_normalize(
+            &mut mesh,
+            &axis_rotation(0, -90.0).mul_mat(&axis_rotation(1, 30.0)),
+        );
     }
 });

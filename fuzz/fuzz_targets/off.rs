@@ -6,8 +6,9 @@
 use std::path::Path;
 
 use libfuzzer_sys::fuzz_target;
-use mvc_train::data::loaders::meshes::{UpAxis, orient_and_normalize};
+use mvc_train::data::loaders::meshes::orient_and_normalize;
 use mvc_train::data::loaders::off;
+use mvc_train::data::orient::axis_rotation;
 
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
@@ -15,6 +16,9 @@ fuzz_target!(|data: &[u8]| {
     };
     let mesh = off::parse(text, Path::new("fuzz.off"));
     if let Ok(mut mesh) = mesh {
-        let _ = orient_and_normalize(&mut mesh, UpAxis::Z, 30.0);
+        let _ = orient_and_normalize(
+            &mut mesh,
+            &axis_rotation(0, -90.0).mul_mat(&axis_rotation(1, 30.0)),
+        );
     }
 });
