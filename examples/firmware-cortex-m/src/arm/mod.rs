@@ -3,6 +3,8 @@
 
 mod clock;
 mod exit;
+#[path = "../semihosting.rs"]
+mod semihosting;
 
 pub use clock::SysTickClock as Clock;
 pub use exit::exit;

@@ -4,6 +4,8 @@
 
 mod clock;
 mod exit;
+#[path = "../semihosting.rs"]
+mod semihosting;
 
 pub use clock::CycleClock as Clock;
 pub use exit::exit;
