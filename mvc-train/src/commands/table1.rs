@@ -52,6 +52,26 @@ pub struct Args {
     /// yet trained), as for a table that spans sessions.
     #[arg(long)]
     pub table_only: bool,
+    /// Train only these cells (comma-separated folder names: `3d`, `gt-pose-mask`,
+    /// `gt-pose-depth`, `no-rot-mask`, `no-rot-depth`, `no-rot-trans-mask`,
+    /// `no-rot-trans-depth`); the others are kept if finished and listed as not yet trained
+    /// if not, as for a table that spans sessions and takes its most wanted cells first.
+    #[arg(long, value_delimiter = ',')]
+    pub cells: Vec<String>,
+}
+
+/// Checks `--cells`: each name must be one of [`CELLS`]' folder names.
+fn check_selection(names: &[String]) -> Result<()> {
+    let known: Vec<String> = CELLS.iter().map(|&(s, o)| cell_name(s, o)).collect();
+    for n in names {
+        if !known.contains(n) {
+            anyhow::bail!(
+                "--cells: no cell named {n:?}; the cells are {}",
+                known.join(", ")
+            );
+        }
+    }
+    Ok(())
 }
 
 /// One row of the table: a setting and observation, our scores and the run's cost.
@@ -120,6 +140,7 @@ fn ensure_data(cfg: &SynthConfig, dir: &Path, quiet: bool) -> Result<()> {
 
 /// Runs (or continues) every cell, then writes the table.
 pub fn run(args: &Args) -> Result<()> {
+    check_selection(&args.cells)?;
     let out = &args.out;
     let base = SynthConfig::new(args.category, args.instances, args.seed);
     let mut translated = base.clone();
@@ -159,7 +180,7 @@ pub fn run(args: &Args) -> Result<()> {
             cells.extend(cell);
             continue;
         }
-        if args.table_only {
+        if args.table_only || !(args.cells.is_empty() || args.cells.contains(&name)) {
             println!("{name}: not yet trained");
             continue;
         }
@@ -212,7 +233,7 @@ pub fn run(args: &Args) -> Result<()> {
         cell = Some(c);
         cells.extend(cell);
     }
-    if cells.len() < CELLS.len() && !args.table_only {
+    if cells.len() < CELLS.len() && !args.table_only && args.cells.is_empty() {
         anyhow::bail!("{}: some cells are missing", out.display());
     }
     io::write_json(&out.join("table1.json"), &cells)?;
@@ -328,5 +349,19 @@ mod tests {
         for r in &rows {
             assert_eq!(r.matches('|').count(), 12, "11 columns: {r}");
         }
+    }
+
+    #[test]
+    fn a_cell_selection_names_known_cells_only() {
+        let args = Cli::parse_from(["table1", "--cells", "no-rot-mask,3d"]).args;
+        assert_eq!(args.cells, ["no-rot-mask", "3d"]);
+        assert!(check_selection(&args.cells).is_ok());
+        let err = check_selection(&["no-rot".to_string()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("\"no-rot\"") && err.contains("no-rot-trans-depth"),
+            "{err}"
+        );
     }
 }
