@@ -111,7 +111,68 @@ pub fn simd_mismatches(seed: u32, rounds: u32) -> usize {
             }
         }
         bad += planar_mismatches(&mut rng);
+        #[cfg(all(target_arch = "wasm32", mvc_panels))]
+        {
+            bad += requant_mismatches(&mut rng, round);
+        }
     }
+    bad
+}
+
+/// The SIMD128 panel requantization (`wasm::requant_panel`, 2-4 positions) against
+/// [`super::int8::RowParams::apply`] on the panel sums of pseudo-random inputs, with
+/// pseudo-random and extreme biases, multipliers and shifts (both sides of a LeakyReLU,
+/// shifts outside `1..=62`, saturating bias adds) and the output ranges of a hidden layer
+/// (with and without ReLU) and a final layer.
+#[cfg(all(target_arch = "wasm32", mvc_panels))]
+fn requant_mismatches(rng: &mut Rng, round: u32) -> usize {
+    use super::int8::RowParams;
+    const EDGES: [i32; 8] = [0, 1, -1, i32::MAX, i32::MIN, 1 << 30, -(1 << 30), 12345];
+    let value = |r: &mut Rng, wide: bool| -> i32 {
+        let v = r.next();
+        if v % 4 == 0 {
+            EDGES[(v / 4) as usize % EDGES.len()]
+        } else if wide {
+            r.next() as i32
+        } else {
+            (r.next() as i32) >> 12
+        }
+    };
+    let shift = |r: &mut Rng| (r.next() % 70) as i32 - 4;
+    let params: [RowParams; 8] = core::array::from_fn(|_| {
+        let neg = (round % 2 == 0).then(|| (value(rng, true), shift(rng)));
+        RowParams::new(
+            value(rng, round % 3 == 0),
+            (value(rng, true), shift(rng)),
+            neg,
+        )
+    });
+    let (lo, hi) = match round % 3 {
+        0 => (-32768, 32767),
+        1 => (-128 - 5, 127 - 5),
+        _ => (0, 127 + 9),
+    };
+    let sums: [[i32; 8]; 4] =
+        core::array::from_fn(|_| core::array::from_fn(|_| value(rng, round % 5 != 0)));
+    let v = sums.map(|s| {
+        [
+            core::arch::wasm32::i32x4(s[0], s[1], s[2], s[3]),
+            core::arch::wasm32::i32x4(s[4], s[5], s[6], s[7]),
+        ]
+    });
+    let mut bad = 0;
+    let mut one = |got: &[[i16; 8]]| {
+        for (s, g) in sums.iter().zip(got.iter()) {
+            for ((rp, &a), &q) in params.iter().zip(s.iter()).zip(g.iter()) {
+                bad += usize::from(rp.apply(a, lo, hi) != q);
+            }
+        }
+    };
+    one(&super::simd::requant_panel::<4>(&v, &params, (lo, hi)));
+    let v3 = [v[0], v[1], v[2]];
+    one(&super::simd::requant_panel::<3>(&v3, &params, (lo, hi)));
+    let v2 = [v[0], v[1]];
+    one(&super::simd::requant_panel::<2>(&v2, &params, (lo, hi)));
     bad
 }
 

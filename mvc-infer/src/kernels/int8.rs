@@ -126,9 +126,33 @@ pub struct Requant<'a> {
 /// One row's requantization parameters, read once for a block of positions.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct RowParams {
-    bias: i32,
-    pos: (i32, i32),
-    neg: Option<(i32, i32)>,
+    pub(super) bias: i32,
+    pub(super) pos: (i32, i32),
+    pub(super) neg: Option<(i32, i32)>,
+}
+
+impl RowParams {
+    /// From the row's bias, its `(multiplier, shift)` and, for a LeakyReLU layer, the
+    /// negative side's pair.
+    pub fn new(bias: i32, pos: (i32, i32), neg: Option<(i32, i32)>) -> RowParams {
+        RowParams { bias, pos, neg }
+    }
+
+    /// The stored output for accumulator `acc` (bias not yet added) in the output range
+    /// `lo..=hi` ([`Requant::range`]): `x = acc + bias` (saturating), the side's pair, one
+    /// rounding ([`requantize`]), then `max(lo)` and `min(hi)`. Every requantization of the
+    /// crate (scalar or SIMD) equals this.
+    #[inline(always)]
+    pub fn apply(&self, acc: i32, lo: i64, hi: i64) -> i16 {
+        let x = acc.saturating_add(self.bias);
+        let (m, n) = match self.neg {
+            Some(mn) if x < 0 => mn,
+            _ => self.pos,
+        };
+        let r = requantize(x, m, n.clamp(1, 62) as u32);
+        // `max` then `min`, not `clamp`: the same for `lo <= hi`, and no panic path.
+        r.max(lo).min(hi) as i16
+    }
 }
 
 impl Requant<'_> {
@@ -151,15 +175,8 @@ impl Requant<'_> {
     /// [`Requant::apply`] with the row's parameters already read.
     #[inline(always)]
     pub fn apply_row(&self, rp: &RowParams, acc: i32) -> i16 {
-        let x = acc.saturating_add(rp.bias);
-        let (m, n) = match rp.neg {
-            Some(mn) if x < 0 => mn,
-            _ => rp.pos,
-        };
-        let r = requantize(x, m, n.clamp(1, 62) as u32);
         let (lo, hi) = self.range();
-        // `max` then `min`, not `clamp`: the same for `lo <= hi`, and no panic path.
-        r.max(lo).min(hi) as i16
+        rp.apply(acc, lo, hi)
     }
 
     /// [`Requant::apply_row`] for the channels of one panel (`o` and `acc` in step with
@@ -176,12 +193,7 @@ impl Requant<'_> {
     ) {
         let (lo, hi) = self.range();
         for ((o, &v), rp) in o.iter_mut().zip(acc.iter()).zip(params.iter()) {
-            let x = v.saturating_add(rp.bias);
-            let (m, n) = match rp.neg {
-                Some(mn) if x < 0 => mn,
-                _ => rp.pos,
-            };
-            *o = requantize(x, m, n.clamp(1, 62) as u32).max(lo).min(hi) as i16;
+            *o = rp.apply(v, lo, hi);
         }
     }
 
@@ -417,6 +429,20 @@ impl Int8Layer<'_, '_> {
         out: &mut [i16],
         o0: usize,
     ) {
+        // wasm32: blocks of 2-4 positions requantize one channel across the positions at a
+        // time (SIMD128 has no per-lane shift, and a channel's shift is one number).
+        #[cfg(target_arch = "wasm32")]
+        if P > 1 {
+            let sums = super::simd::panel_sums::<P>(planes, runs, stride, panel);
+            let q = super::simd::requant_panel::<P>(&sums, params, self.requant.range());
+            for (p, qp) in q.iter().enumerate() {
+                let at = (o0 + p * d.ostride) * d.cp + d.base;
+                if let Some(o) = out.get_mut(at..at + d.w) {
+                    o.iter_mut().zip(qp).for_each(|(o, &v)| *o = v);
+                }
+            }
+            return;
+        }
         let sums = super::simd::panel_i16::<P>(planes, runs, stride, panel);
         for (p, dp) in sums.iter().enumerate() {
             let at = (o0 + p * d.ostride) * d.cp + d.base;

@@ -20,8 +20,11 @@
 //! `v128.load`) and read out lane by lane.
 
 use super::Run;
+use super::int8::RowParams;
 use core::arch::wasm32::{
-    i16x8, i32x4_add, i32x4_dot_i16x8, i32x4_extract_lane, i32x4_shuffle, i32x4_splat, u64x2, v128,
+    i16x8, i32x4_add, i32x4_dot_i16x8, i32x4_extract_lane, i32x4_shr, i32x4_shuffle, i32x4_splat,
+    i64x2_add, i64x2_extmul_high_i32x4, i64x2_extmul_low_i32x4, i64x2_gt, i64x2_lt, i64x2_shr,
+    i64x2_shuffle, i64x2_splat, u64x2, v128, v128_and, v128_bitselect, v128_xor,
 };
 
 /// Eight `i16` as one vector.
@@ -132,6 +135,20 @@ pub fn panel_i16<const P: usize>(
     stride: usize,
     panel: &[i16],
 ) -> [[i32; 8]; P] {
+    panel_sums::<P>(planes, runs, stride, panel).map(|v| {
+        let (lo, hi) = (lanes(v[0]), lanes(v[1]));
+        [lo[0], lo[1], lo[2], lo[3], hi[0], hi[1], hi[2], hi[3]]
+    })
+}
+
+/// [`panel_i16`]'s sums as vectors: position `p`'s channels 0-3 and 4-7.
+#[inline(always)]
+pub fn panel_sums<const P: usize>(
+    planes: &[&[i16]; 3],
+    runs: &[Run],
+    stride: usize,
+    panel: &[i16],
+) -> [[v128; 2]; P] {
     let mut s = [[zero(); 2]; P];
     for r in runs {
         if !r.len.is_multiple_of(2) || !r.weight.is_multiple_of(2) {
@@ -177,10 +194,95 @@ pub fn panel_i16<const P: usize>(
             }
         }
     }
-    s.map(|v| {
-        let (lo, hi) = (lanes(v[0]), lanes(v[1]));
-        [lo[0], lo[1], lo[2], lo[3], hi[0], hi[1], hi[2], hi[3]]
-    })
+    s
+}
+
+/// The 4x4 transpose of the `i32` lanes of `r` (row `i` is vector `i`).
+#[inline(always)]
+fn transpose4(r: [v128; 4]) -> [v128; 4] {
+    let t0 = i32x4_shuffle::<0, 4, 1, 5>(r[0], r[1]);
+    let t1 = i32x4_shuffle::<2, 6, 3, 7>(r[0], r[1]);
+    let t2 = i32x4_shuffle::<0, 4, 1, 5>(r[2], r[3]);
+    let t3 = i32x4_shuffle::<2, 6, 3, 7>(r[2], r[3]);
+    [
+        i64x2_shuffle::<0, 2>(t0, t2),
+        i64x2_shuffle::<1, 3>(t0, t2),
+        i64x2_shuffle::<0, 2>(t1, t3),
+        i64x2_shuffle::<1, 3>(t1, t3),
+    ]
+}
+
+/// `(x m + 2^(n-1)) >> n` (`n` in `1..=62`) of the four lanes of `x` in 64-bit lanes (the
+/// products are exact: `|x m| <= 2^62`), then `max(lo)` and `min(hi)`, narrowed to `i32`
+/// lanes: [`super::int8::requantize`] and the clamp of [`RowParams::apply`] for one side.
+#[inline(always)]
+fn requant_side(x: v128, (m, n): (i32, i32), lo: i64, hi: i64) -> v128 {
+    let n = n.clamp(1, 62) as u32;
+    let (m, round) = (i32x4_splat(m), i64x2_splat(1i64 << (n - 1)));
+    let (lo, hi) = (i64x2_splat(lo), i64x2_splat(hi));
+    let half = |p: v128| {
+        let q = i64x2_shr(i64x2_add(p, round), n);
+        let q = v128_bitselect(lo, q, i64x2_lt(q, lo));
+        v128_bitselect(hi, q, i64x2_gt(q, hi))
+    };
+    let (a, b) = (
+        half(i64x2_extmul_low_i32x4(x, m)),
+        half(i64x2_extmul_high_i32x4(x, m)),
+    );
+    i32x4_shuffle::<0, 2, 4, 6>(a, b)
+}
+
+/// One channel's requantization ([`RowParams::apply`]) of four accumulators: the saturating
+/// bias add, each side's rounding shift (one shift for all lanes: the channel's), the lanes
+/// of negative `x` from the negative side in a LeakyReLU layer.
+#[inline(always)]
+fn requant_lanes(acc: v128, rp: &RowParams, lo: i64, hi: i64) -> v128 {
+    let b = i32x4_splat(rp.bias);
+    let s = i32x4_add(acc, b);
+    // Saturating add: on overflow (acc and bias of one sign, the sum of the other) the bound
+    // of acc's sign.
+    let over = i32x4_shr(v128_and(v128_xor(s, acc), v128_xor(s, b)), 31);
+    let bound = v128_xor(i32x4_shr(acc, 31), i32x4_splat(i32::MAX));
+    let x = v128_bitselect(bound, s, over);
+    let pos = requant_side(x, rp.pos, lo, hi);
+    match rp.neg {
+        Some(neg) if neg != rp.pos => {
+            v128_bitselect(requant_side(x, neg, lo, hi), pos, i32x4_shr(x, 31))
+        }
+        _ => pos,
+    }
+}
+
+/// The requantized outputs (`q - z`, or a final layer's 16-bit values) of `P <= 4` positions'
+/// panel sums ([`panel_sums`]) for the panel's 8 channels with `params`, in the output range
+/// `lo..=hi`: each channel's accumulators across the positions in one vector (a transpose),
+/// requantized with the channel's one shift ([`requant_lanes`]). Equal to [`RowParams::apply`]
+/// of every sum (positions past 4 are left zero).
+#[inline(always)]
+pub fn requant_panel<const P: usize>(
+    sums: &[[v128; 2]; P],
+    params: &[RowParams; 8],
+    (lo, hi): (i64, i64),
+) -> [[i16; 8]; P] {
+    let half = |h: usize| {
+        transpose4(core::array::from_fn(|p| {
+            sums.get(p).map_or(zero(), |s| s[h])
+        }))
+    };
+    let (c03, c47) = (half(0), half(1));
+    // Channel j's four positions, requantized, into lane j of each position (the values fit
+    // 16 bits after the clamp for the stored ranges; `as i16` is the scalar path's cast).
+    let mut out = [[0i16; 8]; P];
+    for (j, rp) in params.iter().enumerate() {
+        let acc = if j < 4 { c03[j % 4] } else { c47[j % 4] };
+        let l = lanes(requant_lanes(acc, rp, lo, hi));
+        for (o, &x) in out.iter_mut().zip(l.iter()) {
+            if let Some(o) = o.get_mut(j) {
+                *o = x as i16;
+            }
+        }
+    }
+    out
 }
 
 /// The planar occupancy kernel's group of `N` vectors of 8 outputs in int8
