@@ -34,9 +34,10 @@ pub enum Input {
     Prediction,
 }
 
-impl fmt::Display for Input {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
+impl Input {
+    /// What the input is called in messages ("occupancy grid", "input image"...).
+    pub fn name(self) -> &'static str {
+        match self {
             Input::Grid => "occupancy grid",
             Input::GridGradient => "grid gradient buffer",
             Input::Observation => "observation image",
@@ -50,7 +51,13 @@ impl fmt::Display for Input {
             Input::Image => "input image",
             Input::Arena => "scratch arena",
             Input::Prediction => "prediction buffer",
-        })
+        }
+    }
+}
+
+impl fmt::Display for Input {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -138,59 +145,119 @@ pub enum Error {
     WrongPrecision,
 }
 
-impl fmt::Display for Error {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match *self {
+/// Writes `v` in decimal, or (`hex`) as `0x` and 8 hexadecimal digits (as `{v:#010x}`
+/// formats a `u32`), one digit at a time. (Out of line: one copy for every number.)
+#[inline(never)]
+fn write_number<W: fmt::Write + ?Sized>(w: &mut W, v: u64, hex: bool) -> fmt::Result {
+    const DIGITS: &str = "0123456789abcdef";
+    let (base, min) = if hex {
+        w.write_str("0x")?;
+        (16, 8)
+    } else {
+        (10, 1)
+    };
+    let mut digits = [0u8; 20];
+    let (mut n, mut v) = (0, v);
+    while n < digits.len() && (v > 0 || n < min) {
+        if let Some(d) = digits.get_mut(n) {
+            *d = (v % base) as u8;
+        }
+        v /= base;
+        n += 1;
+    }
+    for &d in digits.iter().take(n).rev() {
+        let d = usize::from(d);
+        w.write_str(DIGITS.get(d..d + 1).unwrap_or("?"))?;
+    }
+    Ok(())
+}
+
+impl Error {
+    /// Writes the error's message (the text [`fmt::Display`] shows) to `w` with
+    /// [`fmt::Write::write_str`] only: no formatting machinery, for products that count
+    /// their bytes (the wasm module).
+    ///
+    /// # Errors
+    /// Whatever `w` returns.
+    pub fn write_message<W: fmt::Write + ?Sized>(&self, w: &mut W) -> fmt::Result {
+        let dec = |w: &mut W, v: usize| write_number(w, v as u64, false);
+        let hex = |w: &mut W, v: u32| write_number(w, u64::from(v), true);
+        let text = match *self {
             Error::BufferSize {
                 input,
                 expected,
                 actual,
-            } => write!(f, "{input} has {actual} elements, expected {expected}"),
-            Error::NonFinite { input } => write!(f, "{input} holds a NaN or an infinity"),
+            } => {
+                w.write_str(input.name())?;
+                w.write_str(" has ")?;
+                dec(w, actual)?;
+                w.write_str(" elements, expected ")?;
+                return dec(w, expected);
+            }
+            Error::NonFinite { input } => {
+                w.write_str(input.name())?;
+                " holds a NaN or an infinity"
+            }
             Error::DegenerateIntrinsics => {
-                f.write_str("camera intrinsics are degenerate (zero focal length or no pixels)")
+                "camera intrinsics are degenerate (zero focal length or no pixels)"
             }
-            Error::ZeroQuaternion => f.write_str("quaternion has zero length"),
-            Error::EmptyDepthSamples => f.write_str("depth-sample list is empty"),
-            Error::UnsortedDepthSamples => {
-                f.write_str("depth-sample list is not strictly increasing")
+            Error::ZeroQuaternion => "quaternion has zero length",
+            Error::EmptyDepthSamples => "depth-sample list is empty",
+            Error::UnsortedDepthSamples => "depth-sample list is not strictly increasing",
+            Error::TooManyDepthSamples { count } => {
+                dec(w, count)?;
+                w.write_str(" depth samples, at most ")?;
+                dec(w, crate::consistency::MAX_DEPTH_SAMPLES)?;
+                " supported"
             }
-            Error::TooManyDepthSamples { count } => write!(
-                f,
-                "{count} depth samples, at most {} supported",
-                crate::consistency::MAX_DEPTH_SAMPLES
-            ),
             Error::GridTooSmall { size } => {
-                write!(f, "grid of {size} cells a side, at least 2 needed")
+                w.write_str("grid of ")?;
+                dec(w, size)?;
+                " cells a side, at least 2 needed"
             }
-            Error::InvalidSetting => f.write_str("a setting is outside its valid range"),
-            Error::BadMagic => f.write_str("not an .mvc model (bad magic bytes)"),
+            Error::InvalidSetting => "a setting is outside its valid range",
+            Error::BadMagic => "not an .mvc model (bad magic bytes)",
             Error::UnsupportedVersion { version } => {
-                write!(f, ".mvc format version {version} is not supported")
+                w.write_str(".mvc format version ")?;
+                dec(w, usize::from(version))?;
+                " is not supported"
             }
             Error::Truncated { needed, actual } => {
-                write!(
-                    f,
-                    "model blob has {actual} bytes, its header needs {needed}"
-                )
+                w.write_str("model blob has ")?;
+                dec(w, actual)?;
+                w.write_str(" bytes, its header needs ")?;
+                return dec(w, needed);
             }
-            Error::ChecksumMismatch { stored, computed } => write!(
-                f,
-                "model blob checksum mismatch: stored {stored:#010x}, computed {computed:#010x}"
-            ),
-            Error::InvalidHeader => f.write_str("model blob header is inconsistent"),
-            Error::InvalidConfig => f.write_str("model blob holds an invalid architecture config"),
+            Error::ChecksumMismatch { stored, computed } => {
+                w.write_str("model blob checksum mismatch: stored ")?;
+                hex(w, stored)?;
+                w.write_str(", computed ")?;
+                return hex(w, computed);
+            }
+            Error::InvalidHeader => "model blob header is inconsistent",
+            Error::InvalidConfig => "model blob holds an invalid architecture config",
             Error::InvalidTensor { index } => {
-                write!(f, "model tensor table entry {index} is invalid")
+                w.write_str("model tensor table entry ")?;
+                dec(w, index)?;
+                " is invalid"
             }
-            Error::MissingTensor { net, layer, role } => write!(
-                f,
-                "model lacks (or repeats) tensor role {role} of network {net} layer {layer}"
-            ),
-            Error::WrongPrecision => {
-                f.write_str("model precision (f32 or int8) does not match the entry point")
+            Error::MissingTensor { net, layer, role } => {
+                w.write_str("model lacks (or repeats) tensor role ")?;
+                dec(w, usize::from(role))?;
+                w.write_str(" of network ")?;
+                dec(w, usize::from(net))?;
+                w.write_str(" layer ")?;
+                return dec(w, usize::from(layer));
             }
-        }
+            Error::WrongPrecision => "model precision (f32 or int8) does not match the entry point",
+        };
+        w.write_str(text)
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.write_message(f)
     }
 }
 
@@ -215,5 +282,93 @@ pub(crate) fn check_len(actual: usize, expected: usize, input: Input) -> Result<
             expected,
             actual,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Error, Input};
+    use std::format;
+    use std::string::String;
+
+    /// The messages `write_message` builds piece by piece, against the same text made by
+    /// the formatting machinery (the format strings the Display impl used to have).
+    #[test]
+    fn messages_equal_the_formatted_text() {
+        let mut checked = 0;
+        let mut same = |e: Error, want: String| {
+            let mut got = String::new();
+            e.write_message(&mut got).unwrap();
+            assert_eq!(got, want);
+            assert_eq!(format!("{e}"), want);
+            checked += 1;
+        };
+        for (input, v, w) in [
+            (Input::Arena, 0usize, 7usize),
+            (Input::Image, 12288, usize::MAX),
+        ] {
+            same(
+                Error::BufferSize {
+                    input,
+                    expected: v,
+                    actual: w,
+                },
+                format!("{input} has {w} elements, expected {v}"),
+            );
+            same(
+                Error::NonFinite { input },
+                format!("{input} holds a NaN or an infinity"),
+            );
+            same(
+                Error::Truncated {
+                    needed: w,
+                    actual: v,
+                },
+                format!("model blob has {v} bytes, its header needs {w}"),
+            );
+            same(
+                Error::InvalidTensor { index: w },
+                format!("model tensor table entry {w} is invalid"),
+            );
+            same(
+                Error::GridTooSmall { size: v },
+                format!("grid of {v} cells a side, at least 2 needed"),
+            );
+            same(
+                Error::TooManyDepthSamples { count: w },
+                format!("{w} depth samples, at most 128 supported"),
+            );
+        }
+        for (stored, computed) in [(0u32, 0xdead_beefu32), (u32::MAX, 0x10)] {
+            same(
+                Error::ChecksumMismatch { stored, computed },
+                format!(
+                    "model blob checksum mismatch: stored {stored:#010x}, computed {computed:#010x}"
+                ),
+            );
+        }
+        for version in [0u16, 9, u16::MAX] {
+            same(
+                Error::UnsupportedVersion { version },
+                format!(".mvc format version {version} is not supported"),
+            );
+        }
+        same(
+            Error::MissingTensor {
+                net: 1,
+                layer: 255,
+                role: 10,
+            },
+            String::from("model lacks (or repeats) tensor role 10 of network 1 layer 255"),
+        );
+        same(
+            Error::WrongPrecision,
+            String::from("model precision (f32 or int8) does not match the entry point"),
+        );
+        same(
+            Error::BadMagic,
+            String::from("not an .mvc model (bad magic bytes)"),
+        );
+        assert_eq!(checked, 17);
     }
 }

@@ -79,16 +79,18 @@ enum ApiError {
     OutOfMemory,
 }
 
-impl fmt::Display for ApiError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+impl ApiError {
+    /// Writes the message (`mvc-infer`'s text for its errors) without the formatting
+    /// machinery (`core::fmt::write` and the integer formatting cost about 4 KB of module).
+    fn write_message(&self, w: &mut dyn Write) -> fmt::Result {
         match self {
-            ApiError::Infer(e) => write!(f, "{e}"),
-            ApiError::NoModel => f.write_str("no model loaded (call load_model first)"),
-            ApiError::BadRange(what) => write!(
-                f,
-                "{what}: null, misaligned, outside the memory or overlapping another buffer"
-            ),
-            ApiError::OutOfMemory => f.write_str("out of memory (cannot grow)"),
+            ApiError::Infer(e) => e.write_message(w),
+            ApiError::NoModel => w.write_str("no model loaded (call load_model first)"),
+            ApiError::BadRange(what) => {
+                w.write_str(what)?;
+                w.write_str(": null, misaligned, outside the memory or overlapping another buffer")
+            }
+            ApiError::OutOfMemory => w.write_str("out of memory (cannot grow)"),
         }
     }
 }
@@ -413,6 +415,8 @@ struct Truncating<'a> {
 }
 
 impl Write for Truncating<'_> {
+    // (Out of line: one copy for every piece of a message.)
+    #[inline(never)]
     fn write_str(&mut self, s: &str) -> fmt::Result {
         for &b in s.as_bytes() {
             if let Some(slot) = self.out.get_mut(self.len) {
@@ -442,7 +446,7 @@ pub extern "C" fn error_message(out: usize, len: usize) -> i32 {
         out: unsafe { view_mut(r) },
         len: 0,
     };
-    let _ = write!(w, "{e}");
+    let _ = e.write_message(&mut w);
     w.len as i32
 }
 

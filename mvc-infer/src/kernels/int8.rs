@@ -383,15 +383,29 @@ impl Int8Layer<'_, '_> {
             };
             let mut p0 = 0;
             while p0 < n {
-                let m = (n - p0).min(super::PANEL_POSITIONS_I16);
+                #[allow(unused_mut)]
+                let mut m = (n - p0).min(super::PANEL_POSITIONS_I16);
+                // Without AVX2 blocks of 4, 2 and 1 positions only: a last block of 2 or 3
+                // after blocks of 4 is a block of 4 that starts early, computing some
+                // positions twice (the same values written again); 3 positions alone are 2
+                // and 1. (A block of 3 would be 2.5 KB more module on wasm.)
+                #[cfg(not(target_feature = "avx2"))]
+                if m > 1 && m < 4 {
+                    if n >= 4 {
+                        (m, p0) = (4, n - 4);
+                    } else {
+                        m = 2;
+                    }
+                }
                 let shift = p0 * stride;
                 let sh = planes.map(|p| p.get(shift..).unwrap_or(&[]));
                 let o = o0 + p0 * ostride;
                 match m {
                     1 => self.panel_block::<1>(&sh, runs, stride, panel, params, &d, out, o),
                     2 => self.panel_block::<2>(&sh, runs, stride, panel, params, &d, out, o),
+                    #[cfg(target_feature = "avx2")]
                     3 => self.panel_block::<3>(&sh, runs, stride, panel, params, &d, out, o),
-                    // (Without AVX2 a block is at most 4 positions: no code for more.)
+                    // (Without AVX2 a block is 1, 2 or 4 positions: no code for others.)
                     #[cfg(not(target_feature = "avx2"))]
                     _ => self.panel_block::<4>(&sh, runs, stride, panel, params, &d, out, o),
                     #[cfg(target_feature = "avx2")]

@@ -51,10 +51,16 @@ fn to_planar<T: Copy + Default>(
         return;
     }
     let mut tmp = [T::default(); ROW_MAX];
-    let tmp = &mut tmp[..len];
+    let Some(tmp) = tmp.get_mut(..len) else {
+        return;
+    };
     for y in (0..size).rev() {
-        tmp.copy_from_slice(&slot[y * len..(y + 1) * len]);
-        row(tmp, &mut slot[y * prow..(y + 1) * prow]);
+        if let Some(src) = slot.get(y * len..(y + 1) * len) {
+            tmp.copy_from_slice(src);
+        }
+        if let Some(dst) = slot.get_mut(y * prow..(y + 1) * prow) {
+            row(tmp, dst);
+        }
     }
 }
 
@@ -77,13 +83,19 @@ pub fn to_planar_f32(slot: &mut [f32], size: usize, cp: usize) {
 /// `x = -1 ..= size` (the first and last pairs zero).
 pub fn to_planar_i16(slot: &mut [i16], size: usize, cp: usize) {
     to_planar(slot, size, cp, |src, dst| {
+        // (Checked splits and reads: no panic path, the lines are whole by construction.)
         for (q, line) in dst.chunks_exact_mut(2 * (size + 2)).enumerate() {
-            let (first, rest) = line.split_at_mut(2);
-            let (mid, last) = rest.split_at_mut(2 * size);
+            let Some((first, rest)) = line.split_at_mut_checked(2) else {
+                continue;
+            };
+            let Some((mid, last)) = rest.split_at_mut_checked(2 * size) else {
+                continue;
+            };
             first.fill(0);
             last.fill(0);
-            for (d, px) in mid.chunks_exact_mut(2).zip(src.chunks_exact(cp)) {
-                d.copy_from_slice(&px[2 * q..2 * q + 2]);
+            for (d, px) in mid.chunks_exact_mut(2).zip(src.chunks_exact(cp.max(1))) {
+                let pair = px.get(2 * q..2 * q + 2).unwrap_or(&[]);
+                d.iter_mut().zip(pair).for_each(|(d, &v)| *d = v);
             }
         }
     });
@@ -161,7 +173,19 @@ pub fn row_i16(rows: &[&[i16]; 9], weight: &[i16], size: usize, cp: usize, out: 
         return;
     };
     for (g, o) in out.chunks_mut(32).enumerate() {
-        with_chunks!(o.len() / 8, group_i16, rows, weight, size, cp, 32 * g, o);
+        if cfg!(all(target_arch = "wasm32", target_feature = "simd128")) {
+            // Groups of 4 vectors, the rest one at a time (each output's sum is the same in
+            // any group): two group sizes of code instead of four, 1.5 KB less module.
+            if o.len() == 32 {
+                group_i16::<4>(rows, weight, size, cp, 32 * g, o);
+            } else {
+                for (h, o) in o.chunks_mut(8).enumerate() {
+                    group_i16::<1>(rows, weight, size, cp, 32 * g + 8 * h, o);
+                }
+            }
+        } else {
+            with_chunks!(o.len() / 8, group_i16, rows, weight, size, cp, 32 * g, o);
+        }
     }
 }
 

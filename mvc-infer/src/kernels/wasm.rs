@@ -22,9 +22,10 @@
 use super::Run;
 use super::int8::RowParams;
 use core::arch::wasm32::{
-    i16x8, i32x4_add, i32x4_dot_i16x8, i32x4_extract_lane, i32x4_shr, i32x4_shuffle, i32x4_splat,
-    i64x2_add, i64x2_extmul_high_i32x4, i64x2_extmul_low_i32x4, i64x2_gt, i64x2_lt, i64x2_shr,
-    i64x2_shuffle, i64x2_splat, u64x2, v128, v128_and, v128_bitselect, v128_xor,
+    i16x8, i32x4_add, i32x4_dot_i16x8, i32x4_extract_lane, i32x4_max, i32x4_min, i32x4_shr,
+    i32x4_shuffle, i32x4_splat, i64x2_add, i64x2_extmul_high_i32x4, i64x2_extmul_low_i32x4,
+    i64x2_gt, i64x2_lt, i64x2_shuffle, i64x2_splat, i64x2_sub, u64x2, u64x2_shr, v128, v128_and,
+    v128_bitselect, v128_xor,
 };
 
 /// Eight `i16` as one vector.
@@ -212,31 +213,38 @@ fn transpose4(r: [v128; 4]) -> [v128; 4] {
     ]
 }
 
-/// `(x m + 2^(n-1)) >> n` (`n` in `1..=62`) of the four lanes of `x` in 64-bit lanes (the
-/// products are exact: `|x m| <= 2^62`), then `max(lo)` and `min(hi)`, narrowed to `i32`
-/// lanes: [`super::int8::requantize`] and the clamp of [`RowParams::apply`] for one side.
+/// `(p + 2^(n-1)) >> n` (`n` in `1..=62`) of the products `p` (lanes 0-1 and 2-3 of
+/// `x m`), then `max(lo)` and `min(hi)`, as `i32` lanes: [`super::int8::requantize`] and the
+/// clamp of [`RowParams::apply`] for one side. The arithmetic shift is computed as the
+/// x86-64 kernel does, `((p + 2^62 + 2^(n-1)) >>> n) - 2^(62-n)` (the sum is in `[0, 2^64)`,
+/// so the logical shift of it is the floor; engines have no 64-bit arithmetic shift on
+/// x86-64 before AVX-512). With `narrow` (every `n >= 31` and no multiplier `i32::MIN`)
+/// every rounded product fits in `i32` (`|x m| <= 2^31 (2^31 - 1)`), so the clamp follows
+/// the narrowing in 32-bit lanes.
 #[inline(always)]
-fn requant_side(x: v128, (m, n): (i32, i32), lo: i64, hi: i64) -> v128 {
+fn round_shift(p: [v128; 2], n: i32, (lo, hi): (i64, i64), narrow: bool) -> v128 {
     let n = n.clamp(1, 62) as u32;
-    let (m, round) = (i32x4_splat(m), i64x2_splat(1i64 << (n - 1)));
+    let add = i64x2_splat((1i64 << 62).wrapping_add(1i64 << (n - 1)));
+    let sub = i64x2_splat(1i64 << (62 - n));
+    let [a, b] = p.map(|p| i64x2_sub(u64x2_shr(i64x2_add(p, add), n), sub));
+    if let (true, Ok(lo), Ok(hi)) = (narrow, i32::try_from(lo), i32::try_from(hi)) {
+        let q = i32x4_shuffle::<0, 2, 4, 6>(a, b);
+        return i32x4_min(i32x4_max(q, i32x4_splat(lo)), i32x4_splat(hi));
+    }
     let (lo, hi) = (i64x2_splat(lo), i64x2_splat(hi));
-    let half = |p: v128| {
-        let q = i64x2_shr(i64x2_add(p, round), n);
+    let clamp = |q: v128| {
         let q = v128_bitselect(lo, q, i64x2_lt(q, lo));
         v128_bitselect(hi, q, i64x2_gt(q, hi))
     };
-    let (a, b) = (
-        half(i64x2_extmul_low_i32x4(x, m)),
-        half(i64x2_extmul_high_i32x4(x, m)),
-    );
-    i32x4_shuffle::<0, 2, 4, 6>(a, b)
+    i32x4_shuffle::<0, 2, 4, 6>(clamp(a), clamp(b))
 }
 
 /// One channel's requantization ([`RowParams::apply`]) of four accumulators: the saturating
-/// bias add, each side's rounding shift (one shift for all lanes: the channel's), the lanes
-/// of negative `x` from the negative side in a LeakyReLU layer.
+/// bias add, the side's multiplier per lane (the negative side's for negative `x` in a
+/// LeakyReLU layer), the exact 64-bit products, then each side's rounding shift (one shift
+/// for all lanes: the channel's), the lanes picked by side.
 #[inline(always)]
-fn requant_lanes(acc: v128, rp: &RowParams, lo: i64, hi: i64) -> v128 {
+fn requant_lanes(acc: v128, rp: &RowParams, range: (i64, i64)) -> v128 {
     let b = i32x4_splat(rp.bias);
     let s = i32x4_add(acc, b);
     // Saturating add: on overflow (acc and bias of one sign, the sum of the other) the bound
@@ -244,38 +252,54 @@ fn requant_lanes(acc: v128, rp: &RowParams, lo: i64, hi: i64) -> v128 {
     let over = i32x4_shr(v128_and(v128_xor(s, acc), v128_xor(s, b)), 31);
     let bound = v128_xor(i32x4_shr(acc, 31), i32x4_splat(i32::MAX));
     let x = v128_bitselect(bound, s, over);
-    let pos = requant_side(x, rp.pos, lo, hi);
-    match rp.neg {
-        Some(neg) if neg != rp.pos => {
-            v128_bitselect(requant_side(x, neg, lo, hi), pos, i32x4_shr(x, 31))
-        }
-        _ => pos,
+    let neg = rp.neg.filter(|&n| n != rp.pos);
+    let negative = i32x4_shr(x, 31);
+    let m = match neg {
+        Some((m, _)) => v128_bitselect(i32x4_splat(m), i32x4_splat(rp.pos.0), negative),
+        None => i32x4_splat(rp.pos.0),
+    };
+    // (Through `black_box`: LLVM otherwise rewrites `extmul(x, splat(m))` as `extend(x) *
+    // extend(m)`, an `i64x2.mul`, which engines emulate on x86-64 with several instructions
+    // where `i64x2.extmul_*_i32x4_s` is one `pmuldq`. Only the speed depends on it.)
+    let m = core::hint::black_box(m);
+    let p = [i64x2_extmul_low_i32x4(x, m), i64x2_extmul_high_i32x4(x, m)];
+    let fits = |(m, n): (i32, i32)| n >= 31 && m != i32::MIN;
+    let narrow = fits(rp.pos) && neg.is_none_or(fits);
+    let pos = round_shift(p, rp.pos.1, range, narrow);
+    match neg {
+        Some((_, n)) => v128_bitselect(round_shift(p, n, range, narrow), pos, negative),
+        None => pos,
     }
 }
 
 /// The requantized outputs (`q - z`, or a final layer's 16-bit values) of `P <= 4` positions'
 /// panel sums ([`panel_sums`]) for the panel's 8 channels with `params`, in the output range
-/// `lo..=hi`: each channel's accumulators across the positions in one vector (a transpose),
-/// requantized with the channel's one shift ([`requant_lanes`]). Equal to [`RowParams::apply`]
-/// of every sum (positions past 4 are left zero).
+/// `lo..=hi`: [`RowParams::apply`] of every sum, through [`requant4`] (positions past 4 are
+/// left zero).
 #[inline(always)]
 pub fn requant_panel<const P: usize>(
     sums: &[[v128; 2]; P],
     params: &[RowParams; 8],
-    (lo, hi): (i64, i64),
+    range: (i64, i64),
 ) -> [[i16; 8]; P] {
-    let half = |h: usize| {
-        transpose4(core::array::from_fn(|p| {
-            sums.get(p).map_or(zero(), |s| s[h])
-        }))
-    };
-    let (c03, c47) = (half(0), half(1));
+    let padded = core::array::from_fn(|p| sums.get(p).copied().unwrap_or([zero(); 2]));
+    let q = requant4(&padded, params, range);
+    core::array::from_fn(|p| q.get(p).copied().unwrap_or_default())
+}
+
+/// [`requant_panel`] of 4 positions: each channel's accumulators across the positions in one
+/// vector (a transpose), requantized with the channel's one shift ([`requant_lanes`]). (Out
+/// of line: one copy for the blocks of 2 and 4 positions.)
+#[inline(never)]
+fn requant4(sums: &[[v128; 2]; 4], params: &[RowParams; 8], (lo, hi): (i64, i64)) -> [[i16; 8]; 4] {
+    let c03 = transpose4(sums.map(|s| s[0]));
+    let c47 = transpose4(sums.map(|s| s[1]));
     // Channel j's four positions, requantized, into lane j of each position (the values fit
     // 16 bits after the clamp for the stored ranges; `as i16` is the scalar path's cast).
-    let mut out = [[0i16; 8]; P];
+    let mut out = [[0i16; 8]; 4];
     for (j, rp) in params.iter().enumerate() {
         let acc = if j < 4 { c03[j % 4] } else { c47[j % 4] };
-        let l = lanes(requant_lanes(acc, rp, lo, hi));
+        let l = lanes(requant_lanes(acc, rp, (lo, hi)));
         for (o, &x) in out.iter_mut().zip(l.iter()) {
             if let Some(o) = o.get_mut(j) {
                 *o = x as i16;
