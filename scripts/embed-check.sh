@@ -10,7 +10,8 @@
 #      flash <= 1.25 MB, RAM <= 192 KiB;
 #   4. turns SysTick counts into executed instructions per layer and per network (checked
 #      against the runner's exact `insns:` total) and instructions per multiply-add;
-#   5. builds mvc-wasm, reports its size and runs the Node test against the host bit for bit;
+#   5. builds mvc-wasm (scripts/build-wasm.sh: cargo, then wasm-opt -Oz), reports its size and
+#      runs the Node test against the host bit for bit;
 #   6. builds the plain inference example (`mvc-plain`: parse, shape, pose, print) for the M4,
 #      runs it, compares its pose and occupied-voxel count with the host's, sizes it, and
 #      links it with `--features panic-free-proof` (fails if any panic is reachable); every
@@ -20,7 +21,7 @@
 #
 # Needs: qemu-system-arm, qemu-system-riscv32 (Debian's qemu-system-misc), cc (the runners'
 # instruction-count plugin), node >= 20, the thumbv7em-none-eabihf, thumbv6m-none-eabi,
-# riscv32imac-unknown-none-elf and wasm32-unknown-unknown targets, and
+# riscv32imac-unknown-none-elf and wasm32-unknown-unknown targets, wasm-opt (binaryen), and
 # llvm-size (`rustup component add llvm-tools`, else llvm-size or arm-none-eabi-size on PATH).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -320,13 +321,13 @@ step "wasm"
 # Two builds: `release` (opt-level 3, the fast one) and `size` (opt-level "s", the small one).
 {
   echo
-  echo "wasm (\`mvc-wasm\`, wasm32-unknown-unknown + simd128, LTO, stripped; no weights in the module;"
+  echo "wasm (\`mvc-wasm\`, wasm32-unknown-unknown + simd128, LTO, stripped, \`wasm-opt -Oz\`; no weights in the module;"
   echo "goal 65536 bytes). The Node test passed for each build: shape, pose and consistency equal to"
   echo "the host bit for bit for every model. Shape network, int8, Node vs native:"
 } >>"$summary.tmp"
 for profile in release size; do
-  (cd "$root/mvc-wasm" && nice cargo build --profile "$profile" -q)
-  wasm=${CARGO_TARGET_DIR:-$root/mvc-wasm/target}/wasm32-unknown-unknown/$profile/mvc_wasm.wasm
+  wasm=$out/mvc_wasm-$profile.wasm
+  WASM_PROFILE=$profile "$root/scripts/build-wasm.sh" "$wasm"
   node_status=0
   MVC_WASM=$wasm MVC_VECTORS=$out/paper:$out/trained:$out/small:$out/tiny \
     node --test "$root/mvc-wasm/test/" >"$out/wasm-$profile.txt" 2>&1 || node_status=$?

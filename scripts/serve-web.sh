@@ -12,10 +12,14 @@ cd "$(dirname "$0")/.."
 root=$PWD
 model=${1:-}
 port=${2:-8000}
-target_dir=${CARGO_TARGET_DIR:-$root/mvc-wasm/target}
-(cd mvc-wasm && cargo build --release -q)
 mkdir -p examples/web/assets
-cp "$target_dir/wasm32-unknown-unknown/release/mvc_wasm.wasm" examples/web/assets/
+# The module as the checks build it (cargo, then wasm-opt -Oz); without binaryen, cargo's
+# module as it is (the same outputs, about 10% more bytes).
+command -v wasm-opt >/dev/null || {
+  echo "serve-web: no wasm-opt (apt-get install binaryen): serving the module unshrunk" >&2
+  export WASM_OPT=skip
+}
+scripts/build-wasm.sh examples/web/assets/mvc_wasm.wasm
 if [ -z "$model" ]; then
   model=$root/target/selftest/trained/model.mvc
   if [ ! -s "$model" ]; then

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # web-check.sh - the WebAssembly product's checks (issue 15), run after scripts/embed-check.sh
 # (which makes the test vectors under target/selftest/ and the host's `mvc`):
-#   1. builds mvc-wasm (release, SIMD128), enforces its size budget, and builds the kernel-check
-#      module and the scalar (no SIMD) module;
+#   1. builds mvc-wasm (release, SIMD128, then wasm-opt -Oz: scripts/build-wasm.sh), enforces
+#      its size budget, and builds the kernel-check module and the scalar (no SIMD) module;
 #   2. Node: the SIMD128 kernels against the portable ones bit for bit (kernels.test.mjs), the
 #      ES module against the host for every test vector (mvc-wasm/js/test/), the scalar module
 #      against the host (selftest.test.mjs), and the times of both modules against native;
@@ -10,8 +10,8 @@
 #      numbers it prints against `mvc infer` natively, and a screenshot, target/web/page.png.
 # Writes target/web/summary.md. Fails (non-zero) on any difference or a broken budget.
 #
-# Needs: node >= 20 and npm, chromium (Debian's; CHROMIUM=path otherwise), the
-# wasm32-unknown-unknown target.
+# Needs: node >= 20 and npm, chromium (Debian's; CHROMIUM=path otherwise), wasm-opt
+# (Debian's binaryen), the wasm32-unknown-unknown target.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
@@ -38,15 +38,12 @@ done
 chromium=${CHROMIUM:-$(command -v chromium || true)}
 [ -n "$chromium" ] || die "no chromium (apt-get install chromium, or set CHROMIUM)"
 
-wasm_target=${CARGO_TARGET_DIR:-$root/mvc-wasm/target}
-case $wasm_target in /*) ;; *) wasm_target=$root/$wasm_target ;; esac
-built=$wasm_target/wasm32-unknown-unknown/release/mvc_wasm.wasm
-# build NAME [cargo args...]: the release module, copied to target/web/NAME.wasm.
+# build NAME [cargo args...]: the release module, shrunk by wasm-opt -Oz
+# (scripts/build-wasm.sh), as target/web/NAME.wasm.
 build() {
   local name=$1
   shift
-  (cd "$root/mvc-wasm" && nice cargo build --release -q "$@")
-  cp "$built" "$out/$name.wasm"
+  "$root/scripts/build-wasm.sh" "$out/$name.wasm" "$@"
 }
 
 step "build the modules"
@@ -62,7 +59,7 @@ scalar_size=$(wc -c <"$out/mvc_wasm_scalar.wasm")
   echo
   echo "Made by \`scripts/web-check.sh\`."
   echo
-  echo "- release module (SIMD128, no weights): $size bytes (budget $budget; goal 65536)"
+  echo "- release module (SIMD128, wasm-opt -Oz, no weights): $size bytes (budget $budget; goal 65536)"
   echo "- scalar module (no SIMD): $scalar_size bytes"
 } >>"$summary.tmp"
 [ "$size" -le "$budget" ] || die "module $size B > budget $budget B"

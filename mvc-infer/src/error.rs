@@ -369,6 +369,6 @@ mod tests {
             Error::BadMagic,
             String::from("not an .mvc model (bad magic bytes)"),
         );
-        assert_eq!(checked, 17);
+        assert_eq!(checked, 20);
     }
 }

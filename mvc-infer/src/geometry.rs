@@ -288,7 +288,7 @@ impl Quat {
 
     /// The rotation by `angle` radians about a unit `axis` (not checked).
     pub fn from_axis_angle(axis: Vec3, angle: f32) -> Quat {
-        let (s, c) = (libm::sinf(angle * 0.5), libm::cosf(angle * 0.5));
+        let (s, c) = libm::sincosf(angle * 0.5);
         Quat {
             w: c,
             x: axis.x * s,
@@ -300,8 +300,8 @@ impl Quat {
     /// The camera rotation looking at the origin from azimuth `azimuth` and elevation
     /// `elevation` (radians): `q_y(azimuth) q_x(pi - elevation)` (see the module docs).
     pub fn from_azimuth_elevation(azimuth: f32, elevation: f32) -> Quat {
-        let (sa, ca) = (libm::sinf(azimuth * 0.5), libm::cosf(azimuth * 0.5));
-        let (se, ce) = (libm::sinf(elevation * 0.5), libm::cosf(elevation * 0.5));
+        let (sa, ca) = libm::sincosf(azimuth * 0.5);
+        let (se, ce) = libm::sincosf(elevation * 0.5);
         Quat {
             w: ca * se,
             x: ca * ce,
@@ -471,8 +471,8 @@ pub fn quaternion_gradient(q: [f32; 4], d_rotation: &Mat3) -> Result<[f32; 4], E
 
 /// The camera rotation matrix `R_y(azimuth) R_x(pi - elevation)` (radians), written out.
 pub fn azimuth_elevation_matrix(azimuth: f32, elevation: f32) -> Mat3 {
-    let (sa, ca) = (libm::sinf(azimuth), libm::cosf(azimuth));
-    let (se, ce) = (libm::sinf(elevation), libm::cosf(elevation));
+    let (sa, ca) = libm::sincosf(azimuth);
+    let (se, ce) = libm::sincosf(elevation);
     Mat3([
         [ca, sa * se, -sa * ce],
         [0.0, -ce, -se],
@@ -483,8 +483,8 @@ pub fn azimuth_elevation_matrix(azimuth: f32, elevation: f32) -> Mat3 {
 /// The gradient `(dL/d azimuth, dL/d elevation)` given the gradient `d_rotation` of a loss with
 /// respect to the rotation matrix [`azimuth_elevation_matrix`]`(azimuth, elevation)`.
 pub fn azimuth_elevation_gradient(azimuth: f32, elevation: f32, d_rotation: &Mat3) -> (f32, f32) {
-    let (sa, ca) = (libm::sinf(azimuth), libm::cosf(azimuth));
-    let (se, ce) = (libm::sinf(elevation), libm::cosf(elevation));
+    let (sa, ca) = libm::sincosf(azimuth);
+    let (se, ce) = libm::sincosf(elevation);
     let d_az = Mat3([
         [-sa, ca * se, -ca * ce],
         [0.0, 0.0, 0.0],
@@ -503,8 +503,8 @@ pub fn azimuth_elevation_gradient(azimuth: f32, elevation: f32, d_rotation: &Mat
 /// gradient on the quaternion (e.g. from a pose prior that looks at quaternions) chains into
 /// azimuth and elevation.
 pub fn azimuth_elevation_quaternion_jacobian(azimuth: f32, elevation: f32) -> ([f32; 4], [f32; 4]) {
-    let (sa, ca) = (libm::sinf(azimuth * 0.5), libm::cosf(azimuth * 0.5));
-    let (se, ce) = (libm::sinf(elevation * 0.5), libm::cosf(elevation * 0.5));
+    let (sa, ca) = libm::sincosf(azimuth * 0.5);
+    let (se, ce) = libm::sincosf(elevation * 0.5);
     (
         [
             -0.5 * sa * se,

@@ -156,8 +156,10 @@ impl RowParams {
 }
 
 impl Requant<'_> {
-    /// Row `row`'s parameters.
-    #[inline]
+    /// Row `row`'s parameters. (Out of line on wasm: read once per panel, inlined it is 0.7
+    /// KB of module.)
+    #[cfg_attr(not(target_arch = "wasm32"), inline)]
+    #[cfg_attr(target_arch = "wasm32", inline(never))]
     pub fn row(&self, row: usize) -> RowParams {
         RowParams {
             bias: self.bias.i32_at(row),
@@ -494,7 +496,13 @@ impl Int8Layer<'_, '_> {
         let runs = runs.as_slice();
         let mut r = self.r0;
         while r < self.r1 {
-            let c = (self.r1 - r).min(ROWS);
+            // (On wasm with SIMD128 one row at a time: only the few small layers that are not
+            // staged in panels come here, and the 2-row kernel would be 0.6 KB of module.)
+            let c = if cfg!(all(target_arch = "wasm32", mvc_panels)) {
+                1
+            } else {
+                (self.r1 - r).min(ROWS)
+            };
             let mut d = [[0i32; ROWS]; P];
             if c == ROWS {
                 d = block_i16::<P, ROWS>(planes, runs, stride, [0, 1].map(|k| row(r + k)));

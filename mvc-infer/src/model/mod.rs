@@ -198,6 +198,9 @@ impl<'a> Model<'a> {
     ///
     /// # Errors
     /// [`Error::MissingTensor`] (never for a tensor [`Model::parse`] requires).
+    // (Out of line on wasm: a layer's setup asks for up to 7 tensors, 1 KB of module each
+    // time it is inlined.)
+    #[cfg_attr(target_arch = "wasm32", inline(never))]
     pub fn require(&self, net: Net, layer: usize, role: Role) -> Result<Tensor<'a>, Error> {
         self.tensor(net, layer, role).ok_or(Error::MissingTensor {
             net: net.code(),
