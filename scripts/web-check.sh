@@ -20,7 +20,7 @@ vectors=$root/target/selftest
 mvc=$root/target/release/mvc
 # The release module without weights must stay within this many bytes (the goal is 65,536:
 # docs/EMBEDDING.md says where the rest goes).
-budget=${WASM_BUDGET:-88000}
+budget=${WASM_BUDGET:-72000}
 mkdir -p "$out"
 summary=$out/summary.md
 : >"$summary.tmp"

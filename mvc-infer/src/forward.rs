@@ -150,7 +150,7 @@ pub(crate) struct Int8Exec<'a> {
     /// Staged one parity class at a time ([`crate::arena::parity_block_rows`]).
     by_parity: bool,
     requant: Requant<'a>,
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    #[cfg(mvc_lanes)]
     lanes: crate::kernels::int8::Lanes,
 }
 
@@ -213,7 +213,7 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             block_rows: parity_rows.unwrap_or(block_rows(&layout)).max(1),
             by_parity: parity_rows.is_some(),
             requant,
-            #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+            #[cfg(mvc_lanes)]
             lanes: crate::kernels::int8::lanes(&requant, layout.rows),
         })
     }
@@ -259,7 +259,7 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             reduction: cols.len(),
             requant: self.requant,
             panels,
-            #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+            #[cfg(mvc_lanes)]
             lanes: &self.lanes,
         };
         if cfg!(mvc_panels) && cols.start > 0 {
@@ -801,9 +801,10 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
                         .get_mut((oz0 % 3) * p0..(oz0 % 3 + 1) * p0)
                         .ok_or(err)?;
                     for b in 0..ta.blocks() {
-                        ta.prepare(b, s.stage);
+                        // (Staged only for the slices of its parity class: half the staging.)
                         let class = ta.parity(b);
                         if class.is_none_or(|c| c / 4 == oz0 % 2) {
+                            ta.prepare(b, s.stage);
                             transposed_plane(&ta, b, s, planes, oz0, s1, cin1, cout1, slot, class);
                         }
                     }
@@ -817,9 +818,9 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
                 .ok_or(err)?;
             let (values, _) = slot.split_at_mut(p1.min(slot1));
             for b in 0..tb.blocks() {
-                tb.prepare(b, s.stage);
                 let class = tb.parity(b);
                 if class.is_none_or(|c| c / 4 == oz1 % 2) {
+                    tb.prepare(b, s.stage);
                     transposed_plane(&tb, b, s, planes, oz1, s2, cin2, cout2, values, class);
                 }
             }

@@ -160,6 +160,7 @@ fn requant_mismatches(rng: &mut Rng, round: u32) -> usize {
             core::arch::wasm32::i32x4(s[4], s[5], s[6], s[7]),
         ]
     });
+    let q = super::simd::PanelRequant::new(&params, (lo, hi));
     let mut bad = 0;
     let mut one = |got: &[[i16; 8]]| {
         for (s, g) in sums.iter().zip(got.iter()) {
@@ -168,11 +169,11 @@ fn requant_mismatches(rng: &mut Rng, round: u32) -> usize {
             }
         }
     };
-    one(&super::simd::requant_panel::<4>(&v, &params, (lo, hi)));
+    one(&super::simd::requant_panel::<4>(&v, &q));
     let v3 = [v[0], v[1], v[2]];
-    one(&super::simd::requant_panel::<3>(&v3, &params, (lo, hi)));
+    one(&super::simd::requant_panel::<3>(&v3, &q));
     let v2 = [v[0], v[1]];
-    one(&super::simd::requant_panel::<2>(&v2, &params, (lo, hi)));
+    one(&super::simd::requant_panel::<2>(&v2, &q));
     bad
 }
 

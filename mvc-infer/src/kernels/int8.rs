@@ -215,6 +215,13 @@ impl Requant<'_> {
         (lo, 127 - z)
     }
 
+    /// Rows `base..base + 8`'s parameters for the SIMD128 panel requantization.
+    #[cfg(all(target_arch = "wasm32", mvc_lanes))]
+    pub fn lanes8(&self, base: usize) -> PanelLanes {
+        let rows = core::array::from_fn(|j| self.row(base + j));
+        super::simd::PanelRequant::new(&rows, self.range())
+    }
+
     /// Rows `base..base + 8`'s parameters for the 8-lane requantization.
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     pub fn lanes8(&self, base: usize) -> super::x86::Requant8 {
@@ -229,6 +236,18 @@ impl Requant<'_> {
         )
     }
 }
+
+/// A panel's requantization parameters, made once per layer for its first panels
+/// ([`Lanes`]): 8 lanes of `pmuldq` operands on x86-64 with AVX2, vectors per channel (and
+/// the channels' [`RowParams`]) on wasm32 with SIMD128.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+pub type PanelLanes = super::x86::Requant8;
+
+/// A panel's requantization parameters, made once per layer for its first panels
+/// ([`Lanes`]): 8 lanes of `pmuldq` operands on x86-64 with AVX2, vectors per channel (and
+/// the channels' [`RowParams`]) on wasm32 with SIMD128.
+#[cfg(all(target_arch = "wasm32", mvc_lanes))]
+pub type PanelLanes = super::simd::PanelRequant;
 
 /// Where one panel's outputs go: channels `base..base + w` of positions `ostride` apart
 /// with `cp` channels each.
@@ -260,20 +279,20 @@ pub struct Int8Layer<'a, 's> {
     pub panels: bool,
     /// The 8-lane requantization parameters of the layer's first panels (rows `8 i ..`),
     /// made once per layer ([`Lanes`]); later panels make theirs per call.
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    pub lanes: &'s [super::x86::Requant8],
+    #[cfg(mvc_lanes)]
+    pub lanes: &'s [PanelLanes],
 }
 
 /// Most panels whose requantization parameters a layer keeps (128 rows).
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[cfg(mvc_lanes)]
 pub const LANES: usize = 16;
 
-/// A layer's 8-lane requantization parameters for its first [`LANES`] panels.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-pub type Lanes = heapless::Vec<super::x86::Requant8, LANES>;
+/// A layer's panel requantization parameters for its first [`LANES`] panels.
+#[cfg(mvc_lanes)]
+pub type Lanes = heapless::Vec<PanelLanes, LANES>;
 
 /// The parameters of the panels of `rows` rows, as far as [`LANES`] go.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[cfg(mvc_lanes)]
 pub fn lanes(requant: &Requant<'_>, rows: usize) -> Lanes {
     let mut v = Lanes::new();
     for g in 0..rows.div_ceil(PANEL_I16).min(LANES) {
@@ -364,9 +383,9 @@ impl Int8Layer<'_, '_> {
             if base >= self.r1 {
                 break;
             }
-            #[cfg(target_feature = "avx2")]
+            #[cfg(mvc_lanes)]
             let made;
-            #[cfg(target_feature = "avx2")]
+            #[cfg(mvc_lanes)]
             let params = match self.lanes.get(base / PANEL_I16) {
                 Some(p) => p,
                 None => {
@@ -374,7 +393,7 @@ impl Int8Layer<'_, '_> {
                     &made
                 }
             };
-            #[cfg(not(target_feature = "avx2"))]
+            #[cfg(not(mvc_lanes))]
             let params: &[RowParams; PANEL_I16] =
                 &core::array::from_fn(|j| self.requant.row(base + j));
             let d = Dest8 {
@@ -439,8 +458,8 @@ impl Int8Layer<'_, '_> {
         runs: &[super::Run],
         stride: usize,
         panel: &[i16],
-        #[cfg(target_feature = "avx2")] params: &super::x86::Requant8,
-        #[cfg(not(target_feature = "avx2"))] params: &[RowParams; PANEL_I16],
+        #[cfg(mvc_lanes)] params: &PanelLanes,
+        #[cfg(not(mvc_lanes))] params: &[RowParams; PANEL_I16],
         d: &Dest8,
         out: &mut [i16],
         o0: usize,
@@ -450,11 +469,15 @@ impl Int8Layer<'_, '_> {
         #[cfg(target_arch = "wasm32")]
         if P > 1 {
             let sums = super::simd::panel_sums::<P>(planes, runs, stride, panel);
-            let q = super::simd::requant_panel::<P>(&sums, params, self.requant.range());
+            let q = super::simd::requant_panel::<P>(&sums, params);
             for (p, qp) in q.iter().enumerate() {
                 let at = (o0 + p * d.ostride) * d.cp + d.base;
                 if let Some(o) = out.get_mut(at..at + d.w) {
-                    o.iter_mut().zip(qp).for_each(|(o, &v)| *o = v);
+                    if let Ok(o) = <&mut [i16; PANEL_I16]>::try_from(&mut *o) {
+                        *o = *qp;
+                    } else {
+                        o.iter_mut().zip(qp).for_each(|(o, &v)| *o = v);
+                    }
                 }
             }
             return;
@@ -470,8 +493,10 @@ impl Int8Layer<'_, '_> {
                 let q = super::x86::requant8(*dp, params);
                 o.iter_mut().zip(q).for_each(|(o, v)| *o = v as i16);
             }
-            #[cfg(not(target_feature = "avx2"))]
+            #[cfg(not(mvc_lanes))]
             self.requant.apply_panel(params, dp, o);
+            #[cfg(all(target_arch = "wasm32", mvc_lanes))]
+            self.requant.apply_panel(&params.rows, dp, o);
         }
     }
 

@@ -22,10 +22,10 @@
 use super::Run;
 use super::int8::RowParams;
 use core::arch::wasm32::{
-    i16x8, i32x4_add, i32x4_dot_i16x8, i32x4_extract_lane, i32x4_max, i32x4_min, i32x4_shr,
-    i32x4_shuffle, i32x4_splat, i64x2_add, i64x2_extmul_high_i32x4, i64x2_extmul_low_i32x4,
-    i64x2_gt, i64x2_lt, i64x2_shuffle, i64x2_splat, i64x2_sub, u64x2, u64x2_shr, v128, v128_and,
-    v128_bitselect, v128_xor,
+    i16x8, i16x8_extract_lane, i16x8_narrow_i32x4, i16x8_shuffle, i32x4_add, i32x4_dot_i16x8,
+    i32x4_extract_lane, i32x4_max, i32x4_min, i32x4_shr, i32x4_shuffle, i32x4_splat, i64x2_add,
+    i64x2_extmul_high_i32x4, i64x2_extmul_low_i32x4, i64x2_gt, i64x2_lt, i64x2_shuffle,
+    i64x2_splat, i64x2_sub, u64x2, u64x2_shr, v128, v128_and, v128_bitselect, v128_xor,
 };
 
 /// Eight `i16` as one vector.
@@ -213,94 +213,174 @@ fn transpose4(r: [v128; 4]) -> [v128; 4] {
     ]
 }
 
-/// `(p + 2^(n-1)) >> n` (`n` in `1..=62`) of the products `p` (lanes 0-1 and 2-3 of
-/// `x m`), then `max(lo)` and `min(hi)`, as `i32` lanes: [`super::int8::requantize`] and the
-/// clamp of [`RowParams::apply`] for one side. The arithmetic shift is computed as the
-/// x86-64 kernel does, `((p + 2^62 + 2^(n-1)) >>> n) - 2^(62-n)` (the sum is in `[0, 2^64)`,
-/// so the logical shift of it is the floor; engines have no 64-bit arithmetic shift on
-/// x86-64 before AVX-512). With `narrow` (every `n >= 31` and no multiplier `i32::MIN`)
-/// every rounded product fits in `i32` (`|x m| <= 2^31 (2^31 - 1)`), so the clamp follows
-/// the narrowing in 32-bit lanes.
-#[inline(always)]
-fn round_shift(p: [v128; 2], n: i32, (lo, hi): (i64, i64), narrow: bool) -> v128 {
-    let n = n.clamp(1, 62) as u32;
-    let add = i64x2_splat((1i64 << 62).wrapping_add(1i64 << (n - 1)));
-    let sub = i64x2_splat(1i64 << (62 - n));
-    let [a, b] = p.map(|p| i64x2_sub(u64x2_shr(i64x2_add(p, add), n), sub));
-    if let (true, Ok(lo), Ok(hi)) = (narrow, i32::try_from(lo), i32::try_from(hi)) {
-        let q = i32x4_shuffle::<0, 2, 4, 6>(a, b);
-        return i32x4_min(i32x4_max(q, i32x4_splat(lo)), i32x4_splat(hi));
+/// One panel's requantization parameters as vectors ([`requant_panel`]), made once per panel
+/// from its 8 channels' [`RowParams`] and the output range: per side (0 for `x >= 0`, 1 for
+/// `x < 0`) and channel the multiplier, and the rounding shift `(p + 2^(n-1)) >> n` rewritten
+/// as the x86-64 kernel does, `((p + 2^62 + 2^(n-1)) >>> n) - 2^(62-n)` (the sum is in `[0,
+/// 2^64)`, so the logical shift of it is the floor: engines have no 64-bit arithmetic shift
+/// on x86-64 before AVX-512).
+#[derive(Clone, Copy, Debug)]
+pub struct PanelRequant {
+    /// The channels' parameters (the scalar requantization of single positions).
+    pub rows: [RowParams; 8],
+    bias: [v128; 8],
+    m: [[v128; 8]; 2],
+    add: [[v128; 8]; 2],
+    sub: [[v128; 8]; 2],
+    shift: [[u32; 8]; 2],
+    /// The range as 64-bit lanes, and as 32-bit lanes when it fits.
+    lo: v128,
+    hi: v128,
+    lo32: v128,
+    hi32: v128,
+    /// Some channel's negative side differs from its positive one (LeakyReLU).
+    sided: bool,
+    /// Every shift is at least 31 and no multiplier is `i32::MIN`, so every rounded product
+    /// fits in `i32` (`|x m| <= 2^31 (2^31 - 1)`), and the range fits too: the clamp can
+    /// follow the narrowing to 32-bit lanes.
+    narrow: bool,
+    /// The range fits `i16`: the results narrow to 16 bits exactly.
+    fits16: bool,
+}
+
+impl PanelRequant {
+    /// From the panel's channels' parameters and the output range `lo..=hi`
+    /// ([`super::int8::Requant::range`]); `n` is clamped to `1..=62` as the scalar path does.
+    pub fn new(params: &[RowParams; 8], (lo, hi): (i64, i64)) -> PanelRequant {
+        let mut r = PanelRequant {
+            rows: *params,
+            bias: [zero(); 8],
+            m: [[zero(); 8]; 2],
+            add: [[zero(); 8]; 2],
+            sub: [[zero(); 8]; 2],
+            shift: [[0; 8]; 2],
+            lo: i64x2_splat(lo),
+            hi: i64x2_splat(hi),
+            lo32: i32x4_splat(lo as i32),
+            hi32: i32x4_splat(hi as i32),
+            sided: false,
+            narrow: i32::try_from(lo).is_ok() && i32::try_from(hi).is_ok(),
+            fits16: i16::try_from(lo).is_ok() && i16::try_from(hi).is_ok(),
+        };
+        for (j, rp) in params.iter().enumerate() {
+            let neg = rp.neg.unwrap_or(rp.pos);
+            r.sided |= neg != rp.pos;
+            r.bias[j] = i32x4_splat(rp.bias);
+            for (side, (m, n)) in [rp.pos, neg].into_iter().enumerate() {
+                let n = n.clamp(1, 62) as u32;
+                r.m[side][j] = i32x4_splat(m);
+                r.add[side][j] = i64x2_splat((1i64 << 62).wrapping_add(1i64 << (n - 1)));
+                r.sub[side][j] = i64x2_splat(1i64 << (62 - n));
+                r.shift[side][j] = n;
+                r.narrow &= n >= 31 && m != i32::MIN;
+            }
+        }
+        r
     }
-    let (lo, hi) = (i64x2_splat(lo), i64x2_splat(hi));
-    let clamp = |q: v128| {
-        let q = v128_bitselect(lo, q, i64x2_lt(q, lo));
-        v128_bitselect(hi, q, i64x2_gt(q, hi))
+}
+
+/// Side `side`'s rounding shift of channel `j`'s products `p` (lanes 0-1 and 2-3 of `x m`),
+/// clamped to the range, as `i32` lanes.
+#[inline(always)]
+fn round_shift(p: [v128; 2], q: &PanelRequant, side: usize, j: usize) -> v128 {
+    let (add, sub, n) = (q.add[side][j], q.sub[side][j], q.shift[side][j]);
+    let [a, b] = p.map(|p| i64x2_sub(u64x2_shr(i64x2_add(p, add), n), sub));
+    if q.narrow {
+        let r = i32x4_shuffle::<0, 2, 4, 6>(a, b);
+        return i32x4_min(i32x4_max(r, q.lo32), q.hi32);
+    }
+    let clamp = |v: v128| {
+        let v = v128_bitselect(q.lo, v, i64x2_lt(v, q.lo));
+        v128_bitselect(q.hi, v, i64x2_gt(v, q.hi))
     };
     i32x4_shuffle::<0, 2, 4, 6>(clamp(a), clamp(b))
 }
 
-/// One channel's requantization ([`RowParams::apply`]) of four accumulators: the saturating
-/// bias add, the side's multiplier per lane (the negative side's for negative `x` in a
-/// LeakyReLU layer), the exact 64-bit products, then each side's rounding shift (one shift
-/// for all lanes: the channel's), the lanes picked by side.
+/// Channel `j`'s requantization ([`RowParams::apply`]) of four accumulators: the saturating
+/// bias add, the side's multiplier per lane, the exact 64-bit products
+/// (`i64x2.extmul_*_i32x4_s`), each side's rounding shift (one shift for all lanes: the
+/// channel's), the lanes picked by side.
 #[inline(always)]
-fn requant_lanes(acc: v128, rp: &RowParams, range: (i64, i64)) -> v128 {
-    let b = i32x4_splat(rp.bias);
+fn requant_lanes(acc: v128, q: &PanelRequant, j: usize) -> v128 {
+    let b = q.bias[j];
     let s = i32x4_add(acc, b);
     // Saturating add: on overflow (acc and bias of one sign, the sum of the other) the bound
     // of acc's sign.
     let over = i32x4_shr(v128_and(v128_xor(s, acc), v128_xor(s, b)), 31);
     let bound = v128_xor(i32x4_shr(acc, 31), i32x4_splat(i32::MAX));
     let x = v128_bitselect(bound, s, over);
-    let neg = rp.neg.filter(|&n| n != rp.pos);
     let negative = i32x4_shr(x, 31);
-    let m = match neg {
-        Some((m, _)) => v128_bitselect(i32x4_splat(m), i32x4_splat(rp.pos.0), negative),
-        None => i32x4_splat(rp.pos.0),
+    let m = if q.sided {
+        v128_bitselect(q.m[1][j], q.m[0][j], negative)
+    } else {
+        q.m[0][j]
     };
-    // (Through `black_box`: LLVM otherwise rewrites `extmul(x, splat(m))` as `extend(x) *
-    // extend(m)`, an `i64x2.mul`, which engines emulate on x86-64 with several instructions
-    // where `i64x2.extmul_*_i32x4_s` is one `pmuldq`. Only the speed depends on it.)
-    let m = core::hint::black_box(m);
     let p = [i64x2_extmul_low_i32x4(x, m), i64x2_extmul_high_i32x4(x, m)];
-    let fits = |(m, n): (i32, i32)| n >= 31 && m != i32::MIN;
-    let narrow = fits(rp.pos) && neg.is_none_or(fits);
-    let pos = round_shift(p, rp.pos.1, range, narrow);
-    match neg {
-        Some((_, n)) => v128_bitselect(round_shift(p, n, range, narrow), pos, negative),
-        None => pos,
+    let pos = round_shift(p, q, 0, j);
+    if q.sided {
+        v128_bitselect(round_shift(p, q, 1, j), pos, negative)
+    } else {
+        pos
     }
 }
 
 /// The requantized outputs (`q - z`, or a final layer's 16-bit values) of `P <= 4` positions'
-/// panel sums ([`panel_sums`]) for the panel's 8 channels with `params`, in the output range
-/// `lo..=hi`: [`RowParams::apply`] of every sum, through [`requant4`] (positions past 4 are
-/// left zero).
+/// panel sums ([`panel_sums`]) for the panel's 8 channels: [`RowParams::apply`] of every sum,
+/// through [`requant4`] (positions past 4 are left zero).
 #[inline(always)]
-pub fn requant_panel<const P: usize>(
-    sums: &[[v128; 2]; P],
-    params: &[RowParams; 8],
-    range: (i64, i64),
-) -> [[i16; 8]; P] {
+pub fn requant_panel<const P: usize>(sums: &[[v128; 2]; P], q: &PanelRequant) -> [[i16; 8]; P] {
     let padded = core::array::from_fn(|p| sums.get(p).copied().unwrap_or([zero(); 2]));
-    let q = requant4(&padded, params, range);
-    core::array::from_fn(|p| q.get(p).copied().unwrap_or_default())
+    let r = requant4(&padded, q);
+    core::array::from_fn(|p| r.get(p).copied().unwrap_or_default())
+}
+
+/// The 8 `i16` lanes of a vector.
+#[inline(always)]
+fn lanes16(v: v128) -> [i16; 8] {
+    [
+        i16x8_extract_lane::<0>(v),
+        i16x8_extract_lane::<1>(v),
+        i16x8_extract_lane::<2>(v),
+        i16x8_extract_lane::<3>(v),
+        i16x8_extract_lane::<4>(v),
+        i16x8_extract_lane::<5>(v),
+        i16x8_extract_lane::<6>(v),
+        i16x8_extract_lane::<7>(v),
+    ]
 }
 
 /// [`requant_panel`] of 4 positions: each channel's accumulators across the positions in one
-/// vector (a transpose), requantized with the channel's one shift ([`requant_lanes`]). (Out
-/// of line: one copy for the blocks of 2 and 4 positions.)
+/// vector (a transpose), requantized with the channel's one shift ([`requant_lanes`]), then
+/// back to 8 channels per position, narrowed to 16 bits (exact: the range fits; otherwise
+/// the scalar path's `as i16`, lane by lane). (Out of line: one copy for the blocks of 2 and
+/// 4 positions.)
 #[inline(never)]
-fn requant4(sums: &[[v128; 2]; 4], params: &[RowParams; 8], (lo, hi): (i64, i64)) -> [[i16; 8]; 4] {
+fn requant4(sums: &[[v128; 2]; 4], q: &PanelRequant) -> [[i16; 8]; 4] {
     let c03 = transpose4(sums.map(|s| s[0]));
     let c47 = transpose4(sums.map(|s| s[1]));
-    // Channel j's four positions, requantized, into lane j of each position (the values fit
-    // 16 bits after the clamp for the stored ranges; `as i16` is the scalar path's cast).
-    let mut out = [[0i16; 8]; 4];
-    for (j, rp) in params.iter().enumerate() {
+    let r: [v128; 8] = core::array::from_fn(|j| {
         let acc = if j < 4 { c03[j % 4] } else { c47[j % 4] };
-        let l = lanes(requant_lanes(acc, rp, (lo, hi)));
-        for (o, &x) in out.iter_mut().zip(l.iter()) {
+        requant_lanes(acc, q, j)
+    });
+    if q.fits16 {
+        // Channel pairs narrowed (channel 2 k in lanes 0-3, 2 k + 1 in 4-7, by position),
+        // then each position's 8 channels gathered.
+        let [a, b, c, d] = [0, 1, 2, 3].map(|k| i16x8_narrow_i32x4(r[2 * k], r[2 * k + 1]));
+        let t0 = i16x8_shuffle::<0, 4, 8, 12, 1, 5, 9, 13>(a, b);
+        let t1 = i16x8_shuffle::<2, 6, 10, 14, 3, 7, 11, 15>(a, b);
+        let u0 = i16x8_shuffle::<0, 4, 8, 12, 1, 5, 9, 13>(c, d);
+        let u1 = i16x8_shuffle::<2, 6, 10, 14, 3, 7, 11, 15>(c, d);
+        return [
+            i64x2_shuffle::<0, 2>(t0, u0),
+            i64x2_shuffle::<1, 3>(t0, u0),
+            i64x2_shuffle::<0, 2>(t1, u1),
+            i64x2_shuffle::<1, 3>(t1, u1),
+        ]
+        .map(lanes16);
+    }
+    let mut out = [[0i16; 8]; 4];
+    for (j, &v) in r.iter().enumerate() {
+        for (o, &x) in out.iter_mut().zip(lanes(v).iter()) {
             if let Some(o) = o.get_mut(j) {
                 *o = x as i16;
             }
