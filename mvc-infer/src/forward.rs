@@ -150,7 +150,10 @@ pub(crate) struct Int8Exec<'a> {
     /// Staged one parity class at a time ([`crate::arena::parity_block_rows`]).
     by_parity: bool,
     requant: Requant<'a>,
-    #[cfg(mvc_lanes)]
+    #[cfg(any(
+        all(target_arch = "x86_64", target_feature = "avx2"),
+        all(target_arch = "wasm32", target_feature = "simd128")
+    ))]
     lanes: crate::kernels::int8::Lanes,
 }
 
@@ -213,7 +216,10 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             block_rows: parity_rows.unwrap_or(block_rows(&layout)).max(1),
             by_parity: parity_rows.is_some(),
             requant,
-            #[cfg(mvc_lanes)]
+            #[cfg(any(
+                all(target_arch = "x86_64", target_feature = "avx2"),
+                all(target_arch = "wasm32", target_feature = "simd128")
+            ))]
             lanes: crate::kernels::int8::lanes(&requant, layout.rows),
         })
     }
@@ -259,7 +265,10 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             reduction: cols.len(),
             requant: self.requant,
             panels,
-            #[cfg(mvc_lanes)]
+            #[cfg(any(
+                all(target_arch = "x86_64", target_feature = "avx2"),
+                all(target_arch = "wasm32", target_feature = "simd128")
+            ))]
             lanes: &self.lanes,
         };
         if cfg!(mvc_panels) && cols.start > 0 {

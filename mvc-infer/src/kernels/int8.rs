@@ -216,7 +216,7 @@ impl Requant<'_> {
     }
 
     /// Rows `base..base + 8`'s parameters for the SIMD128 panel requantization.
-    #[cfg(all(target_arch = "wasm32", mvc_lanes))]
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
     pub fn lanes8(&self, base: usize) -> PanelLanes {
         let rows = core::array::from_fn(|j| self.row(base + j));
         super::simd::PanelRequant::new(&rows, self.range())
@@ -246,7 +246,7 @@ pub type PanelLanes = super::x86::Requant8;
 /// A panel's requantization parameters, made once per layer for its first panels
 /// ([`Lanes`]): 8 lanes of `pmuldq` operands on x86-64 with AVX2, vectors per channel (and
 /// the channels' [`RowParams`]) on wasm32 with SIMD128.
-#[cfg(all(target_arch = "wasm32", mvc_lanes))]
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 pub type PanelLanes = super::simd::PanelRequant;
 
 /// Where one panel's outputs go: channels `base..base + w` of positions `ostride` apart
@@ -279,20 +279,32 @@ pub struct Int8Layer<'a, 's> {
     pub panels: bool,
     /// The 8-lane requantization parameters of the layer's first panels (rows `8 i ..`),
     /// made once per layer ([`Lanes`]); later panels make theirs per call.
-    #[cfg(mvc_lanes)]
+    #[cfg(any(
+        all(target_arch = "x86_64", target_feature = "avx2"),
+        all(target_arch = "wasm32", target_feature = "simd128")
+    ))]
     pub lanes: &'s [PanelLanes],
 }
 
 /// Most panels whose requantization parameters a layer keeps (128 rows).
-#[cfg(mvc_lanes)]
+#[cfg(any(
+    all(target_arch = "x86_64", target_feature = "avx2"),
+    all(target_arch = "wasm32", target_feature = "simd128")
+))]
 pub const LANES: usize = 16;
 
 /// A layer's panel requantization parameters for its first [`LANES`] panels.
-#[cfg(mvc_lanes)]
+#[cfg(any(
+    all(target_arch = "x86_64", target_feature = "avx2"),
+    all(target_arch = "wasm32", target_feature = "simd128")
+))]
 pub type Lanes = heapless::Vec<PanelLanes, LANES>;
 
 /// The parameters of the panels of `rows` rows, as far as [`LANES`] go.
-#[cfg(mvc_lanes)]
+#[cfg(any(
+    all(target_arch = "x86_64", target_feature = "avx2"),
+    all(target_arch = "wasm32", target_feature = "simd128")
+))]
 pub fn lanes(requant: &Requant<'_>, rows: usize) -> Lanes {
     let mut v = Lanes::new();
     for g in 0..rows.div_ceil(PANEL_I16).min(LANES) {
@@ -383,9 +395,15 @@ impl Int8Layer<'_, '_> {
             if base >= self.r1 {
                 break;
             }
-            #[cfg(mvc_lanes)]
+            #[cfg(any(
+                all(target_arch = "x86_64", target_feature = "avx2"),
+                all(target_arch = "wasm32", target_feature = "simd128")
+            ))]
             let made;
-            #[cfg(mvc_lanes)]
+            #[cfg(any(
+                all(target_arch = "x86_64", target_feature = "avx2"),
+                all(target_arch = "wasm32", target_feature = "simd128")
+            ))]
             let params = match self.lanes.get(base / PANEL_I16) {
                 Some(p) => p,
                 None => {
@@ -393,7 +411,10 @@ impl Int8Layer<'_, '_> {
                     &made
                 }
             };
-            #[cfg(not(mvc_lanes))]
+            #[cfg(not(any(
+                all(target_arch = "x86_64", target_feature = "avx2"),
+                all(target_arch = "wasm32", target_feature = "simd128")
+            )))]
             let params: &[RowParams; PANEL_I16] =
                 &core::array::from_fn(|j| self.requant.row(base + j));
             let d = Dest8 {
@@ -458,8 +479,16 @@ impl Int8Layer<'_, '_> {
         runs: &[super::Run],
         stride: usize,
         panel: &[i16],
-        #[cfg(mvc_lanes)] params: &PanelLanes,
-        #[cfg(not(mvc_lanes))] params: &[RowParams; PANEL_I16],
+        #[cfg(any(
+            all(target_arch = "x86_64", target_feature = "avx2"),
+            all(target_arch = "wasm32", target_feature = "simd128")
+        ))]
+        params: &PanelLanes,
+        #[cfg(not(any(
+            all(target_arch = "x86_64", target_feature = "avx2"),
+            all(target_arch = "wasm32", target_feature = "simd128")
+        )))]
+        params: &[RowParams; PANEL_I16],
         d: &Dest8,
         out: &mut [i16],
         o0: usize,
@@ -493,9 +522,12 @@ impl Int8Layer<'_, '_> {
                 let q = super::x86::requant8(*dp, params);
                 o.iter_mut().zip(q).for_each(|(o, v)| *o = v as i16);
             }
-            #[cfg(not(mvc_lanes))]
+            #[cfg(not(any(
+                all(target_arch = "x86_64", target_feature = "avx2"),
+                all(target_arch = "wasm32", target_feature = "simd128")
+            )))]
             self.requant.apply_panel(params, dp, o);
-            #[cfg(all(target_arch = "wasm32", mvc_lanes))]
+            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
             self.requant.apply_panel(&params.rows, dp, o);
         }
     }
