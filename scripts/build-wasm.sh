@@ -5,7 +5,7 @@
 #
 #   scripts/build-wasm.sh OUT.wasm [cargo build args...]   (e.g. --features kernel-check)
 #
-# WASM_PROFILE=size builds cargo's `size` profile instead of `release`. RUSTFLAGS, if set, replaces mvc-wasm/.cargo/config.toml's flags (the scalar module:
+# CARGO_TARGET_DIR, if set, is taken relative to the repository. WASM_PROFILE=size builds cargo's `size` profile instead of `release`. RUSTFLAGS, if set, replaces mvc-wasm/.cargo/config.toml's flags (the scalar module:
 # RUSTFLAGS="-C target-feature=-simd128"). Without wasm-opt on PATH (Debian: apt-get install
 # binaryen) it fails, unless WASM_OPT=skip (then OUT is cargo's module as it is).
 set -euo pipefail
@@ -16,7 +16,7 @@ shift
 target_dir=${CARGO_TARGET_DIR:-$root/mvc-wasm/target}
 case $target_dir in /*) ;; *) target_dir=$root/$target_dir ;; esac
 profile=${WASM_PROFILE:-release}
-(cd mvc-wasm && nice cargo build --profile "$profile" -q "$@")
+(cd mvc-wasm && CARGO_TARGET_DIR=$target_dir nice cargo build --profile "$profile" -q "$@")
 built=$target_dir/wasm32-unknown-unknown/$profile/mvc_wasm.wasm
 if [ "${WASM_OPT:-}" = skip ]; then
   cp "$built" "$out"
