@@ -126,14 +126,40 @@ pub struct Requant<'a> {
 /// One row's requantization parameters, read once for a block of positions.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct RowParams {
-    bias: i32,
-    pos: (i32, i32),
-    neg: Option<(i32, i32)>,
+    pub(super) bias: i32,
+    pub(super) pos: (i32, i32),
+    pub(super) neg: Option<(i32, i32)>,
+}
+
+impl RowParams {
+    /// From the row's bias, its `(multiplier, shift)` and, for a LeakyReLU layer, the
+    /// negative side's pair.
+    pub fn new(bias: i32, pos: (i32, i32), neg: Option<(i32, i32)>) -> RowParams {
+        RowParams { bias, pos, neg }
+    }
+
+    /// The stored output for accumulator `acc` (bias not yet added) in the output range
+    /// `lo..=hi` ([`Requant::range`]): `x = acc + bias` (saturating), the side's pair, one
+    /// rounding ([`requantize`]), then `max(lo)` and `min(hi)`. Every requantization of the
+    /// crate (scalar or SIMD) equals this.
+    #[inline(always)]
+    pub fn apply(&self, acc: i32, lo: i64, hi: i64) -> i16 {
+        let x = acc.saturating_add(self.bias);
+        let (m, n) = match self.neg {
+            Some(mn) if x < 0 => mn,
+            _ => self.pos,
+        };
+        let r = requantize(x, m, n.clamp(1, 62) as u32);
+        // `max` then `min`, not `clamp`: the same for `lo <= hi`, and no panic path.
+        r.max(lo).min(hi) as i16
+    }
 }
 
 impl Requant<'_> {
-    /// Row `row`'s parameters.
-    #[inline]
+    /// Row `row`'s parameters. (Out of line on wasm: read once per panel, inlined it is 0.7
+    /// KB of module.)
+    #[cfg_attr(not(target_arch = "wasm32"), inline)]
+    #[cfg_attr(target_arch = "wasm32", inline(never))]
     pub fn row(&self, row: usize) -> RowParams {
         RowParams {
             bias: self.bias.i32_at(row),
@@ -151,15 +177,8 @@ impl Requant<'_> {
     /// [`Requant::apply`] with the row's parameters already read.
     #[inline(always)]
     pub fn apply_row(&self, rp: &RowParams, acc: i32) -> i16 {
-        let x = acc.saturating_add(rp.bias);
-        let (m, n) = match rp.neg {
-            Some(mn) if x < 0 => mn,
-            _ => rp.pos,
-        };
-        let r = requantize(x, m, n.clamp(1, 62) as u32);
         let (lo, hi) = self.range();
-        // `max` then `min`, not `clamp`: the same for `lo <= hi`, and no panic path.
-        r.max(lo).min(hi) as i16
+        rp.apply(acc, lo, hi)
     }
 
     /// [`Requant::apply_row`] for the channels of one panel (`o` and `acc` in step with
@@ -176,12 +195,7 @@ impl Requant<'_> {
     ) {
         let (lo, hi) = self.range();
         for ((o, &v), rp) in o.iter_mut().zip(acc.iter()).zip(params.iter()) {
-            let x = v.saturating_add(rp.bias);
-            let (m, n) = match rp.neg {
-                Some(mn) if x < 0 => mn,
-                _ => rp.pos,
-            };
-            *o = requantize(x, m, n.clamp(1, 62) as u32).max(lo).min(hi) as i16;
+            *o = rp.apply(v, lo, hi);
         }
     }
 
@@ -201,6 +215,13 @@ impl Requant<'_> {
         (lo, 127 - z)
     }
 
+    /// Rows `base..base + 8`'s parameters for the SIMD128 panel requantization.
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    pub fn lanes8(&self, base: usize) -> PanelLanes {
+        let rows = core::array::from_fn(|j| self.row(base + j));
+        super::simd::PanelRequant::new(&rows, self.range())
+    }
+
     /// Rows `base..base + 8`'s parameters for the 8-lane requantization.
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     pub fn lanes8(&self, base: usize) -> super::x86::Requant8 {
@@ -215,6 +236,18 @@ impl Requant<'_> {
         )
     }
 }
+
+/// A panel's requantization parameters, made once per layer for its first panels
+/// ([`Lanes`]): 8 lanes of `pmuldq` operands on x86-64 with AVX2, vectors per channel (and
+/// the channels' [`RowParams`]) on wasm32 with SIMD128.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+pub type PanelLanes = super::x86::Requant8;
+
+/// A panel's requantization parameters, made once per layer for its first panels
+/// ([`Lanes`]): 8 lanes of `pmuldq` operands on x86-64 with AVX2, vectors per channel (and
+/// the channels' [`RowParams`]) on wasm32 with SIMD128.
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+pub type PanelLanes = super::simd::PanelRequant;
 
 /// Where one panel's outputs go: channels `base..base + w` of positions `ostride` apart
 /// with `cp` channels each.
@@ -246,20 +279,32 @@ pub struct Int8Layer<'a, 's> {
     pub panels: bool,
     /// The 8-lane requantization parameters of the layer's first panels (rows `8 i ..`),
     /// made once per layer ([`Lanes`]); later panels make theirs per call.
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    pub lanes: &'s [super::x86::Requant8],
+    #[cfg(any(
+        all(target_arch = "x86_64", target_feature = "avx2"),
+        all(target_arch = "wasm32", target_feature = "simd128")
+    ))]
+    pub lanes: &'s [PanelLanes],
 }
 
 /// Most panels whose requantization parameters a layer keeps (128 rows).
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[cfg(any(
+    all(target_arch = "x86_64", target_feature = "avx2"),
+    all(target_arch = "wasm32", target_feature = "simd128")
+))]
 pub const LANES: usize = 16;
 
-/// A layer's 8-lane requantization parameters for its first [`LANES`] panels.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-pub type Lanes = heapless::Vec<super::x86::Requant8, LANES>;
+/// A layer's panel requantization parameters for its first [`LANES`] panels.
+#[cfg(any(
+    all(target_arch = "x86_64", target_feature = "avx2"),
+    all(target_arch = "wasm32", target_feature = "simd128")
+))]
+pub type Lanes = heapless::Vec<PanelLanes, LANES>;
 
 /// The parameters of the panels of `rows` rows, as far as [`LANES`] go.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[cfg(any(
+    all(target_arch = "x86_64", target_feature = "avx2"),
+    all(target_arch = "wasm32", target_feature = "simd128")
+))]
 pub fn lanes(requant: &Requant<'_>, rows: usize) -> Lanes {
     let mut v = Lanes::new();
     for g in 0..rows.div_ceil(PANEL_I16).min(LANES) {
@@ -350,9 +395,15 @@ impl Int8Layer<'_, '_> {
             if base >= self.r1 {
                 break;
             }
-            #[cfg(target_feature = "avx2")]
+            #[cfg(any(
+                all(target_arch = "x86_64", target_feature = "avx2"),
+                all(target_arch = "wasm32", target_feature = "simd128")
+            ))]
             let made;
-            #[cfg(target_feature = "avx2")]
+            #[cfg(any(
+                all(target_arch = "x86_64", target_feature = "avx2"),
+                all(target_arch = "wasm32", target_feature = "simd128")
+            ))]
             let params = match self.lanes.get(base / PANEL_I16) {
                 Some(p) => p,
                 None => {
@@ -360,7 +411,10 @@ impl Int8Layer<'_, '_> {
                     &made
                 }
             };
-            #[cfg(not(target_feature = "avx2"))]
+            #[cfg(not(any(
+                all(target_arch = "x86_64", target_feature = "avx2"),
+                all(target_arch = "wasm32", target_feature = "simd128")
+            )))]
             let params: &[RowParams; PANEL_I16] =
                 &core::array::from_fn(|j| self.requant.row(base + j));
             let d = Dest8 {
@@ -371,15 +425,29 @@ impl Int8Layer<'_, '_> {
             };
             let mut p0 = 0;
             while p0 < n {
-                let m = (n - p0).min(super::PANEL_POSITIONS_I16);
+                #[allow(unused_mut)]
+                let mut m = (n - p0).min(super::PANEL_POSITIONS_I16);
+                // Without AVX2 blocks of 4, 2 and 1 positions only: a last block of 2 or 3
+                // after blocks of 4 is a block of 4 that starts early, computing some
+                // positions twice (the same values written again); 3 positions alone are 2
+                // and 1. (A block of 3 would be 2.5 KB more module on wasm.)
+                #[cfg(not(target_feature = "avx2"))]
+                if m > 1 && m < 4 {
+                    if n >= 4 {
+                        (m, p0) = (4, n - 4);
+                    } else {
+                        m = 2;
+                    }
+                }
                 let shift = p0 * stride;
                 let sh = planes.map(|p| p.get(shift..).unwrap_or(&[]));
                 let o = o0 + p0 * ostride;
                 match m {
                     1 => self.panel_block::<1>(&sh, runs, stride, panel, params, &d, out, o),
                     2 => self.panel_block::<2>(&sh, runs, stride, panel, params, &d, out, o),
+                    #[cfg(target_feature = "avx2")]
                     3 => self.panel_block::<3>(&sh, runs, stride, panel, params, &d, out, o),
-                    // (Without AVX2 a block is at most 4 positions: no code for more.)
+                    // (Without AVX2 a block is 1, 2 or 4 positions: no code for others.)
                     #[cfg(not(target_feature = "avx2"))]
                     _ => self.panel_block::<4>(&sh, runs, stride, panel, params, &d, out, o),
                     #[cfg(target_feature = "avx2")]
@@ -411,12 +479,38 @@ impl Int8Layer<'_, '_> {
         runs: &[super::Run],
         stride: usize,
         panel: &[i16],
-        #[cfg(target_feature = "avx2")] params: &super::x86::Requant8,
-        #[cfg(not(target_feature = "avx2"))] params: &[RowParams; PANEL_I16],
+        #[cfg(any(
+            all(target_arch = "x86_64", target_feature = "avx2"),
+            all(target_arch = "wasm32", target_feature = "simd128")
+        ))]
+        params: &PanelLanes,
+        #[cfg(not(any(
+            all(target_arch = "x86_64", target_feature = "avx2"),
+            all(target_arch = "wasm32", target_feature = "simd128")
+        )))]
+        params: &[RowParams; PANEL_I16],
         d: &Dest8,
         out: &mut [i16],
         o0: usize,
     ) {
+        // wasm32: blocks of 2-4 positions requantize one channel across the positions at a
+        // time (SIMD128 has no per-lane shift, and a channel's shift is one number).
+        #[cfg(target_arch = "wasm32")]
+        if P > 1 {
+            let sums = super::simd::panel_sums::<P>(planes, runs, stride, panel);
+            let q = super::simd::requant_panel::<P>(&sums, params);
+            for (p, qp) in q.iter().enumerate() {
+                let at = (o0 + p * d.ostride) * d.cp + d.base;
+                if let Some(o) = out.get_mut(at..at + d.w) {
+                    if let Ok(o) = <&mut [i16; PANEL_I16]>::try_from(&mut *o) {
+                        *o = *qp;
+                    } else {
+                        o.iter_mut().zip(qp).for_each(|(o, &v)| *o = v);
+                    }
+                }
+            }
+            return;
+        }
         let sums = super::simd::panel_i16::<P>(planes, runs, stride, panel);
         for (p, dp) in sums.iter().enumerate() {
             let at = (o0 + p * d.ostride) * d.cp + d.base;
@@ -428,8 +522,13 @@ impl Int8Layer<'_, '_> {
                 let q = super::x86::requant8(*dp, params);
                 o.iter_mut().zip(q).for_each(|(o, v)| *o = v as i16);
             }
-            #[cfg(not(target_feature = "avx2"))]
+            #[cfg(not(any(
+                all(target_arch = "x86_64", target_feature = "avx2"),
+                all(target_arch = "wasm32", target_feature = "simd128")
+            )))]
             self.requant.apply_panel(params, dp, o);
+            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            self.requant.apply_panel(&params.rows, dp, o);
         }
     }
 
@@ -454,7 +553,13 @@ impl Int8Layer<'_, '_> {
         let runs = runs.as_slice();
         let mut r = self.r0;
         while r < self.r1 {
-            let c = (self.r1 - r).min(ROWS);
+            // (On wasm with SIMD128 one row at a time: only the few small layers that are not
+            // staged in panels come here, and the 2-row kernel would be 0.6 KB of module.)
+            let c = if cfg!(all(target_arch = "wasm32", mvc_panels)) {
+                1
+            } else {
+                (self.r1 - r).min(ROWS)
+            };
             let mut d = [[0i32; ROWS]; P];
             if c == ROWS {
                 d = block_i16::<P, ROWS>(planes, runs, stride, [0, 1].map(|k| row(r + k)));
