@@ -306,6 +306,9 @@ impl Int8Layer<'_, '_> {
         if self.panels {
             return self.panel_positions(planes, runs, stride, n, out, o0, ostride, cp);
         }
+        #[cfg(mvc_dsp)]
+        return self.dsp_positions(planes, runs, stride, n, out, o0, ostride, cp);
+        #[allow(unreachable_code)]
         let mut p0 = 0;
         while p0 < n {
             // (On wasm with SIMD128 one position at a time: its multi-position layers all
@@ -325,6 +328,76 @@ impl Int8Layer<'_, '_> {
             }
             p0 += m;
         }
+    }
+
+    /// [`Int8Layer::positions`] with the Cortex-M DSP tiles (`kernels::arm`): for each pair
+    /// of rows, their requantization parameters once, then the positions two at a time
+    /// (2x2 tiles); a last odd row four positions at a time.
+    #[cfg(mvc_dsp)]
+    #[allow(clippy::too_many_arguments)]
+    fn dsp_positions(
+        &self,
+        planes: &[&[i16]; 3],
+        runs: &Runs,
+        stride: usize,
+        n: usize,
+        out: &mut [i16],
+        o0: usize,
+        ostride: usize,
+        cp: usize,
+    ) {
+        use super::arm::{tile1, tile22, tile41};
+        let red = self.reduction;
+        let row = |r: usize| {
+            let at = (r - self.r0) * red;
+            self.staged.get(at..at + red).unwrap_or(&[])
+        };
+        let runs = runs.as_slice();
+        let mut put = |p: usize, r: usize, rp: &RowParams, v: i32| {
+            if let Some(o) = out.get_mut((o0 + p * ostride) * cp + r) {
+                *o = self.requant.apply_row(rp, v);
+            }
+        };
+        let mut r = self.r0;
+        while r < self.r1 {
+            if self.r1 - r >= 2 {
+                let rp = [self.requant.row(r), self.requant.row(r + 1)];
+                let w = [row(r), row(r + 1)];
+                let mut p = 0;
+                while p + 2 <= n {
+                    let t = tile22(planes, runs, p * stride, stride, w);
+                    for (j, tj) in t.iter().enumerate() {
+                        put(p + j, r, &rp[0], tj[0]);
+                        put(p + j, r + 1, &rp[1], tj[1]);
+                    }
+                    p += 2;
+                }
+                if p < n {
+                    let t = tile1::<2>(planes, runs, p * stride, w);
+                    put(p, r, &rp[0], t[0]);
+                    put(p, r + 1, &rp[1], t[1]);
+                }
+                r += 2;
+            } else {
+                let rp = self.requant.row(r);
+                let w = row(r);
+                let mut p = 0;
+                while p + 4 <= n {
+                    let t = tile41(planes, runs, p * stride, stride, w);
+                    for (j, &v) in t.iter().enumerate() {
+                        put(p + j, r, &rp, v);
+                    }
+                    p += 4;
+                }
+                while p < n {
+                    let t = tile1::<1>(planes, runs, p * stride, [w]);
+                    put(p, r, &rp, t[0]);
+                    p += 1;
+                }
+                r += 1;
+            }
+        }
+        self.zero_padding(n, out, o0, ostride, cp);
     }
 
     /// [`Int8Layer::positions`] through the staged panels ([`stage_panels`]): for each

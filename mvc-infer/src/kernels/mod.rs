@@ -16,6 +16,8 @@
 //! requantization and the activation; [`planar`] computes the one-channel occupancy conv
 //! along x; [`lut`] reads the int8 path's output nonlinearities.
 
+#[cfg(any(mvc_dsp, test))]
+mod arm;
 pub mod check;
 pub mod dot;
 pub mod f32;
