@@ -216,48 +216,25 @@ fn words41(a: [&[[i16; 2]]; 4], w: &[[i16; 2]], s: &mut [i32; 4]) {
     }
 }
 
-/// The pairs of a run and its last value if its length is odd.
+/// The pairs of a run (of even length: the tiles' fast paths) as words.
 #[inline(always)]
-fn pairs(x: &[i16]) -> (&[[i16; 2]], i16) {
-    let (p, rest) = x.as_chunks::<2>();
-    (p, rest.first().copied().unwrap_or(0))
+fn pairs(x: &[i16]) -> &[[i16; 2]] {
+    x.as_chunks::<2>().0
 }
 
-/// One run of the 2x2 tile: `s[p][c] += a_p . w_c` (all four slices the same length).
-#[inline(always)]
-fn run22(a: [&[i16]; 2], w: [&[i16]; 2], s: &mut [[i32; 2]; 2]) {
-    let (a0, ta0) = pairs(a[0]);
-    let (a1, ta1) = pairs(a[1]);
-    let (w0, tw0) = pairs(w[0]);
-    let (w1, tw1) = pairs(w[1]);
-    words22([a0, a1], [w0, w1], s);
-    let t = |x: i16, y: i16| i32::from(x) * i32::from(y);
-    for (sp, ta) in s.iter_mut().zip([ta0, ta1]) {
-        sp[0] = sp[0].wrapping_add(t(ta, tw0));
-        sp[1] = sp[1].wrapping_add(t(ta, tw1));
-    }
-}
-
-/// One run of the 4x1 tile: `s[p] += a_p . w` (all five slices the same length).
-#[inline(always)]
-fn run41(a: [&[i16]; 4], w: &[i16], s: &mut [i32; 4]) {
-    let split = a.map(pairs);
-    let (w2, tw) = pairs(w);
-    words41(split.map(|x| x.0), w2, s);
-    for (sp, (_, ta)) in s.iter_mut().zip(split) {
-        *sp = sp.wrapping_add(i32::from(ta) * i32::from(tw));
-    }
-}
-
-/// One run of one position and one row: `s + a . w` (the same length).
+/// One run of one position and one row: `s + a . w` (the same length, odd or even).
 #[inline(always)]
 fn run11(a: &[i16], w: &[i16], s: i32) -> i32 {
-    let ((a2, ta), (w2, tw)) = (pairs(a), pairs(w));
+    let (a2, ta) = a.as_chunks::<2>();
+    let (w2, tw) = w.as_chunks::<2>();
     let mut s = s;
     for (x, y) in a2.iter().zip(w2) {
         s = smlad(word(x), word(y), s);
     }
-    s.wrapping_add(i32::from(ta) * i32::from(tw))
+    if let (Some(&x), Some(&y)) = (ta.first(), tw.first()) {
+        s = s.wrapping_add(i32::from(x) * i32::from(y));
+    }
+    s
 }
 
 /// The inputs of run `r` for `P` positions `at + p * stride` along its plane, or `None` if
@@ -303,7 +280,11 @@ pub fn tile22(
             continue;
         };
         match (weights(rows[0], r), weights(rows[1], r)) {
-            (Some(w0), Some(w1)) => run22([a0, a1], [w0, w1], &mut s),
+            (Some(w0), Some(w1)) if r.len % 2 == 0 => {
+                words22([pairs(a0), pairs(a1)], [pairs(w0), pairs(w1)], &mut s);
+            }
+            // (An odd run, or a row too short: never in the networks' layers, whose runs
+            // are whole padded channel groups.)
             (w0, w1) => {
                 for (c, w) in [w0, w1].into_iter().enumerate() {
                     if let Some(w) = w {
@@ -331,7 +312,13 @@ pub fn tile41(
         let (Some(a), Some(w)) = (inputs::<4>(planes, r, at, stride), weights(row, r)) else {
             continue;
         };
-        run41(a, w, &mut s);
+        if r.len % 2 == 0 {
+            words41(a.map(pairs), pairs(w), &mut s);
+        } else {
+            for (sp, ap) in s.iter_mut().zip(a) {
+                *sp = run11(ap, w, *sp);
+            }
+        }
     }
     s
 }

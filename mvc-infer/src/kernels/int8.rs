@@ -24,6 +24,19 @@ pub fn requantize(x: i32, m: i32, n: u32) -> i64 {
     (p + (1i64 << (n - 1))) >> n
 }
 
+/// [`requantize`] for `n >= 32` (the usual case: multipliers are about `2^30`, scales below
+/// one) in 32-bit steps: `(p + 2^(n-1)) >> n` is the high word of the 64-bit sum shifted by
+/// `n - 32`, and the result fits `i32` (`|x m| < 2^62`). The same value as [`requantize`]
+/// (`n` is clamped to `32..=62`); on the Cortex-M4 one `SMULL`, the 64-bit add and one shift.
+#[cfg(any(mvc_dsp, test))]
+#[inline(always)]
+pub fn requantize_high(x: i32, m: i32, n: u32) -> i32 {
+    let n = n.clamp(32, 62);
+    let p = i64::from(x) * i64::from(m);
+    let t = p.wrapping_add(1i64 << (n - 1));
+    ((t >> 32) as i32) >> (n - 32)
+}
+
 /// Output channels per staged panel of the int8 outer-product kernel (x86-64 and wasm32
 /// with SIMD128 only).
 pub const PANEL_I16: usize = 8;
@@ -156,9 +169,32 @@ impl Requant<'_> {
             Some(mn) if x < 0 => mn,
             _ => rp.pos,
         };
+        #[cfg(mvc_dsp)]
+        if n >= 32 {
+            return self.clamp32(requantize_high(x, m, n as u32));
+        }
         let r = requantize(x, m, n.clamp(1, 62) as u32);
         let (lo, hi) = self.range();
         // `max` then `min`, not `clamp`: the same for `lo <= hi`, and no panic path.
+        r.max(lo).min(hi) as i16
+    }
+
+    /// [`Requant::range`]'s clamp in 32 bits (`r` fits: see [`requantize_high`]; the zero
+    /// point is validated to `-128..=127`, so the bounds fit too; wrapping only keeps an
+    /// overflow panic out).
+    #[cfg(mvc_dsp)]
+    #[inline(always)]
+    fn clamp32(&self, r: i32) -> i16 {
+        let (lo, hi) = if self.final_layer {
+            (-32768, 32767)
+        } else {
+            let lo = if self.activation == Activation::Relu {
+                0
+            } else {
+                (-128i32).wrapping_sub(self.zero_point)
+            };
+            (lo, 127i32.wrapping_sub(self.zero_point))
+        };
         r.max(lo).min(hi) as i16
     }
 
@@ -565,5 +601,31 @@ mod tests {
         assert_eq!(requantize(-3, 1 << 30, 31), -1); // -1.5 -> -1
         assert_eq!(requantize(i32::MAX, i32::MAX, 62), 1);
         assert_eq!(requantize(i32::MIN, i32::MAX, 1), -(1i64 << 61) + (1 << 30));
+        // The 32-bit form for n >= 32 is the same value.
+        let xs = [
+            0,
+            1,
+            -1,
+            3,
+            -3,
+            12345,
+            -98765,
+            i32::MAX,
+            i32::MIN,
+            1 << 30,
+            -(1 << 30),
+        ];
+        let ms = [0, 1, 1 << 30, (1 << 30) + 12345, i32::MAX, 1_518_500_250];
+        for &x in &xs {
+            for &m in &ms {
+                for n in 32..=62u32 {
+                    assert_eq!(
+                        i64::from(requantize_high(x, m, n)),
+                        requantize(x, m, n),
+                        "x {x} m {m} n {n}"
+                    );
+                }
+            }
+        }
     }
 }
