@@ -63,76 +63,63 @@ fn word(p: &[i16; 2]) -> u32 {
     u32::from(p[0] as u16) | (u32::from(p[1] as u16) << 16)
 }
 
-/// `s[p][c] += sum_k smlad(a_p[k], w_c[k])` over whole word slices of one length (the 2x2
-/// tile's inner loop: two output positions, two rows). Per pair of words: four `LDR`s and
-/// four `SMLAD`s per eight multiply-adds, the loop counted once per two pairs.
+/// `s[p][c] += a_p . w_c` for the two positions of the 2x2 tile: `a` holds position 0's
+/// run at its start and position 1's at `stride` (`a.len() == stride + len`), `w` the run's
+/// weights in the two rows (`len` each), `len` even (the tile's inner loop). Per pair of
+/// words: four `LDR`s and four `SMLAD`s per eight multiply-adds; the loop is unrolled by two
+/// (an odd pair count enters at its second half) and costs two instructions per two pairs.
+/// [`words22`]'s loop on pointers.
+///
+/// # Safety
+/// `a[0]`, `a[1]`, `w[0]` and `w[1]` must each start `len` readable `i16` values, and `len`
+/// must be even and not 0.
 #[cfg(mvc_dsp)]
 #[inline(always)]
-fn words22(a: [&[[i16; 2]]; 2], w: [&[[i16; 2]]; 2], s: &mut [[i32; 2]; 2]) {
-    let n = a[0].len();
-    if a[1].len() != n || w[0].len() != n || w[1].len() != n {
-        return;
-    }
+unsafe fn words22_raw(a: [*const i16; 2], w: [*const i16; 2], len: usize, s: &mut [[i32; 2]; 2]) {
     let [[mut s00, mut s01], [mut s10, mut s11]] = *s;
-    let (mut p, mut q, mut u, mut v) = (a[0].as_ptr(), a[1].as_ptr(), w[0].as_ptr(), w[1].as_ptr());
-    if n % 2 == 1 {
-        // (The odd first pair; `n >= 1`.)
-        if let (Some(x0), Some(x1), Some(y0), Some(y1)) =
-            (a[0].first(), a[1].first(), w[0].first(), w[1].first())
-        {
-            let (x0, x1, y0, y1) = (word(x0), word(x1), word(y0), word(y1));
-            s00 = smlad(x0, y0, s00);
-            s10 = smlad(x1, y0, s10);
-            s01 = smlad(x0, y1, s01);
-            s11 = smlad(x1, y1, s11);
-        }
-        p = p.wrapping_add(1);
-        q = q.wrapping_add(1);
-        u = u.wrapping_add(1);
-        v = v.wrapping_add(1);
-    }
-    let steps = n / 2;
-    if steps > 0 {
-        // SAFETY: each pointer is at pair `n % 2` of a slice of `n` pairs (4 bytes each) and
-        // the loop reads `2 * steps = n - n % 2` words through it, so every read is inside
-        // its slice; the Cortex-M4/M7 loads unaligned words with `LDR` (the pairs are only
-        // 2-byte aligned). Nothing is written; the stack is not used.
-        unsafe {
-            core::arch::asm!(
-                "2:",
-                "ldr {x0}, [{p}], #4",
-                "ldr {x1}, [{q}], #4",
-                "ldr {y}, [{u}], #4",
-                "smlad {s00}, {x0}, {y}, {s00}",
-                "smlad {s10}, {x1}, {y}, {s10}",
-                "ldr {y}, [{v}], #4",
-                "smlad {s01}, {x0}, {y}, {s01}",
-                "smlad {s11}, {x1}, {y}, {s11}",
-                "ldr {x0}, [{p}], #4",
-                "ldr {x1}, [{q}], #4",
-                "ldr {y}, [{u}], #4",
-                "smlad {s00}, {x0}, {y}, {s00}",
-                "smlad {s10}, {x1}, {y}, {s10}",
-                "ldr {y}, [{v}], #4",
-                "smlad {s01}, {x0}, {y}, {s01}",
-                "smlad {s11}, {x1}, {y}, {s11}",
-                "subs {n}, {n}, #1",
-                "bne 2b",
-                p = inout(reg) p => _,
-                q = inout(reg) q => _,
-                u = inout(reg) u => _,
-                v = inout(reg) v => _,
-                n = inout(reg) steps => _,
-                x0 = out(reg) _,
-                x1 = out(reg) _,
-                y = out(reg) _,
-                s00 = inout(reg) s00,
-                s01 = inout(reg) s01,
-                s10 = inout(reg) s10,
-                s11 = inout(reg) s11,
-                options(nostack, readonly),
-            );
-        }
+    // SAFETY: the loop reads `len / 2` words through each pointer, advancing by one word
+    // per read: every read is inside the `len` values the caller vouches for (unaligned
+    // `LDR`s: the Cortex-M4/M7 loads unaligned words, and the values are only 2-byte
+    // aligned). Nothing is written; the stack is not used.
+    unsafe {
+        core::arch::asm!(
+            "subs {c}, {c}, #1",
+            "lsrs {c}, {c}, #1",
+            "bcc 3f",
+            "2:",
+            "ldr {x0}, [{p}], #4",
+            "ldr {x1}, [{q}], #4",
+            "ldr {y}, [{u}], #4",
+            "smlad {s00}, {x0}, {y}, {s00}",
+            "smlad {s10}, {x1}, {y}, {s10}",
+            "ldr {y}, [{v}], #4",
+            "smlad {s01}, {x0}, {y}, {s01}",
+            "smlad {s11}, {x1}, {y}, {s11}",
+            "3:",
+            "ldr {x0}, [{p}], #4",
+            "ldr {x1}, [{q}], #4",
+            "ldr {y}, [{u}], #4",
+            "smlad {s00}, {x0}, {y}, {s00}",
+            "smlad {s10}, {x1}, {y}, {s10}",
+            "ldr {y}, [{v}], #4",
+            "smlad {s01}, {x0}, {y}, {s01}",
+            "smlad {s11}, {x1}, {y}, {s11}",
+            "subs {c}, {c}, #1",
+            "bpl 2b",
+            p = inout(reg) a[0] => _,
+            q = inout(reg) a[1] => _,
+            u = inout(reg) w[0] => _,
+            v = inout(reg) w[1] => _,
+            c = inout(reg) len / 2 => _,
+            x0 = out(reg) _,
+            x1 = out(reg) _,
+            y = out(reg) _,
+            s00 = inout(reg) s00,
+            s01 = inout(reg) s01,
+            s10 = inout(reg) s10,
+            s11 = inout(reg) s11,
+            options(nostack, readonly),
+        );
     }
     *s = [[s00, s01], [s10, s11]];
 }
@@ -140,11 +127,16 @@ fn words22(a: [&[[i16; 2]]; 2], w: [&[[i16; 2]]; 2], s: &mut [[i32; 2]; 2]) {
 /// [`words22`] with the portable `smlad` (the host test's reference for the same loop).
 #[cfg(not(mvc_dsp))]
 #[inline(always)]
-fn words22(a: [&[[i16; 2]]; 2], w: [&[[i16; 2]]; 2], s: &mut [[i32; 2]; 2]) {
-    if a[1].len() != a[0].len() || w[0].len() != a[0].len() || w[1].len() != a[0].len() {
+fn words22(a: &[i16], stride: usize, w: [&[i16]; 2], s: &mut [[i32; 2]; 2]) {
+    let len = w[0].len();
+    if w[1].len() != len || a.len() != stride.wrapping_add(len) || len % 2 != 0 {
         return;
     }
-    for (((x0, x1), y0), y1) in a[0].iter().zip(a[1]).zip(w[0]).zip(w[1]) {
+    let (a0, a1) = (
+        pairs(a.get(..len).unwrap_or(&[])),
+        pairs(a.get(stride..).unwrap_or(&[])),
+    );
+    for (((x0, x1), y0), y1) in a0.iter().zip(a1).zip(pairs(w[0])).zip(pairs(w[1])) {
         let (x0, x1, y0, y1) = (word(x0), word(x1), word(y0), word(y1));
         s[0][0] = smlad(x0, y0, s[0][0]);
         s[1][0] = smlad(x1, y0, s[1][0]);
@@ -153,22 +145,96 @@ fn words22(a: [&[[i16; 2]]; 2], w: [&[[i16; 2]]; 2], s: &mut [[i32; 2]; 2]) {
     }
 }
 
-/// `s[p] += sum_k smlad(a_p[k], w[k])` over whole word slices of one length (the 4x1 tile's
-/// inner loop: four positions, one row). Per word: five `LDR`s and four `SMLAD`s per eight
-/// multiply-adds.
+/// `s[c] += sum_k smlad(a[k], w_c[k])` over whole word slices of one length (one position,
+/// two rows: the last position of an odd block, the dense layers). Per two pairs of words:
+/// six `LDR`s and four `SMLAD`s per eight multiply-adds.
 #[cfg(mvc_dsp)]
 #[inline(always)]
-fn words41(a: [&[[i16; 2]]; 4], w: &[[i16; 2]], s: &mut [i32; 4]) {
-    let n = w.len();
-    if a.iter().any(|x| x.len() != n) || n == 0 {
+fn words12(a: &[[i16; 2]], w: [&[[i16; 2]]; 2], s: &mut [i32; 2]) {
+    let n = a.len();
+    if w[0].len() != n || w[1].len() != n {
         return;
     }
+    let [mut s0, mut s1] = *s;
+    let (mut p, mut u, mut v) = (a.as_ptr(), w[0].as_ptr(), w[1].as_ptr());
+    if let (true, Some(x), Some(y0), Some(y1)) = (n % 2 == 1, a.first(), w[0].first(), w[1].first())
+    {
+        let x = word(x);
+        s0 = smlad(x, word(y0), s0);
+        s1 = smlad(x, word(y1), s1);
+        p = p.wrapping_add(1);
+        u = u.wrapping_add(1);
+        v = v.wrapping_add(1);
+    }
+    let steps = n / 2;
+    if steps > 0 {
+        // SAFETY: as in `words22`: each pointer is at pair `n % 2` of a slice of `n` pairs
+        // and the loop reads the `n - n % 2` words after it; unaligned `LDR`s; no writes,
+        // no stack.
+        unsafe {
+            core::arch::asm!(
+                "2:",
+                "ldr {x}, [{p}], #4",
+                "ldr {y}, [{u}], #4",
+                "smlad {s0}, {x}, {y}, {s0}",
+                "ldr {y}, [{v}], #4",
+                "smlad {s1}, {x}, {y}, {s1}",
+                "ldr {x}, [{p}], #4",
+                "ldr {y}, [{u}], #4",
+                "smlad {s0}, {x}, {y}, {s0}",
+                "ldr {y}, [{v}], #4",
+                "smlad {s1}, {x}, {y}, {s1}",
+                "subs {n}, {n}, #1",
+                "bne 2b",
+                p = inout(reg) p => _,
+                u = inout(reg) u => _,
+                v = inout(reg) v => _,
+                n = inout(reg) steps => _,
+                x = out(reg) _,
+                y = out(reg) _,
+                s0 = inout(reg) s0,
+                s1 = inout(reg) s1,
+                options(nostack, readonly),
+            );
+        }
+    }
+    *s = [s0, s1];
+}
+
+/// [`words12`] with the portable `smlad`.
+#[cfg(not(mvc_dsp))]
+#[inline(always)]
+fn words12(a: &[[i16; 2]], w: [&[[i16; 2]]; 2], s: &mut [i32; 2]) {
+    if w[0].len() != a.len() || w[1].len() != a.len() {
+        return;
+    }
+    for ((x, y0), y1) in a.iter().zip(w[0]).zip(w[1]) {
+        s[0] = smlad(word(x), word(y0), s[0]);
+        s[1] = smlad(word(x), word(y1), s[1]);
+    }
+}
+
+/// `s[p] += a_p . w` for the four positions of the 4x1 tile: `a` holds position `p`'s run
+/// at `p * stride` (`a.len() == 3 stride + len`), `w` the run's weights (`len`, even). Per
+/// two pairs of words: ten `LDR`s and eight `SMLAD`s per sixteen multiply-adds (the loop
+/// unrolled by two as in [`words22`]).
+/// [`words41`]'s loop on pointers.
+///
+/// # Safety
+/// `a + k stride` for `k` in `0..4` and `w` must each start `len` readable `i16` values,
+/// and `len` must be even and not 0.
+#[cfg(mvc_dsp)]
+#[inline(always)]
+unsafe fn words41_raw(p: *const i16, stride: usize, w: *const i16, len: usize, s: &mut [i32; 4]) {
     let [mut s0, mut s1, mut s2, mut s3] = *s;
-    // SAFETY: each pointer starts a slice of `n` pairs (4 bytes each), the loop runs `n >= 1`
-    // times reading one word through each per step: every read is inside its slice
-    // (unaligned `LDR`s, as in `words22`). Nothing is written; the stack is not used.
+    // SAFETY: the loop reads `len / 2` words through each pointer, one word per read:
+    // every read is inside the values the caller vouches for (unaligned `LDR`s, as in
+    // `words22_raw`). Nothing is written; the stack is not used.
     unsafe {
         core::arch::asm!(
+            "subs {c}, {c}, #1",
+            "lsrs {c}, {c}, #1",
+            "bcc 3f",
             "2:",
             "ldr {y}, [{u}], #4",
             "ldr {x}, [{p0}], #4",
@@ -179,14 +245,24 @@ fn words41(a: [&[[i16; 2]]; 4], w: &[[i16; 2]], s: &mut [i32; 4]) {
             "smlad {s2}, {x}, {y}, {s2}",
             "ldr {x}, [{p3}], #4",
             "smlad {s3}, {x}, {y}, {s3}",
-            "subs {n}, {n}, #1",
-            "bne 2b",
-            u = inout(reg) w.as_ptr() => _,
-            p0 = inout(reg) a[0].as_ptr() => _,
-            p1 = inout(reg) a[1].as_ptr() => _,
-            p2 = inout(reg) a[2].as_ptr() => _,
-            p3 = inout(reg) a[3].as_ptr() => _,
-            n = inout(reg) n => _,
+            "3:",
+            "ldr {y}, [{u}], #4",
+            "ldr {x}, [{p0}], #4",
+            "smlad {s0}, {x}, {y}, {s0}",
+            "ldr {x}, [{p1}], #4",
+            "smlad {s1}, {x}, {y}, {s1}",
+            "ldr {x}, [{p2}], #4",
+            "smlad {s2}, {x}, {y}, {s2}",
+            "ldr {x}, [{p3}], #4",
+            "smlad {s3}, {x}, {y}, {s3}",
+            "subs {c}, {c}, #1",
+            "bpl 2b",
+            u = inout(reg) w => _,
+            p0 = inout(reg) p => _,
+            p1 = inout(reg) p.wrapping_add(stride) => _,
+            p2 = inout(reg) p.wrapping_add(2 * stride) => _,
+            p3 = inout(reg) p.wrapping_add(3 * stride) => _,
+            c = inout(reg) len / 2 => _,
             x = out(reg) _,
             y = out(reg) _,
             s0 = inout(reg) s0,
@@ -202,16 +278,15 @@ fn words41(a: [&[[i16; 2]]; 4], w: &[[i16; 2]], s: &mut [i32; 4]) {
 /// [`words41`] with the portable `smlad`.
 #[cfg(not(mvc_dsp))]
 #[inline(always)]
-fn words41(a: [&[[i16; 2]]; 4], w: &[[i16; 2]], s: &mut [i32; 4]) {
-    if a.iter().any(|x| x.len() != w.len()) {
+fn words41(a: &[i16], stride: usize, w: &[i16], s: &mut [i32; 4]) {
+    let len = w.len();
+    if a.len() != 3 * stride + len || len % 2 != 0 {
         return;
     }
-    for (k, y) in w.iter().enumerate() {
-        let y = word(y);
-        for (sp, ap) in s.iter_mut().zip(a.iter()) {
-            if let Some(x) = ap.get(k) {
-                *sp = smlad(word(x), y, *sp);
-            }
+    for (k, sp) in s.iter_mut().enumerate() {
+        let ap = a.get(k * stride..k * stride + len).unwrap_or(&[]);
+        for (x, y) in pairs(ap).iter().zip(pairs(w)) {
+            *sp = smlad(word(x), word(y), *sp);
         }
     }
 }
@@ -276,16 +351,22 @@ pub fn tile22(
 ) -> [[i32; 2]; 2] {
     let mut s = [[0i32; 2]; 2];
     for r in runs {
-        let Some([a0, a1]) = inputs::<2>(planes, r, at, stride) else {
+        // Both positions' inputs in one span: position 1's fitting implies position 0's.
+        let i = at + r.input;
+        let Some(a) = planes
+            .get(r.plane)
+            .and_then(|p| p.get(i..i + stride + r.len))
+        else {
             continue;
         };
         match (weights(rows[0], r), weights(rows[1], r)) {
-            (Some(w0), Some(w1)) if r.len % 2 == 0 => {
-                words22([pairs(a0), pairs(a1)], [pairs(w0), pairs(w1)], &mut s);
-            }
+            #[cfg(not(mvc_dsp))]
+            (Some(w0), Some(w1)) if r.len % 2 == 0 => words22(a, stride, [w0, w1], &mut s),
             // (An odd run, or a row too short: never in the networks' layers, whose runs
             // are whole padded channel groups.)
             (w0, w1) => {
+                let a0 = a.get(..r.len).unwrap_or(&[]);
+                let a1 = a.get(stride..).unwrap_or(&[]);
                 for (c, w) in [w0, w1].into_iter().enumerate() {
                     if let Some(w) = w {
                         s[0][c] = run11(a0, w, s[0][c]);
@@ -309,41 +390,158 @@ pub fn tile41(
 ) -> [i32; 4] {
     let mut s = [0i32; 4];
     for r in runs {
-        let (Some(a), Some(w)) = (inputs::<4>(planes, r, at, stride), weights(row, r)) else {
+        // The four positions' inputs in one span (the last fitting implies the others).
+        let i = at + r.input;
+        let span = planes
+            .get(r.plane)
+            .and_then(|p| p.get(i..i + 3 * stride + r.len));
+        let (Some(a), Some(w)) = (span, weights(row, r)) else {
             continue;
         };
+        #[cfg(not(mvc_dsp))]
         if r.len % 2 == 0 {
-            words41(a.map(pairs), pairs(w), &mut s);
-        } else {
-            for (sp, ap) in s.iter_mut().zip(a) {
-                *sp = run11(ap, w, *sp);
+            words41(a, stride, w, &mut s);
+            continue;
+        }
+        for (k, sp) in s.iter_mut().enumerate() {
+            let ap = a.get(k * stride..k * stride + r.len).unwrap_or(&[]);
+            *sp = run11(ap, w, *sp);
+        }
+    }
+    s
+}
+
+/// One position and two rows ([`tile22`]'s rule): the last position of an odd block and
+/// the dense layers.
+#[inline(always)]
+pub fn tile12(planes: &[&[i16]; 3], runs: &[Run], at: usize, rows: [&[i16]; 2]) -> [i32; 2] {
+    let mut s = [0i32; 2];
+    for r in runs {
+        let Some([a]) = inputs::<1>(planes, r, at, 0) else {
+            continue;
+        };
+        match (weights(rows[0], r), weights(rows[1], r)) {
+            (Some(w0), Some(w1)) if r.len % 2 == 0 => {
+                words12(pairs(a), [pairs(w0), pairs(w1)], &mut s);
+            }
+            (w0, w1) => {
+                for (sc, w) in s.iter_mut().zip([w0, w1]) {
+                    if let Some(w) = w {
+                        *sc = run11(a, w, *sc);
+                    }
+                }
             }
         }
     }
     s
 }
 
-/// One position and `C` rows ([`tile22`]'s rule): the edges of a row of positions and the
-/// dense layers.
+/// One position and one row ([`tile22`]'s rule).
 #[inline(always)]
-pub fn tile1<const C: usize>(
-    planes: &[&[i16]; 3],
-    runs: &[Run],
-    at: usize,
-    rows: [&[i16]; C],
-) -> [i32; C] {
-    let mut s = [0i32; C];
+pub fn tile11(planes: &[&[i16]; 3], runs: &[Run], at: usize, row: &[i16]) -> i32 {
+    let mut s = 0;
     for r in runs {
-        let Some([a]) = inputs::<1>(planes, r, at, 0) else {
-            continue;
-        };
-        for (sc, row) in s.iter_mut().zip(rows.iter()) {
-            if let Some(w) = weights(row, r) {
-                *sc = run11(a, w, *sc);
-            }
+        if let (Some([a]), Some(w)) = (inputs::<1>(planes, r, at, 0), weights(row, r)) {
+            s = run11(a, w, s);
         }
     }
     s
+}
+
+/// The runs of a block of `n` positions `stride` apart, checked once (every run even and not
+/// empty, inside its plane for the last position, its weights inside rows of `red` values),
+/// so that the block's tiles ([`Checked::tile22`], [`Checked::tile41`]) need no per-run
+/// checks. Where a check fails (never in the networks' layers) the layer walk uses the
+/// checked tiles [`tile22`] and [`tile41`] (position by row there).
+#[cfg(mvc_dsp)]
+pub struct Checked<'a> {
+    planes: &'a [&'a [i16]; 3],
+    runs: &'a [Run],
+    n: usize,
+    stride: usize,
+    red: usize,
+    /// Whether every run passed.
+    pub ok: bool,
+}
+
+#[cfg(mvc_dsp)]
+impl<'a> Checked<'a> {
+    /// Checks `runs` for `n` positions.
+    #[inline(always)]
+    pub fn new(
+        planes: &'a [&'a [i16]; 3],
+        runs: &'a [Run],
+        stride: usize,
+        n: usize,
+        red: usize,
+    ) -> Checked<'a> {
+        let fits = |r: &Run| {
+            let last = n.checked_sub(1)?.checked_mul(stride)?;
+            let end = r.input.checked_add(last)?.checked_add(r.len)?;
+            let plane = planes.get(r.plane)?;
+            let wend = r.weight.checked_add(r.len)?;
+            (end <= plane.len() && wend <= red && r.len % 2 == 0 && r.len > 0).then_some(())
+        };
+        let ok = runs.iter().all(|r| fits(r).is_some());
+        Checked {
+            planes,
+            runs,
+            n,
+            stride,
+            red,
+            ok,
+        }
+    }
+
+    /// [`tile22`] for positions `p` and `p + 1` of the block (`None` unless the runs passed,
+    /// `p + 1 < n` and both rows have at least `red` values).
+    #[inline(always)]
+    pub fn tile22(&self, p: usize, rows: [&[i16]; 2]) -> Option<[[i32; 2]; 2]> {
+        if !self.ok || p + 1 >= self.n || rows.iter().any(|r| r.len() < self.red) {
+            return None;
+        }
+        let mut s = [[0i32; 2]; 2];
+        let at = p * self.stride;
+        for r in self.runs {
+            let Some(plane) = self.planes.get(r.plane) else {
+                continue;
+            };
+            let a0 = plane.as_ptr().wrapping_add(r.input + at);
+            // SAFETY: `new` checked `input + (n - 1) stride + len <= plane.len()` for this
+            // run, and `p + 1 <= n - 1`, so both positions' `len` values are in the plane;
+            // `weight + len <= red <= rows[c].len()`; `len` is even and not 0.
+            unsafe {
+                words22_raw(
+                    [a0, a0.wrapping_add(self.stride)],
+                    rows.map(|w| w.as_ptr().wrapping_add(r.weight)),
+                    r.len,
+                    &mut s,
+                );
+            }
+        }
+        Some(s)
+    }
+
+    /// [`tile41`] for positions `p..p + 4` of the block (`None` unless the runs passed,
+    /// `p + 3 < n` and the row has at least `red` values).
+    #[inline(always)]
+    pub fn tile41(&self, p: usize, row: &[i16]) -> Option<[i32; 4]> {
+        if !self.ok || p + 3 >= self.n || row.len() < self.red {
+            return None;
+        }
+        let mut s = [0i32; 4];
+        let at = p * self.stride;
+        for r in self.runs {
+            let Some(plane) = self.planes.get(r.plane) else {
+                continue;
+            };
+            let a0 = plane.as_ptr().wrapping_add(r.input + at);
+            let w = row.as_ptr().wrapping_add(r.weight);
+            // SAFETY: as in `tile22`, with `p + 3 <= n - 1`.
+            unsafe { words41_raw(a0, self.stride, w, r.len, &mut s) };
+        }
+        Some(s)
+    }
 }
 
 #[cfg(test)]
@@ -390,13 +588,15 @@ mod tests {
             let t22 = tile22(&planes, &runs, at, stride, w);
             let t22b = tile22(&planes, &runs, at + 2 * stride, stride, w);
             let t41 = tile41(&planes, &runs, at, stride, w[1]);
-            let t12 = tile1::<2>(&planes, &runs, at + 3 * stride, w);
+            let t12 = tile12(&planes, &runs, at + 3 * stride, w);
+            let t11 = tile11(&planes, &runs, at + 3 * stride, w[1]);
             for p in 0..4 {
                 let t = if p < 2 { t22[p] } else { t22b[p - 2] };
                 assert_eq!(t, want[p], "n {n} p {p}");
                 assert_eq!(t41[p], want[p][1], "n {n} p {p}");
             }
             assert_eq!(t12, want[3]);
+            assert_eq!(t11, want[3][1]);
             // A row shorter than the runs adds nothing to that row only.
             let short = [&wi[0][..], &wi[1][..h]];
             let want = block_i16_portable::<2, 2>(&shifted, &runs, stride, short);

@@ -25,16 +25,24 @@ pub fn requantize(x: i32, m: i32, n: u32) -> i64 {
 }
 
 /// [`requantize`] for `n >= 32` (the usual case: multipliers are about `2^30`, scales below
-/// one) in 32-bit steps: `(p + 2^(n-1)) >> n` is the high word of the 64-bit sum shifted by
-/// `n - 32`, and the result fits `i32` (`|x m| < 2^62`). The same value as [`requantize`]
-/// (`n` is clamped to `32..=62`); on the Cortex-M4 one `SMULL`, the 64-bit add and one shift.
+/// one) in 32-bit steps, by [`requantize_shifted`] with `s = n - 32` (`n` clamped to
+/// `32..=62`). The same value as [`requantize`].
 #[cfg(any(mvc_dsp, test))]
 #[inline(always)]
 pub fn requantize_high(x: i32, m: i32, n: u32) -> i32 {
-    let n = n.clamp(32, 62);
+    requantize_shifted(x, m, n.clamp(32, 62) - 32)
+}
+
+/// `round(x m / 2^(32 + s))` (half up) for `s` in `0..=30` and `m >= 0`: with
+/// `q = (x m) >> (31 + s)` (which fits `i32`, as `-2^62 < x m < 2^62`), `(x m + 2^(31+s)) >> (32 + s) = (q + 1) >> 1 =
+/// (q >> 1) + (q & 1)`, and `q` is one word of the 64-bit product (shifted by 31) shifted by
+/// `s`. On the Cortex-M4: one `SMULL` and five simple instructions.
+#[cfg(any(mvc_dsp, test))]
+#[inline(always)]
+pub fn requantize_shifted(x: i32, m: i32, s: u32) -> i32 {
     let p = i64::from(x) * i64::from(m);
-    let t = p.wrapping_add(1i64 << (n - 1));
-    ((t >> 32) as i32) >> (n - 32)
+    let q = ((p >> 31) as i32).wrapping_shr(s);
+    (q >> 1).wrapping_add(q & 1)
 }
 
 /// Output channels per staged panel of the int8 outer-product kernel (x86-64 and wasm32
@@ -144,6 +152,30 @@ pub struct RowParams {
     neg: Option<(i32, i32)>,
 }
 
+/// One row's requantization in 32-bit steps ([`Requant::row32`]): the bias, the
+/// `(multiplier, shift - 32)` pairs for `x >= 0` and `x < 0` (the same pair unless the
+/// layer is LeakyReLU), and the output range.
+#[cfg(mvc_dsp)]
+#[derive(Clone, Copy, Debug)]
+pub struct Row32 {
+    bias: i32,
+    pos: (i32, u32),
+    neg: (i32, u32),
+    lo: i32,
+    hi: i32,
+}
+
+#[cfg(mvc_dsp)]
+impl Row32 {
+    /// [`Requant::apply_row`]'s value for `acc`, by [`requantize_shifted`].
+    #[inline(always)]
+    pub fn apply(&self, acc: i32) -> i16 {
+        let x = acc.saturating_add(self.bias);
+        let (m, s) = if x < 0 { self.neg } else { self.pos };
+        requantize_shifted(x, m, s).max(self.lo).min(self.hi) as i16
+    }
+}
+
 impl Requant<'_> {
     /// Row `row`'s parameters.
     #[inline]
@@ -169,22 +201,29 @@ impl Requant<'_> {
             Some(mn) if x < 0 => mn,
             _ => rp.pos,
         };
-        #[cfg(mvc_dsp)]
-        if n >= 32 {
-            return self.clamp32(requantize_high(x, m, n as u32));
-        }
         let r = requantize(x, m, n.clamp(1, 62) as u32);
         let (lo, hi) = self.range();
         // `max` then `min`, not `clamp`: the same for `lo <= hi`, and no panic path.
         r.max(lo).min(hi) as i16
     }
 
-    /// [`Requant::range`]'s clamp in 32 bits (`r` fits: see [`requantize_high`]; the zero
-    /// point is validated to `-128..=127`, so the bounds fit too; wrapping only keeps an
-    /// overflow panic out).
+    /// [`Requant::apply_row`] out of line: the DSP path's fallback for a row whose shift is
+    /// below 32 (none in the exported networks), kept out of the inlined output loops.
     #[cfg(mvc_dsp)]
-    #[inline(always)]
-    fn clamp32(&self, r: i32) -> i16 {
+    #[cold]
+    #[inline(never)]
+    pub fn apply_row_cold(&self, rp: &RowParams, acc: i32) -> i16 {
+        self.apply_row(rp, acc)
+    }
+
+    /// Row `row`'s parameters for [`Row32::apply`], if both its shifts are at least 32 and
+    /// its multipliers not negative (as validated; else [`Requant::apply_row`] is needed). The zero point is validated to
+    /// `-128..=127`, so the output range fits `i32` (wrapping only keeps an overflow panic
+    /// path out).
+    #[cfg(mvc_dsp)]
+    #[inline]
+    pub fn row32(&self, row: usize) -> Option<Row32> {
+        let rp = self.row(row);
         let (lo, hi) = if self.final_layer {
             (-32768, 32767)
         } else {
@@ -195,7 +234,17 @@ impl Requant<'_> {
             };
             (lo, 127i32.wrapping_sub(self.zero_point))
         };
-        r.max(lo).min(hi) as i16
+        let short = |(m, n): (i32, i32)| (n >= 32 && m >= 0).then(|| (m, n.min(62) as u32 - 32));
+        Some(Row32 {
+            bias: rp.bias,
+            pos: short(rp.pos)?,
+            neg: match rp.neg {
+                Some(mn) => short(mn)?,
+                None => short(rp.pos)?,
+            },
+            lo,
+            hi,
+        })
     }
 
     /// [`Requant::apply_row`] for the channels of one panel (`o` and `acc` in step with
@@ -382,26 +431,34 @@ impl Int8Layer<'_, '_> {
         ostride: usize,
         cp: usize,
     ) {
-        use super::arm::{tile1, tile22, tile41};
+        use super::arm::{Checked, tile11, tile12, tile22, tile41};
         let red = self.reduction;
         let row = |r: usize| {
             let at = (r - self.r0) * red;
             self.staged.get(at..at + red).unwrap_or(&[])
         };
         let runs = runs.as_slice();
-        let mut put = |p: usize, r: usize, rp: &RowParams, v: i32| {
+        let mut put = |p: usize, r: usize, rp: &(RowParams, Option<Row32>), v: i32| {
             if let Some(o) = out.get_mut((o0 + p * ostride) * cp + r) {
-                *o = self.requant.apply_row(rp, v);
+                *o = match &rp.1 {
+                    Some(f) => f.apply(v),
+                    None => self.requant.apply_row_cold(&rp.0, v),
+                };
             }
         };
+        let params = |r: usize| (self.requant.row(r), self.requant.row32(r));
+        let checked = Checked::new(planes, runs, stride, n, red);
         let mut r = self.r0;
         while r < self.r1 {
             if self.r1 - r >= 2 {
-                let rp = [self.requant.row(r), self.requant.row(r + 1)];
+                let rp = [params(r), params(r + 1)];
                 let w = [row(r), row(r + 1)];
                 let mut p = 0;
                 while p + 2 <= n {
-                    let t = tile22(planes, runs, p * stride, stride, w);
+                    let t = match checked.tile22(p, w) {
+                        Some(t) => t,
+                        None => tile22(planes, runs, p * stride, stride, w),
+                    };
                     for (j, tj) in t.iter().enumerate() {
                         put(p + j, r, &rp[0], tj[0]);
                         put(p + j, r + 1, &rp[1], tj[1]);
@@ -409,25 +466,27 @@ impl Int8Layer<'_, '_> {
                     p += 2;
                 }
                 if p < n {
-                    let t = tile1::<2>(planes, runs, p * stride, w);
+                    let t = tile12(planes, runs, p * stride, w);
                     put(p, r, &rp[0], t[0]);
                     put(p, r + 1, &rp[1], t[1]);
                 }
                 r += 2;
             } else {
-                let rp = self.requant.row(r);
+                let rp = params(r);
                 let w = row(r);
                 let mut p = 0;
                 while p + 4 <= n {
-                    let t = tile41(planes, runs, p * stride, stride, w);
+                    let t = match checked.tile41(p, w) {
+                        Some(t) => t,
+                        None => tile41(planes, runs, p * stride, stride, w),
+                    };
                     for (j, &v) in t.iter().enumerate() {
                         put(p + j, r, &rp, v);
                     }
                     p += 4;
                 }
                 while p < n {
-                    let t = tile1::<1>(planes, runs, p * stride, [w]);
-                    put(p, r, &rp, t[0]);
+                    put(p, r, &rp, tile11(planes, runs, p * stride, w));
                     p += 1;
                 }
                 r += 1;
