@@ -9,7 +9,8 @@
 #   3. sizes the images (llvm-size) and enforces the budgets of the paper-size int8 M4 image:
 #      flash <= 1.25 MB, RAM <= 192 KiB;
 #   4. turns SysTick counts into executed instructions per layer and per network (checked
-#      against the runner's exact `insns:` total) and instructions per multiply-add;
+#      against the runner's exact `insns:` total) and instructions per multiply-add, and
+#      enforces the Cortex-M4 networks' instructions per MAC (ceilings below);
 #   5. builds mvc-wasm, reports its size and runs the Node test against the host bit for bit;
 #   6. builds the plain inference example (`mvc-plain`: parse, shape, pose, print) for the M4,
 #      runs it, compares its pose and occupied-voxel count with the host's, sizes it, and
@@ -296,6 +297,20 @@ untimed=$((m4_insns - timed))
       printf "| consistency (fixed point) | | | %d | |\n| refinement (f32) | | | %d | |\n| parse + CRC | | | %d | |\n", t["consistency"], t["refine"], t["parse"]
     }' "$m4"
 } >>"$summary.tmp"
+# The Cortex-M4's instructions per MAC (the SMLAD tiles of mvc-infer/src/kernels/arm.rs):
+# enforced ceilings a little above what they measure (shape 1.86, pose 2.30 on 2026-12-24;
+# issue 14 asks for <= 1.5 and <= 2.0, not met yet).
+m4_shape_ceiling=1.90
+m4_pose_ceiling=2.35
+read -r m4_shape_ipm m4_pose_ipm <<<"$(awk -v k="$per_tick" '
+  /^layer / { macs[$2] += $6 } /^time (shape|pose) / { t[$2] = $3 * k }
+  END { printf "%.4f %.4f\n", t["shape"] / macs["shape"], t["pose"] / macs["pose"] }' "$m4")"
+echo >>"$summary.tmp"
+echo "Cortex-M4 instructions per MAC: shape $m4_shape_ipm <= $m4_shape_ceiling, pose $m4_pose_ipm <= $m4_pose_ceiling (enforced)." >>"$summary.tmp"
+awk -v a="$m4_shape_ipm" -v b="$m4_shape_ceiling" 'BEGIN { exit !(a <= b) }' ||
+  die "M4 shape network: $m4_shape_ipm instructions per MAC > $m4_shape_ceiling"
+awk -v a="$m4_pose_ipm" -v b="$m4_pose_ceiling" 'BEGIN { exit !(a <= b) }' ||
+  die "M4 pose network: $m4_pose_ipm instructions per MAC > $m4_pose_ceiling"
 v6m_per_tick=$((1000000000 / $(hz_of "$out/fw/v6m.txt")))
 {
   echo

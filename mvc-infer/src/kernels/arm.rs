@@ -129,7 +129,7 @@ unsafe fn words22_raw(a: [*const i16; 2], w: [*const i16; 2], len: usize, s: &mu
 #[inline(always)]
 fn words22(a: &[i16], stride: usize, w: [&[i16]; 2], s: &mut [[i32; 2]; 2]) {
     let len = w[0].len();
-    if w[1].len() != len || a.len() != stride.wrapping_add(len) || len % 2 != 0 {
+    if w[1].len() != len || a.len() != stride.wrapping_add(len) || !len.is_multiple_of(2) {
         return;
     }
     let (a0, a1) = (
@@ -157,7 +157,8 @@ fn words12(a: &[[i16; 2]], w: [&[[i16; 2]]; 2], s: &mut [i32; 2]) {
     }
     let [mut s0, mut s1] = *s;
     let (mut p, mut u, mut v) = (a.as_ptr(), w[0].as_ptr(), w[1].as_ptr());
-    if let (true, Some(x), Some(y0), Some(y1)) = (n % 2 == 1, a.first(), w[0].first(), w[1].first())
+    if let (true, Some(x), Some(y0), Some(y1)) =
+        (!n.is_multiple_of(2), a.first(), w[0].first(), w[1].first())
     {
         let x = word(x);
         s0 = smlad(x, word(y0), s0);
@@ -280,7 +281,7 @@ unsafe fn words41_raw(p: *const i16, stride: usize, w: *const i16, len: usize, s
 #[inline(always)]
 fn words41(a: &[i16], stride: usize, w: &[i16], s: &mut [i32; 4]) {
     let len = w.len();
-    if a.len() != 3 * stride + len || len % 2 != 0 {
+    if a.len() != 3 * stride + len || !len.is_multiple_of(2) {
         return;
     }
     for (k, sp) in s.iter_mut().enumerate() {
@@ -361,7 +362,7 @@ pub fn tile22(
         };
         match (weights(rows[0], r), weights(rows[1], r)) {
             #[cfg(not(mvc_dsp))]
-            (Some(w0), Some(w1)) if r.len % 2 == 0 => words22(a, stride, [w0, w1], &mut s),
+            (Some(w0), Some(w1)) if r.len.is_multiple_of(2) => words22(a, stride, [w0, w1], &mut s),
             // (An odd run, or a row too short: never in the networks' layers, whose runs
             // are whole padded channel groups.)
             (w0, w1) => {
@@ -399,7 +400,7 @@ pub fn tile41(
             continue;
         };
         #[cfg(not(mvc_dsp))]
-        if r.len % 2 == 0 {
+        if r.len.is_multiple_of(2) {
             words41(a, stride, w, &mut s);
             continue;
         }
@@ -421,7 +422,7 @@ pub fn tile12(planes: &[&[i16]; 3], runs: &[Run], at: usize, rows: [&[i16]; 2]) 
             continue;
         };
         match (weights(rows[0], r), weights(rows[1], r)) {
-            (Some(w0), Some(w1)) if r.len % 2 == 0 => {
+            (Some(w0), Some(w1)) if r.len.is_multiple_of(2) => {
                 words12(pairs(a), [pairs(w0), pairs(w1)], &mut s);
             }
             (w0, w1) => {
@@ -480,7 +481,8 @@ impl<'a> Checked<'a> {
             let end = r.input.checked_add(last)?.checked_add(r.len)?;
             let plane = planes.get(r.plane)?;
             let wend = r.weight.checked_add(r.len)?;
-            (end <= plane.len() && wend <= red && r.len % 2 == 0 && r.len > 0).then_some(())
+            (end <= plane.len() && wend <= red && r.len.is_multiple_of(2) && r.len > 0)
+                .then_some(())
         };
         let ok = runs.iter().all(|r| fits(r).is_some());
         Checked {
