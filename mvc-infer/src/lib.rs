@@ -2,8 +2,9 @@
 //! ray-consistency loss of "Multi-view Consistency as Supervisory Signal for Learning Shape and
 //! Pose Prediction" (Tulsiani, Efros, Malik, CVPR 2018), for firmware and WebAssembly.
 //!
-//! `#![no_std]`, no allocation, no `unsafe` outside `kernels::x86` (x86-64 SIMD intrinsics),
-//! no panics on any input: every fallible function returns [`Error`].
+//! `#![no_std]`, no allocation, no `unsafe` outside `kernels::x86` (x86-64 SIMD intrinsics)
+//! and `kernels::arm` (the Cortex-M4/M7 `SMLAD` loops, inline assembly, compiled only for
+//! `thumbv7em`), no panics on any input: every fallible function returns [`Error`].
 //!
 //! The data flow, module by module:
 //! - [`geometry`]: the conventions (frames, pose, azimuth and elevation, pixels, quaternions);
@@ -46,7 +47,7 @@
 //! # Ok::<(), mvc_infer::Error>(())
 //! ```
 #![no_std]
-#![deny(unsafe_code)] // One module allows it: `kernels::x86` (compile-time SIMD features, documented there).
+#![deny(unsafe_code)] // Two modules allow it: `kernels::x86` (compile-time SIMD features) and `kernels::arm` (inline `SMLAD` loops on thumbv7em), documented there.
 #![deny(missing_docs)]
 
 #[cfg(test)]

@@ -1,30 +1,42 @@
 //! The Cortex-M int8 kernels for cores with the DSP extension (`cfg(mvc_dsp)`: the
 //! `thumbv7em-*` targets, Cortex-M4/M7; `build.rs`): `SMLAD`, two 16-bit multiply-adds into
 //! one 32-bit accumulator per instruction, over register tiles of output positions and
-//! weight rows.
+//! weight rows. `Int8Layer::positions` (`super::int8`) takes this path on those targets.
 //!
 //! Activations are stored as `i16` (`q - z`) and the staged weight rows as `i16` too
 //! ([`super::int8::stage`]), so one 32-bit load is one pair of either, ready for `SMLAD`
-//! with no unpacking. [`tile`] computes `P` output positions times `C` weight rows over a
-//! position's [`Run`]s: for each pair of a run it loads the pair of each of the `C` rows once
-//! and the pair of each of the `P` positions once, and issues `P x C` `SMLAD`s, so in the
-//! 2x2 tile (the one the layer walk uses for two or more rows) each loaded weight word
-//! serves two positions and each loaded input word two output channels: four loads and
-//! four `SMLAD`s per eight multiply-adds, the register blocking of CMSIS-NN's int8 matrix
-//! kernels with the operands already widened in RAM. Rows are taken two at a time and
-//! positions two at a time (four at a time, 4x1, for a layer's odd last row, such as the
-//! one-channel occupancy convolution). Each run's pair loop is unrolled by two.
+//! with no unpacking (CMSIS-NN's `arm_nn_mat_mult_kernel_s8_s16` widens its int8 weights
+//! with `SXTB16` in the loop and copies the inputs into an im2col buffer; here both are
+//! read in place). The tiles, over a position's [`Run`]s:
+//! - 2x2 ([`tile22`], `Checked::tile22`): two output positions `stride` apart and two
+//!   weight rows; per pair of words four `LDR`s and four `SMLAD`s (8 multiply-adds): each
+//!   loaded weight word serves two positions and each loaded input word two output
+//!   channels. Every layer with two or more rows takes it, rows two at a time.
+//! - 4x1 ([`tile41`], `Checked::tile41`): four positions, one row (five loads and four
+//!   `SMLAD`s per pair): a layer's odd last row, such as the one-channel occupancy
+//!   convolution's.
+//! - 1x2 ([`tile12`]) and 1x1 ([`tile11`]): the last position of an odd block, the dense
+//!   layers.
+//!
+//! The inner loops are inline assembly, unrolled by two (an odd pair count enters the loop
+//! at its second half); a block's runs are checked once (`Checked`: inside their planes for
+//! the block's last position, weights inside the rows, even lengths), so a tile goes from
+//! run to run with no further checks. Runs that fail a check (none in the networks' layers)
+//! take [`tile22`] and [`tile41`], which check each run and compute position by row.
 //!
 //! Sums are exact and wrapping in `i32` (`SMLAD`'s accumulation is modular; it only sets the
 //! sticky Q flag on overflow, which nothing reads), so every result equals the portable
-//! [`super::dot::block_i16_portable`]'s bit for bit whatever the tile shape
-//! (`tests::tiles_equal_portable` on the host checks the same loop with a portable `smlad`).
+//! [`super::dot::block_i16_portable`]'s bit for bit whatever the tile shape. Checked on the
+//! device: `scripts/embed-check.sh` runs the M4 self-test in QEMU and compares every digest
+//! with the host's; on the host, `tests::tiles_equal_portable` runs the same tile loops
+//! with a portable `smlad` against the portable kernel.
 //!
 //! Why `unsafe`: stable Rust has no `SMLAD` intrinsic for these targets
-//! (`core::arch::arm`'s DSP intrinsics are unstable) and LLVM forms it from scalar code only
-//! for a single accumulator chain, not a register tile. The one `asm!` block below takes
-//! and returns registers only (`pure, nomem, nostack`): no memory is read or written through
-//! it, so it cannot break any Rust invariant.
+//! (`core::arch::arm`'s DSP intrinsics are unstable), and LLVM forms it from scalar code only
+//! for a single accumulator chain: for a register tile it spills the accumulators and checks
+//! bounds inside the loop (about 2 instructions per MAC, measured). The `asm!` blocks read
+//! memory only through pointers to values their callers have checked (each block's SAFETY
+//! comment says how), write nothing and use no stack.
 #![cfg_attr(mvc_dsp, allow(unsafe_code))]
 
 use super::Run;

@@ -26,8 +26,10 @@
 //!   summed exactly in `i32`, so the loop shape changes no result. On x86-64 the loop is
 //!   written with `pmaddwd` (`kernels::x86`: LLVM does not form it from safe scalar code),
 //!   on wasm32 with SIMD128 with `i32x4.dot_i16x8_s` (`kernels::wasm`);
-//!   on 32-bit Arm each (position, row) is one out-of-line loop over 16-bit pairs, the pattern
-//!   LLVM turns into `SMLAD`; elsewhere a plain pair loop.
+//!   on the Cortex-M cores with the DSP extension (`thumbv7em`, `cfg(mvc_dsp)`) the layer
+//!   walk does not come here: `kernels::arm`'s `SMLAD` register tiles compute its blocks;
+//!   on other 32-bit Arm (thumbv6m) each (position, row) is one out-of-line loop over 16-bit
+//!   pairs; elsewhere (RISC-V) a plain pair loop.
 
 use super::Run;
 
@@ -220,8 +222,9 @@ pub fn panel_f32_any<const P: usize>(
 /// `sum_i a[i] * w[i]` in `i32` over the common length (wrapping; the parser bounds
 /// reductions so that it never wraps).
 ///
-/// On 32-bit Arm the loop is written over 16-bit pairs into one accumulator, the pattern
-/// LLVM turns into `SMLAD` (two multiply-adds per instruction), and kept out of line:
+/// On 32-bit Arm the loop is written over 16-bit pairs into one accumulator (the pattern
+/// LLVM turns into `SMLAD` where the core has it, two multiply-adds per instruction; the
+/// `thumbv7em` layer walk uses `kernels::arm` instead), and kept out of line:
 /// inlined next to other rows, the shared loads defeat the pattern.
 #[cfg_attr(target_arch = "arm", inline(never))]
 #[cfg_attr(not(target_arch = "arm"), inline)]

@@ -10,8 +10,9 @@
 //! next to a border) are computed in blocks (up to [`BLOCK_F32`] or [`BLOCK_I16`] positions)
 //! by the register-blocked microkernels in [`dot`] and, on x86-64, `x86`, reading the planes
 //! in place: in f32 a panel of up to 16 output channels at a time (an outer product), in
-//! int8 8-row panels on x86-64 (`pmaddwd`) and [`ROWS`] weight rows at a time elsewhere (dot
-//! products). The border columns are blocked down the rows (`forward::output_grid`), so
+//! int8 8-row panels on x86-64 (`pmaddwd`) and wasm32 with SIMD128, 2x2 and 4x1 `SMLAD`
+//! tiles (positions x rows) on the Cortex-M4/M7 (`arm`, `cfg(mvc_dsp)`), and [`ROWS`] weight
+//! rows at a time elsewhere (dot products: thumbv6m, RISC-V). The border columns are blocked down the rows (`forward::output_grid`), so
 //! only corners are computed alone. [`f32`](mod@f32) and [`int8`] add the bias, the
 //! requantization and the activation; [`planar`] computes the one-channel occupancy conv
 //! along x; [`lut`] reads the int8 path's output nonlinearities.
