@@ -47,7 +47,8 @@
 //! # Ok::<(), mvc_infer::Error>(())
 //! ```
 #![no_std]
-#![deny(unsafe_code)] // Two modules allow it: `kernels::x86` (compile-time SIMD features) and `kernels::arm` (inline `SMLAD` loops on thumbv7em), documented there.
+#![deny(unsafe_code)]
+// Two modules allow it: `kernels::x86` (compile-time SIMD features) and `kernels::arm` (inline `SMLAD` loops on thumbv7em), documented there.
 #![deny(missing_docs)]
 
 #[cfg(test)]
