@@ -47,8 +47,9 @@
 //! # Ok::<(), mvc_infer::Error>(())
 //! ```
 #![no_std]
+// Two modules allow `unsafe`, each documenting why: `kernels::x86` (compile-time SIMD
+// features) and `kernels::arm` (the inline `SMLAD` loops, thumbv7em only).
 #![deny(unsafe_code)]
-// Two modules allow it: `kernels::x86` (compile-time SIMD features) and `kernels::arm` (inline `SMLAD` loops on thumbv7em), documented there.
 #![deny(missing_docs)]
 
 #[cfg(test)]
