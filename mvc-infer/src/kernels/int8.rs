@@ -24,6 +24,27 @@ pub fn requantize(x: i32, m: i32, n: u32) -> i64 {
     (p + (1i64 << (n - 1))) >> n
 }
 
+/// [`requantize`] for `n >= 32` (the usual case: multipliers are about `2^30`, scales below
+/// one) in 32-bit steps, by [`requantize_shifted`] with `s = n - 32` (`n` clamped to
+/// `32..=62`). The same value as [`requantize`].
+#[cfg(any(mvc_dsp, test))]
+#[inline(always)]
+pub fn requantize_high(x: i32, m: i32, n: u32) -> i32 {
+    requantize_shifted(x, m, n.clamp(32, 62) - 32)
+}
+
+/// `round(x m / 2^(32 + s))` (half up) for `s` in `0..=30` and `m >= 0`: with
+/// `q = (x m) >> (31 + s)` (which fits `i32`, as `-2^62 < x m < 2^62`), `(x m + 2^(31+s)) >> (32 + s) = (q + 1) >> 1 =
+/// (q >> 1) + (q & 1)`, and `q` is one word of the 64-bit product (shifted by 31) shifted by
+/// `s`. On the Cortex-M4: one `SMULL` and five simple instructions.
+#[cfg(any(mvc_dsp, test))]
+#[inline(always)]
+pub fn requantize_shifted(x: i32, m: i32, s: u32) -> i32 {
+    let p = i64::from(x) * i64::from(m);
+    let q = ((p >> 31) as i32).wrapping_shr(s);
+    (q >> 1).wrapping_add(q & 1)
+}
+
 /// Output channels per staged panel of the int8 outer-product kernel (x86-64 and wasm32
 /// with SIMD128 only).
 pub const PANEL_I16: usize = 8;
@@ -155,6 +176,30 @@ impl RowParams {
     }
 }
 
+/// One row's requantization in 32-bit steps ([`Requant::row32`]): the bias, the
+/// `(multiplier, shift - 32)` pairs for `x >= 0` and `x < 0` (the same pair unless the
+/// layer is LeakyReLU), and the output range.
+#[cfg(mvc_dsp)]
+#[derive(Clone, Copy, Debug)]
+pub struct Row32 {
+    bias: i32,
+    pos: (i32, u32),
+    neg: (i32, u32),
+    lo: i32,
+    hi: i32,
+}
+
+#[cfg(mvc_dsp)]
+impl Row32 {
+    /// [`Requant::apply_row`]'s value for `acc`, by [`requantize_shifted`].
+    #[inline(always)]
+    pub fn apply(&self, acc: i32) -> i16 {
+        let x = acc.saturating_add(self.bias);
+        let (m, s) = if x < 0 { self.neg } else { self.pos };
+        requantize_shifted(x, m, s).max(self.lo).min(self.hi) as i16
+    }
+}
+
 impl Requant<'_> {
     /// Row `row`'s parameters. (Out of line on wasm: read once per panel, inlined it is 0.7
     /// KB of module.)
@@ -179,6 +224,46 @@ impl Requant<'_> {
     pub fn apply_row(&self, rp: &RowParams, acc: i32) -> i16 {
         let (lo, hi) = self.range();
         rp.apply(acc, lo, hi)
+    }
+
+    /// [`Requant::apply_row`] out of line: the DSP path's fallback for a row whose shift is
+    /// below 32 (none in the exported networks), kept out of the inlined output loops.
+    #[cfg(mvc_dsp)]
+    #[cold]
+    #[inline(never)]
+    pub fn apply_row_cold(&self, rp: &RowParams, acc: i32) -> i16 {
+        self.apply_row(rp, acc)
+    }
+
+    /// Row `row`'s parameters for [`Row32::apply`], if both its shifts are at least 32 and
+    /// its multipliers not negative (as validated; else [`Requant::apply_row`] is needed). The zero point is validated to
+    /// `-128..=127`, so the output range fits `i32` (wrapping only keeps an overflow panic
+    /// path out).
+    #[cfg(mvc_dsp)]
+    #[inline]
+    pub fn row32(&self, row: usize) -> Option<Row32> {
+        let rp = self.row(row);
+        let (lo, hi) = if self.final_layer {
+            (-32768, 32767)
+        } else {
+            let lo = if self.activation == Activation::Relu {
+                0
+            } else {
+                (-128i32).wrapping_sub(self.zero_point)
+            };
+            (lo, 127i32.wrapping_sub(self.zero_point))
+        };
+        let short = |(m, n): (i32, i32)| (n >= 32 && m >= 0).then(|| (m, n.min(62) as u32 - 32));
+        Some(Row32 {
+            bias: rp.bias,
+            pos: short(rp.pos)?,
+            neg: match rp.neg {
+                Some(mn) => short(mn)?,
+                None => short(rp.pos)?,
+            },
+            lo,
+            hi,
+        })
     }
 
     /// [`Requant::apply_row`] for the channels of one panel (`o` and `acc` in step with
@@ -351,6 +436,9 @@ impl Int8Layer<'_, '_> {
         if self.panels {
             return self.panel_positions(planes, runs, stride, n, out, o0, ostride, cp);
         }
+        #[cfg(mvc_dsp)]
+        return self.dsp_positions(planes, runs, stride, n, out, o0, ostride, cp);
+        #[allow(unreachable_code)]
         let mut p0 = 0;
         while p0 < n {
             // (On wasm with SIMD128 one position at a time: its multi-position layers all
@@ -370,6 +458,86 @@ impl Int8Layer<'_, '_> {
             }
             p0 += m;
         }
+    }
+
+    /// [`Int8Layer::positions`] with the Cortex-M DSP tiles (`kernels::arm`): for each pair
+    /// of rows, their requantization parameters once, then the positions two at a time
+    /// (2x2 tiles); a last odd row four positions at a time.
+    #[cfg(mvc_dsp)]
+    #[allow(clippy::too_many_arguments)]
+    fn dsp_positions(
+        &self,
+        planes: &[&[i16]; 3],
+        runs: &Runs,
+        stride: usize,
+        n: usize,
+        out: &mut [i16],
+        o0: usize,
+        ostride: usize,
+        cp: usize,
+    ) {
+        use super::arm::{Checked, tile11, tile12, tile22, tile41};
+        let red = self.reduction;
+        let row = |r: usize| {
+            let at = (r - self.r0) * red;
+            self.staged.get(at..at + red).unwrap_or(&[])
+        };
+        let runs = runs.as_slice();
+        let mut put = |p: usize, r: usize, rp: &(RowParams, Option<Row32>), v: i32| {
+            if let Some(o) = out.get_mut((o0 + p * ostride) * cp + r) {
+                *o = match &rp.1 {
+                    Some(f) => f.apply(v),
+                    None => self.requant.apply_row_cold(&rp.0, v),
+                };
+            }
+        };
+        let params = |r: usize| (self.requant.row(r), self.requant.row32(r));
+        let checked = Checked::new(planes, runs, stride, n, red);
+        let mut r = self.r0;
+        while r < self.r1 {
+            if self.r1 - r >= 2 {
+                let rp = [params(r), params(r + 1)];
+                let w = [row(r), row(r + 1)];
+                let mut p = 0;
+                while p + 2 <= n {
+                    let t = match checked.tile22(p, w) {
+                        Some(t) => t,
+                        None => tile22(planes, runs, p * stride, stride, w),
+                    };
+                    for (j, tj) in t.iter().enumerate() {
+                        put(p + j, r, &rp[0], tj[0]);
+                        put(p + j, r + 1, &rp[1], tj[1]);
+                    }
+                    p += 2;
+                }
+                if p < n {
+                    let t = tile12(planes, runs, p * stride, w);
+                    put(p, r, &rp[0], t[0]);
+                    put(p, r + 1, &rp[1], t[1]);
+                }
+                r += 2;
+            } else {
+                let rp = params(r);
+                let w = row(r);
+                let mut p = 0;
+                while p + 4 <= n {
+                    let t = match checked.tile41(p, w) {
+                        Some(t) => t,
+                        None => tile41(planes, runs, p * stride, stride, w),
+                    };
+                    for (j, &v) in t.iter().enumerate() {
+                        put(p + j, r, &rp, v);
+                    }
+                    p += 4;
+                }
+                while p < n {
+                    put(p, r, &rp, tile11(planes, runs, p * stride, w));
+                    p += 1;
+                }
+                r += 1;
+            }
+        }
+        self.zero_padding(n, out, o0, ostride, cp);
     }
 
     /// [`Int8Layer::positions`] through the staged panels ([`stage_panels`]): for each
@@ -597,5 +765,31 @@ mod tests {
         assert_eq!(requantize(-3, 1 << 30, 31), -1); // -1.5 -> -1
         assert_eq!(requantize(i32::MAX, i32::MAX, 62), 1);
         assert_eq!(requantize(i32::MIN, i32::MAX, 1), -(1i64 << 61) + (1 << 30));
+        // The 32-bit form for n >= 32 is the same value.
+        let xs = [
+            0,
+            1,
+            -1,
+            3,
+            -3,
+            12345,
+            -98765,
+            i32::MAX,
+            i32::MIN,
+            1 << 30,
+            -(1 << 30),
+        ];
+        let ms = [0, 1, 1 << 30, (1 << 30) + 12345, i32::MAX, 1_518_500_250];
+        for &x in &xs {
+            for &m in &ms {
+                for n in 32..=62u32 {
+                    assert_eq!(
+                        i64::from(requantize_high(x, m, n)),
+                        requantize(x, m, n),
+                        "x {x} m {m} n {n}"
+                    );
+                }
+            }
+        }
     }
 }
