@@ -7,7 +7,7 @@
 #      QEMU with ../shared/tools/run-cortex-m.sh or scripts/run-riscv.sh and compares its
 #      digests with the host's;
 #   3. sizes the images (llvm-size) and enforces the budgets of the paper-size int8 M4 image:
-#      flash <= 1.25 MB, RAM <= 192 KiB;
+#      flash <= 1.25 MiB, RAM <= 192 KiB (the plain example has its own budget, step 6);
 #   4. turns SysTick counts into executed instructions per layer and per network (checked
 #      against the runner's exact `insns:` total) and instructions per multiply-add, and
 #      enforces the Cortex-M4 networks' instructions per MAC (ceilings below);
@@ -240,12 +240,12 @@ report_ram=$(awk '/^memory / { for (i = 1; i < NF; i++) if ($i == "ram") print $
     "RAM $m4_ram <= $ram_budget (the firmware's own report: $report_ram)."
 } >>"$summary.tmp"
 [ "$m4_flash" -le "$flash_budget" ] || die "flash $m4_flash B > $flash_budget B"
-# "1.25 MB" read as decimal (1,250,000 B) must hold too for what a product ships: the image
-# less the self-test's own inputs (the test image and depth observation in .rodata).
+# Reported, not enforced: the image less the self-test's own inputs (the test image and depth
+# observation in .rodata). What a product ships is the plain example's code + weights, whose
+# budget (below, step 6) is tighter than the 1,250,000 B this line was once held to.
 inputs=$(($(wc -c <"$out/paper/image.rgb") + $(wc -c <"$out/paper/depth.u16")))
 shipped=$((m4_flash - inputs))
-echo "Flash without the self-test's inputs ($inputs B): $shipped <= 1250000 (decimal 1.25 MB)." >>"$summary.tmp"
-[ "$shipped" -le 1250000 ] || die "code + weights $shipped B > 1,250,000 B"
+echo "Flash without the self-test's inputs ($inputs B): $shipped (the product budget is the plain example's, below)." >>"$summary.tmp"
 [ "$m4_ram" -le "$ram_budget" ] || die "RAM $m4_ram B > $ram_budget B"
 
 # The plain example: code + weights = its flash less the image it carries as its input (an
