@@ -23,9 +23,9 @@ use rayon::prelude::*;
 use super::table::{LayerSlots, Table};
 use crate::nn::{
     BnSaved, BnShape, ConvShape, ConvTransposeShape, LinearShape, Mode, Scratch,
-    activation_backward, activation_forward, batchnorm_backward, batchnorm_forward, conv_backward,
-    conv_forward, conv_transpose_backward, conv_transpose_forward, linear_backward, linear_forward,
-    maxpool2_backward, maxpool2_forward,
+    activation_backward, activation_forward, batchnorm_activation_backward,
+    batchnorm_activation_forward, conv_backward, conv_forward, conv_transpose_backward,
+    conv_transpose_forward, linear_backward, linear_forward, maxpool2_backward, maxpool2_forward,
 };
 
 /// Fixed number of batch shards (the 2 cores of the target machine; see the module docs).
@@ -358,7 +358,8 @@ fn stage_forward(
         };
         let (mean, var) = two_mut(stats, bn.mean.clone(), bn.var.clone());
         let (g, be) = (&params[bn.gamma.clone()], &params[bn.beta.clone()]);
-        batchnorm_forward(
+        // BatchNorm and the activation in one pass over the output.
+        batchnorm_activation_forward(
             &mut st.post,
             &st.pre,
             shape,
@@ -368,13 +369,17 @@ fn stage_forward(
             var,
             mode,
             &mut st.saved,
+            l.activation,
         );
     } else {
-        st.post.copy_from_slice(&st.pre);
+        st.post
+            .par_chunks_mut(out_len.max(1))
+            .zip(st.pre.par_chunks(out_len.max(1)))
+            .for_each(|(c, p)| {
+                c.copy_from_slice(p);
+                activation_forward(l.activation, c);
+            });
     }
-    st.post
-        .par_chunks_mut(out_len.max(1))
-        .for_each(|c| activation_forward(l.activation, c));
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -391,11 +396,6 @@ fn stage_backward(
 ) {
     let l = st.layer;
     let (in_len, out_len) = (l.input_len(), l.output_len());
-    if l.activation != Activation::Identity {
-        d.par_chunks_mut(out_len.max(1))
-            .zip(st.post.par_chunks(out_len.max(1)))
-            .for_each(|(d, a)| activation_backward(l.activation, d, a));
-    }
     if let Some(bn) = &st.slots.bn {
         let shape = BnShape {
             batch,
@@ -403,7 +403,8 @@ fn stage_backward(
             spatial: out_len / l.out_channels(),
         };
         let (dg, db) = two_mut(grads, bn.gamma.clone(), bn.beta.clone());
-        batchnorm_backward(
+        // The activation's backward inside BatchNorm's summing pass.
+        batchnorm_activation_backward(
             d,
             &st.pre,
             shape,
@@ -411,7 +412,13 @@ fn stage_backward(
             &st.saved,
             dg,
             db,
+            l.activation,
+            &st.post,
         );
+    } else if l.activation != Activation::Identity {
+        d.par_chunks_mut(out_len.max(1))
+            .zip(st.post.par_chunks(out_len.max(1)))
+            .for_each(|(d, a)| activation_backward(l.activation, d, a));
     }
     let d: &[f32] = d;
     let (wr, br) = (st.slots.weight.clone(), st.slots.bias.clone());

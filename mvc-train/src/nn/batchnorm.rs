@@ -21,7 +21,10 @@
 //!
 //! Backward (eval): statistics are constants, so `dx = gamma rstd dy`.
 
+use mvc_infer::arch::Activation;
 use rayon::prelude::*;
+
+use super::activation::{activation_backward, activation_forward};
 
 /// Running-statistics momentum (PyTorch's default).
 pub const BN_MOMENTUM: f64 = 0.1;
@@ -117,6 +120,38 @@ pub fn batchnorm_forward(
     mode: Mode,
     saved: &mut BnSaved,
 ) {
+    batchnorm_activation_forward(
+        out,
+        x,
+        shape,
+        gamma,
+        beta,
+        running_mean,
+        running_var,
+        mode,
+        saved,
+        Activation::Identity,
+    );
+}
+
+/// [`batchnorm_forward`] followed by `act` on its output, in one pass over the output (each
+/// channel's plane activated while it is in cache; the same values as the two passes).
+///
+/// # Panics
+/// As [`batchnorm_forward`].
+#[allow(clippy::too_many_arguments)]
+pub fn batchnorm_activation_forward(
+    out: &mut [f32],
+    x: &[f32],
+    shape: BnShape,
+    gamma: &[f32],
+    beta: &[f32],
+    running_mean: &mut [f32],
+    running_var: &mut [f32],
+    mode: Mode,
+    saved: &mut BnSaved,
+    act: Activation,
+) {
     let BnShape {
         channels: c,
         spatial: s,
@@ -186,9 +221,10 @@ pub fn batchnorm_forward(
                 let scale = gamma[ch] * rstd[ch];
                 let shift = beta[ch] - mean[ch] * scale;
                 let r = ch * s..(ch + 1) * s;
-                for (o, &x) in o[r.clone()].iter_mut().zip(&x[r]) {
+                for (o, &x) in o[r.clone()].iter_mut().zip(&x[r.clone()]) {
                     *o = x * scale + shift;
                 }
+                activation_forward(act, &mut o[r]);
             }
         });
 }
@@ -207,6 +243,41 @@ pub fn batchnorm_backward(
     dgamma: &mut [f32],
     dbeta: &mut [f32],
 ) {
+    batchnorm_activation_backward(
+        d,
+        x,
+        shape,
+        gamma,
+        saved,
+        dgamma,
+        dbeta,
+        Activation::Identity,
+        &[],
+    );
+}
+
+/// The backward of [`batchnorm_activation_forward`], in place: `d` holds the gradient with
+/// respect to the activation's output on entry (`output` is that output, ignored for
+/// [`Activation::Identity`]) and with respect to the BatchNorm input `x` on exit. The
+/// activation's backward runs inside the pass that sums each channel's gradients, not as a
+/// pass of its own; the values and the order of every sum are those of
+/// [`crate::nn::activation_backward`] followed by [`batchnorm_backward`].
+///
+/// # Panics
+/// As [`batchnorm_backward`], or if `output`'s length differs from `d`'s (unless `act` is
+/// the identity).
+#[allow(clippy::too_many_arguments)]
+pub fn batchnorm_activation_backward(
+    d: &mut [f32],
+    x: &[f32],
+    shape: BnShape,
+    gamma: &[f32],
+    saved: &BnSaved,
+    dgamma: &mut [f32],
+    dbeta: &mut [f32],
+    act: Activation,
+    output: &[f32],
+) {
     let BnShape {
         channels: c,
         spatial: s,
@@ -220,16 +291,34 @@ pub fn batchnorm_backward(
     if c * s == 0 {
         return;
     }
+    let identity = act == Activation::Identity;
+    assert!(
+        identity || output.len() == d.len(),
+        "batchnorm_backward: output length"
+    );
     let (mean, rstd) = (&saved.mean, &saved.rstd);
-    let dd: &[f32] = d;
-    let sums: Vec<(f64, f64)> = (0..c)
+    // Each channel's planes, image by image (disjoint), so that one task per channel can
+    // apply the activation's backward to them before summing.
+    let mut planes: Vec<Vec<&mut [f32]>> =
+        (0..c).map(|_| Vec::with_capacity(shape.batch)).collect();
+    for img in d.chunks_exact_mut(c * s) {
+        for (ch, p) in img.chunks_exact_mut(s).enumerate() {
+            planes[ch].push(p);
+        }
+    }
+    let sums: Vec<(f64, f64)> = planes
         .into_par_iter()
-        .map(|ch| {
+        .enumerate()
+        .map(|(ch, planes)| {
             let (m, r) = (f64::from(mean[ch]), f64::from(rstd[ch]));
             let mut s1 = 0.0;
             let mut s2 = 0.0;
-            for (dimg, ximg) in dd.chunks_exact(c * s).zip(x.chunks_exact(c * s)) {
-                let (dp, xp) = (&dimg[ch * s..(ch + 1) * s], &ximg[ch * s..(ch + 1) * s]);
+            for (j, dp) in planes.into_iter().enumerate() {
+                let at = (j * c + ch) * s..(j * c + ch + 1) * s;
+                if !identity {
+                    activation_backward(act, dp, &output[at.clone()]);
+                }
+                let (dp, xp): (&[f32], &[f32]) = (dp, &x[at]);
                 s1 += sum2(dp, dp, |a, _| f64::from(a));
                 s2 += sum2(dp, xp, |g, x| f64::from(g) * (f64::from(x) - m)) * r;
             }

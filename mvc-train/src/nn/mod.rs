@@ -27,7 +27,8 @@ pub mod softmax;
 
 pub use activation::{activation_backward, activation_forward, sigmoid};
 pub use batchnorm::{
-    BN_EPS, BN_MOMENTUM, BnSaved, BnShape, Mode, batchnorm_backward, batchnorm_forward,
+    BN_EPS, BN_MOMENTUM, BnSaved, BnShape, Mode, batchnorm_activation_backward,
+    batchnorm_activation_forward, batchnorm_backward, batchnorm_forward,
 };
 pub use conv::{ConvShape, conv_backward, conv_forward};
 pub use conv_transpose::{ConvTransposeShape, conv_transpose_backward, conv_transpose_forward};

@@ -171,16 +171,6 @@ impl Trainer {
         self.config.iters = iters;
     }
 
-    fn settings(&self) -> Result<RaySettings<'_>> {
-        let d = DepthSamples::new(&self.depths).map_err(|e| anyhow!("depth samples: {e}"))?;
-        RaySettings::new(
-            d,
-            self.config.background_depth,
-            self.config.background_weight,
-        )
-        .map_err(|e| anyhow!("ray settings: {e}"))
-    }
-
     /// One training step on a batch drawn from `set`.
     ///
     /// # Errors
@@ -327,15 +317,29 @@ impl Trainer {
         }
         self.shape.weights_mut().zero_grad();
         self.pose.weights_mut().zero_grad();
-        let occ = self.shape.forward(&shape_images, b, Mode::Train)?.to_vec();
-        let out = self.pose.forward(&pose_images, j_total, Mode::Train)?;
-        let k = out.probabilities.len() / j_total;
-        let (az, el, probs) = (
-            out.azimuth.to_vec(),
-            out.elevation.to_vec(),
-            out.probabilities.to_vec(),
+        // The two networks are independent: one rayon task each (each splits its batch into
+        // fixed shards, so the results do not depend on how the tasks share the threads).
+        let (shape, pose) = (&mut self.shape, &mut self.pose);
+        let (occ, pose_out) = rayon::join(
+            || {
+                shape
+                    .forward(&shape_images, b, Mode::Train)
+                    .map(<[f32]>::to_vec)
+            },
+            || {
+                pose.forward(&pose_images, j_total, Mode::Train).map(|o| {
+                    (
+                        o.azimuth.to_vec(),
+                        o.elevation.to_vec(),
+                        o.probabilities.to_vec(),
+                        o.translation.map(<[f32]>::to_vec),
+                    )
+                })
+            },
         );
-        let trans = out.translation.map(<[f32]>::to_vec);
+        let occ = occ?;
+        let (az, el, probs, trans) = pose_out?;
+        let k = probs.len() / j_total;
 
         // The pose of each verification view: sampled hypothesis, or the truth for gt-pose.
         let mut chosen = vec![0usize; j_total];
@@ -369,7 +373,8 @@ impl Trainer {
         }
 
         // Consistency of every shape with its views, in parallel over shapes.
-        let settings = self.settings()?;
+        // Borrows only the depths and the config, so that `self.shape` stays free below.
+        let settings = ray_settings(&self.depths, &self.config)?;
         let shapes: Vec<ShapeViews<'_>> = (0..b)
             .map(|slot| ShapeViews {
                 occupancy: &occ[slot * g3..(slot + 1) * g3],
@@ -411,41 +416,46 @@ impl Trainer {
         // `losses` and `pose_grads` follow `batch.views`, which is grouped by slot in order.
         let exact =
             cfg.hypothesis_gradient == HypothesisGradient::Exact && !gt && !cfg.known_rotation;
-        let hypothesis_costs = if exact {
-            let candidates: Vec<Candidates<'_>> = (0..j_total)
-                .map(|j| {
-                    let (slot, v) = batch.views[j];
-                    let view = &set.instances[batch.shapes[slot].0].views[v];
-                    Candidates {
-                        occupancy: &occ[slot * g3..(slot + 1) * g3],
-                        intrinsics: view.intrinsics,
-                        observation: match set.obs {
-                            ObsKind::Depth => {
-                                Observation::Depth(view.depth.as_deref().unwrap_or(&[]))
-                            }
-                            ObsKind::Mask => Observation::Mask(&view.mask),
-                        },
-                        poses: (0..k)
-                            .map(|h| Pose {
-                                rotation: Quat::from_azimuth_elevation(
-                                    az[j * k + h],
-                                    el[j * k + h],
-                                ),
-                                translation: poses[j].translation,
-                            })
-                            .collect(),
-                    }
-                })
-                .collect();
-            Some(scoring::score(
-                &candidates,
-                self.shape.config().grid_size(),
-                &settings,
-            )?)
-        } else {
-            None
-        };
-        self.shape.backward(&d_occ)?;
+        let grid = self.shape.config().grid_size();
+        // The shape network's backward needs only `d_occ`: it runs beside the hypotheses'
+        // scoring (which reads the forward's outputs only).
+        let shape = &mut self.shape;
+        let (hypothesis_costs, shape_backward) = rayon::join(
+            || -> Result<Option<Vec<f32>>> {
+                if !exact {
+                    return Ok(None);
+                }
+                let candidates: Vec<Candidates<'_>> = (0..j_total)
+                    .map(|j| {
+                        let (slot, v) = batch.views[j];
+                        let view = &set.instances[batch.shapes[slot].0].views[v];
+                        Candidates {
+                            occupancy: &occ[slot * g3..(slot + 1) * g3],
+                            intrinsics: view.intrinsics,
+                            observation: match set.obs {
+                                ObsKind::Depth => {
+                                    Observation::Depth(view.depth.as_deref().unwrap_or(&[]))
+                                }
+                                ObsKind::Mask => Observation::Mask(&view.mask),
+                            },
+                            poses: (0..k)
+                                .map(|h| Pose {
+                                    rotation: Quat::from_azimuth_elevation(
+                                        az[j * k + h],
+                                        el[j * k + h],
+                                    ),
+                                    translation: poses[j].translation,
+                                })
+                                .collect(),
+                        }
+                    })
+                    .collect();
+                Ok(Some(scoring::score(&candidates, grid, &settings)?))
+            },
+            || shape.backward(&d_occ),
+        );
+        let hypothesis_costs = hypothesis_costs?;
+        shape_backward?;
         let consistency = losses.iter().sum::<f32>() * scale;
 
         let mut d_az = vec![0.0f32; j_total * k];
@@ -792,6 +802,13 @@ fn shape_translation_prior(t: &[f32], rotations: &[Mat3], w: f32, d_trans: &mut 
         }
     }
     w * mean.dot(mean)
+}
+
+/// The consistency loss's settings from the depth samples and the run's configuration.
+fn ray_settings<'a>(depths: &'a [f32], config: &TrainConfig) -> Result<RaySettings<'a>> {
+    let d = DepthSamples::new(depths).map_err(|e| anyhow!("depth samples: {e}"))?;
+    RaySettings::new(d, config.background_depth, config.background_weight)
+        .map_err(|e| anyhow!("ray settings: {e}"))
 }
 
 #[cfg(test)]
