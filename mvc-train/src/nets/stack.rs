@@ -25,7 +25,8 @@ use crate::nn::{
     BnSaved, BnShape, ConvShape, ConvTransposeShape, LinearShape, Mode, Scratch,
     activation_backward, activation_forward, batchnorm_activation_backward,
     batchnorm_activation_forward, conv_backward, conv_forward, conv_transpose_backward,
-    conv_transpose_forward, linear_backward, linear_forward, maxpool2_backward, maxpool2_forward,
+    conv_transpose_forward_images, linear_backward, linear_forward, maxpool2_backward,
+    maxpool2_forward,
 };
 
 /// Fixed number of batch shards (the 2 cores of the target machine; see the module docs).
@@ -316,20 +317,23 @@ fn stage_forward(
         Op::Conv3d { cin, cout, size } => per_image(&mut st.pre, &|o, x, sc| {
             conv_forward(o, x, w, b, ConvShape::conv3d(cin, cout, size), sc)
         }),
-        Op::ConvTranspose3d { cin, cout, size } => per_image(&mut st.pre, &|o, x, sc| {
-            conv_transpose_forward(
-                o,
-                x,
-                w,
-                b,
-                ConvTransposeShape {
-                    cin,
-                    cout,
-                    side: size,
-                },
-                sc,
-            )
-        }),
+        Op::ConvTranspose3d { cin, cout, size } => {
+            // One call per shard: the smallest layer's images share one product.
+            let shape = ConvTransposeShape {
+                cin,
+                cout,
+                side: size,
+            };
+            split_shards(&mut st.pre, batch, out_len)
+                .into_par_iter()
+                .zip(scratch.par_iter_mut())
+                .enumerate()
+                .for_each(|(s, (o, sc))| {
+                    let r = shard(s, batch);
+                    let xs = &x[r.start * in_len..r.end * in_len];
+                    conv_transpose_forward_images(o, xs, w, b, shape, r.len(), sc);
+                });
+        }
         Op::MaxPool2d { channels, size } => per_image(&mut st.pre, &|o, x, _| {
             maxpool2_forward(o, x, channels, size)
         }),

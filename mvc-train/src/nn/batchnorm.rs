@@ -477,4 +477,72 @@ mod tests {
         assert_eq!(db, [9.0, 9.0]);
         assert!(dg.iter().all(|v| v.abs() < 1e-5));
     }
+
+    /// The fused passes give the separate passes' values bit for bit, for every activation,
+    /// in training and evaluation.
+    #[test]
+    fn fused_activation_passes_equal_the_separate_ones() {
+        use crate::nn::activation::{activation_backward, activation_forward};
+        let shape = BnShape {
+            batch: 3,
+            channels: 4,
+            spatial: 37,
+        };
+        let val =
+            |i: usize, seed: usize| (((i * 7919 + seed * 104_729) % 1000) as f32) / 250.0 - 2.0;
+        let x: Vec<f32> = (0..shape.len()).map(|i| val(i, 1)).collect();
+        let dy: Vec<f32> = (0..shape.len()).map(|i| val(i, 2)).collect();
+        let gamma = [0.5, 1.5, -0.7, 1.0];
+        let beta = [0.1, -0.2, 0.3, 0.0];
+        for act in [
+            Activation::Identity,
+            Activation::Relu,
+            Activation::LeakyRelu,
+            Activation::Occupancy,
+            Activation::Sigmoid,
+            Activation::Tanh,
+        ] {
+            for mode in [Mode::Train, Mode::Eval] {
+                let fwd = |fused: bool| {
+                    let (mut rm, mut rv) = ([0.1; 4], [1.2; 4]);
+                    let mut out = vec![0.0; x.len()];
+                    let mut saved = BnSaved::default();
+                    if fused {
+                        batchnorm_activation_forward(
+                            &mut out, &x, shape, &gamma, &beta, &mut rm, &mut rv, mode, &mut saved,
+                            act,
+                        );
+                    } else {
+                        batchnorm_forward(
+                            &mut out, &x, shape, &gamma, &beta, &mut rm, &mut rv, mode, &mut saved,
+                        );
+                        activation_forward(act, &mut out);
+                    }
+                    (out, saved, rm, rv)
+                };
+                let (out, saved, rm, rv) = fwd(true);
+                let (out2, saved2, rm2, rv2) = fwd(false);
+                let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&out), bits(&out2), "{act:?} {mode:?} forward");
+                assert_eq!(
+                    (saved.clone(), bits(&rm), bits(&rv)),
+                    (saved2, bits(&rm2), bits(&rv2))
+                );
+                let bwd = |fused: bool| {
+                    let mut d = dy.clone();
+                    let (mut dg, mut db) = ([0.25; 4], [-0.5; 4]);
+                    if fused {
+                        batchnorm_activation_backward(
+                            &mut d, &x, shape, &gamma, &saved, &mut dg, &mut db, act, &out,
+                        );
+                    } else {
+                        activation_backward(act, &mut d, &out);
+                        batchnorm_backward(&mut d, &x, shape, &gamma, &saved, &mut dg, &mut db);
+                    }
+                    (bits(&d), bits(&dg), bits(&db))
+                };
+                assert_eq!(bwd(true), bwd(false), "{act:?} {mode:?} backward");
+            }
+        }
+    }
 }

@@ -60,14 +60,23 @@ fn target(i: usize, k: usize, n: usize) -> Option<usize> {
 /// slab, calls `f(c, o)` with `c` the offset of that row in the column matrix for `kx = 0`
 /// (the rows of `kx = 1, 2, 3` follow, `width` apart) and `o` the offset of output row
 /// `(co, 2z - 1 + kz, 2y - 1 + ky)`, or `None` where that row is outside the output.
-fn for_each_row(
+fn for_each_row(s: ConvTransposeShape, z0: usize, z1: usize, f: impl FnMut(usize, Option<usize>)) {
+    let width = (z1 - z0) * s.side * s.side;
+    for_each_row_in(s, z0, z1, width, 0, f);
+}
+
+/// [`for_each_row`] over a column matrix whose rows are `stride` apart, the slab's columns
+/// starting at column `col0` (the images of one product side by side).
+fn for_each_row_in(
     s: ConvTransposeShape,
     z0: usize,
     z1: usize,
+    stride: usize,
+    col0: usize,
     mut f: impl FnMut(usize, Option<usize>),
 ) {
     let (n, m) = (s.side, 2 * s.side);
-    let width = (z1 - z0) * n * n;
+    let width = stride;
     for co in 0..s.cout {
         for kz in 0..4 {
             for ky in 0..4 {
@@ -78,7 +87,7 @@ fn for_each_row(
                         let o = oz
                             .zip(target(y, ky, n))
                             .map(|(oz, oy)| ((co * m + oz) * m + oy) * m);
-                        f(r * width + ((z - z0) * n + y) * n, o);
+                        f(r * width + col0 + ((z - z0) * n + y) * n, o);
                     }
                 }
             }
@@ -181,6 +190,76 @@ pub fn conv_transpose_forward(
                 scatter_row(&mut out[o..o + 2 * n], [row(0), row(1), row(2), row(3)]);
             }
         });
+    }
+}
+
+/// [`conv_transpose_forward`] for `images` images (`input` and `out` hold them one after the
+/// other). Where one image's column matrix is small (a whole volume in one slab, under half of
+/// [`SLAB_VALUES`]: the first transposed convolution, 8 positions per image), up to
+/// `SLAB_VALUES / columns` images share one product: their inputs side by side as the columns
+/// of one `(cin, images n^3)` matrix. Each output value is the same dot product, and each image's
+/// scatter the same sums in the same order, as one image at a time.
+///
+/// # Panics
+/// If a slice's length does not match `shape` and `images`.
+pub fn conv_transpose_forward_images(
+    out: &mut [f32],
+    input: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    shape: ConvTransposeShape,
+    images: usize,
+    scratch: &mut Scratch,
+) {
+    let s = shape;
+    let (il, ol) = (s.input_len(), s.output_len());
+    assert!(input.len() == images * il && out.len() == images * ol);
+    let (n, vol) = (s.side, s.side.pow(3));
+    let per_image = s.cout * 64 * vol;
+    let group = if per_image > 0 && 2 * per_image <= SLAB_VALUES {
+        SLAB_VALUES / per_image
+    } else {
+        1
+    };
+    if group <= 1 {
+        for (o, x) in out
+            .chunks_exact_mut(ol.max(1))
+            .zip(input.chunks_exact(il.max(1)))
+        {
+            conv_transpose_forward(o, x, weight, bias, s, scratch);
+        }
+        return;
+    }
+    assert!(
+        weight.len() == s.weight_len() && bias.len() == s.cout,
+        "conv_transpose: weight or bias length"
+    );
+    let w = View::new(weight, s.cin, s.cout * 64);
+    for first in (0..images).step_by(group) {
+        let count = group.min(images - first);
+        let stride = count * vol;
+        let (cols, xs) = scratch.two(s.cout * 64 * stride, s.cin * stride);
+        // X[ci][j vol + p] = input_j[ci][p].
+        for j in 0..count {
+            let x = &input[(first + j) * il..(first + j + 1) * il];
+            for (ci, row) in x.chunks_exact(vol).enumerate() {
+                xs[ci * stride + j * vol..ci * stride + (j + 1) * vol].copy_from_slice(row);
+            }
+        }
+        gemm(cols, stride, false, w.t(), View::new(xs, s.cin, stride));
+        let cols: &[f32] = cols;
+        for j in 0..count {
+            let o = &mut out[(first + j) * ol..(first + j + 1) * ol];
+            for (row, &b) in o.chunks_exact_mut(8 * vol).zip(bias) {
+                row.fill(b);
+            }
+            for_each_row_in(s, 0, n, stride, j * vol, |c, t| {
+                if let Some(t) = t {
+                    let row = |k: usize| &cols[c + k * stride..c + k * stride + n];
+                    scatter_row(&mut o[t..t + 2 * n], [row(0), row(1), row(2), row(3)]);
+                }
+            });
+        }
     }
 }
 

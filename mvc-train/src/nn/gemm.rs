@@ -225,4 +225,45 @@ mod tests {
                 .all(|(x, y)| x.to_bits() == y.to_bits())
         );
     }
+
+    /// Each column of a product is the same bits whatever the other columns: the premise of
+    /// `conv_transpose_forward_images`, which puts several images' columns into one product
+    /// and must give the one-image-at-a-time results (training stays bit-identical to the
+    /// code that measured the README's figures). Shapes of the first transposed convolution
+    /// (`(4096, 128) x (128, 8 images)`) and a few others.
+    #[test]
+    fn columns_do_not_depend_on_the_other_columns() {
+        for &(m, k, n, images) in &[
+            (4096, 128, 8, 4),
+            (2048, 64, 64, 3),
+            (512, 16, 256, 2),
+            (64, 300, 5, 7),
+        ] {
+            let a = values(k * m, 11);
+            let wide = values(k * n * images, 12);
+            let mut all = vec![0.0; m * n * images];
+            gemm(
+                &mut all,
+                n * images,
+                false,
+                View::new(&a, k, m).t(),
+                View::new(&wide, k, n * images),
+            );
+            for j in 0..images {
+                let mut one = vec![0.0; m * n];
+                let b = View::strided(&wide[j * n..], k, n, n * images);
+                gemm(&mut one, n, false, View::new(&a, k, m).t(), b);
+                for r in 0..m {
+                    let got = &all[r * n * images + j * n..r * n * images + (j + 1) * n];
+                    let want = &one[r * n..(r + 1) * n];
+                    assert!(
+                        got.iter()
+                            .zip(want)
+                            .all(|(x, y)| x.to_bits() == y.to_bits()),
+                        "{m}x{k}x{n} image {j} row {r}"
+                    );
+                }
+            }
+        }
+    }
 }

@@ -31,7 +31,10 @@ pub use batchnorm::{
     batchnorm_activation_forward, batchnorm_backward, batchnorm_forward,
 };
 pub use conv::{ConvShape, conv_backward, conv_forward};
-pub use conv_transpose::{ConvTransposeShape, conv_transpose_backward, conv_transpose_forward};
+pub use conv_transpose::{
+    ConvTransposeShape, conv_transpose_backward, conv_transpose_forward,
+    conv_transpose_forward_images,
+};
 pub use linear::{LinearShape, linear_backward, linear_forward};
 pub use maxpool::{maxpool2_backward, maxpool2_forward};
 pub use softmax::{softmax_backward, softmax_forward};
