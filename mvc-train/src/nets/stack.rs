@@ -24,7 +24,7 @@ use super::table::{LayerSlots, Table};
 use crate::nn::{
     BnSaved, BnShape, ConvShape, ConvTransposeShape, LinearShape, Mode, Scratch,
     activation_backward, activation_forward, batchnorm_activation_backward,
-    batchnorm_activation_forward, conv_backward, conv_forward, conv_transpose_backward,
+    batchnorm_activation_forward, conv_backward, conv_forward, conv_transpose_backward_images,
     conv_transpose_forward_images, linear_backward, linear_forward, maxpool2_backward,
     maxpool2_forward,
 };
@@ -464,6 +464,21 @@ fn stage_backward(
         .enumerate()
         .for_each(|(s, ((target, mut d_in), sc))| {
             let (dw, db) = target.split_at_mut(wlen);
+            if let Op::ConvTranspose3d { cin, cout, size } = l.op {
+                // One call per shard: the smallest layer's images share one product.
+                let shape = ConvTransposeShape {
+                    cin,
+                    cout,
+                    side: size,
+                };
+                let r = shard(s, batch);
+                let (xs, ds) = (
+                    &x[r.start * in_len..r.end * in_len],
+                    &d[r.start * out_len..r.end * out_len],
+                );
+                conv_transpose_backward_images(d_in, dw, db, ds, xs, w, shape, r.len(), sc);
+                return;
+            }
             for (j, img) in shard(s, batch).enumerate() {
                 let di = d_in
                     .as_deref_mut()
@@ -493,14 +508,8 @@ fn stage_backward(
                         ConvShape::conv3d(cin, cout, size),
                         sc,
                     ),
-                    Op::ConvTranspose3d { cin, cout, size } => {
-                        let shape = ConvTransposeShape {
-                            cin,
-                            cout,
-                            side: size,
-                        };
-                        conv_transpose_backward(di, dw, db, doi, xi, w, shape, sc)
-                    }
+                    // Handled above, one call per shard.
+                    Op::ConvTranspose3d { .. } => {}
                     Op::MaxPool2d { channels, size } => {
                         if let Some(di) = di {
                             maxpool2_backward(di, doi, xi, channels, size);

@@ -42,6 +42,18 @@ impl ConvTransposeShape {
         self.cin * self.cout * 64
     }
 
+    /// Images that share one product in [`conv_transpose_forward_images`] and
+    /// [`conv_transpose_backward_images`]: `SLAB_VALUES / columns` where one image's column
+    /// matrix is under half of [`SLAB_VALUES`] (then a whole volume is one slab), else 1.
+    fn images_per_product(&self) -> usize {
+        let per_image = self.cout * 64 * self.side.pow(3);
+        if per_image > 0 && 2 * per_image <= SLAB_VALUES {
+            SLAB_VALUES / per_image
+        } else {
+            1
+        }
+    }
+
     fn slabs(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
         let plane = self.side * self.side;
         let per = (SLAB_VALUES / (self.cout * 64 * plane).max(1)).clamp(1, self.side.max(1));
@@ -215,12 +227,7 @@ pub fn conv_transpose_forward_images(
     let (il, ol) = (s.input_len(), s.output_len());
     assert!(input.len() == images * il && out.len() == images * ol);
     let (n, vol) = (s.side, s.side.pow(3));
-    let per_image = s.cout * 64 * vol;
-    let group = if per_image > 0 && 2 * per_image <= SLAB_VALUES {
-        SLAB_VALUES / per_image
-    } else {
-        1
-    };
+    let group = s.images_per_product();
     if group <= 1 {
         for (o, x) in out
             .chunks_exact_mut(ol.max(1))
@@ -315,6 +322,97 @@ pub fn conv_transpose_backward(
         if let Some(di) = d_input.as_deref_mut() {
             assert_eq!(di.len(), input.len(), "conv_transpose: d_input length");
             gemm(&mut di[z0 * n * n..], vol, false, w, dv);
+        }
+    }
+}
+
+/// [`conv_transpose_backward`] for `images` images (`input`, `d_out` and `d_input` hold them
+/// one after the other). Where [`conv_transpose_forward_images`] groups images, the input
+/// gradient `W D` of a group is one product over the images' gathered columns side by side;
+/// the bias and weight gradients are still accumulated image by image, in image order, with
+/// the same sums as one image at a time (a weight gradient's inner dimension is the
+/// positions, so grouping them would change the order of its sums).
+///
+/// # Panics
+/// If a slice's length does not match `shape` and `images`.
+#[allow(clippy::too_many_arguments)]
+pub fn conv_transpose_backward_images(
+    d_input: Option<&mut [f32]>,
+    d_weight: &mut [f32],
+    d_bias: &mut [f32],
+    d_out: &[f32],
+    input: &[f32],
+    weight: &[f32],
+    shape: ConvTransposeShape,
+    images: usize,
+    scratch: &mut Scratch,
+) {
+    let s = shape;
+    let (il, ol) = (s.input_len(), s.output_len());
+    assert!(input.len() == images * il && d_out.len() == images * ol);
+    let mut d_input = d_input;
+    let group = s.images_per_product();
+    if group <= 1 {
+        for j in 0..images {
+            let di = d_input.as_deref_mut().map(|d| &mut d[j * il..(j + 1) * il]);
+            conv_transpose_backward(
+                di,
+                d_weight,
+                d_bias,
+                &d_out[j * ol..(j + 1) * ol],
+                &input[j * il..(j + 1) * il],
+                weight,
+                s,
+                scratch,
+            );
+        }
+        return;
+    }
+    assert!(
+        weight.len() == s.weight_len() && d_weight.len() == weight.len() && d_bias.len() == s.cout,
+        "conv_transpose: weight or gradient lengths"
+    );
+    let (n, vol) = (s.side, s.side.pow(3));
+    let w = View::new(weight, s.cin, s.cout * 64);
+    for first in (0..images).step_by(group) {
+        let count = group.min(images - first);
+        let stride = count * vol;
+        let with_input = d_input.is_some();
+        let (d, di, _) = scratch.three(
+            s.cout * 64 * stride,
+            if with_input { s.cin * stride } else { 0 },
+            0,
+        );
+        for j in 0..count {
+            let img = first + j;
+            let dout = &d_out[img * ol..(img + 1) * ol];
+            // 1. db += sum of dout (this image).
+            for (db, row) in d_bias.iter_mut().zip(dout.chunks_exact(8 * vol)) {
+                *db += row.iter().sum::<f32>();
+            }
+            // 2. D_j = vol2col(dout), columns j vol.. of the group's matrix.
+            for_each_row_in(s, 0, n, stride, j * vol, |c, o| {
+                let rows = four_rows(d, c, stride, n);
+                match o {
+                    Some(o) => gather_row(rows, &dout[o..o + 2 * n]),
+                    None => rows.into_iter().for_each(|r| r.fill(0.0)),
+                }
+            });
+            // 3. dW += x_j D_j^T.
+            let x = View::new(&input[img * il..(img + 1) * il], s.cin, vol);
+            let dj = View::strided(&d[j * vol..], s.cout * 64, vol, stride);
+            gemm(d_weight, s.cout * 64, true, x, dj.t());
+        }
+        // 4. d_input = W D for the group, then each image's columns into place.
+        if let Some(dst) = d_input.as_deref_mut() {
+            assert_eq!(dst.len(), input.len(), "conv_transpose: d_input length");
+            gemm(di, stride, false, w, View::new(d, s.cout * 64, stride));
+            for j in 0..count {
+                let out = &mut dst[(first + j) * il..(first + j + 1) * il];
+                for (ci, row) in out.chunks_exact_mut(vol).enumerate() {
+                    row.copy_from_slice(&di[ci * stride + j * vol..ci * stride + (j + 1) * vol]);
+                }
+            }
         }
     }
 }

@@ -266,4 +266,64 @@ mod tests {
             }
         }
     }
+
+    /// The same for the backward's layouts of the first transposed convolution: the input
+    /// gradient `(128, 4096) x (4096, 8 images)` with a non-transposed left factor, and the
+    /// weight gradient `(128, 8) x (8, 4096)` with the right factor read transposed from a
+    /// matrix whose rows hold several images (its row stride is not its width).
+    #[test]
+    fn backward_layouts_do_not_depend_on_the_other_columns() {
+        let (m, k, n, images) = (128, 4096, 8, 4);
+        let a = values(m * k, 13);
+        let wide = values(k * n * images, 14);
+        let mut all = vec![0.0; m * n * images];
+        gemm(
+            &mut all,
+            n * images,
+            false,
+            View::new(&a, m, k),
+            View::new(&wide, k, n * images),
+        );
+        for j in 0..images {
+            let mut one = vec![0.0; m * n];
+            let alone: Vec<f32> = (0..k)
+                .flat_map(|r| wide[r * n * images + j * n..r * n * images + (j + 1) * n].to_vec())
+                .collect();
+            gemm(
+                &mut one,
+                n,
+                false,
+                View::new(&a, m, k),
+                View::new(&alone, k, n),
+            );
+            for r in 0..m {
+                let got = &all[r * n * images + j * n..r * n * images + (j + 1) * n];
+                assert!(
+                    got.iter()
+                        .zip(&one[r * n..(r + 1) * n])
+                        .all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "input gradient, image {j} row {r}"
+                );
+            }
+            // dW += x D_j^T, D_j read from the wide matrix or from a copy of its own.
+            let x = values(m * n, 15 + j as u32);
+            let (mut dw_wide, mut dw_alone) = (values(m * k, 20), values(m * k, 20));
+            let dj = View::strided(&wide[j * n..], k, n, n * images);
+            gemm(&mut dw_wide, k, true, View::new(&x, m, n), dj.t());
+            gemm(
+                &mut dw_alone,
+                k,
+                true,
+                View::new(&x, m, n),
+                View::new(&alone, k, n).t(),
+            );
+            assert!(
+                dw_wide
+                    .iter()
+                    .zip(&dw_alone)
+                    .all(|(x, y)| x.to_bits() == y.to_bits()),
+                "weight gradient, image {j}"
+            );
+        }
+    }
 }

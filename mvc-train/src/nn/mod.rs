@@ -32,8 +32,8 @@ pub use batchnorm::{
 };
 pub use conv::{ConvShape, conv_backward, conv_forward};
 pub use conv_transpose::{
-    ConvTransposeShape, conv_transpose_backward, conv_transpose_forward,
-    conv_transpose_forward_images,
+    ConvTransposeShape, conv_transpose_backward, conv_transpose_backward_images,
+    conv_transpose_forward, conv_transpose_forward_images,
 };
 pub use linear::{LinearShape, linear_backward, linear_forward};
 pub use maxpool::{maxpool2_backward, maxpool2_forward};
