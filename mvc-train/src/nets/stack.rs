@@ -24,9 +24,9 @@ use super::table::{LayerSlots, Table};
 use crate::nn::{
     BnSaved, BnShape, ConvShape, ConvTransposeShape, LinearShape, Mode, Scratch,
     activation_backward, activation_forward, batchnorm_activation_backward,
-    batchnorm_activation_forward, conv_backward, conv_forward, conv_transpose_backward_images,
-    conv_transpose_forward_images, linear_backward, linear_forward, maxpool2_backward,
-    maxpool2_forward,
+    batchnorm_activation_forward, conv_backward, conv_forward, conv_transpose_backward,
+    conv_transpose_backward_images, conv_transpose_forward, conv_transpose_forward_images,
+    linear_backward, linear_forward, maxpool2_backward, maxpool2_forward,
 };
 
 /// Fixed number of batch shards (the 2 cores of the target machine; see the module docs).
@@ -317,6 +317,30 @@ fn stage_forward(
         Op::Conv3d { cin, cout, size } => per_image(&mut st.pre, &|o, x, sc| {
             conv_forward(o, x, w, b, ConvShape::conv3d(cin, cout, size), sc)
         }),
+        Op::ConvTranspose3d { cin, cout, size }
+            if ConvTransposeShape {
+                cin,
+                cout,
+                side: size,
+            }
+            .images_per_product()
+                == 1 =>
+        {
+            per_image(&mut st.pre, &|o, x, sc| {
+                conv_transpose_forward(
+                    o,
+                    x,
+                    w,
+                    b,
+                    ConvTransposeShape {
+                        cin,
+                        cout,
+                        side: size,
+                    },
+                    sc,
+                )
+            })
+        }
         Op::ConvTranspose3d { cin, cout, size } => {
             // One call per shard: the smallest layer's images share one product.
             let shape = ConvTransposeShape {
@@ -464,13 +488,17 @@ fn stage_backward(
         .enumerate()
         .for_each(|(s, ((target, mut d_in), sc))| {
             let (dw, db) = target.split_at_mut(wlen);
-            if let Op::ConvTranspose3d { cin, cout, size } = l.op {
-                // One call per shard: the smallest layer's images share one product.
-                let shape = ConvTransposeShape {
+            let grouped = match l.op {
+                Op::ConvTranspose3d { cin, cout, size } => Some(ConvTransposeShape {
                     cin,
                     cout,
                     side: size,
-                };
+                })
+                .filter(|s| s.images_per_product() > 1),
+                _ => None,
+            };
+            if let Some(shape) = grouped {
+                // One call per shard: the smallest layer's images share one product.
                 let r = shard(s, batch);
                 let (xs, ds) = (
                     &x[r.start * in_len..r.end * in_len],
@@ -508,8 +536,14 @@ fn stage_backward(
                         ConvShape::conv3d(cin, cout, size),
                         sc,
                     ),
-                    // Handled above, one call per shard.
-                    Op::ConvTranspose3d { .. } => {}
+                    Op::ConvTranspose3d { cin, cout, size } => {
+                        let shape = ConvTransposeShape {
+                            cin,
+                            cout,
+                            side: size,
+                        };
+                        conv_transpose_backward(di, dw, db, doi, xi, w, shape, sc)
+                    }
                     Op::MaxPool2d { channels, size } => {
                         if let Some(di) = di {
                             maxpool2_backward(di, doi, xi, channels, size);

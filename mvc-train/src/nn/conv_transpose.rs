@@ -45,7 +45,7 @@ impl ConvTransposeShape {
     /// Images that share one product in [`conv_transpose_forward_images`] and
     /// [`conv_transpose_backward_images`]: `SLAB_VALUES / columns` where one image's column
     /// matrix is under half of [`SLAB_VALUES`] (then a whole volume is one slab), else 1.
-    fn images_per_product(&self) -> usize {
+    pub fn images_per_product(&self) -> usize {
         let per_image = self.cout * 64 * self.side.pow(3);
         if per_image > 0 && 2 * per_image <= SLAB_VALUES {
             SLAB_VALUES / per_image
