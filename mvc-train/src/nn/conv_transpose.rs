@@ -438,4 +438,59 @@ mod tests {
         assert_eq!(ones, 27);
         assert_eq!(out.iter().filter(|&&v| v == 0.5).count(), 64 - 27);
     }
+
+    /// The grouped forward and backward give the one-image-at-a-time results bit for bit
+    /// (a shape small enough for many images per product, 5 images: a group and a remainder).
+    #[test]
+    fn grouped_images_equal_one_image_at_a_time() {
+        let s = ConvTransposeShape {
+            cin: 3,
+            cout: 2,
+            side: 2,
+        };
+        assert!(s.images_per_product() > 1);
+        let images = 5;
+        let val = |i: usize, k: usize| (((i * 7919 + k * 104_729) % 1000) as f32) / 500.0 - 1.0;
+        let x: Vec<f32> = (0..images * s.input_len()).map(|i| val(i, 1)).collect();
+        let w: Vec<f32> = (0..s.weight_len()).map(|i| val(i, 2)).collect();
+        let b = [0.25, -0.5];
+        let dy: Vec<f32> = (0..images * s.output_len()).map(|i| val(i, 3)).collect();
+        let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        let mut sc = Scratch::default();
+        let mut grouped = vec![0.0; images * s.output_len()];
+        conv_transpose_forward_images(&mut grouped, &x, &w, &b, s, images, &mut sc);
+        let (mut gdx, mut gdw, mut gdb) = (vec![0.0; x.len()], vec![0.5; w.len()], [0.1, 0.2]);
+        conv_transpose_backward_images(
+            Some(&mut gdx),
+            &mut gdw,
+            &mut gdb,
+            &dy,
+            &x,
+            &w,
+            s,
+            images,
+            &mut sc,
+        );
+        let mut single = vec![0.0; grouped.len()];
+        let (mut dx, mut dw, mut db) = (vec![0.0; x.len()], vec![0.5; w.len()], [0.1, 0.2]);
+        let (il, ol) = (s.input_len(), s.output_len());
+        for j in 0..images {
+            let xj = &x[j * il..(j + 1) * il];
+            conv_transpose_forward(&mut single[j * ol..(j + 1) * ol], xj, &w, &b, s, &mut sc);
+            conv_transpose_backward(
+                Some(&mut dx[j * il..(j + 1) * il]),
+                &mut dw,
+                &mut db,
+                &dy[j * ol..(j + 1) * ol],
+                xj,
+                &w,
+                s,
+                &mut sc,
+            );
+        }
+        assert_eq!(bits(&grouped), bits(&single));
+        assert_eq!(bits(&gdx), bits(&dx));
+        assert_eq!(bits(&gdw), bits(&dw));
+        assert_eq!(bits(&gdb), bits(&db));
+    }
 }
