@@ -23,9 +23,10 @@ use rayon::prelude::*;
 use super::table::{LayerSlots, Table};
 use crate::nn::{
     BnSaved, BnShape, ConvShape, ConvTransposeShape, LinearShape, Mode, Scratch,
-    activation_backward, activation_forward, batchnorm_backward, batchnorm_forward, conv_backward,
-    conv_forward, conv_transpose_backward, conv_transpose_forward, linear_backward, linear_forward,
-    maxpool2_backward, maxpool2_forward,
+    activation_backward, activation_forward, batchnorm_activation_backward,
+    batchnorm_activation_forward, conv_backward, conv_forward, conv_transpose_backward,
+    conv_transpose_backward_images, conv_transpose_forward, conv_transpose_forward_images,
+    linear_backward, linear_forward, maxpool2_backward, maxpool2_forward,
 };
 
 /// Fixed number of batch shards (the 2 cores of the target machine; see the module docs).
@@ -316,20 +317,47 @@ fn stage_forward(
         Op::Conv3d { cin, cout, size } => per_image(&mut st.pre, &|o, x, sc| {
             conv_forward(o, x, w, b, ConvShape::conv3d(cin, cout, size), sc)
         }),
-        Op::ConvTranspose3d { cin, cout, size } => per_image(&mut st.pre, &|o, x, sc| {
-            conv_transpose_forward(
-                o,
-                x,
-                w,
-                b,
-                ConvTransposeShape {
-                    cin,
-                    cout,
-                    side: size,
-                },
-                sc,
-            )
-        }),
+        Op::ConvTranspose3d { cin, cout, size }
+            if ConvTransposeShape {
+                cin,
+                cout,
+                side: size,
+            }
+            .images_per_product()
+                == 1 =>
+        {
+            per_image(&mut st.pre, &|o, x, sc| {
+                conv_transpose_forward(
+                    o,
+                    x,
+                    w,
+                    b,
+                    ConvTransposeShape {
+                        cin,
+                        cout,
+                        side: size,
+                    },
+                    sc,
+                )
+            })
+        }
+        Op::ConvTranspose3d { cin, cout, size } => {
+            // One call per shard: the smallest layer's images share one product.
+            let shape = ConvTransposeShape {
+                cin,
+                cout,
+                side: size,
+            };
+            split_shards(&mut st.pre, batch, out_len)
+                .into_par_iter()
+                .zip(scratch.par_iter_mut())
+                .enumerate()
+                .for_each(|(s, (o, sc))| {
+                    let r = shard(s, batch);
+                    let xs = &x[r.start * in_len..r.end * in_len];
+                    conv_transpose_forward_images(o, xs, w, b, shape, r.len(), sc);
+                });
+        }
         Op::MaxPool2d { channels, size } => per_image(&mut st.pre, &|o, x, _| {
             maxpool2_forward(o, x, channels, size)
         }),
@@ -358,7 +386,8 @@ fn stage_forward(
         };
         let (mean, var) = two_mut(stats, bn.mean.clone(), bn.var.clone());
         let (g, be) = (&params[bn.gamma.clone()], &params[bn.beta.clone()]);
-        batchnorm_forward(
+        // BatchNorm and the activation in one pass over the output.
+        batchnorm_activation_forward(
             &mut st.post,
             &st.pre,
             shape,
@@ -368,13 +397,17 @@ fn stage_forward(
             var,
             mode,
             &mut st.saved,
+            l.activation,
         );
     } else {
-        st.post.copy_from_slice(&st.pre);
+        st.post
+            .par_chunks_mut(out_len.max(1))
+            .zip(st.pre.par_chunks(out_len.max(1)))
+            .for_each(|(c, p)| {
+                c.copy_from_slice(p);
+                activation_forward(l.activation, c);
+            });
     }
-    st.post
-        .par_chunks_mut(out_len.max(1))
-        .for_each(|c| activation_forward(l.activation, c));
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -391,11 +424,6 @@ fn stage_backward(
 ) {
     let l = st.layer;
     let (in_len, out_len) = (l.input_len(), l.output_len());
-    if l.activation != Activation::Identity {
-        d.par_chunks_mut(out_len.max(1))
-            .zip(st.post.par_chunks(out_len.max(1)))
-            .for_each(|(d, a)| activation_backward(l.activation, d, a));
-    }
     if let Some(bn) = &st.slots.bn {
         let shape = BnShape {
             batch,
@@ -403,7 +431,8 @@ fn stage_backward(
             spatial: out_len / l.out_channels(),
         };
         let (dg, db) = two_mut(grads, bn.gamma.clone(), bn.beta.clone());
-        batchnorm_backward(
+        // The activation's backward inside BatchNorm's summing pass.
+        batchnorm_activation_backward(
             d,
             &st.pre,
             shape,
@@ -411,7 +440,13 @@ fn stage_backward(
             &st.saved,
             dg,
             db,
+            l.activation,
+            &st.post,
         );
+    } else if l.activation != Activation::Identity {
+        d.par_chunks_mut(out_len.max(1))
+            .zip(st.post.par_chunks(out_len.max(1)))
+            .for_each(|(d, a)| activation_backward(l.activation, d, a));
     }
     let d: &[f32] = d;
     let (wr, br) = (st.slots.weight.clone(), st.slots.bias.clone());
@@ -453,6 +488,25 @@ fn stage_backward(
         .enumerate()
         .for_each(|(s, ((target, mut d_in), sc))| {
             let (dw, db) = target.split_at_mut(wlen);
+            let grouped = match l.op {
+                Op::ConvTranspose3d { cin, cout, size } => Some(ConvTransposeShape {
+                    cin,
+                    cout,
+                    side: size,
+                })
+                .filter(|s| s.images_per_product() > 1),
+                _ => None,
+            };
+            if let Some(shape) = grouped {
+                // One call per shard: the smallest layer's images share one product.
+                let r = shard(s, batch);
+                let (xs, ds) = (
+                    &x[r.start * in_len..r.end * in_len],
+                    &d[r.start * out_len..r.end * out_len],
+                );
+                conv_transpose_backward_images(d_in, dw, db, ds, xs, w, shape, r.len(), sc);
+                return;
+            }
             for (j, img) in shard(s, batch).enumerate() {
                 let di = d_in
                     .as_deref_mut()

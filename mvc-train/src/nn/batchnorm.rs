@@ -21,7 +21,10 @@
 //!
 //! Backward (eval): statistics are constants, so `dx = gamma rstd dy`.
 
+use mvc_infer::arch::Activation;
 use rayon::prelude::*;
+
+use super::activation::{activation_backward, activation_forward};
 
 /// Running-statistics momentum (PyTorch's default).
 pub const BN_MOMENTUM: f64 = 0.1;
@@ -117,6 +120,38 @@ pub fn batchnorm_forward(
     mode: Mode,
     saved: &mut BnSaved,
 ) {
+    batchnorm_activation_forward(
+        out,
+        x,
+        shape,
+        gamma,
+        beta,
+        running_mean,
+        running_var,
+        mode,
+        saved,
+        Activation::Identity,
+    );
+}
+
+/// [`batchnorm_forward`] followed by `act` on its output, in one pass over the output (each
+/// channel's plane activated while it is in cache; the same values as the two passes).
+///
+/// # Panics
+/// As [`batchnorm_forward`].
+#[allow(clippy::too_many_arguments)]
+pub fn batchnorm_activation_forward(
+    out: &mut [f32],
+    x: &[f32],
+    shape: BnShape,
+    gamma: &[f32],
+    beta: &[f32],
+    running_mean: &mut [f32],
+    running_var: &mut [f32],
+    mode: Mode,
+    saved: &mut BnSaved,
+    act: Activation,
+) {
     let BnShape {
         channels: c,
         spatial: s,
@@ -186,9 +221,10 @@ pub fn batchnorm_forward(
                 let scale = gamma[ch] * rstd[ch];
                 let shift = beta[ch] - mean[ch] * scale;
                 let r = ch * s..(ch + 1) * s;
-                for (o, &x) in o[r.clone()].iter_mut().zip(&x[r]) {
+                for (o, &x) in o[r.clone()].iter_mut().zip(&x[r.clone()]) {
                     *o = x * scale + shift;
                 }
+                activation_forward(act, &mut o[r]);
             }
         });
 }
@@ -207,6 +243,41 @@ pub fn batchnorm_backward(
     dgamma: &mut [f32],
     dbeta: &mut [f32],
 ) {
+    batchnorm_activation_backward(
+        d,
+        x,
+        shape,
+        gamma,
+        saved,
+        dgamma,
+        dbeta,
+        Activation::Identity,
+        &[],
+    );
+}
+
+/// The backward of [`batchnorm_activation_forward`], in place: `d` holds the gradient with
+/// respect to the activation's output on entry (`output` is that output, ignored for
+/// [`Activation::Identity`]) and with respect to the BatchNorm input `x` on exit. The
+/// activation's backward runs inside the pass that sums each channel's gradients, not as a
+/// pass of its own; the values and the order of every sum are those of
+/// [`crate::nn::activation_backward`] followed by [`batchnorm_backward`].
+///
+/// # Panics
+/// As [`batchnorm_backward`], or if `output`'s length differs from `d`'s (unless `act` is
+/// the identity).
+#[allow(clippy::too_many_arguments)]
+pub fn batchnorm_activation_backward(
+    d: &mut [f32],
+    x: &[f32],
+    shape: BnShape,
+    gamma: &[f32],
+    saved: &BnSaved,
+    dgamma: &mut [f32],
+    dbeta: &mut [f32],
+    act: Activation,
+    output: &[f32],
+) {
     let BnShape {
         channels: c,
         spatial: s,
@@ -220,16 +291,34 @@ pub fn batchnorm_backward(
     if c * s == 0 {
         return;
     }
+    let identity = act == Activation::Identity;
+    assert!(
+        identity || output.len() == d.len(),
+        "batchnorm_backward: output length"
+    );
     let (mean, rstd) = (&saved.mean, &saved.rstd);
-    let dd: &[f32] = d;
-    let sums: Vec<(f64, f64)> = (0..c)
+    // Each channel's planes, image by image (disjoint), so that one task per channel can
+    // apply the activation's backward to them before summing.
+    let mut planes: Vec<Vec<&mut [f32]>> =
+        (0..c).map(|_| Vec::with_capacity(shape.batch)).collect();
+    for img in d.chunks_exact_mut(c * s) {
+        for (ch, p) in img.chunks_exact_mut(s).enumerate() {
+            planes[ch].push(p);
+        }
+    }
+    let sums: Vec<(f64, f64)> = planes
         .into_par_iter()
-        .map(|ch| {
+        .enumerate()
+        .map(|(ch, planes)| {
             let (m, r) = (f64::from(mean[ch]), f64::from(rstd[ch]));
             let mut s1 = 0.0;
             let mut s2 = 0.0;
-            for (dimg, ximg) in dd.chunks_exact(c * s).zip(x.chunks_exact(c * s)) {
-                let (dp, xp) = (&dimg[ch * s..(ch + 1) * s], &ximg[ch * s..(ch + 1) * s]);
+            for (j, dp) in planes.into_iter().enumerate() {
+                let at = (j * c + ch) * s..(j * c + ch + 1) * s;
+                if !identity {
+                    activation_backward(act, dp, &output[at.clone()]);
+                }
+                let (dp, xp): (&[f32], &[f32]) = (dp, &x[at]);
                 s1 += sum2(dp, dp, |a, _| f64::from(a));
                 s2 += sum2(dp, xp, |g, x| f64::from(g) * (f64::from(x) - m)) * r;
             }
@@ -387,5 +476,73 @@ mod tests {
         assert!(d.iter().all(|v| v.abs() < 1e-5), "{d:?}");
         assert_eq!(db, [9.0, 9.0]);
         assert!(dg.iter().all(|v| v.abs() < 1e-5));
+    }
+
+    /// The fused passes give the separate passes' values bit for bit, for every activation,
+    /// in training and evaluation.
+    #[test]
+    fn fused_activation_passes_equal_the_separate_ones() {
+        use crate::nn::activation::{activation_backward, activation_forward};
+        let shape = BnShape {
+            batch: 3,
+            channels: 4,
+            spatial: 37,
+        };
+        let val =
+            |i: usize, seed: usize| (((i * 7919 + seed * 104_729) % 1000) as f32) / 250.0 - 2.0;
+        let x: Vec<f32> = (0..shape.len()).map(|i| val(i, 1)).collect();
+        let dy: Vec<f32> = (0..shape.len()).map(|i| val(i, 2)).collect();
+        let gamma = [0.5, 1.5, -0.7, 1.0];
+        let beta = [0.1, -0.2, 0.3, 0.0];
+        for act in [
+            Activation::Identity,
+            Activation::Relu,
+            Activation::LeakyRelu,
+            Activation::Occupancy,
+            Activation::Sigmoid,
+            Activation::Tanh,
+        ] {
+            for mode in [Mode::Train, Mode::Eval] {
+                let fwd = |fused: bool| {
+                    let (mut rm, mut rv) = ([0.1; 4], [1.2; 4]);
+                    let mut out = vec![0.0; x.len()];
+                    let mut saved = BnSaved::default();
+                    if fused {
+                        batchnorm_activation_forward(
+                            &mut out, &x, shape, &gamma, &beta, &mut rm, &mut rv, mode, &mut saved,
+                            act,
+                        );
+                    } else {
+                        batchnorm_forward(
+                            &mut out, &x, shape, &gamma, &beta, &mut rm, &mut rv, mode, &mut saved,
+                        );
+                        activation_forward(act, &mut out);
+                    }
+                    (out, saved, rm, rv)
+                };
+                let (out, saved, rm, rv) = fwd(true);
+                let (out2, saved2, rm2, rv2) = fwd(false);
+                let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&out), bits(&out2), "{act:?} {mode:?} forward");
+                assert_eq!(
+                    (saved.clone(), bits(&rm), bits(&rv)),
+                    (saved2, bits(&rm2), bits(&rv2))
+                );
+                let bwd = |fused: bool| {
+                    let mut d = dy.clone();
+                    let (mut dg, mut db) = ([0.25; 4], [-0.5; 4]);
+                    if fused {
+                        batchnorm_activation_backward(
+                            &mut d, &x, shape, &gamma, &saved, &mut dg, &mut db, act, &out,
+                        );
+                    } else {
+                        activation_backward(act, &mut d, &out);
+                        batchnorm_backward(&mut d, &x, shape, &gamma, &saved, &mut dg, &mut db);
+                    }
+                    (bits(&d), bits(&dg), bits(&db))
+                };
+                assert_eq!(bwd(true), bwd(false), "{act:?} {mode:?} backward");
+            }
+        }
     }
 }

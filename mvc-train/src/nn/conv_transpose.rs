@@ -42,6 +42,18 @@ impl ConvTransposeShape {
         self.cin * self.cout * 64
     }
 
+    /// Images that share one product in [`conv_transpose_forward_images`] and
+    /// [`conv_transpose_backward_images`]: `SLAB_VALUES / columns` where one image's column
+    /// matrix is under half of [`SLAB_VALUES`] (then a whole volume is one slab), else 1.
+    pub fn images_per_product(&self) -> usize {
+        let per_image = self.cout * 64 * self.side.pow(3);
+        if per_image > 0 && 2 * per_image <= SLAB_VALUES {
+            SLAB_VALUES / per_image
+        } else {
+            1
+        }
+    }
+
     fn slabs(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
         let plane = self.side * self.side;
         let per = (SLAB_VALUES / (self.cout * 64 * plane).max(1)).clamp(1, self.side.max(1));
@@ -60,14 +72,23 @@ fn target(i: usize, k: usize, n: usize) -> Option<usize> {
 /// slab, calls `f(c, o)` with `c` the offset of that row in the column matrix for `kx = 0`
 /// (the rows of `kx = 1, 2, 3` follow, `width` apart) and `o` the offset of output row
 /// `(co, 2z - 1 + kz, 2y - 1 + ky)`, or `None` where that row is outside the output.
-fn for_each_row(
+fn for_each_row(s: ConvTransposeShape, z0: usize, z1: usize, f: impl FnMut(usize, Option<usize>)) {
+    let width = (z1 - z0) * s.side * s.side;
+    for_each_row_in(s, z0, z1, width, 0, f);
+}
+
+/// [`for_each_row`] over a column matrix whose rows are `stride` apart, the slab's columns
+/// starting at column `col0` (the images of one product side by side).
+fn for_each_row_in(
     s: ConvTransposeShape,
     z0: usize,
     z1: usize,
+    stride: usize,
+    col0: usize,
     mut f: impl FnMut(usize, Option<usize>),
 ) {
     let (n, m) = (s.side, 2 * s.side);
-    let width = (z1 - z0) * n * n;
+    let width = stride;
     for co in 0..s.cout {
         for kz in 0..4 {
             for ky in 0..4 {
@@ -78,7 +99,7 @@ fn for_each_row(
                         let o = oz
                             .zip(target(y, ky, n))
                             .map(|(oz, oy)| ((co * m + oz) * m + oy) * m);
-                        f(r * width + ((z - z0) * n + y) * n, o);
+                        f(r * width + col0 + ((z - z0) * n + y) * n, o);
                     }
                 }
             }
@@ -184,6 +205,71 @@ pub fn conv_transpose_forward(
     }
 }
 
+/// [`conv_transpose_forward`] for `images` images (`input` and `out` hold them one after the
+/// other). Where one image's column matrix is small (a whole volume in one slab, under half of
+/// [`SLAB_VALUES`]: the first transposed convolution, 8 positions per image), up to
+/// `SLAB_VALUES / columns` images share one product: their inputs side by side as the columns
+/// of one `(cin, images n^3)` matrix. Each output value is the same dot product, and each image's
+/// scatter the same sums in the same order, as one image at a time.
+///
+/// # Panics
+/// If a slice's length does not match `shape` and `images`.
+pub fn conv_transpose_forward_images(
+    out: &mut [f32],
+    input: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    shape: ConvTransposeShape,
+    images: usize,
+    scratch: &mut Scratch,
+) {
+    let s = shape;
+    let (il, ol) = (s.input_len(), s.output_len());
+    assert!(input.len() == images * il && out.len() == images * ol);
+    let (n, vol) = (s.side, s.side.pow(3));
+    let group = s.images_per_product();
+    if group <= 1 {
+        for (o, x) in out
+            .chunks_exact_mut(ol.max(1))
+            .zip(input.chunks_exact(il.max(1)))
+        {
+            conv_transpose_forward(o, x, weight, bias, s, scratch);
+        }
+        return;
+    }
+    assert!(
+        weight.len() == s.weight_len() && bias.len() == s.cout,
+        "conv_transpose: weight or bias length"
+    );
+    let w = View::new(weight, s.cin, s.cout * 64);
+    for first in (0..images).step_by(group) {
+        let count = group.min(images - first);
+        let stride = count * vol;
+        let (cols, xs) = scratch.two(s.cout * 64 * stride, s.cin * stride);
+        // X[ci][j vol + p] = input_j[ci][p].
+        for j in 0..count {
+            let x = &input[(first + j) * il..(first + j + 1) * il];
+            for (ci, row) in x.chunks_exact(vol).enumerate() {
+                xs[ci * stride + j * vol..ci * stride + (j + 1) * vol].copy_from_slice(row);
+            }
+        }
+        gemm(cols, stride, false, w.t(), View::new(xs, s.cin, stride));
+        let cols: &[f32] = cols;
+        for j in 0..count {
+            let o = &mut out[(first + j) * ol..(first + j + 1) * ol];
+            for (row, &b) in o.chunks_exact_mut(8 * vol).zip(bias) {
+                row.fill(b);
+            }
+            for_each_row_in(s, 0, n, stride, j * vol, |c, t| {
+                if let Some(t) = t {
+                    let row = |k: usize| &cols[c + k * stride..c + k * stride + n];
+                    scatter_row(&mut o[t..t + 2 * n], [row(0), row(1), row(2), row(3)]);
+                }
+            });
+        }
+    }
+}
+
 /// Backward pass for one image: `d_weight`, `d_bias` accumulated (`+=`); `d_input`, when
 /// given, overwritten.
 ///
@@ -240,6 +326,97 @@ pub fn conv_transpose_backward(
     }
 }
 
+/// [`conv_transpose_backward`] for `images` images (`input`, `d_out` and `d_input` hold them
+/// one after the other). Where [`conv_transpose_forward_images`] groups images, the input
+/// gradient `W D` of a group is one product over the images' gathered columns side by side;
+/// the bias and weight gradients are still accumulated image by image, in image order, with
+/// the same sums as one image at a time (a weight gradient's inner dimension is the
+/// positions, so grouping them would change the order of its sums).
+///
+/// # Panics
+/// If a slice's length does not match `shape` and `images`.
+#[allow(clippy::too_many_arguments)]
+pub fn conv_transpose_backward_images(
+    d_input: Option<&mut [f32]>,
+    d_weight: &mut [f32],
+    d_bias: &mut [f32],
+    d_out: &[f32],
+    input: &[f32],
+    weight: &[f32],
+    shape: ConvTransposeShape,
+    images: usize,
+    scratch: &mut Scratch,
+) {
+    let s = shape;
+    let (il, ol) = (s.input_len(), s.output_len());
+    assert!(input.len() == images * il && d_out.len() == images * ol);
+    let mut d_input = d_input;
+    let group = s.images_per_product();
+    if group <= 1 {
+        for j in 0..images {
+            let di = d_input.as_deref_mut().map(|d| &mut d[j * il..(j + 1) * il]);
+            conv_transpose_backward(
+                di,
+                d_weight,
+                d_bias,
+                &d_out[j * ol..(j + 1) * ol],
+                &input[j * il..(j + 1) * il],
+                weight,
+                s,
+                scratch,
+            );
+        }
+        return;
+    }
+    assert!(
+        weight.len() == s.weight_len() && d_weight.len() == weight.len() && d_bias.len() == s.cout,
+        "conv_transpose: weight or gradient lengths"
+    );
+    let (n, vol) = (s.side, s.side.pow(3));
+    let w = View::new(weight, s.cin, s.cout * 64);
+    for first in (0..images).step_by(group) {
+        let count = group.min(images - first);
+        let stride = count * vol;
+        let with_input = d_input.is_some();
+        let (d, di, _) = scratch.three(
+            s.cout * 64 * stride,
+            if with_input { s.cin * stride } else { 0 },
+            0,
+        );
+        for j in 0..count {
+            let img = first + j;
+            let dout = &d_out[img * ol..(img + 1) * ol];
+            // 1. db += sum of dout (this image).
+            for (db, row) in d_bias.iter_mut().zip(dout.chunks_exact(8 * vol)) {
+                *db += row.iter().sum::<f32>();
+            }
+            // 2. D_j = vol2col(dout), columns j vol.. of the group's matrix.
+            for_each_row_in(s, 0, n, stride, j * vol, |c, o| {
+                let rows = four_rows(d, c, stride, n);
+                match o {
+                    Some(o) => gather_row(rows, &dout[o..o + 2 * n]),
+                    None => rows.into_iter().for_each(|r| r.fill(0.0)),
+                }
+            });
+            // 3. dW += x_j D_j^T.
+            let x = View::new(&input[img * il..(img + 1) * il], s.cin, vol);
+            let dj = View::strided(&d[j * vol..], s.cout * 64, vol, stride);
+            gemm(d_weight, s.cout * 64, true, x, dj.t());
+        }
+        // 4. d_input = W D for the group, then each image's columns into place.
+        if let Some(dst) = d_input.as_deref_mut() {
+            assert_eq!(dst.len(), input.len(), "conv_transpose: d_input length");
+            gemm(di, stride, false, w, View::new(d, s.cout * 64, stride));
+            for j in 0..count {
+                let out = &mut dst[(first + j) * il..(first + j + 1) * il];
+                for (ci, row) in out.chunks_exact_mut(vol).enumerate() {
+                    row.copy_from_slice(&di[ci * stride + j * vol..ci * stride + (j + 1) * vol]);
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -260,5 +437,60 @@ mod tests {
         let ones = out.iter().filter(|&&v| v == 1.5).count();
         assert_eq!(ones, 27);
         assert_eq!(out.iter().filter(|&&v| v == 0.5).count(), 64 - 27);
+    }
+
+    /// The grouped forward and backward give the one-image-at-a-time results bit for bit
+    /// (a shape small enough for many images per product, 5 images: a group and a remainder).
+    #[test]
+    fn grouped_images_equal_one_image_at_a_time() {
+        let s = ConvTransposeShape {
+            cin: 3,
+            cout: 2,
+            side: 2,
+        };
+        assert!(s.images_per_product() > 1);
+        let images = 5;
+        let val = |i: usize, k: usize| (((i * 7919 + k * 104_729) % 1000) as f32) / 500.0 - 1.0;
+        let x: Vec<f32> = (0..images * s.input_len()).map(|i| val(i, 1)).collect();
+        let w: Vec<f32> = (0..s.weight_len()).map(|i| val(i, 2)).collect();
+        let b = [0.25, -0.5];
+        let dy: Vec<f32> = (0..images * s.output_len()).map(|i| val(i, 3)).collect();
+        let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        let mut sc = Scratch::default();
+        let mut grouped = vec![0.0; images * s.output_len()];
+        conv_transpose_forward_images(&mut grouped, &x, &w, &b, s, images, &mut sc);
+        let (mut gdx, mut gdw, mut gdb) = (vec![0.0; x.len()], vec![0.5; w.len()], [0.1, 0.2]);
+        conv_transpose_backward_images(
+            Some(&mut gdx),
+            &mut gdw,
+            &mut gdb,
+            &dy,
+            &x,
+            &w,
+            s,
+            images,
+            &mut sc,
+        );
+        let mut single = vec![0.0; grouped.len()];
+        let (mut dx, mut dw, mut db) = (vec![0.0; x.len()], vec![0.5; w.len()], [0.1, 0.2]);
+        let (il, ol) = (s.input_len(), s.output_len());
+        for j in 0..images {
+            let xj = &x[j * il..(j + 1) * il];
+            conv_transpose_forward(&mut single[j * ol..(j + 1) * ol], xj, &w, &b, s, &mut sc);
+            conv_transpose_backward(
+                Some(&mut dx[j * il..(j + 1) * il]),
+                &mut dw,
+                &mut db,
+                &dy[j * ol..(j + 1) * ol],
+                xj,
+                &w,
+                s,
+                &mut sc,
+            );
+        }
+        assert_eq!(bits(&grouped), bits(&single));
+        assert_eq!(bits(&gdx), bits(&dx));
+        assert_eq!(bits(&gdw), bits(&dw));
+        assert_eq!(bits(&gdb), bits(&db));
     }
 }

@@ -27,10 +27,14 @@ pub mod softmax;
 
 pub use activation::{activation_backward, activation_forward, sigmoid};
 pub use batchnorm::{
-    BN_EPS, BN_MOMENTUM, BnSaved, BnShape, Mode, batchnorm_backward, batchnorm_forward,
+    BN_EPS, BN_MOMENTUM, BnSaved, BnShape, Mode, batchnorm_activation_backward,
+    batchnorm_activation_forward, batchnorm_backward, batchnorm_forward,
 };
 pub use conv::{ConvShape, conv_backward, conv_forward};
-pub use conv_transpose::{ConvTransposeShape, conv_transpose_backward, conv_transpose_forward};
+pub use conv_transpose::{
+    ConvTransposeShape, conv_transpose_backward, conv_transpose_backward_images,
+    conv_transpose_forward, conv_transpose_forward_images,
+};
 pub use linear::{LinearShape, linear_backward, linear_forward};
 pub use maxpool::{maxpool2_backward, maxpool2_forward};
 pub use softmax::{softmax_backward, softmax_forward};
