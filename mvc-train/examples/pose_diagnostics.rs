@@ -1,7 +1,9 @@
 //! What a trained pose network predicts on its training images, before any alignment: the
 //! azimuth histogram of the most probable hypothesis, how many hypotheses sit at the end of
 //! their azimuth range (a saturated sigmoid), the entropy and the choice of hypothesis; then
-//! whether a fresh discriminator can tell those predictions from the pose prior.
+//! whether a fresh discriminator can tell those predictions from the pose prior, both the
+//! most probable hypotheses (what the evaluation scores) and hypotheses sampled from the
+//! predicted probabilities (what the prior's discriminator sees in training).
 //!
 //! ```sh
 //! cargo run --release -p mvc-train --example pose_diagnostics -- RUN DATA [IMAGES] [STEPS]
@@ -15,7 +17,7 @@ use mvc_train::data::dataset::{Dataset, Split, ViewData};
 use mvc_train::eval::predict::{CheckpointPredictor, Predictor};
 use mvc_train::nets::Discriminator;
 use mvc_train::optim::Adam;
-use mvc_train::train::hypotheses::{entropy, most_probable};
+use mvc_train::train::hypotheses::{entropy, most_probable, sample};
 use mvc_train::train::prior::{discriminator_step, random_sign};
 use mvc_train::train::rng::seeded;
 use rand::RngExt;
@@ -40,9 +42,11 @@ fn main() -> Result<()> {
     let preds = p.poses(&views)?;
     let k = preds.first().map_or(0, |p| p.hypotheses.len());
     let mut hist = [0usize; 36];
+    let mut hist_sampled = [0usize; 36];
     let mut chosen = vec![0usize; k];
     let (mut saturated, mut ent) = (0usize, 0.0f32);
-    let mut fakes = Vec::new();
+    let (mut fakes, mut sampled) = (Vec::new(), Vec::new());
+    let mut pick = seeded(3);
     for pr in &preds {
         let probs: Vec<f32> = pr.hypotheses.iter().map(|h| h.2).collect();
         let best = most_probable(&probs);
@@ -60,6 +64,13 @@ fn main() -> Result<()> {
         fakes.push(Quat::from_azimuth_elevation(
             pr.hypotheses[best].0,
             pr.hypotheses[best].1,
+        ));
+        let h = sample(&probs, &mut pick);
+        let a = pr.hypotheses[h].0.to_degrees().rem_euclid(360.0);
+        hist_sampled[((a / 10.0) as usize).min(35)] += 1;
+        sampled.push(Quat::from_azimuth_elevation(
+            pr.hypotheses[h].0,
+            pr.hypotheses[h].1,
         ));
     }
     let n = preds.len();
@@ -117,54 +128,58 @@ fn main() -> Result<()> {
         "hypotheses within 1 deg of the ends of their azimuth range: {:.1}%",
         100.0 * saturated as f32 / (n * k) as f32
     );
-    println!("azimuth histogram of the most probable hypothesis (10-deg bins, % of images):");
-    let line: Vec<String> = hist
-        .iter()
-        .enumerate()
-        .map(|(i, &c)| format!("{:>3}:{:>4.1}", i * 10, 100.0 * c as f32 / n as f32))
-        .collect();
-    for chunk in line.chunks(9) {
-        println!("  {}", chunk.join("  "));
+    for (what, hist) in [("the most probable", &hist), ("a sampled", &hist_sampled)] {
+        println!("azimuth histogram of {what} hypothesis (10-deg bins, % of images):");
+        let line: Vec<String> = hist
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| format!("{:>3}:{:>4.1}", i * 10, 100.0 * c as f32 / n as f32))
+            .collect();
+        for chunk in line.chunks(9) {
+            println!("  {}", chunk.join("  "));
+        }
     }
     // A fresh discriminator against these predictions, 24 a step, at lr 1e-3 and 1e-4.
-    for (lr, wide) in [(1e-3f32, false), (1e-4, false), (1e-3, true), (1e-2, true)] {
-        let mut rng = seeded(7);
-        let mut d = Discriminator::new(11);
-        if wide {
-            // PyTorch's default Linear init instead: U(-1/sqrt(fan_in), 1/sqrt(fan_in)).
-            let specs = d.weights().tensors().to_vec();
-            let params = d.weights_mut().params_mut();
-            for t in &specs {
-                let fan_in = if t.shape.len() == 2 { t.shape[1] } else { 10 };
-                let b = 1.0 / (fan_in as f32).sqrt();
-                for v in &mut params[t.range.clone()] {
-                    *v = b * (2.0 * rng.random::<f32>() - 1.0);
+    for (what, fakes) in [("most probable", &fakes), ("sampled", &sampled)] {
+        for (lr, wide) in [(1e-3f32, false), (1e-4, false), (1e-3, true), (1e-2, true)] {
+            let mut rng = seeded(7);
+            let mut d = Discriminator::new(11);
+            if wide {
+                // PyTorch's default Linear init instead: U(-1/sqrt(fan_in), 1/sqrt(fan_in)).
+                let specs = d.weights().tensors().to_vec();
+                let params = d.weights_mut().params_mut();
+                for t in &specs {
+                    let fan_in = if t.shape.len() == 2 { t.shape[1] } else { 10 };
+                    let b = 1.0 / (fan_in as f32).sqrt();
+                    for v in &mut params[t.range.clone()] {
+                        *v = b * (2.0 * rng.random::<f32>() - 1.0);
+                    }
                 }
             }
-        }
-        let mut opt = Adam::with_lr(d.weights().len(), lr);
-        let mut tail = Vec::new();
-        for s in 0..steps {
-            let mut batch = Vec::with_capacity(96);
-            for _ in 0..24 {
-                let mut q = fakes[rng.random_range(0..fakes.len())].to_array();
-                random_sign(&mut q, &mut rng);
-                batch.extend_from_slice(&q);
+            let mut opt = Adam::with_lr(d.weights().len(), lr);
+            let mut tail = Vec::new();
+            for s in 0..steps {
+                let mut batch = Vec::with_capacity(96);
+                for _ in 0..24 {
+                    let mut q = fakes[rng.random_range(0..fakes.len())].to_array();
+                    random_sign(&mut q, &mut rng);
+                    batch.extend_from_slice(&q);
+                }
+                let l = discriminator_step(&mut d, &mut opt, &batch, (-20.0, 40.0), &mut rng)?;
+                if s + 500 >= steps {
+                    tail.push(l);
+                }
             }
-            let l = discriminator_step(&mut d, &mut opt, &batch, (-20.0, 40.0), &mut rng)?;
-            if s + 500 >= steps {
-                tail.push(l);
-            }
+            println!(
+                "fresh discriminator against the {what} hypotheses at lr {lr}{}: loss over its last 500 of {steps} steps {:.3}",
+                if wide {
+                    " (PyTorch's default init)"
+                } else {
+                    ""
+                },
+                tail.iter().sum::<f32>() / tail.len().max(1) as f32
+            );
         }
-        println!(
-            "fresh discriminator at lr {lr}{}: loss over its last 500 of {steps} steps {:.3}",
-            if wide {
-                " (PyTorch's default init)"
-            } else {
-                ""
-            },
-            tail.iter().sum::<f32>() / tail.len().max(1) as f32
-        );
     }
     Ok(())
 }
