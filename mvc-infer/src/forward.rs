@@ -296,9 +296,17 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         out: &mut [i16],
     ) {
         let mut acc = [0i32; planar::ROW_MAX / 2];
+        debug_assert!(
+            size <= acc.len() && size <= out.len(),
+            "planar row within the accumulator and the output slice"
+        );
         let (Some(acc), Some(out)) = (acc.get_mut(..size), out.get_mut(..size)) else {
             return;
         };
+        debug_assert!(
+            self.layout.reduction <= stage.len(),
+            "staged planar weights fit the stage"
+        );
         let weight = stage.get(..self.layout.reduction).unwrap_or(&[]);
         planar::row_i16(rows, weight, size, cp, acc);
         let rp = self.requant.row(0);
@@ -306,6 +314,16 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             *o = self.requant.apply_row(&rp, a);
         }
     }
+}
+
+/// Whether every run of `r` is inside its plane for each of `m` positions `stride` apart: the
+/// layer walk's invariant (the kernels skip a run outside its plane, which would hide a bug).
+fn runs_fit<T>(planes: &[&[T]; 3], r: &Runs, stride: usize, m: usize) -> bool {
+    r.as_slice().iter().all(|run| {
+        planes
+            .get(run.plane)
+            .is_some_and(|p| run.input + m.saturating_sub(1) * stride + run.len <= p.len())
+    })
 }
 
 /// The channels (padded) of a layer's input and output.
@@ -369,7 +387,17 @@ fn output_row<'a, E: Exec<'a>>(
         let mut j = 0;
         while j < n {
             let m = (n - j).min(E::BLOCK);
-            let shifted = planes.map(|p| p.get(j * stride..).unwrap_or(&[]));
+            let shifted = planes.map(|p| {
+                debug_assert!(
+                    p.is_empty() || j * stride <= p.len(),
+                    "block inside its plane"
+                );
+                p.get(j * stride..).unwrap_or(&[])
+            });
+            debug_assert!(
+                runs_fit(&shifted, &r, stride, m),
+                "every run of the block inside its plane"
+            );
             e.positions(
                 b,
                 stage,
@@ -476,6 +504,10 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
     match l.layer.op {
         Op::MaxPool2d { size, .. } => kernels::maxpool2d(input, size, cin, out),
         Op::Dense { .. } => {
+            debug_assert!(
+                l.reduction <= input.len(),
+                "dense input holds the reduction"
+            );
             let x = input.get(..l.reduction).unwrap_or(input);
             let planes: [&[E::A]; 3] = [x, &[], &[]];
             let cp = out.len();
@@ -516,6 +548,17 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
                     }
                     let idx = kernels::transposed_planes(oz, size);
                     let planes = idx.map(|i| i.and_then(|i| input.get(i * slice..(i + 1) * slice)));
+                    debug_assert!(
+                        planes
+                            .iter()
+                            .zip(idx)
+                            .all(|(p, i)| p.is_some() == i.is_some()),
+                        "transposed input slices inside the layer's input"
+                    );
+                    debug_assert!(
+                        (oz + 1) * out_plane <= out.len(),
+                        "transposed output slice inside the layer's output"
+                    );
                     let o = out
                         .get_mut(oz * out_plane..(oz + 1) * out_plane)
                         .unwrap_or(&mut []);
@@ -530,6 +573,10 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
                 e.prepare(b, s.stage);
                 for z in 0..size {
                     let planes = neighbours(input, z, size, slice, |j| j);
+                    debug_assert!(
+                        (z + 1) * out_plane <= out.len(),
+                        "conv3d output slice inside the layer's output"
+                    );
                     let o = out
                         .get_mut(z * out_plane..(z + 1) * out_plane)
                         .unwrap_or(&mut []);
@@ -594,6 +641,7 @@ fn neighbours<T>(
     core::array::from_fn(|k| {
         let j = (i + k).checked_sub(1).filter(|&j| j < count)?;
         let at = slot(j) * len;
+        debug_assert!(at + len <= data.len(), "neighbour slice inside its buffer");
         data.get(at..at + len)
     })
 }
@@ -853,7 +901,10 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
                 let rows: [&[E::A]; 9] = core::array::from_fn(|t| {
                     let iy = (y + t % 3).checked_sub(1).filter(|&iy| iy < g);
                     match (planes[t / 3], iy) {
-                        (Some(p), Some(iy)) => p.get(iy * row..(iy + 1) * row).unwrap_or(&[]),
+                        (Some(p), Some(iy)) => {
+                            debug_assert!((iy + 1) * row <= p.len(), "planar row inside its slice");
+                            p.get(iy * row..(iy + 1) * row).unwrap_or(&[])
+                        }
                         _ => &[],
                     }
                 });

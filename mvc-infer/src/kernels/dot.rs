@@ -108,6 +108,7 @@ pub fn block_f32<const P: usize, const C: usize>(
         }
         for k in 8 * n..r.len {
             for p in 0..P {
+                debug_assert!(k < a[p].len(), "f32 block: input as long as the run");
                 let x = a[p].get(k).copied().unwrap_or(0.0);
                 for c in 0..C {
                     t[p][c] += x * f32_at(w[c], k);
@@ -209,6 +210,7 @@ pub fn panel_f32_any<const P: usize>(
         for (k, wk) in wb.chunks_exact(4 * w.max(1)).enumerate() {
             let wv: [f32; 16] = panel_lanes::<16>(wk);
             for p in 0..P {
+                debug_assert!(k < a[p].len(), "f32 narrow panel: input as long as the run");
                 let x = a[p].get(k).copied().unwrap_or(0.0);
                 for (acc, &wj) in s[p].iter_mut().zip(wv.iter()).take(w) {
                     *acc += x * wj;

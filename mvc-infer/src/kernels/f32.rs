@@ -127,6 +127,10 @@ impl F32Layer<'_> {
         };
         for (p, dp) in d.iter().enumerate() {
             let at = (dest.o0 + p * dest.ostride) * dest.cp + q0;
+            debug_assert!(
+                at + w <= dest.out.len(),
+                "f32 output channels inside the output"
+            );
             let Some(o) = dest.out.get_mut(at..at + w) else {
                 continue;
             };
@@ -244,6 +248,10 @@ impl F32Layer<'_> {
         let d = super::x86::wide::pairs::<N, T, CP, C>(t, planes, runs.as_slice(), panel);
         for (j, pair) in d.iter().enumerate() {
             let (lo, hi) = pair.split_at(8);
+            debug_assert!(
+                lo.len() == 8 && hi.len() == 8,
+                "a pair is two 8-lane halves"
+            );
             let two: [[f32; 8]; 2] = [
                 lo.try_into().unwrap_or([0.0; 8]),
                 hi.try_into().unwrap_or([0.0; 8]),
@@ -271,7 +279,13 @@ impl F32Layer<'_> {
         while j0 < pairs {
             let k = (pairs - j0).min(PAIRS);
             let shift = 2 * j0 * CP;
-            let p = &planes.map(|p| p.get(shift..).unwrap_or(&[]));
+            let p = &planes.map(|p| {
+                debug_assert!(
+                    p.is_empty() || shift <= p.len(),
+                    "pair block inside its plane"
+                );
+                p.get(shift..).unwrap_or(&[])
+            });
             let d = &mut dest.from(2 * j0);
             match k {
                 1 => self.pairs::<1, T, CP, C>(t, p, runs, panel, d),
@@ -310,6 +324,10 @@ impl F32Layer<'_> {
     fn panel_bytes(&self, q0: usize) -> &[u8] {
         let red = self.weight.cols;
         let at = 4 * q0 * red;
+        debug_assert!(
+            at + 4 * PANEL * red <= self.weight.bytes.len(),
+            "full f32 panel inside the weights"
+        );
         self.weight
             .bytes
             .get(at..at + 4 * PANEL * red)
@@ -370,7 +388,13 @@ impl F32Layer<'_> {
         #[cfg(mvc_fma)]
         if main < n {
             let shift = main * stride;
-            let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
+            let shifted = planes.map(|p| {
+                debug_assert!(
+                    p.is_empty() || shift <= p.len(),
+                    "tail block inside its plane"
+                );
+                p.get(shift..).unwrap_or(&[])
+            });
             let mut d = dest.from(main);
             self.multi_panel(wide, &shifted, runs, stride, n - main, &mut d);
         }
@@ -397,6 +421,10 @@ impl F32Layer<'_> {
         dest: &mut Dest<'_>,
     ) {
         let red = self.weight.cols;
+        debug_assert!(
+            4 * (q0 + w) * red <= self.weight.bytes.len(),
+            "f32 panel inside the weights"
+        );
         let panel = self
             .weight
             .bytes
@@ -442,7 +470,13 @@ impl F32Layer<'_> {
             };
             // Positions from p0 on: the same runs on planes shifted by p0 positions.
             let shift = p0 * stride;
-            let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
+            let shifted = planes.map(|p| {
+                debug_assert!(
+                    p.is_empty() || shift <= p.len(),
+                    "position block inside its plane"
+                );
+                p.get(shift..).unwrap_or(&[])
+            });
             let mut d = dest.from(p0);
             match wide {
                 #[cfg(mvc_wide)]

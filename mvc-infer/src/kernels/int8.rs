@@ -65,6 +65,10 @@ pub const fn uses_panels(block_rows: usize, reduction: usize) -> bool {
 /// Copies rows `r0..r1` of an `i8` weight tensor into `out` as `i16` (as many as fit).
 pub fn stage(weight: &Tensor<'_>, r0: usize, r1: usize, out: &mut [i16]) {
     let cols = weight.cols;
+    debug_assert!(
+        r0 <= r1 && r1 * cols <= weight.bytes.len(),
+        "staged rows inside the weight tensor"
+    );
     let src = weight.bytes.get(r0 * cols..r1 * cols).unwrap_or(&[]);
     for (o, &b) in out.iter_mut().zip(src.iter()) {
         *o = i16::from(b as i8);
@@ -98,6 +102,10 @@ pub fn stage_panel_cols(
         let rows: [&[u8]; PANEL_I16] = core::array::from_fn(|j| {
             let at = (base + j) * stride + c0;
             if base + j < r1 {
+                debug_assert!(
+                    at + cols <= weight.bytes.len(),
+                    "panel row inside the weights"
+                );
                 weight.bytes.get(at..at + cols).unwrap_or(&[])
             } else {
                 &[]
@@ -108,6 +116,10 @@ pub fn stage_panel_cols(
         let (pairs, rows) = if rows.iter().all(|r| r.len() == cols) {
             let done = super::x86::stage_panel(&rows, pairs);
             let (_, rest) = pairs.split_at_mut(done.min(pairs.len()));
+            debug_assert!(
+                rows.iter().all(|r| 2 * done <= r.len()),
+                "the x86 panel stager stays inside its rows"
+            );
             (rest, rows.map(|r| r.get(2 * done..).unwrap_or(&[])))
         } else {
             (pairs, rows)
@@ -409,6 +421,7 @@ impl Int8Layer<'_, '_> {
         }
         for p in 0..n {
             let at = (o0 + p * ostride) * cp;
+            debug_assert!(at + cp <= out.len(), "padded position inside the output");
             if let Some(o) = out.get_mut(at..at + cp) {
                 o.iter_mut().skip(self.rows).for_each(|v| *v = 0);
             }
@@ -449,7 +462,13 @@ impl Int8Layer<'_, '_> {
                 1
             };
             let shift = p0 * stride;
-            let shifted = planes.map(|p| p.get(shift..).unwrap_or(&[]));
+            let shifted = planes.map(|p| {
+                debug_assert!(
+                    p.is_empty() || shift <= p.len(),
+                    "int8 block inside its plane"
+                );
+                p.get(shift..).unwrap_or(&[])
+            });
             let o = o0 + p0 * ostride;
             if m == 4 {
                 self.block::<4>(&shifted, runs, stride, out, o, ostride, cp);
@@ -480,10 +499,15 @@ impl Int8Layer<'_, '_> {
         let red = self.reduction;
         let row = |r: usize| {
             let at = (r - self.r0) * red;
+            debug_assert!(at + red <= self.staged.len(), "staged row inside the stage");
             self.staged.get(at..at + red).unwrap_or(&[])
         };
         let runs = runs.as_slice();
         let mut put = |p: usize, r: usize, rp: &(RowParams, Option<Row32>), v: i32| {
+            debug_assert!(
+                (o0 + p * ostride) * cp + r < out.len(),
+                "SMLAD tile output inside the output"
+            );
             if let Some(o) = out.get_mut((o0 + p * ostride) * cp + r) {
                 *o = match &rp.1 {
                     Some(f) => f.apply(v),
@@ -608,7 +632,13 @@ impl Int8Layer<'_, '_> {
                     }
                 }
                 let shift = p0 * stride;
-                let sh = planes.map(|p| p.get(shift..).unwrap_or(&[]));
+                let sh = planes.map(|p| {
+                    debug_assert!(
+                        p.is_empty() || shift <= p.len(),
+                        "panel block inside its plane"
+                    );
+                    p.get(shift..).unwrap_or(&[])
+                });
                 let o = o0 + p0 * ostride;
                 match m {
                     1 => self.panel_block::<1>(&sh, runs, stride, panel, params, &d, out, o),
@@ -682,6 +712,10 @@ impl Int8Layer<'_, '_> {
         let sums = super::simd::panel_i16::<P>(planes, runs, stride, panel);
         for (p, dp) in sums.iter().enumerate() {
             let at = (o0 + p * d.ostride) * d.cp + d.base;
+            debug_assert!(
+                at + d.w <= out.len(),
+                "int8 panel outputs inside the output"
+            );
             let Some(o) = out.get_mut(at..at + d.w) else {
                 continue;
             };
@@ -716,6 +750,7 @@ impl Int8Layer<'_, '_> {
         let red = self.reduction;
         let row = |r: usize| {
             let at = (r - self.r0) * red;
+            debug_assert!(at + red <= self.staged.len(), "staged row inside the stage");
             self.staged.get(at..at + red).unwrap_or(&[])
         };
         let runs = runs.as_slice();
@@ -739,10 +774,12 @@ impl Int8Layer<'_, '_> {
             }
             for (p, dp) in d.iter().enumerate() {
                 let at = (o0 + p * ostride) * cp;
+                debug_assert!(at + cp <= out.len(), "int8 block outputs inside the output");
                 let Some(o) = out.get_mut(at..at + cp) else {
                     continue;
                 };
                 for (k, &v) in dp.iter().enumerate().take(c) {
+                    debug_assert!(r + k < o.len(), "output channel inside the position");
                     if let Some(o) = o.get_mut(r + k) {
                         *o = self.requant.apply(r + k, v);
                     }

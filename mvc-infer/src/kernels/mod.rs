@@ -115,6 +115,7 @@ pub struct Runs {
 
 impl Runs {
     fn push(&mut self, r: Run) {
+        debug_assert!(self.count < MAX_RUNS, "at most MAX_RUNS runs per position");
         if let Some(slot) = self.runs.get_mut(self.count) {
             *slot = r;
             self.count += 1;
@@ -123,6 +124,7 @@ impl Runs {
 
     /// The runs.
     pub fn as_slice(&self) -> &[Run] {
+        debug_assert!(self.count <= MAX_RUNS, "run count within the array");
         self.runs.get(..self.count).unwrap_or(&[])
     }
 
@@ -290,6 +292,10 @@ pub fn maxpool2d<T: Copy + PartialOrd>(input: &[T], size: usize, cp: usize, out:
     if cp == 0 {
         return;
     }
+    debug_assert!(
+        input.len() >= size * row && out.len() >= half * orow,
+        "maxpool input and output hold the whole map"
+    );
     let max = |m: T, v: T| if v > m { v } else { m };
     // Saturating: a chunk size that cannot wrap to 0 (no panic path).
     let rows = input.chunks_exact(row.max(1).saturating_mul(2));
@@ -325,6 +331,10 @@ fn pool8<T: Copy>(o: &mut [T], four: [&[T]; 4], max: impl Fn(T, T) -> T) {
     let n8 = 8 * o8.len();
     let split = four.map(|v| v.split_at(n8.min(v.len())));
     let in8 = split.map(|(v, _)| v.as_chunks::<8>().0);
+    debug_assert!(
+        in8.iter().all(|v| v.len() == o8.len()),
+        "four pooled inputs as long as the output pixel"
+    );
     for (j, o) in o8.iter_mut().enumerate() {
         let (Some(a), Some(b), Some(c), Some(d)) =
             (in8[0].get(j), in8[1].get(j), in8[2].get(j), in8[3].get(j))
