@@ -144,6 +144,10 @@ fn words22(a: &[i16], stride: usize, w: [&[i16]; 2], s: &mut [[i32; 2]; 2]) {
     if w[1].len() != len || a.len() != stride.wrapping_add(len) || !len.is_multiple_of(2) {
         return;
     }
+    debug_assert!(
+        len <= a.len() && stride <= a.len(),
+        "both positions inside the span"
+    );
     let (a0, a1) = (
         pairs(a.get(..len).unwrap_or(&[])),
         pairs(a.get(stride..).unwrap_or(&[])),
@@ -297,6 +301,10 @@ fn words41(a: &[i16], stride: usize, w: &[i16], s: &mut [i32; 4]) {
         return;
     }
     for (k, sp) in s.iter_mut().enumerate() {
+        debug_assert!(
+            k * stride + len <= a.len(),
+            "four positions inside the span"
+        );
         let ap = a.get(k * stride..k * stride + len).unwrap_or(&[]);
         for (x, y) in pairs(ap).iter().zip(pairs(w)) {
             *sp = smlad(word(x), word(y), *sp);
@@ -378,6 +386,10 @@ pub fn tile22(
             // (An odd run, or a row too short: never in the networks' layers, whose runs
             // are whole padded channel groups.)
             (w0, w1) => {
+                debug_assert!(
+                    r.len <= a.len() && stride <= a.len(),
+                    "both positions in the span"
+                );
                 let a0 = a.get(..r.len).unwrap_or(&[]);
                 let a1 = a.get(stride..).unwrap_or(&[]);
                 for (c, w) in [w0, w1].into_iter().enumerate() {
@@ -417,6 +429,10 @@ pub fn tile41(
             continue;
         }
         for (k, sp) in s.iter_mut().enumerate() {
+            debug_assert!(
+                k * stride + r.len <= a.len(),
+                "four positions inside the span"
+            );
             let ap = a.get(k * stride..k * stride + r.len).unwrap_or(&[]);
             *sp = run11(ap, w, *sp);
         }
@@ -518,6 +534,7 @@ impl<'a> Checked<'a> {
         let at = p * self.stride;
         for r in self.runs {
             let Some(plane) = self.planes.get(r.plane) else {
+                debug_assert!(false, "a checked run's plane exists");
                 continue;
             };
             let a0 = plane.as_ptr().wrapping_add(r.input + at);
@@ -547,6 +564,7 @@ impl<'a> Checked<'a> {
         let at = p * self.stride;
         for r in self.runs {
             let Some(plane) = self.planes.get(r.plane) else {
+                debug_assert!(false, "a checked run's plane exists");
                 continue;
             };
             let a0 = plane.as_ptr().wrapping_add(r.input + at);

@@ -51,10 +51,15 @@ fn to_planar<T: Copy + Default>(
         return;
     }
     let mut tmp = [T::default(); ROW_MAX];
+    debug_assert!(len <= ROW_MAX, "a usable planar row fits the stack row");
     let Some(tmp) = tmp.get_mut(..len) else {
         return;
     };
     for y in (0..size).rev() {
+        debug_assert!(
+            (y + 1) * len.max(prow) <= slot.len(),
+            "channels-last and planar rows inside the slot"
+        );
         if let Some(src) = slot.get(y * len..(y + 1) * len) {
             tmp.copy_from_slice(src);
         }
@@ -85,6 +90,7 @@ pub fn to_planar_i16(slot: &mut [i16], size: usize, cp: usize) {
     to_planar(slot, size, cp, |src, dst| {
         // (Checked splits and reads: no panic path, the lines are whole by construction.)
         for (q, line) in dst.chunks_exact_mut(2 * (size + 2)).enumerate() {
+            debug_assert!(line.len() == 2 * size + 4, "whole planar lines");
             let Some((first, rest)) = line.split_at_mut_checked(2) else {
                 continue;
             };
@@ -94,6 +100,7 @@ pub fn to_planar_i16(slot: &mut [i16], size: usize, cp: usize) {
             first.fill(0);
             last.fill(0);
             for (d, px) in mid.chunks_exact_mut(2).zip(src.chunks_exact(cp.max(1))) {
+                debug_assert!(2 * q + 2 <= px.len(), "channel pair inside the pixel");
                 let pair = px.get(2 * q..2 * q + 2).unwrap_or(&[]);
                 d.iter_mut().zip(pair).for_each(|(d, &v)| *d = v);
             }
@@ -125,6 +132,7 @@ pub fn row_f32(
     cp: usize,
     out: &mut [f32],
 ) {
+    debug_assert!(size <= out.len(), "planar f32 row inside the output");
     let Some(out) = out.get_mut(..size) else {
         return;
     };
@@ -169,6 +177,7 @@ fn group_f32<const N: usize>(
 /// added): `rows[t]` as in [`row_f32`] but in pairs ([`to_planar_i16`]), `weight` the
 /// staged `i16` row. Writes `out[..size]`.
 pub fn row_i16(rows: &[&[i16]; 9], weight: &[i16], size: usize, cp: usize, out: &mut [i32]) {
+    debug_assert!(size <= out.len(), "planar int8 row inside the output");
     let Some(out) = out.get_mut(..size) else {
         return;
     };
@@ -223,6 +232,7 @@ pub(super) fn row_i16_portable(
     cp: usize,
     out: &mut [i32],
 ) {
+    debug_assert!(size <= out.len(), "planar int8 row inside the output");
     let Some(out) = out.get_mut(..size) else {
         return;
     };
@@ -269,15 +279,24 @@ pub(super) fn taps_f32<const N: usize>(
     mut step: impl FnMut(f32, &[f32]),
 ) {
     for (t, row) in rows.iter().enumerate() {
+        debug_assert!(
+            row.is_empty() || cp * line <= row.len(),
+            "a planar f32 input row is empty or whole"
+        );
         let Some(row) = row.get(..cp * line) else {
             continue;
         };
         for (c, l) in row.chunks_exact(line).enumerate() {
+            debug_assert!(
+                x0 + 8 * N + 2 <= l.len(),
+                "f32 output group inside the line"
+            );
             let Some(l) = l.get(x0..x0 + 8 * N + 2) else {
                 continue;
             };
             for dx in 0..3 {
                 let i = 4 * ((t * 3 + dx) * cp + c);
+                debug_assert!(i + 4 <= weight.len(), "f32 planar tap inside the weights");
                 if let Some(&[b0, b1, b2, b3]) = weight.get(i..i + 4) {
                     step(f32::from_le_bytes([b0, b1, b2, b3]), &l[dx..dx + 8 * N]);
                 }
@@ -299,15 +318,24 @@ pub(super) fn taps_i16<const N: usize>(
     mut step: impl FnMut([i16; 2], &[i16]),
 ) {
     for (t, row) in rows.iter().enumerate() {
+        debug_assert!(
+            row.is_empty() || cp / 2 * line <= row.len(),
+            "a planar int8 input row is empty or whole"
+        );
         let Some(row) = row.get(..cp / 2 * line) else {
             continue;
         };
         for (q, l) in row.chunks_exact(line).enumerate() {
+            debug_assert!(
+                2 * x0 + 16 * N + 4 <= l.len(),
+                "int8 output group inside the line"
+            );
             let Some(l) = l.get(2 * x0..2 * x0 + 16 * N + 4) else {
                 continue;
             };
             for dx in 0..3 {
                 let i = (t * 3 + dx) * cp + 2 * q;
+                debug_assert!(i + 2 <= weight.len(), "int8 planar tap inside the weights");
                 if let Some(&[w0, w1]) = weight.get(i..i + 2) {
                     step([w0, w1], &l[2 * dx..2 * dx + 16 * N]);
                 }

@@ -92,6 +92,10 @@ fn tail<const P: usize, const C: usize>(
 ) {
     for p in 0..P {
         for c in 0..C {
+            debug_assert!(
+                from <= a[p].len() && from <= w[c].len(),
+                "run tail inside its inputs and weights"
+            );
             let (x, y) = (
                 a[p].get(from..).unwrap_or(&[]),
                 w[c].get(from..).unwrap_or(&[]),
@@ -115,6 +119,10 @@ fn block_sse2<const P: usize, const C: usize>(
     let mut t = [[0i32; C]; P];
     for r in runs {
         let Some((a, w)) = operands::<P, C>(planes, r, stride, &rows) else {
+            debug_assert!(
+                false,
+                "int8 operands: run inside its plane for every position (forward::runs_fit)"
+            );
             continue;
         };
         let n = r.len / 8;
@@ -154,6 +162,10 @@ fn block_avx2<const P: usize, const C: usize>(
     let mut t = [[0i32; C]; P];
     for r in runs {
         let Some((a, w)) = operands::<P, C>(planes, r, stride, &rows) else {
+            debug_assert!(
+                false,
+                "int8 operands: run inside its plane for every position (forward::runs_fit)"
+            );
             continue;
         };
         let n = r.len / 16;
@@ -289,11 +301,13 @@ fn panel_sse2<const P: usize>(
     let mut s = [[_mm_setzero_si128(); 2]; P];
     for r in runs {
         let Some((a, w)) = pair_operands::<P>(planes, r, stride, panel) else {
+            debug_assert!(false, "int8 pair operands: even run inside plane and panel");
             continue;
         };
         for (k, wk) in w.iter().enumerate() {
             let (lo, hi) = wk.split_at(8);
             let (Ok(lo), Ok(hi)) = (<&[i16; 8]>::try_from(lo), <&[i16; 8]>::try_from(hi)) else {
+                debug_assert!(false, "a weight pair row is two 8-lane halves");
                 continue;
             };
             let (w0, w1) = (load8(lo), load8(hi));
@@ -333,6 +347,7 @@ fn panel_avx2<const P: usize>(
     let mut t = [[_mm256_setzero_si256(); 3]; P];
     for r in runs {
         let Some((a, w)) = pair_operands::<P>(planes, r, stride, panel) else {
+            debug_assert!(false, "int8 pair operands: even run inside plane and panel");
             continue;
         };
         let mut k0 = 0;
@@ -342,6 +357,7 @@ fn panel_avx2<const P: usize>(
                 let wv: [__m256i; 4] = core::array::from_fn(|u| load16(&w4[u]));
                 for p in 0..P {
                     let Some(a4) = a[p].get(4 * i..4 * i + 4) else {
+                        debug_assert!(false, "four input pairs per weight quad");
                         continue;
                     };
                     let m: [__m256i; 4] = core::array::from_fn(|u| {
@@ -442,9 +458,17 @@ fn panel_fma<const P: usize, const V: usize>(
     let full = w == 8 * V;
     for r in runs {
         let Some(a) = super::dot::inputs::<f32, P>(planes, r, stride) else {
+            debug_assert!(
+                false,
+                "f32 panel: run inside its plane for every position (forward::runs_fit)"
+            );
             continue;
         };
         let Some(wb) = panel.get(4 * w * r.weight..4 * w * (r.weight + r.len)) else {
+            debug_assert!(
+                false,
+                "f32 panel: run inside the weight panel (the layout's reduction)"
+            );
             continue;
         };
         if full {
@@ -471,6 +495,7 @@ fn panel_fma<const P: usize, const V: usize>(
                 }
                 let wv: [__m256; V] = core::array::from_fn(|v| avx::load(&lanes[v]));
                 for p in 0..P {
+                    debug_assert!(k < a[p].len(), "f32 narrow panel: input as long as the run");
                     let x = avx::splat(a[p].get(k).copied().unwrap_or(0.0));
                     for v in 0..V {
                         s[p][v] = avx::fma(x, wv[v], s[p][v]);
@@ -497,9 +522,17 @@ fn panel_narrow<const P: usize, const N: usize>(
     let mut s = [avx::zero(); P];
     for r in runs {
         let Some(a) = super::dot::inputs::<f32, P>(planes, r, stride) else {
+            debug_assert!(
+                false,
+                "f32 panel: run inside its plane for every position (forward::runs_fit)"
+            );
             continue;
         };
         let Some(wb) = panel.get(4 * N * r.weight..4 * N * (r.weight + r.len)) else {
+            debug_assert!(
+                false,
+                "f32 panel: run inside the weight panel (the layout's reduction)"
+            );
             continue;
         };
         let (w4, _) = wb.as_chunks::<4>();
@@ -667,9 +700,17 @@ pub mod wide {
         let mut s = [core::arch::x86_64::_mm512_setzero_ps(); P];
         for r in runs {
             let Some(a) = super::super::dot::inputs::<f32, P>(planes, r, stride) else {
+                debug_assert!(
+                    false,
+                    "f32 wide panel: run inside its plane for every position (forward::runs_fit)"
+                );
                 continue;
             };
             let Some(wb) = panel.get(64 * r.weight..64 * (r.weight + r.len)) else {
+                debug_assert!(
+                    false,
+                    "f32 wide panel: run inside the weight panel (the layout's reduction)"
+                );
                 continue;
             };
             let (rows, _) = wb.as_chunks::<64>();
@@ -708,6 +749,10 @@ pub mod wide {
         let mut s = [[core::arch::x86_64::_mm512_setzero_ps(); Q]; P];
         for r in runs {
             let Some(a) = super::super::dot::inputs::<f32, P>(planes, r, stride) else {
+                debug_assert!(
+                    false,
+                    "f32 wide panels: run inside its plane for every position (forward::runs_fit)"
+                );
                 continue;
             };
             let mut rows: [&[[u8; 64]]; Q] = [&[]; Q];
@@ -721,6 +766,7 @@ pub mod wide {
                 fits &= x.len() == r.len;
             }
             if !fits {
+                debug_assert!(false, "f32 wide panels: run inside every weight panel");
                 continue;
             }
             for k in 0..r.len {
@@ -819,9 +865,17 @@ pub mod wide {
             let plane = planes.get(r.plane).copied().unwrap_or(&[]);
             // The run's pixels for 2N positions: pair j reads pixels 2j..2j + T + 1.
             let Some(x) = plane.get(r.input..r.input + CP * (2 * N + T - 1)) else {
+                debug_assert!(
+                    false,
+                    "f32 pairs: run inside its plane for every position (forward::runs_fit)"
+                );
                 continue;
             };
             let Some(wb) = panel.get(32 * r.weight..32 * (r.weight + T * CP)) else {
+                debug_assert!(
+                    false,
+                    "f32 pairs: run inside the weight panel (the layout's reduction)"
+                );
                 continue;
             };
             let (rows, _) = wb.as_chunks::<32>();
@@ -925,6 +979,10 @@ pub fn panel_f32_rgb<const P: usize>(
     let mut s = [avx::zero(); P];
     for r in runs {
         let Some(wb) = panel.get(32 * r.weight..32 * (r.weight + r.len)) else {
+            debug_assert!(
+                false,
+                "f32 rgb: run inside the weight panel (the layout's reduction)"
+            );
             continue;
         };
         let (rows, _) = wb.as_chunks::<32>();
@@ -936,11 +994,13 @@ pub fn panel_f32_rgb<const P: usize>(
         // from one base.
         let plane = planes.get(r.plane).copied().unwrap_or(&[]);
         let Some(x) = plane.get(r.input..r.input + r.len + 4 * (P - 1)) else {
+            debug_assert!(false, "f32 rgb: window inside its plane");
             continue;
         };
         let (x4, _) = x.as_chunks::<4>();
         for (i, px) in pixels.iter().enumerate() {
             let Some(win) = x4.get(i..i + P) else {
+                debug_assert!(false, "f32 rgb: pixel window inside the run");
                 continue;
             };
             for c in 0..3 {
@@ -971,6 +1031,10 @@ pub fn panels_f32_fma<const P: usize, const Q: usize>(
     let mut s = [[[avx::zero(); 2]; Q]; P];
     for r in runs {
         let Some(a) = super::dot::inputs::<f32, P>(planes, r, stride) else {
+            debug_assert!(
+                false,
+                "f32 panels: run inside its plane for every position (forward::runs_fit)"
+            );
             continue;
         };
         let mut rows: [&[[[u8; 32]; 2]]; Q] = [&[]; Q];
@@ -979,6 +1043,7 @@ pub fn panels_f32_fma<const P: usize, const Q: usize>(
             *o = b.as_chunks::<32>().0.as_chunks::<2>().0;
             o.len() == r.len
         });
+        debug_assert!(fits, "f32 panels: run inside every weight panel");
         // (The input lengths always match; stated so that the loop has no bounds checks.)
         if !fits || a.iter().any(|x| x.len() != r.len) {
             continue;
@@ -1316,6 +1381,7 @@ pub fn stage_panel(rows: &[&[u8]; 8], out: &mut [[i16; 16]]) -> usize {
     let chunks = pairs / 8;
     for c in 0..chunks {
         let Some(dst) = out.get_mut(8 * c..8 * c + 8) else {
+            debug_assert!(false, "staged chunk inside the panel");
             break;
         };
         // Safety: compiled only when the whole build enables AVX2. Each load reads the 16
@@ -1437,7 +1503,9 @@ mod f32_tests {
     /// for adjacent positions and for positions a row apart.
     #[test]
     fn rgb_sums_skip_the_padding_channel_exactly() {
-        let mut img = values(4 * 200, 4);
+        // (Long enough that every position's runs are inside it, as the layer walk
+        // guarantees and the kernels debug_assert.)
+        let mut img = values(4 * 400, 4);
         img.iter_mut().skip(3).step_by(4).for_each(|v| *v = 0.0);
         let planes = [&img[..], &[][..], &[][..]];
         let w = bytes(&values(8 * 36, 5));
