@@ -134,7 +134,10 @@ impl<'a> DepthSamples<'a> {
     pub fn as_slice(&self) -> &[f32] {
         match &self.depths {
             Depths::Borrowed(d) => d,
-            Depths::Inline { values, len } => values.get(..*len).unwrap_or(values),
+            Depths::Inline { values, len } => {
+                debug_assert!(*len <= values.len(), "evenly_spaced checked the count");
+                values.get(..*len).unwrap_or(values)
+            }
         }
     }
 }

@@ -159,8 +159,11 @@ fn head_offsets(config: &ModelConfig, base: usize) -> heapless::Vec<(PoseHead, u
     let mut off = base;
     let mut out = heapless::Vec::new();
     for (h, (kind, _)) in config.net.pose_heads().iter().enumerate() {
-        let len = layer_layout(config, Net::Pose, encoder + h).map_or(0, |l| l.output_len);
-        let _ = out.push((*kind, off, len));
+        let l = layer_layout(config, Net::Pose, encoder + h);
+        debug_assert!(l.is_some(), "a validated config lays out every pose head");
+        let len = l.map_or(0, |l| l.output_len);
+        let pushed = out.push((*kind, off, len));
+        debug_assert!(pushed.is_ok(), "at most four pose heads");
         off += len;
     }
     out
@@ -226,6 +229,10 @@ pub fn predict_f32_observed(
     let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let sum: f32 = logits.iter().map(|&l| crate::math::expf(l - max)).sum();
     let mut hypotheses = heapless::Vec::new();
+    debug_assert!(
+        az.len() >= k && el.len() >= k && logits.len() >= k,
+        "every hypothesis has an azimuth, an elevation and a logit"
+    );
     for i in 0..k.min(MAX_HYPOTHESES) {
         let sigmoid = |v: &[f32]| {
             output(
@@ -234,13 +241,15 @@ pub fn predict_f32_observed(
             )
         };
         let probability = crate::math::expf(logits.get(i).copied().unwrap_or(max) - max) / sum;
-        let _ = hypotheses.push(Hypothesis {
+        let pushed = hypotheses.push(Hypothesis {
             azimuth: pose_head::wrap_azimuth(pose_head::azimuth(sigmoid(az), i, k)),
             elevation: pose_head::elevation(sigmoid(el), &c.net),
             probability,
         });
+        debug_assert!(pushed.is_ok(), "at most MAX_HYPOTHESES hypotheses");
     }
     let translation = trans.map_or(pose_head::DEFAULT_TRANSLATION, |t| {
+        debug_assert!(t.len() >= 3, "the translation head has three outputs");
         let tanh = |i: usize| crate::math::tanhf(t.get(i).copied().unwrap_or(0.0));
         pose_head::translation([tanh(0), tanh(1), tanh(2)])
     });
@@ -307,7 +316,10 @@ pub fn predict_int8_observed(
                     *o = lut::lookup_signed(&table, x);
                 }
             }
-            PoseHead::Logits => lut::softmax_q16(&table, v.get(..k).unwrap_or(v), &mut prob),
+            PoseHead::Logits => {
+                debug_assert!(k <= v.len(), "the logits head has a logit per hypothesis");
+                lut::softmax_q16(&table, v.get(..k).unwrap_or(v), &mut prob)
+            }
             PoseHead::Translation => {
                 let mut t = [0u16; 3];
                 for (o, &x) in t.iter_mut().zip(v.iter()) {

@@ -24,6 +24,10 @@ pub(crate) fn input_f32(model: &Model<'_>, image: &[u8], out: &mut [f32]) -> Res
     let c = model.config();
     let s = c.net.image_size;
     check_len(image.len(), s * s * 3, Input::Image)?;
+    debug_assert!(
+        out.len() >= s * s * 4,
+        "the plan's input region holds the image"
+    );
     for (o, px) in out.chunks_exact_mut(4).zip(image.chunks_exact(3)) {
         for k in 0..3 {
             o[k] = f32::from(px[k]) * c.input_scale[k] + c.input_offset[k];
@@ -44,6 +48,10 @@ pub(crate) fn input_int8(
     let s = model.config().net.image_size;
     check_len(image.len(), s * s * 3, Input::Image)?;
     let table = model.require(net, INPUT_LAYER, Role::InputTable)?;
+    debug_assert!(
+        out.len() >= s * s * 4,
+        "the plan's input region holds the image"
+    );
     for (o, px) in out.chunks_exact_mut(4).zip(image.chunks_exact(3)) {
         for k in 0..3 {
             o[k] = table.i16_at(k * 256 + usize::from(px[k]));
@@ -141,6 +149,11 @@ pub fn predict_int8_observed(
         forward::walk::<Int8Exec>(model, Net::Shape, n - 3, usize::MAX, &p, main, &mut s, obs)?;
     let plane = g * g;
     forward::stream_tail::<Int8Exec, _>(model, &p, main, in_a, &mut s, obs, &mut [], |z, slice| {
+        // (`check_io` checked the occupancy's length: a slice outside it is a bug.)
+        debug_assert!(
+            (z + 1) * plane <= occupancy.len(),
+            "occupancy slice inside the grid"
+        );
         let out = occupancy
             .get_mut(z * plane..(z + 1) * plane)
             .unwrap_or(&mut []);

@@ -78,6 +78,10 @@ pub fn block_i16<const P: usize, const C: usize>(
     let mut t = [[0i32; C]; P];
     for r in runs {
         let Some(a) = super::dot::inputs::<i16, P>(planes, r, stride) else {
+            debug_assert!(
+                false,
+                "int8 block: run inside its plane for every position (forward::runs_fit)"
+            );
             continue;
         };
         let mut w: [&[i16]; C] = [&[]; C];
@@ -85,6 +89,7 @@ pub fn block_i16<const P: usize, const C: usize>(
             *o = row.get(r.weight..r.weight + r.len).unwrap_or(&[]);
             o.len() != r.len
         }) {
+            debug_assert!(false, "int8 block: run inside every weight row");
             continue;
         }
         let n = r.len / 8;
@@ -104,6 +109,10 @@ pub fn block_i16<const P: usize, const C: usize>(
         }
         for p in 0..P {
             for c in 0..C {
+                debug_assert!(
+                    8 * n <= a[p].len() && 8 * n <= w[c].len(),
+                    "run tail inside its inputs and weights"
+                );
                 let (x, y) = (
                     a[p].get(8 * n..).unwrap_or(&[]),
                     w[c].get(8 * n..).unwrap_or(&[]),
@@ -157,10 +166,15 @@ pub fn panel_sums<const P: usize>(
         }
         let n = r.len / 2;
         let Some(a) = super::dot::inputs::<i16, P>(planes, r, stride) else {
+            debug_assert!(
+                false,
+                "int8 panel: run inside its plane for every position (forward::runs_fit)"
+            );
             continue;
         };
         let a = a.map(|x| x.as_chunks::<2>().0);
         let Some(w) = panel.get(8 * r.weight..8 * (r.weight + r.len)) else {
+            debug_assert!(false, "int8 panel: run inside the weight panel");
             continue;
         };
         let w = w.as_chunks::<8>().0;
@@ -174,6 +188,7 @@ pub fn panel_sums<const P: usize>(
             let wv: [v128; 4] = core::array::from_fn(|u| load8(&w2[u]));
             for p in 0..P {
                 let Some(x) = a[p].get(2 * i..2 * i + 2) else {
+                    debug_assert!(false, "two input pairs per two weight pairs");
                     continue;
                 };
                 let x = i16x8(x[0][0], x[0][1], x[1][0], x[1][1], 0, 0, 0, 0);
@@ -187,6 +202,7 @@ pub fn panel_sums<const P: usize>(
             let (w0, w1) = (load8(&wk[0]), load8(&wk[1]));
             for p in 0..P {
                 let Some(x) = a[p].get(k) else {
+                    debug_assert!(false, "an input pair per weight pair");
                     continue;
                 };
                 let x = i32x4_splat(pair(x));
