@@ -641,8 +641,10 @@ fn neighbours<T>(
     core::array::from_fn(|k| {
         let j = (i + k).checked_sub(1).filter(|&j| j < count)?;
         let at = slot(j) * len;
-        debug_assert!(at + len <= data.len(), "neighbour slice inside its buffer");
-        data.get(at..at + len)
+        // (The assert reads only `s`: a new capture would change the release closure.)
+        let s = data.get(at..at + len);
+        debug_assert!(s.is_some(), "neighbour slice inside its buffer");
+        s
     })
 }
 
