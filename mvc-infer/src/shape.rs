@@ -149,14 +149,11 @@ pub fn predict_int8_observed(
         forward::walk::<Int8Exec>(model, Net::Shape, n - 3, usize::MAX, &p, main, &mut s, obs)?;
     let plane = g * g;
     forward::stream_tail::<Int8Exec, _>(model, &p, main, in_a, &mut s, obs, &mut [], |z, slice| {
-        // (`check_io` checked the occupancy's length: a slice outside it is a bug.)
-        debug_assert!(
-            (z + 1) * plane <= occupancy.len(),
-            "occupancy slice inside the grid"
-        );
-        let out = occupancy
-            .get_mut(z * plane..(z + 1) * plane)
-            .unwrap_or(&mut []);
+        let out = occupancy.get_mut(z * plane..(z + 1) * plane);
+        // (`check_io` checked the occupancy's length: a slice outside it is a bug. The
+        // assert reads only `out`: a new capture would change the release code.)
+        debug_assert!(out.is_some(), "occupancy slice inside the grid");
+        let out = out.unwrap_or(&mut []);
         for (o, &v) in out.iter_mut().zip(slice.iter()) {
             *o = lut::q16_to_u8(lut::lookup_signed(&table, v));
         }

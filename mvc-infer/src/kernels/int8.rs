@@ -102,11 +102,10 @@ pub fn stage_panel_cols(
         let rows: [&[u8]; PANEL_I16] = core::array::from_fn(|j| {
             let at = (base + j) * stride + c0;
             if base + j < r1 {
-                debug_assert!(
-                    at + cols <= weight.bytes.len(),
-                    "panel row inside the weights"
-                );
-                weight.bytes.get(at..at + cols).unwrap_or(&[])
+                // (The assert reads only `w`: a new capture would change the release code.)
+                let w = weight.bytes.get(at..at + cols);
+                debug_assert!(w.is_some(), "panel row inside the weights");
+                w.unwrap_or(&[])
             } else {
                 &[]
             }
@@ -499,8 +498,9 @@ impl Int8Layer<'_, '_> {
         let red = self.reduction;
         let row = |r: usize| {
             let at = (r - self.r0) * red;
-            debug_assert!(at + red <= self.staged.len(), "staged row inside the stage");
-            self.staged.get(at..at + red).unwrap_or(&[])
+            let w = self.staged.get(at..at + red);
+            debug_assert!(w.is_some(), "staged row inside the stage");
+            w.unwrap_or(&[])
         };
         let runs = runs.as_slice();
         let mut put = |p: usize, r: usize, rp: &(RowParams, Option<Row32>), v: i32| {
@@ -750,8 +750,9 @@ impl Int8Layer<'_, '_> {
         let red = self.reduction;
         let row = |r: usize| {
             let at = (r - self.r0) * red;
-            debug_assert!(at + red <= self.staged.len(), "staged row inside the stage");
-            self.staged.get(at..at + red).unwrap_or(&[])
+            let w = self.staged.get(at..at + red);
+            debug_assert!(w.is_some(), "staged row inside the stage");
+            w.unwrap_or(&[])
         };
         let runs = runs.as_slice();
         let mut r = self.r0;
