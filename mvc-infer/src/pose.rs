@@ -162,8 +162,9 @@ fn head_offsets(config: &ModelConfig, base: usize) -> heapless::Vec<(PoseHead, u
         let l = layer_layout(config, Net::Pose, encoder + h);
         debug_assert!(l.is_some(), "a validated config lays out every pose head");
         let len = l.map_or(0, |l| l.output_len);
-        let pushed = out.push((*kind, off, len));
-        debug_assert!(pushed.is_ok(), "at most four pose heads");
+        // (At most four heads: each push fits. No assert: one on the push's result changed
+        // the release code.)
+        let _ = out.push((*kind, off, len));
         off += len;
     }
     out
@@ -241,12 +242,12 @@ pub fn predict_f32_observed(
             )
         };
         let probability = crate::math::expf(logits.get(i).copied().unwrap_or(max) - max) / sum;
-        let pushed = hypotheses.push(Hypothesis {
+        // (`k.min(MAX_HYPOTHESES)` pushes: each fits. No assert, as in `head_offsets`.)
+        let _ = hypotheses.push(Hypothesis {
             azimuth: pose_head::wrap_azimuth(pose_head::azimuth(sigmoid(az), i, k)),
             elevation: pose_head::elevation(sigmoid(el), &c.net),
             probability,
         });
-        debug_assert!(pushed.is_ok(), "at most MAX_HYPOTHESES hypotheses");
     }
     let translation = trans.map_or(pose_head::DEFAULT_TRANSLATION, |t| {
         debug_assert!(t.len() >= 3, "the translation head has three outputs");

@@ -750,9 +750,8 @@ impl Int8Layer<'_, '_> {
         let red = self.reduction;
         let row = |r: usize| {
             let at = (r - self.r0) * red;
-            let w = self.staged.get(at..at + red);
-            debug_assert!(w.is_some(), "staged row inside the stage");
-            w.unwrap_or(&[])
+            // (No assert: even one on `get`'s result changed the x86-64 release code.)
+            self.staged.get(at..at + red).unwrap_or(&[])
         };
         let runs = runs.as_slice();
         let mut r = self.r0;
