@@ -440,11 +440,17 @@ fn sample_range<V: Voxel>(
     (lo, hi.max(lo))
 }
 
-/// One pass over every pixel: the loss, and with `GRAD` the gradients.
-fn sweep<V: Voxel, const GRAD: bool>(
+/// One pass over every pixel: the loss, and with `grad` the gradients. `grad` is a constant
+/// at every call site: inlined there, each caller gets its own copy without the other's
+/// branches, except on wasm32, where one shared copy is 3 KB less module (the loss computes
+/// the same values either way).
+#[cfg_attr(not(target_arch = "wasm32"), inline(always))]
+#[cfg_attr(target_arch = "wasm32", inline(never))]
+fn sweep<V: Voxel>(
     grid: &Grid<'_, V>,
     view: &View<'_>,
     settings: &RaySettings<'_>,
+    grad: bool,
     grid_grad: &mut [f32],
 ) -> Totals {
     let k = &view.intrinsics;
@@ -498,7 +504,7 @@ fn sweep<V: Voxel, const GRAD: bool>(
                     ),
                 };
                 lp += trans * o * cost.at(d);
-                if let (true, Some(slot)) = (GRAD, records.get_mut(n)) {
+                if let (true, Some(slot)) = (grad, records.get_mut(n)) {
                     *slot = rec;
                 }
                 trans *= 1.0 - o;
@@ -506,7 +512,7 @@ fn sweep<V: Voxel, const GRAD: bool>(
             lp += trans * cost.escape;
             totals.loss += cost.weight * lp;
 
-            if !GRAD {
+            if !grad {
                 continue;
             }
             // Backward: S_k = (psi_{k+1} - psi_k) + x_{k+1} S_{k+1}; dL/dx_k = P_{k-1} S_k.
@@ -599,7 +605,7 @@ pub fn loss<V: Voxel>(
     settings: &RaySettings<'_>,
 ) -> Result<f32, Error> {
     check_view(view)?;
-    Ok(sweep::<V, false>(grid, view, settings, &mut []).loss)
+    Ok(sweep(grid, view, settings, false, &mut []).loss)
 }
 
 /// The consistency loss of one view and its exact gradient: `grid_grad` (`G^3` values, laid out
@@ -616,7 +622,7 @@ pub fn loss_and_gradient<V: Voxel>(
 ) -> Result<(f32, PoseGradient), Error> {
     check_view(view)?;
     check_len(grid_grad.len(), grid.values().len(), Input::GridGradient)?;
-    let totals = sweep::<V, true>(grid, view, settings, grid_grad);
+    let totals = sweep(grid, view, settings, true, grid_grad);
     Ok(pose_gradient(view, totals))
 }
 
@@ -634,7 +640,7 @@ pub fn loss_and_pose_gradient<V: Voxel>(
     check_view(view)?;
     Ok(pose_gradient(
         view,
-        sweep::<V, true>(grid, view, settings, &mut []),
+        sweep(grid, view, settings, true, &mut []),
     ))
 }
 
