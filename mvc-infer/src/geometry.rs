@@ -92,7 +92,7 @@ impl Vec3 {
 
     /// Euclidean length.
     pub fn norm(self) -> f32 {
-        libm::sqrtf(self.dot(self))
+        crate::math::sqrtf(self.dot(self))
     }
 
     /// Whether every component is finite.
@@ -272,7 +272,7 @@ impl Quat {
             return Err(Error::ZeroQuaternion);
         }
         let [w, x, y, z] = q.map(|v| v / m);
-        let n = libm::sqrtf(w * w + x * x + y * y + z * z);
+        let n = crate::math::sqrtf(w * w + x * x + y * y + z * z);
         Ok(Quat {
             w: w / n,
             x: x / n,
@@ -324,7 +324,7 @@ impl Quat {
         let trace = m[0][0] + m[1][1] + m[2][2];
         // Pick the largest of 4w^2, 4x^2, 4y^2, 4z^2 to divide by.
         let q = if trace >= m[0][0].max(m[1][1]).max(m[2][2]) {
-            let s = libm::sqrtf((1.0 + trace).max(0.0)) * 2.0;
+            let s = crate::math::sqrtf((1.0 + trace).max(0.0)) * 2.0;
             [
                 0.25 * s,
                 (m[2][1] - m[1][2]) / s,
@@ -332,7 +332,7 @@ impl Quat {
                 (m[1][0] - m[0][1]) / s,
             ]
         } else if m[0][0] >= m[1][1] && m[0][0] >= m[2][2] {
-            let s = libm::sqrtf((1.0 + m[0][0] - m[1][1] - m[2][2]).max(0.0)) * 2.0;
+            let s = crate::math::sqrtf((1.0 + m[0][0] - m[1][1] - m[2][2]).max(0.0)) * 2.0;
             [
                 (m[2][1] - m[1][2]) / s,
                 0.25 * s,
@@ -340,7 +340,7 @@ impl Quat {
                 (m[0][2] + m[2][0]) / s,
             ]
         } else if m[1][1] >= m[2][2] {
-            let s = libm::sqrtf((1.0 + m[1][1] - m[0][0] - m[2][2]).max(0.0)) * 2.0;
+            let s = crate::math::sqrtf((1.0 + m[1][1] - m[0][0] - m[2][2]).max(0.0)) * 2.0;
             [
                 (m[0][2] - m[2][0]) / s,
                 (m[0][1] + m[1][0]) / s,
@@ -348,7 +348,7 @@ impl Quat {
                 (m[1][2] + m[2][1]) / s,
             ]
         } else {
-            let s = libm::sqrtf((1.0 + m[2][2] - m[0][0] - m[1][1]).max(0.0)) * 2.0;
+            let s = crate::math::sqrtf((1.0 + m[2][2] - m[0][0] - m[1][1]).max(0.0)) * 2.0;
             [
                 (m[1][0] - m[0][1]) / s,
                 (m[0][2] + m[2][0]) / s,
@@ -442,7 +442,7 @@ fn quat_matrix(q: [f32; 4]) -> Mat3 {
 /// As [`Quat::new`] for `q`.
 pub fn quaternion_gradient(q: [f32; 4], d_rotation: &Mat3) -> Result<[f32; 4], Error> {
     let u = Quat::new(q[0], q[1], q[2], q[3])?.to_array();
-    let norm = libm::sqrtf(q.iter().map(|v| v * v).sum::<f32>());
+    let norm = crate::math::sqrtf(q.iter().map(|v| v * v).sum::<f32>());
     let g = &d_rotation.0;
     let [w, x, y, z] = u;
     // d R_ij / d u_k of the polynomial formula, contracted with g.

@@ -1,9 +1,25 @@
-//! The f32 path's transcendental functions. `tanh`, `exp` and the sigmoid are `libm`'s
+//! The f32 path's transcendental functions (and the square root). `tanh`, `exp` and the sigmoid are `libm`'s
 //! (within an ulp or two) and run a few times per pose. The occupancy, `(tanh(x) + 1) / 2`,
 //! runs on every voxel (32^3 per shape), so it is computed as `1 / (1 + exp(-2 x))` with an
 //! `exp` of this module ([`exp_poly`]) written without branches, so that LLVM vectorises the
 //! loop over a slice ([`occupancy_slice`]). Both forms are exact in real arithmetic; the
 //! sigmoid form also avoids the cancellation of `tanh(x) + 1` for negative `x`.
+
+/// `sqrt(x)`, correctly rounded (IEEE 754) on every target: on wasm32 with SIMD128 lane 0 of
+/// `f32x4.sqrt` (`libm`'s software square root is 0.3 KB of module there, and the scalar
+/// `f32.sqrt` intrinsic is not stable), `libm`'s elsewhere.
+#[inline]
+pub fn sqrtf(x: f32) -> f32 {
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    {
+        use core::arch::wasm32::{f32x4_extract_lane, f32x4_splat, f32x4_sqrt};
+        f32x4_extract_lane::<0>(f32x4_sqrt(f32x4_splat(x)))
+    }
+    #[cfg(not(all(target_arch = "wasm32", target_feature = "simd128")))]
+    {
+        libm::sqrtf(x)
+    }
+}
 
 /// `tanh(x)`.
 #[inline]

@@ -28,6 +28,23 @@ use core::arch::wasm32::{
     i64x2_splat, i64x2_sub, u64x2, u64x2_shr, v128, v128_and, v128_bitselect, v128_xor,
 };
 
+/// `for $i in 0..$n $body` written out, for a constant `$n <= 8`: each index a constant
+/// whatever LLVM's unroll threshold (`mvc-wasm` builds with a low one, for size; the small loops
+/// of the hot kernels must still unroll, their accumulators in locals). The body
+/// must not `break` or `continue`.
+macro_rules! unroll {
+    ($i:ident in 0..$n:expr => $body:block) => {{
+        const { assert!($n <= 8, "unroll! writes out at most 8 iterations") };
+        unroll!(@ $i, $n, $body, 0 1 2 3 4 5 6 7);
+    }};
+    (@ $i:ident, $n:expr, $body:block, $($k:literal)*) => {{
+        $(if $k < $n {
+            let $i: usize = $k;
+            $body
+        })*
+    }};
+}
+
 /// Eight `i16` as one vector.
 #[inline(always)]
 fn load8(x: &[i16; 8]) -> v128 {
@@ -186,29 +203,29 @@ pub fn panel_sums<const P: usize>(
         let (w2, _) = w.as_chunks::<4>();
         for (i, w2) in w2.iter().enumerate() {
             let wv: [v128; 4] = core::array::from_fn(|u| load8(&w2[u]));
-            for p in 0..P {
-                let Some(x) = a[p].get(2 * i..2 * i + 2) else {
+            unroll!(p in 0..P => {
+                if let Some(x) = a[p].get(2 * i..2 * i + 2) {
+                    let x = i16x8(x[0][0], x[0][1], x[1][0], x[1][1], 0, 0, 0, 0);
+                    let b0 = i32x4_shuffle::<0, 0, 0, 0>(x, x);
+                    let b1 = i32x4_shuffle::<1, 1, 1, 1>(x, x);
+                    s[p][0] = madd(madd(s[p][0], b0, wv[0]), b1, wv[2]);
+                    s[p][1] = madd(madd(s[p][1], b0, wv[1]), b1, wv[3]);
+                } else {
                     debug_assert!(false, "two input pairs per two weight pairs");
-                    continue;
-                };
-                let x = i16x8(x[0][0], x[0][1], x[1][0], x[1][1], 0, 0, 0, 0);
-                let b0 = i32x4_shuffle::<0, 0, 0, 0>(x, x);
-                let b1 = i32x4_shuffle::<1, 1, 1, 1>(x, x);
-                s[p][0] = madd(madd(s[p][0], b0, wv[0]), b1, wv[2]);
-                s[p][1] = madd(madd(s[p][1], b0, wv[1]), b1, wv[3]);
-            }
+                }
+            });
         }
         for (k, wk) in w.chunks_exact(2).enumerate().skip(2 * w2.len()) {
             let (w0, w1) = (load8(&wk[0]), load8(&wk[1]));
-            for p in 0..P {
-                let Some(x) = a[p].get(k) else {
+            unroll!(p in 0..P => {
+                if let Some(x) = a[p].get(k) {
+                    let x = i32x4_splat(pair(x));
+                    s[p][0] = madd(s[p][0], x, w0);
+                    s[p][1] = madd(s[p][1], x, w1);
+                } else {
                     debug_assert!(false, "an input pair per weight pair");
-                    continue;
-                };
-                let x = i32x4_splat(pair(x));
-                s[p][0] = madd(s[p][0], x, w0);
-                s[p][1] = madd(s[p][1], x, w1);
-            }
+                }
+            });
         }
     }
     s
@@ -381,7 +398,13 @@ fn requant4(sums: &[[v128; 2]; 4], q: &PanelRequant) -> [[i16; 8]; 4] {
     if q.fits16 {
         // Channel pairs narrowed (channel 2 k in lanes 0-3, 2 k + 1 in 4-7, by position),
         // then each position's 8 channels gathered.
-        let [a, b, c, d] = [0, 1, 2, 3].map(|k| i16x8_narrow_i32x4(r[2 * k], r[2 * k + 1]));
+        // (Written out: as a `map` over `0..4` LLVM's low unroll threshold keeps a loop.)
+        let [a, b, c, d] = [
+            i16x8_narrow_i32x4(r[0], r[1]),
+            i16x8_narrow_i32x4(r[2], r[3]),
+            i16x8_narrow_i32x4(r[4], r[5]),
+            i16x8_narrow_i32x4(r[6], r[7]),
+        ];
         let t0 = i16x8_shuffle::<0, 4, 8, 12, 1, 5, 9, 13>(a, b);
         let t1 = i16x8_shuffle::<2, 6, 10, 14, 3, 7, 11, 15>(a, b);
         let u0 = i16x8_shuffle::<0, 4, 8, 12, 1, 5, 9, 13>(c, d);
@@ -419,10 +442,13 @@ pub fn planar_group_i16<const N: usize>(
     let mut s = [[zero(); 2]; N];
     super::planar::taps_i16::<N>(rows, weight, line, cp, x0, |w, x| {
         let w = i32x4_splat(pair(&w));
-        for (s, x) in s.iter_mut().zip(x.as_chunks::<8>().0.chunks_exact(2)) {
-            s[0] = madd(s[0], load8(&x[0]), w);
-            s[1] = madd(s[1], load8(&x[1]), w);
-        }
+        let x = x.as_chunks::<8>().0;
+        unroll!(n in 0..N => {
+            if let Some([x0, x1]) = x.get(2 * n..2 * n + 2) {
+                s[n][0] = madd(s[n][0], load8(x0), w);
+                s[n][1] = madd(s[n][1], load8(x1), w);
+            }
+        });
     });
     s.map(|v| {
         let (lo, hi) = (lanes(v[0]), lanes(v[1]));

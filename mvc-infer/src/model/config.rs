@@ -247,12 +247,6 @@ impl ModelConfig {
 /// `2^31`, so that the layouts' `usize` arithmetic cannot overflow on 32-bit targets.
 fn sizes_fit(n: &NetConfig) -> bool {
     use crate::arch::Op;
-    let fits = |factors: &[usize]| {
-        factors
-            .iter()
-            .try_fold(1u64, |acc, &f| acc.checked_mul(f as u64 + 1))
-            .is_some_and(|v| v < 1 << 31)
-    };
     let (shape, pose) = (n.shape_list(), n.pose_list());
     shape
         .as_slice()
@@ -271,6 +265,16 @@ fn sizes_fit(n: &NetConfig) -> bool {
                 fits(&[size, size, size, cin.max(cout)]) && fits(&[cin, cout, 27])
             }
         })
+}
+
+/// Whether the product of `factors`, each plus one, is below `2^31`. (Out of line on wasm32:
+/// inlined, its nine calls are 0.5 KB of module.)
+#[cfg_attr(target_arch = "wasm32", inline(never))]
+fn fits(factors: &[usize]) -> bool {
+    factors
+        .iter()
+        .try_fold(1u64, |acc, &f| acc.checked_mul(f as u64 + 1))
+        .is_some_and(|v| v < 1 << 31)
 }
 
 /// Whether `v` is finite, from its bits.
