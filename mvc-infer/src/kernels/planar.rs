@@ -89,7 +89,9 @@ pub fn to_planar_f32(slot: &mut [f32], size: usize, cp: usize) {
 pub fn to_planar_i16(slot: &mut [i16], size: usize, cp: usize) {
     to_planar(slot, size, cp, |src, dst| {
         // (Checked splits and reads: no panic path, the lines are whole by construction.)
-        for (q, line) in dst.chunks_exact_mut(2 * (size + 2)).enumerate() {
+        // (`max(1)`: `2 (size + 2)` is never 0 for a real size, but could wrap to it; a zero
+        // chunk size would be a panic path.)
+        for (q, line) in dst.chunks_exact_mut((2 * (size + 2)).max(1)).enumerate() {
             debug_assert!(line.len() == 2 * size + 4, "whole planar lines");
             let Some((first, rest)) = line.split_at_mut_checked(2) else {
                 continue;
