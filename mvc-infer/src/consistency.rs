@@ -440,13 +440,42 @@ fn sample_range<V: Voxel>(
     (lo, hi.max(lo))
 }
 
-/// One pass over every pixel: the loss, and with `grad` the gradients. `grad` is a constant
-/// at every call site: inlined there, each caller gets its own copy without the other's
-/// branches, except on wasm32, where one shared copy is 3 KB less module (the loss computes
+/// One pass over every pixel: the loss, and with `GRAD` the gradients: a copy for each
+/// `GRAD` without the other's branches ([`sweep_body`] inlined), except on wasm32, where both
+/// call one shared copy that takes the flag at run time (3 KB less module; the loss computes
 /// the same values either way).
-#[cfg_attr(not(target_arch = "wasm32"), inline(always))]
-#[cfg_attr(target_arch = "wasm32", inline(never))]
-fn sweep<V: Voxel>(
+fn sweep<V: Voxel, const GRAD: bool>(
+    grid: &Grid<'_, V>,
+    view: &View<'_>,
+    settings: &RaySettings<'_>,
+    grid_grad: &mut [f32],
+) -> Totals {
+    #[cfg(target_arch = "wasm32")]
+    {
+        sweep_shared(grid, view, settings, GRAD, grid_grad)
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        sweep_body(grid, view, settings, GRAD, grid_grad)
+    }
+}
+
+/// [`sweep_body`] out of line, for both flags.
+#[cfg(target_arch = "wasm32")]
+#[inline(never)]
+fn sweep_shared<V: Voxel>(
+    grid: &Grid<'_, V>,
+    view: &View<'_>,
+    settings: &RaySettings<'_>,
+    grad: bool,
+    grid_grad: &mut [f32],
+) -> Totals {
+    sweep_body(grid, view, settings, grad, grid_grad)
+}
+
+/// [`sweep`]'s pass, with the flag as a parameter.
+#[inline(always)]
+fn sweep_body<V: Voxel>(
     grid: &Grid<'_, V>,
     view: &View<'_>,
     settings: &RaySettings<'_>,
@@ -605,7 +634,7 @@ pub fn loss<V: Voxel>(
     settings: &RaySettings<'_>,
 ) -> Result<f32, Error> {
     check_view(view)?;
-    Ok(sweep(grid, view, settings, false, &mut []).loss)
+    Ok(sweep::<V, false>(grid, view, settings, &mut []).loss)
 }
 
 /// The consistency loss of one view and its exact gradient: `grid_grad` (`G^3` values, laid out
@@ -622,7 +651,7 @@ pub fn loss_and_gradient<V: Voxel>(
 ) -> Result<(f32, PoseGradient), Error> {
     check_view(view)?;
     check_len(grid_grad.len(), grid.values().len(), Input::GridGradient)?;
-    let totals = sweep(grid, view, settings, true, grid_grad);
+    let totals = sweep::<V, true>(grid, view, settings, grid_grad);
     Ok(pose_gradient(view, totals))
 }
 
@@ -640,7 +669,7 @@ pub fn loss_and_pose_gradient<V: Voxel>(
     check_view(view)?;
     Ok(pose_gradient(
         view,
-        sweep(grid, view, settings, true, &mut []),
+        sweep::<V, true>(grid, view, settings, &mut []),
     ))
 }
 
