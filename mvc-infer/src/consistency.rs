@@ -40,7 +40,7 @@
 use crate::consistency_fixed::{DEPTH_SCALE, FixedObservation};
 use crate::error::{Error, Input, check_finite, check_len};
 use crate::geometry::{Intrinsics, Mat3, Pose, Vec3};
-use crate::grid::{Grid, Voxel, corner_weights, interpolate};
+use crate::grid::{Grid, Voxel, corner_weights, interpolate, interpolate_value};
 
 /// The largest number of depth samples per ray (the per-ray sweep keeps a 48-byte record per
 /// sample on the stack: 6 KiB).
@@ -511,31 +511,37 @@ fn sweep_body<V: Voxel>(
             let mut trans = 1.0f32;
             let mut lp = 0.0f32;
             for (n, &d) in visited.iter().enumerate() {
-                let (o, rec) = match grid.locate(origin + dir * d) {
+                // (The record and the gradient only with `grad`: on wasm32, where the flag is
+                // known at run time only, the loss's sweep skips them too.)
+                let o = match grid.locate(origin + dir * d) {
                     Some(cell) => {
-                        let (o, dg) = interpolate(&grid.corner_values(&cell), cell.frac);
-                        (
-                            o,
-                            Record {
-                                cell: Some(cell),
-                                dg,
-                                x: 1.0 - o,
-                                trans,
-                            },
-                        )
+                        let v = grid.corner_values(&cell);
+                        if grad {
+                            let (o, dg) = interpolate(&v, cell.frac);
+                            if let Some(slot) = records.get_mut(n) {
+                                *slot = Record {
+                                    cell: Some(cell),
+                                    dg,
+                                    x: 1.0 - o,
+                                    trans,
+                                };
+                            }
+                            o
+                        } else {
+                            interpolate_value(&v, cell.frac)
+                        }
                     }
-                    None => (
-                        0.0,
-                        Record {
-                            trans,
-                            ..Record::EMPTY
-                        },
-                    ),
+                    None => {
+                        if let (true, Some(slot)) = (grad, records.get_mut(n)) {
+                            *slot = Record {
+                                trans,
+                                ..Record::EMPTY
+                            };
+                        }
+                        0.0
+                    }
                 };
                 lp += trans * o * cost.at(d);
-                if let (true, Some(slot)) = (grad, records.get_mut(n)) {
-                    *slot = rec;
-                }
                 trans *= 1.0 - o;
             }
             lp += trans * cost.escape;

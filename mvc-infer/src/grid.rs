@@ -305,9 +305,42 @@ pub(crate) fn interpolate(v: &[f32; 8], f: [f32; 3]) -> (f32, Vec3) {
     (value, Vec3::new(dx, dy, dz))
 }
 
+/// The value of [`interpolate`] alone: the same operations in the same order, so the same
+/// bits.
+#[inline(always)]
+pub(crate) fn interpolate_value(v: &[f32; 8], f: [f32; 3]) -> f32 {
+    let [fx, fy, fz] = f;
+    let e00 = v[0] + fx * (v[1] - v[0]);
+    let e10 = v[2] + fx * (v[3] - v[2]);
+    let e01 = v[4] + fx * (v[5] - v[4]);
+    let e11 = v[6] + fx * (v[7] - v[6]);
+    let f0 = e00 + fy * (e10 - e00);
+    let f1 = e01 + fy * (e11 - e01);
+    f0 + fz * (f1 - f0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_value_alone_is_interpolate_s_value() {
+        let mut x = 0x2545_f491_u32;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            (x >> 8) as f32 / (1 << 24) as f32 * 2.0 - 0.5
+        };
+        for _ in 0..10_000 {
+            let v: [f32; 8] = core::array::from_fn(|_| next());
+            let f = [next(), next(), next()];
+            assert_eq!(
+                interpolate_value(&v, f).to_bits(),
+                interpolate(&v, f).0.to_bits()
+            );
+        }
+    }
 
     fn ramp(g: usize) -> [f32; 64] {
         // values[x + 4y + 16z] = x + 10 y + 100 z on a 4^3 grid.
