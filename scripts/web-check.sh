@@ -18,9 +18,9 @@ root=$PWD
 out=$root/target/web
 vectors=$root/target/selftest
 mvc=$root/target/release/mvc
-# The release module without weights must stay within this many bytes (the goal is 65,536:
-# docs/EMBEDDING.md says where the rest goes).
-budget=${WASM_BUDGET:-72000}
+# The release module without weights must stay within this many bytes: issue 15's 64 KB
+# (64,731 B at commit 9faacd6; docs/EMBEDDING.md says where the bytes go).
+budget=${WASM_BUDGET:-65536}
 mkdir -p "$out"
 summary=$out/summary.md
 : >"$summary.tmp"
@@ -59,7 +59,7 @@ scalar_size=$(wc -c <"$out/mvc_wasm_scalar.wasm")
   echo
   echo "Made by \`scripts/web-check.sh\`."
   echo
-  echo "- release module (SIMD128, wasm-opt -Oz, no weights): $size bytes (budget $budget; goal 65536)"
+  echo "- release module (SIMD128, wasm-opt -Oz, no weights): $size bytes (budget $budget)"
   echo "- scalar module (no SIMD): $scalar_size bytes"
 } >>"$summary.tmp"
 [ "$size" -le "$budget" ] || die "module $size B > budget $budget B"
