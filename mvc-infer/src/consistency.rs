@@ -40,7 +40,9 @@
 use crate::consistency_fixed::{DEPTH_SCALE, FixedObservation};
 use crate::error::{Error, Input, check_finite, check_len};
 use crate::geometry::{Intrinsics, Mat3, Pose, Vec3};
-use crate::grid::{Grid, Voxel, corner_weights, interpolate, interpolate_value};
+#[cfg(target_arch = "wasm32")]
+use crate::grid::interpolate_value;
+use crate::grid::{Grid, Voxel, corner_weights, interpolate};
 
 /// The largest number of depth samples per ray (the per-ray sweep keeps a 48-byte record per
 /// sample on the stack: 6 KiB).
@@ -511,8 +513,10 @@ fn sweep_body<V: Voxel>(
             let mut trans = 1.0f32;
             let mut lp = 0.0f32;
             for (n, &d) in visited.iter().enumerate() {
-                // (The record and the gradient only with `grad`: on wasm32, where the flag is
-                // known at run time only, the loss's sweep skips them too.)
+                // On wasm32, where the flag is known at run time only, the record and the
+                // gradient are made only with `grad`, so that the loss's pass skips them;
+                // elsewhere (a constant flag) the form the other targets were measured with.
+                #[cfg(target_arch = "wasm32")]
                 let o = match grid.locate(origin + dir * d) {
                     Some(cell) => {
                         let v = grid.corner_values(&cell);
@@ -541,7 +545,39 @@ fn sweep_body<V: Voxel>(
                         0.0
                     }
                 };
-                lp += trans * o * cost.at(d);
+                #[cfg(target_arch = "wasm32")]
+                {
+                    lp += trans * o * cost.at(d);
+                }
+                #[cfg(not(target_arch = "wasm32"))]
+                let (o, rec) = match grid.locate(origin + dir * d) {
+                    Some(cell) => {
+                        let (o, dg) = interpolate(&grid.corner_values(&cell), cell.frac);
+                        (
+                            o,
+                            Record {
+                                cell: Some(cell),
+                                dg,
+                                x: 1.0 - o,
+                                trans,
+                            },
+                        )
+                    }
+                    None => (
+                        0.0,
+                        Record {
+                            trans,
+                            ..Record::EMPTY
+                        },
+                    ),
+                };
+                #[cfg(not(target_arch = "wasm32"))]
+                {
+                    lp += trans * o * cost.at(d);
+                    if let (true, Some(slot)) = (grad, records.get_mut(n)) {
+                        *slot = rec;
+                    }
+                }
                 trans *= 1.0 - o;
             }
             lp += trans * cost.escape;

@@ -306,7 +306,8 @@ pub(crate) fn interpolate(v: &[f32; 8], f: [f32; 3]) -> (f32, Vec3) {
 }
 
 /// The value of [`interpolate`] alone: the same operations in the same order, so the same
-/// bits.
+/// bits (wasm32's loss pass, `consistency::sweep_body`).
+#[cfg(any(target_arch = "wasm32", test))]
 #[inline(always)]
 pub(crate) fn interpolate_value(v: &[f32; 8], f: [f32; 3]) -> f32 {
     let [fx, fy, fz] = f;
