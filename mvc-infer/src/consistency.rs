@@ -40,6 +40,8 @@
 use crate::consistency_fixed::{DEPTH_SCALE, FixedObservation};
 use crate::error::{Error, Input, check_finite, check_len};
 use crate::geometry::{Intrinsics, Mat3, Pose, Vec3};
+#[cfg(target_arch = "wasm32")]
+use crate::grid::interpolate_value;
 use crate::grid::{Grid, Voxel, corner_weights, interpolate};
 
 /// The largest number of depth samples per ray (the per-ray sweep keeps a 48-byte record per
@@ -440,11 +442,46 @@ fn sample_range<V: Voxel>(
     (lo, hi.max(lo))
 }
 
-/// One pass over every pixel: the loss, and with `GRAD` the gradients.
+/// One pass over every pixel: the loss, and with `GRAD` the gradients: a copy for each
+/// `GRAD` without the other's branches ([`sweep_body`] inlined), except on wasm32, where both
+/// call one shared copy that takes the flag at run time (3 KB less module; the loss computes
+/// the same values either way).
 fn sweep<V: Voxel, const GRAD: bool>(
     grid: &Grid<'_, V>,
     view: &View<'_>,
     settings: &RaySettings<'_>,
+    grid_grad: &mut [f32],
+) -> Totals {
+    #[cfg(target_arch = "wasm32")]
+    {
+        sweep_shared(grid, view, settings, GRAD, grid_grad)
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        sweep_body(grid, view, settings, GRAD, grid_grad)
+    }
+}
+
+/// [`sweep_body`] out of line, for both flags.
+#[cfg(target_arch = "wasm32")]
+#[inline(never)]
+fn sweep_shared<V: Voxel>(
+    grid: &Grid<'_, V>,
+    view: &View<'_>,
+    settings: &RaySettings<'_>,
+    grad: bool,
+    grid_grad: &mut [f32],
+) -> Totals {
+    sweep_body(grid, view, settings, grad, grid_grad)
+}
+
+/// [`sweep`]'s pass, with the flag as a parameter.
+#[inline(always)]
+fn sweep_body<V: Voxel>(
+    grid: &Grid<'_, V>,
+    view: &View<'_>,
+    settings: &RaySettings<'_>,
+    grad: bool,
     grid_grad: &mut [f32],
 ) -> Totals {
     let k = &view.intrinsics;
@@ -476,6 +513,43 @@ fn sweep<V: Voxel, const GRAD: bool>(
             let mut trans = 1.0f32;
             let mut lp = 0.0f32;
             for (n, &d) in visited.iter().enumerate() {
+                // On wasm32, where the flag is known at run time only, the record and the
+                // gradient are made only with `grad`, so that the loss's pass skips them;
+                // elsewhere (a constant flag) the form the other targets were measured with.
+                #[cfg(target_arch = "wasm32")]
+                let o = match grid.locate(origin + dir * d) {
+                    Some(cell) => {
+                        let v = grid.corner_values(&cell);
+                        if grad {
+                            let (o, dg) = interpolate(&v, cell.frac);
+                            if let Some(slot) = records.get_mut(n) {
+                                *slot = Record {
+                                    cell: Some(cell),
+                                    dg,
+                                    x: 1.0 - o,
+                                    trans,
+                                };
+                            }
+                            o
+                        } else {
+                            interpolate_value(&v, cell.frac)
+                        }
+                    }
+                    None => {
+                        if let (true, Some(slot)) = (grad, records.get_mut(n)) {
+                            *slot = Record {
+                                trans,
+                                ..Record::EMPTY
+                            };
+                        }
+                        0.0
+                    }
+                };
+                #[cfg(target_arch = "wasm32")]
+                {
+                    lp += trans * o * cost.at(d);
+                }
+                #[cfg(not(target_arch = "wasm32"))]
                 let (o, rec) = match grid.locate(origin + dir * d) {
                     Some(cell) => {
                         let (o, dg) = interpolate(&grid.corner_values(&cell), cell.frac);
@@ -497,16 +571,19 @@ fn sweep<V: Voxel, const GRAD: bool>(
                         },
                     ),
                 };
-                lp += trans * o * cost.at(d);
-                if let (true, Some(slot)) = (GRAD, records.get_mut(n)) {
-                    *slot = rec;
+                #[cfg(not(target_arch = "wasm32"))]
+                {
+                    lp += trans * o * cost.at(d);
+                    if let (true, Some(slot)) = (grad, records.get_mut(n)) {
+                        *slot = rec;
+                    }
                 }
                 trans *= 1.0 - o;
             }
             lp += trans * cost.escape;
             totals.loss += cost.weight * lp;
 
-            if !GRAD {
+            if !grad {
                 continue;
             }
             // Backward: S_k = (psi_{k+1} - psi_k) + x_{k+1} S_{k+1}; dL/dx_k = P_{k-1} S_k.
