@@ -137,6 +137,27 @@ pub const fn ring1_slot(last: &LayerLayout, plane: usize) -> usize {
     }
 }
 
+/// The streamed chain's input (the output of the layer before the streamed transposed
+/// convolution `l0`) as held in phase 2: `(stored, wide)` elements. The f32 path keeps it
+/// as it is (`(input_len, 0)`); the int8 path narrows it to `i8`, two values per element
+/// ([`crate::kernels::int8::narrow_i8`]), followed by `wide` elements holding two of its
+/// z-slices widened back to `i16` (`l0` reads two consecutive input slices per output
+/// slice, in increasing order, so each slice is widened once).
+pub const fn chain_input(l0: &LayerLayout, int8: bool) -> (usize, usize) {
+    let slice = match l0.layer.op {
+        Op::ConvTranspose3d { size, .. } => match l0.input_len.checked_div(size) {
+            Some(v) => v,
+            None => 0,
+        },
+        _ => 0,
+    };
+    if int8 && slice > 0 {
+        (l0.input_len.div_ceil(2), 2 * slice)
+    } else {
+        (l0.input_len, 0)
+    }
+}
+
 /// The arena plan of one network. A `const fn` of the network sizes (`config.net`; no other
 /// field of the config matters) and the precision, so that a firmware can size a static
 /// arena at compile time (see [`crate::arch::NetConfig::arena_len`]).
@@ -203,22 +224,29 @@ pub const fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan 
             layer_layout(config, net, n - 1),
         );
         if let (Some(l0), Some(l1), Some(l2)) = ls {
+            let (stored, wide) = chain_input(&l0, int8);
+            let chain = stored + wide;
+            // Ring 0 holds two slices: each output slice of the second streamed layer reads
+            // two consecutive ones, in increasing order.
             let rings = [
-                3 * plane_len(&l0),
+                2 * plane_len(&l0),
                 3 * ring1_slot(&l2, plane_len(&l1)),
                 if int8 { plane_len(&l2) } else { 0 },
             ];
             let total = rings[0] + rings[1] + rings[2];
             let start = if !in_a {
-                l0.input_len
+                chain
             } else if total <= b_len {
                 0
             } else {
-                b_len + l0.input_len
+                b_len + chain
             };
             p.rings = [start, start + rings[0], start + rings[0] + rings[1]];
             p.ring_planes = [plane_len(&l0), plane_len(&l1), plane_len(&l2)];
             end = max(end, start + total);
+            if in_a {
+                end = max(end, b_len + chain);
+            }
         }
     }
     p.stage = end;
@@ -321,7 +349,7 @@ mod tests {
     fn const_sizes_are_the_runtime_sizes() {
         assert_eq!(
             [PAPER_I16, SMALL_I16, TINY_I16, TINY_ARENA.len()],
-            [72192, 40960, 10368, 10368]
+            [65536, 40960, 9600, 9600]
         );
         let tiny = ModelConfig::new(NetConfig::TINY);
         assert_eq!(TINY_POSE, plan(&tiny, Precision::Int8, Net::Pose));
@@ -393,8 +421,9 @@ mod tests {
         let int8 = arena_bytes(&c, Precision::Int8, Net::Shape);
         assert!(int8 <= 160 * 1024, "{int8}");
         let p = plan(&c, Precision::Int8, Net::Shape);
-        // The rings do not overlap the streamed chain's input (16^3 x 32... at offset 0).
-        assert!(p.rings[0] >= 8 * 8 * 8 * 32);
+        // The rings do not overlap the streamed chain's input (8^3 x 32 values at offset 0,
+        // narrowed to 8^3 x 16 elements, then two widened slices of 8^2 x 32).
+        assert_eq!(p.rings[0], 8 * 8 * 8 * 16 + 2 * 8 * 8 * 32);
         assert!(
             arena_len(&c, Precision::F32, Net::Pose) <= arena_len(&c, Precision::F32, Net::Shape)
         );

@@ -73,6 +73,15 @@ pub(crate) trait Exec<'a>: Sized {
     );
     /// Reports an output to an observer.
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[Self::A]);
+    /// Whether the streamed chain's input is stored narrowed ([`Exec::narrow`]) and widened
+    /// two slices at a time ([`crate::arena::chain_input`]).
+    const NARROW: bool;
+    /// The output zero point of layer `index` of `net` (0 where [`Exec::NARROW`] is false).
+    fn out_zero(model: &Model<'a>, net: Net, index: usize) -> Result<i32, Error>;
+    /// Narrows a layer's output in place; returns the elements it then takes.
+    fn narrow(buf: &mut [Self::A], zero: i32) -> usize;
+    /// Widens values `from..from + out.len()` of a narrowed output into `out`.
+    fn widen(stored: &[Self::A], from: usize, zero: i32, out: &mut [Self::A]);
     /// Whether the one-channel occupancy conv runs on planar slices ([`planar`]) when the
     /// sizes allow it ([`planar::usable`]).
     const PLANAR: bool;
@@ -131,6 +140,19 @@ impl<'a> Exec<'a> for F32Exec<'a> {
     }
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[f32]) {
         obs.f32(net, layer, offset, values);
+    }
+    const NARROW: bool = false;
+    fn out_zero(_: &Model<'a>, _: Net, _: usize) -> Result<i32, Error> {
+        Ok(0)
+    }
+    fn narrow(buf: &mut [f32], _: i32) -> usize {
+        buf.len()
+    }
+    fn widen(stored: &[f32], from: usize, _: i32, out: &mut [f32]) {
+        let src = stored.get(from..).unwrap_or(&[]);
+        for (o, &v) in out.iter_mut().zip(src) {
+            *o = v;
+        }
     }
     const PLANAR: bool = true;
     fn to_planar(slot: &mut [f32], size: usize, cp: usize) {
@@ -280,6 +302,18 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     }
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[i16]) {
         obs.int8(net, layer, offset, values);
+    }
+    /// int8 activations fit `i8` (two per arena element): the streamed chain's input, the
+    /// largest buffer of the shape network's last phase, is held so.
+    const NARROW: bool = true;
+    fn out_zero(model: &Model<'a>, net: Net, index: usize) -> Result<i32, Error> {
+        Ok(model.require(net, index, Role::OutputZeroPoint)?.i32_at(0))
+    }
+    fn narrow(buf: &mut [i16], zero: i32) -> usize {
+        crate::kernels::int8::narrow_i8(buf, zero)
+    }
+    fn widen(stored: &[i16], from: usize, zero: i32, out: &mut [i16]) {
+        crate::kernels::int8::widen_i8(stored, from, zero, out);
     }
     /// Only with the int8 SIMD kernels (`pmaddwd` on x86-64, `dot_i16x8` on wasm32 with
     /// SIMD128); the Cortex-M path keeps its dot-product kernel.
@@ -830,11 +864,23 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
     let in_off = if in_a { plan.a } else { 0 };
     let total = arena.len();
     let err = arena_error(&Plan { total, ..*plan });
-    let [input, ring0, ring1, plane] = carve(
+    // The chain's input, narrowed in place where the precision stores it narrow.
+    let (stored, wide_len) = crate::arena::chain_input(&la, E::NARROW);
+    let zero = if E::NARROW {
+        let z = E::out_zero(model, Net::Shape, n3.checked_sub(1).ok_or(bad)?)?;
+        let whole = arena.get_mut(in_off..in_off + la.input_len).ok_or(err)?;
+        let n = E::narrow(whole, z);
+        debug_assert!(n == stored, "the plan's narrowed length");
+        z
+    } else {
+        0
+    };
+    let [input, wide, ring0, ring1, plane] = carve(
         arena,
         [
-            (in_off, la.input_len),
-            (plan.rings[0], 3 * p0),
+            (in_off, stored),
+            (in_off + stored, wide_len),
+            (plan.rings[0], 2 * p0),
             (plan.rings[1], 3 * slot1),
             (
                 plan.rings[2],
@@ -844,7 +890,7 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
     )
     .ok_or(err)?;
     let slice_in = s1 * s1 * cin1;
-    let (mut made0, mut made1) = (0usize, 0usize);
+    let (mut made0, mut made1, mut widened) = (0usize, 0usize, 0usize);
     for z in 0..g {
         let need1 = (z + 1).min(g - 1);
         while made1 <= need1 {
@@ -854,10 +900,25 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
                 while made0 <= need0 {
                     let oz0 = made0;
                     let idx0 = kernels::transposed_planes(oz0, s1);
-                    let planes =
-                        idx0.map(|i| i.and_then(|i| input.get(i * slice_in..(i + 1) * slice_in)));
+                    let planes = if E::NARROW {
+                        // Widen the input slices not yet widened (at most one per output
+                        // slice after the first) into the two-slice ring.
+                        let last = idx0.iter().flatten().max().copied().unwrap_or(0);
+                        while widened <= last {
+                            let k = widened % 2;
+                            let to = wide.get_mut(k * slice_in..(k + 1) * slice_in).ok_or(err)?;
+                            E::widen(input, widened * slice_in, zero, to);
+                            widened += 1;
+                        }
+                        let wide = &*wide;
+                        idx0.map(|i| {
+                            i.and_then(|i| wide.get((i % 2) * slice_in..(i % 2 + 1) * slice_in))
+                        })
+                    } else {
+                        idx0.map(|i| i.and_then(|i| input.get(i * slice_in..(i + 1) * slice_in)))
+                    };
                     let slot = ring0
-                        .get_mut((oz0 % 3) * p0..(oz0 % 3 + 1) * p0)
+                        .get_mut((oz0 % 2) * p0..(oz0 % 2 + 1) * p0)
                         .ok_or(err)?;
                     for b in 0..ta.blocks() {
                         // (Staged only for the slices of its parity class: half the staging.)
@@ -871,7 +932,7 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
                     made0 += 1;
                 }
             }
-            let planes = idx1.map(|i| i.and_then(|i| ring0.get((i % 3) * p0..(i % 3 + 1) * p0)));
+            let planes = idx1.map(|i| i.and_then(|i| ring0.get((i % 2) * p0..(i % 2 + 1) * p0)));
             let slot = ring1
                 .get_mut((oz1 % 3) * slot1..(oz1 % 3 + 1) * slot1)
                 .ok_or(err)?;

@@ -75,6 +75,50 @@ pub fn stage(weight: &Tensor<'_>, r0: usize, r1: usize, out: &mut [i16]) {
     }
 }
 
+/// Narrows `buf`, `q - zero` values of one int8 activation, to their `i8` bytes `q` in place,
+/// two per element (value `2 k` in the low byte of element `k`, `2 k + 1` in the high byte:
+/// on a little-endian target the elements' bytes are the `i8` values in order). Returns the
+/// elements now holding them (`buf.len().div_ceil(2)`). Lossless for a layer's outputs: its
+/// requantization clamps `q` to `-128..=127` ([`Requant::range`]); [`widen_i8`] gives the
+/// values back.
+pub fn narrow_i8(buf: &mut [i16], zero: i32) -> usize {
+    let n = buf.len();
+    let byte = |v: i16| {
+        let q = i32::from(v).wrapping_add(zero);
+        debug_assert!(
+            (-128..=127).contains(&q),
+            "a stored int8 activation fits i8"
+        );
+        u16::from(q as i8 as u8)
+    };
+    // Forward in place: element `k` is written after values `2 k` and `2 k + 1` were read,
+    // and no later pair reads it.
+    for k in 0..n.div_ceil(2) {
+        let lo = buf.get(2 * k).map_or(0, |&v| byte(v));
+        let hi = buf.get(2 * k + 1).map_or(0, |&v| byte(v));
+        if let Some(o) = buf.get_mut(k) {
+            *o = (lo | hi << 8) as i16;
+        }
+    }
+    n.div_ceil(2)
+}
+
+/// Widens values `from..from + out.len()` of an activation narrowed by [`narrow_i8`] (`from`
+/// even) back to `q - zero` values in `out`; values past `stored`'s end are left as they are.
+pub fn widen_i8(stored: &[i16], from: usize, zero: i32, out: &mut [i16]) {
+    debug_assert!(from.is_multiple_of(2), "widened from a whole element");
+    let z = zero as i16;
+    let words = stored.get(from / 2..).unwrap_or(&[]);
+    let (pairs, last) = out.as_chunks_mut::<2>();
+    for (o, &w) in pairs.iter_mut().zip(words) {
+        o[0] = i16::from(w as i8).wrapping_sub(z);
+        o[1] = i16::from((w >> 8) as i8).wrapping_sub(z);
+    }
+    if let (Some(o), Some(&w)) = (last.first_mut(), words.get(pairs.len())) {
+        *o = i16::from(w as i8).wrapping_sub(z);
+    }
+}
+
 /// Stages rows `r0..r1` as `i16` panels of [`PANEL_I16`] rows for the outer-product kernel:
 /// panel `g` (rows `r0 + 8 g ..`) is `[k / 2][row in panel][k % 2]`, `8 * reduction` values,
 /// rows past `r1` zero. Only the order differs from [`stage`]; every product is the same.
@@ -794,6 +838,42 @@ impl Int8Layer<'_, '_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn narrowed_activations_widen_to_the_same_values() {
+        // Every zero point, every stored value `q - z` for `q` in -128..=127, odd and even
+        // lengths, widened whole and from an even offset.
+        for zero in [-128i32, -37, -1, 0, 1, 64, 127] {
+            for len in [0usize, 1, 2, 7, 256, 513] {
+                let values: std::vec::Vec<i16> = (0..len)
+                    .map(|i| ((i * 97 + 11) % 256) as i16 - 128 - zero as i16)
+                    .collect();
+                let mut buf = values.clone();
+                let words = narrow_i8(&mut buf, zero);
+                assert_eq!(words, len.div_ceil(2));
+                // Little-endian byte order: element k holds values 2k (low) and 2k + 1.
+                for (k, &w) in buf[..words].iter().enumerate() {
+                    let q0 = i32::from(values[2 * k]) + zero;
+                    assert_eq!(i32::from(w as i8), q0);
+                    if let Some(&v1) = values.get(2 * k + 1) {
+                        assert_eq!(i32::from((w >> 8) as i8), i32::from(v1) + zero);
+                    }
+                }
+                let mut out = std::vec![i16::MIN; len];
+                widen_i8(&buf[..words], 0, zero, &mut out);
+                assert_eq!(out, values, "zero {zero} len {len}");
+                if len >= 8 {
+                    let mut part = std::vec![0i16; len - 4];
+                    widen_i8(&buf[..words], 4, zero, &mut part);
+                    assert_eq!(part, values[4..]);
+                }
+            }
+        }
+        // Past the stored words: left as they were.
+        let mut out = [7i16; 3];
+        widen_i8(&[0x7f80u16 as i16], 0, 0, &mut out);
+        assert_eq!(out, [-128, 127, 7]);
+    }
 
     #[test]
     fn requantize_rounds_half_up_once() {
