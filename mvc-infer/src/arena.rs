@@ -158,6 +158,37 @@ pub const fn chain_input(l0: &LayerLayout, int8: bool) -> (usize, usize) {
     }
 }
 
+/// Whether the int8 walk computes the 3x3 convolution `conv` and the 2x2 max pooling
+/// `pool` after it together, two convolution output rows at a time ([`fused_band`]
+/// elements, in the buffer the input is not in), each pooled row written over the
+/// convolution's input in place: when the weights are staged in one block (a block per
+/// band would restage them), the pooling halves the convolution's map, and a pooled row is
+/// no longer than an input row (so pooled rows `0..=r` end before input row `2 r + 1`, the
+/// first that band `r + 1` reads).
+pub const fn fused_pool(conv: &LayerLayout, pool: &LayerLayout) -> bool {
+    match (conv.layer.op, pool.layer.op) {
+        (Op::Conv2d { size, cin, cout }, Op::MaxPool2d { size: s, channels }) => {
+            use crate::model::layout::padded;
+            let (cin, cout) = (padded(cin), padded(cout));
+            s == size
+                && size >= 2
+                && size.is_multiple_of(2)
+                && padded(channels) == cout
+                && size / 2 * cout <= size * cin
+                && block_rows(conv) >= conv.rows
+        }
+        _ => false,
+    }
+}
+
+/// The band of a fused convolution ([`fused_pool`]): two output rows.
+pub const fn fused_band(conv: &LayerLayout) -> usize {
+    match conv.layer.op {
+        Op::Conv2d { size, cout, .. } => 2 * size * crate::model::layout::padded(cout),
+        _ => 0,
+    }
+}
+
 /// The arena plan of one network. A `const fn` of the network sizes (`config.net`; no other
 /// field of the config matters) and the precision, so that a firmware can size a static
 /// arena at compile time (see [`crate::arch::NetConfig::arena_len`]).
@@ -187,6 +218,24 @@ pub const fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan 
             if let Some(rows) = parity_block_rows(&l) {
                 stage_len = max(stage_len, rows * l.reduction / 8);
             }
+        }
+        let fused = if int8 && i + 1 + streamed < n && i + 1 < encoder {
+            match layer_layout(config, net, i + 1) {
+                Some(pool) => fused_pool(&l, &pool),
+                None => false,
+            }
+        } else {
+            false
+        };
+        if fused {
+            // The band in the other buffer; the pooled output over the input.
+            if in_a {
+                b_len = max(b_len, fused_band(&l));
+            } else {
+                a_len = max(a_len, fused_band(&l));
+            }
+            i += 2;
+            continue;
         }
         if i + streamed >= n {
             // Streamed: planned below.
@@ -349,7 +398,7 @@ mod tests {
     fn const_sizes_are_the_runtime_sizes() {
         assert_eq!(
             [PAPER_I16, SMALL_I16, TINY_I16, TINY_ARENA.len()],
-            [65536, 40960, 9600, 9600]
+            [64000, 28672, 9600, 9600]
         );
         let tiny = ModelConfig::new(NetConfig::TINY);
         assert_eq!(TINY_POSE, plan(&tiny, Precision::Int8, Net::Pose));

@@ -5,7 +5,7 @@
 //! [`crate::arena::Plan`]'s.
 
 use crate::arch::{Activation, Op};
-use crate::arena::{Plan, block_rows, parity_block_rows, planar_final, ring1_slot};
+use crate::arena::{Plan, block_rows, fused_pool, parity_block_rows, planar_final, ring1_slot};
 use crate::error::{Error, Input};
 use crate::kernels::f32::F32Layer;
 use crate::kernels::int8::{Int8Layer, Requant, stage, stage_panel_cols, uses_panels};
@@ -731,8 +731,36 @@ pub(crate) fn walk<'a, E: Exec<'a>>(
     };
     let mut in_a = true;
     let mut head_offset = 0;
-    for i in 0..end {
+    let mut i = 0;
+    while i < end {
         let l = layer_layout(model.config(), net, i).ok_or(Error::InvalidConfig)?;
+        // A convolution and its pooling together, as the plan has them (`fused_pool`).
+        let pool = if E::NARROW && i + 1 < end && i + 1 < crate::arch::ENCODER_LAYERS {
+            layer_layout(model.config(), net, i + 1).filter(|p| fused_pool(&l, p))
+        } else {
+            None
+        };
+        if let Some(pool) = pool {
+            let (buf, band) = if in_a {
+                (&mut *a_buf, &mut *b_buf)
+            } else {
+                (&mut *b_buf, &mut *a_buf)
+            };
+            let e = E::new(model, net, i)?;
+            conv_pool(
+                &e,
+                (net, i),
+                &l,
+                &pool,
+                buf,
+                band,
+                s,
+                obs,
+                arena_error(plan),
+            )?;
+            i += 2;
+            continue;
+        }
         let (src, dst) = if in_a {
             (&*a_buf, &mut *b_buf)
         } else {
@@ -757,8 +785,62 @@ pub(crate) fn walk<'a, E: Exec<'a>>(
         if i < heads_from {
             in_a = !in_a;
         }
+        i += 1;
     }
     Ok(in_a)
+}
+
+/// A 3x3 convolution (layer `index`, run by `e`) and the 2x2 max pooling after it
+/// ([`fused_pool`]), two convolution rows at a time: each band of two rows goes to `band`,
+/// is pooled, and the pooled row is written over the input in `buf` (rows the later bands
+/// no longer read). Both layers' outputs are reported band by band.
+#[allow(clippy::too_many_arguments)]
+fn conv_pool<'a, E: Exec<'a>>(
+    e: &E,
+    (net, index): (Net, usize),
+    l: &LayerLayout,
+    pool: &LayerLayout,
+    buf: &mut [E::A],
+    band: &mut [E::A],
+    s: &mut Scratch<'_>,
+    obs: &mut dyn Observer,
+    err: Error,
+) -> Result<(), Error> {
+    let Op::Conv2d { size, .. } = l.layer.op else {
+        return Err(Error::InvalidConfig);
+    };
+    let (cin, cout) = channels(l.layer.op);
+    let band = band.get_mut(..crate::arena::fused_band(l)).ok_or(err)?;
+    let orow = size / 2 * cout;
+    debug_assert!(
+        pool.output_len == size / 2 * orow && l.input_len <= buf.len(),
+        "the pooled map and the input inside the buffer"
+    );
+    let g = Grid {
+        rows: 2,
+        ..Grid::square(size, cin, cout)
+    };
+    // One block of rows (the plan's condition): staged once for every band.
+    let blocks = e.blocks();
+    if blocks == 1 {
+        e.prepare(0, s.stage);
+    }
+    for r in 0..size / 2 {
+        let input = buf.get(..l.input_len).ok_or(err)?;
+        let planes: [&[E::A]; 3] = [input, &[], &[]];
+        let runs_of = |j, x| kernels::conv2d_runs(2 * r + j, x, size, cin);
+        for b in 0..blocks {
+            if blocks > 1 {
+                e.prepare(b, s.stage);
+            }
+            output_grid(e, b, s.stage, &planes, g, &runs_of, band);
+        }
+        E::observe(obs, net, index, 2 * r * size * cout, band);
+        let o = buf.get_mut(r * orow..(r + 1) * orow).ok_or(err)?;
+        kernels::maxpool2d_rows(band, 2, size, cout, o);
+        E::observe(obs, net, index + 1, r * orow, o);
+    }
+    Ok(())
 }
 
 /// The error of an arena region that does not fit (`plan.total` holds the arena's length).

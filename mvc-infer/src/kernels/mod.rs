@@ -287,21 +287,39 @@ pub fn transposed_runs(
 /// `(y + 1, x + 1)`) that is greater than those before it. Only whole output rows whose
 /// inputs are in `input` and which fit in `out` are written.
 pub fn maxpool2d<T: Copy + PartialOrd>(input: &[T], size: usize, cp: usize, out: &mut [T]) {
+    maxpool2d_rows(input, size, size, cp, out);
+}
+
+/// [`maxpool2d`] of the first `rows` rows of a map `size` pixels wide (`rows / 2` output
+/// rows): a band of a map, as the int8 layer walk pools a convolution's output two rows at
+/// a time.
+pub fn maxpool2d_rows<T: Copy + PartialOrd>(
+    input: &[T],
+    rows: usize,
+    size: usize,
+    cp: usize,
+    out: &mut [T],
+) {
     let half = size / 2;
     let (row, orow) = (size * cp, half * cp);
     if cp == 0 {
         return;
     }
     debug_assert!(
-        input.len() >= size * row && out.len() >= half * orow,
+        input.len() >= rows * row && out.len() >= rows / 2 * orow,
         "maxpool input and output hold the whole map"
     );
     let max = |m: T, v: T| if v > m { v } else { m };
     // Saturating: a chunk size that cannot wrap to 0 (no panic path).
-    let rows = input.chunks_exact(row.max(1).saturating_mul(2));
+    let pairs_of_rows = input.chunks_exact(row.max(1).saturating_mul(2));
+    let rows_out = rows / 2;
     // Halves by `len() / 2` (provably in bounds, no panic path): `two` is `2 * row` long
     // (`size >= 1` whenever a row is taken), `t` and `b` are `2 * cp`.
-    for (o, two) in out.chunks_exact_mut(orow.max(1)).take(half).zip(rows) {
+    for (o, two) in out
+        .chunks_exact_mut(orow.max(1))
+        .take(rows_out)
+        .zip(pairs_of_rows)
+    {
         let (top, bottom) = two.split_at(two.len() / 2);
         let pair = cp.saturating_mul(2);
         let pairs = top.chunks_exact(pair).zip(bottom.chunks_exact(pair));
