@@ -11,13 +11,23 @@
 //!   phase 1 (encoder, dense layers, first transposed convs):
 //!     [ B: every other layer's output | A: the image and the others | stage (int8) ]
 //!   phase 2 (shape only: the last two transposed convs and the occupancy conv, streamed):
-//!     [ input of the streamed chain | ring of 3 output slices | ring of 3 output slices |
+//!     [ input of the streamed chain (int8: as i8, then 2 slices widened) |
+//!       ring of 2 output slices | ring of 3 output slices |
 //!       one occupancy slice (int8) ] ... [ stage (int8) ]
 //! ```
 //! The kernels read their inputs in place (no gathered copy per position).
-//! The streamed layers compute one output z-slice at a time from the last three slices of
-//! their input, so the decoder never holds its `32^3 x 8` volume (SPEC section 8). The stage
-//! holds up to four rows of int8 weights widened to `i16` ([`STAGE_MAX`] values at most).
+//! The streamed layers compute one output z-slice at a time from the last two or three
+//! slices of their input, so the decoder never holds its `32^3 x 8` volume (SPEC section
+//! 8). The stage holds blocks of int8 weight rows widened to `i16` ([`STAGE_MAX`] values at
+//! most).
+//!
+//! 8-bit storage (int8): every int8 activation fits `i8` once its zero point is added back,
+//! and two such bytes fit one arena element ([`crate::kernels::int8::narrow_i8`],
+//! little-endian). The kernels read `i16` values; the plan stores narrow what a small
+//! widened copy can stand in for: the streamed chain's input ([`chain_input`]). And in the
+//! int8 encoder a convolution and the 2x2 pooling after it run two rows at a time
+//! ([`fused_pool`]), so the convolution's full-size output is never held: the pooled rows
+//! overwrite the input.
 
 use crate::arch::{ENCODER_LAYERS, Op, SHAPE_LAYERS};
 use crate::model::{LayerLayout, ModelConfig, Net, Precision, layer_layout};
