@@ -169,12 +169,12 @@ pub const fn chain_input(l0: &LayerLayout, int8: bool) -> (usize, usize) {
 }
 
 /// Whether the int8 walk computes the 3x3 convolution `conv` and the 2x2 max pooling
-/// `pool` after it together, two convolution output rows at a time ([`fused_band`]
-/// elements, in the buffer the input is not in), each pooled row written over the
-/// convolution's input in place: when the weights are staged in one block (a block per
-/// band would restage them), the pooling halves the convolution's map, and a pooled row is
-/// no longer than an input row (so pooled rows `0..=r` end before input row `2 r + 1`, the
-/// first that band `r + 1` reads).
+/// `pool` after it together, [`fused_rows`] convolution output rows at a time (a band of
+/// [`fused_band`] elements, in the buffer the input is not in), each band's pooled rows
+/// written over the convolution's input in place: when the weights are staged in one block
+/// (a block per band would restage them), the pooling halves the convolution's map, and a
+/// pooled row is no longer than an input row (so pooled rows `0..m` end before input row
+/// `2 m - 1`, the first that the next band reads).
 pub const fn fused_pool(conv: &LayerLayout, pool: &LayerLayout) -> bool {
     match (conv.layer.op, pool.layer.op) {
         (Op::Conv2d { size, cin, cout }, Op::MaxPool2d { size: s, channels }) => {
@@ -191,10 +191,23 @@ pub const fn fused_pool(conv: &LayerLayout, pool: &LayerLayout) -> bool {
     }
 }
 
-/// The band of a fused convolution ([`fused_pool`]): two output rows.
+/// The convolution rows of one band of a fused convolution ([`fused_pool`]): 8 where they
+/// divide the map (fewer bands: the border columns are blocked down a band's rows), else 4
+/// or 2.
+pub const fn fused_rows(conv: &LayerLayout) -> usize {
+    match conv.layer.op {
+        Op::Conv2d { size, .. } if size.is_multiple_of(8) => 8,
+        Op::Conv2d { size, .. } if size.is_multiple_of(4) => 4,
+        _ => 2,
+    }
+}
+
+/// The elements of one band of a fused convolution ([`fused_pool`], [`fused_rows`]).
 pub const fn fused_band(conv: &LayerLayout) -> usize {
     match conv.layer.op {
-        Op::Conv2d { size, cout, .. } => 2 * size * crate::model::layout::padded(cout),
+        Op::Conv2d { size, cout, .. } => {
+            fused_rows(conv) * size * crate::model::layout::padded(cout)
+        }
         _ => 0,
     }
 }

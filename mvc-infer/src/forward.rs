@@ -791,9 +791,9 @@ pub(crate) fn walk<'a, E: Exec<'a>>(
 }
 
 /// A 3x3 convolution (layer `index`, run by `e`) and the 2x2 max pooling after it
-/// ([`fused_pool`]), two convolution rows at a time: each band of two rows goes to `band`,
-/// is pooled, and the pooled row is written over the input in `buf` (rows the later bands
-/// no longer read). Both layers' outputs are reported band by band.
+/// ([`fused_pool`]), [`crate::arena::fused_rows`] convolution rows at a time: each band
+/// goes to `band`, is pooled, and its pooled rows are written over the input in `buf` (rows
+/// the later bands no longer read). Both layers' outputs are reported band by band.
 #[allow(clippy::too_many_arguments)]
 fn conv_pool<'a, E: Exec<'a>>(
     e: &E,
@@ -811,13 +811,16 @@ fn conv_pool<'a, E: Exec<'a>>(
     };
     let (cin, cout) = channels(l.layer.op);
     let band = band.get_mut(..crate::arena::fused_band(l)).ok_or(err)?;
+    let k = crate::arena::fused_rows(l);
     let orow = size / 2 * cout;
+    // Pooled values per band.
+    let opool = k / 2 * orow;
     debug_assert!(
-        pool.output_len == size / 2 * orow && l.input_len <= buf.len(),
-        "the pooled map and the input inside the buffer"
+        pool.output_len == size / 2 * orow && l.input_len <= buf.len() && size % k == 0,
+        "whole bands, the pooled map and the input inside the buffer"
     );
     let g = Grid {
-        rows: 2,
+        rows: k,
         ..Grid::square(size, cin, cout)
     };
     // One block of rows (the plan's condition): staged once for every band.
@@ -825,20 +828,20 @@ fn conv_pool<'a, E: Exec<'a>>(
     if blocks == 1 {
         e.prepare(0, s.stage);
     }
-    for r in 0..size / 2 {
+    for r in 0..size / k {
         let input = buf.get(..l.input_len).ok_or(err)?;
         let planes: [&[E::A]; 3] = [input, &[], &[]];
-        let runs_of = |j, x| kernels::conv2d_runs(2 * r + j, x, size, cin);
+        let runs_of = |j, x| kernels::conv2d_runs(k * r + j, x, size, cin);
         for b in 0..blocks {
             if blocks > 1 {
                 e.prepare(b, s.stage);
             }
             output_grid(e, b, s.stage, &planes, g, &runs_of, band);
         }
-        E::observe(obs, net, index, 2 * r * size * cout, band);
-        let o = buf.get_mut(r * orow..(r + 1) * orow).ok_or(err)?;
-        kernels::maxpool2d_rows(band, 2, size, cout, o);
-        E::observe(obs, net, index + 1, r * orow, o);
+        E::observe(obs, net, index, r * band.len(), band);
+        let o = buf.get_mut(r * opool..(r + 1) * opool).ok_or(err)?;
+        kernels::maxpool2d_rows(band, k, size, cout, o);
+        E::observe(obs, net, index + 1, r * opool, o);
     }
     Ok(())
 }
