@@ -7,7 +7,7 @@
 #      QEMU with ../shared/tools/run-cortex-m.sh or scripts/run-riscv.sh and compares its
 #      digests with the host's;
 #   3. sizes the images (llvm-size) and enforces the budgets of the paper-size int8 M4 image:
-#      flash <= 1.25 MiB, RAM <= 192 KiB (the plain example has its own budget, step 6);
+#      flash <= 1.25 MiB, RAM <= 176 KiB (the plain example has its own budget, step 6);
 #   4. turns SysTick counts into executed instructions per layer and per network (checked
 #      against the runner's exact `insns:` total) and instructions per multiply-add, and
 #      enforces the Cortex-M4 networks' instructions per MAC (ceilings below);
@@ -205,7 +205,7 @@ ram_of() {
 hz_of() { awk '/^clock / { print $3 }' "$1"; }
 
 flash_budget=1310720
-ram_budget=196608
+ram_budget=180224
 {
   echo "# Embedded check ($(date -u +%F), $(git rev-parse --short HEAD 2>/dev/null || echo '?'))"
   echo
