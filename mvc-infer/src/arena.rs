@@ -11,7 +11,7 @@
 //!   phase 1 (encoder, dense layers, first transposed convs):
 //!     [ B: every other layer's output | A: the image and the others | stage (int8) ]
 //!   phase 2 (shape only: the last two transposed convs and the occupancy conv, streamed):
-//!     [ input of the streamed chain (int8: as i8, then 2 slices widened) |
+//!     [ input of the streamed chain (compact int8: as i8, then 2 slices widened) |
 //!       ring of 2 output slices | ring of 3 output slices |
 //!       one occupancy slice (int8) ] ... [ stage (int8) ]
 //! ```
@@ -21,13 +21,15 @@
 //! 8). The stage holds blocks of int8 weight rows widened to `i16` ([`STAGE_MAX`] values at
 //! most).
 //!
-//! 8-bit storage (int8): every int8 activation fits `i8` once its zero point is added back,
-//! and two such bytes fit one arena element ([`crate::kernels::int8::narrow_i8`],
-//! little-endian). The kernels read `i16` values; the plan stores narrow what a small
-//! widened copy can stand in for: the streamed chain's input ([`chain_input`]). And in the
-//! int8 encoder a convolution and the 2x2 pooling after it run two rows at a time
-//! ([`fused_pool`]), so the convolution's full-size output is never held: the pooled rows
-//! overwrite the input.
+//! The compact int8 plan ([`COMPACT`]: every target but wasm32, where code size matters
+//! more than the arena's) trades some code for RAM in two places. 8-bit storage: every
+//! int8 activation fits `i8` once its zero point is added back, and two such bytes fit one
+//! arena element ([`crate::kernels::int8::narrow_i8`], little-endian). The kernels read
+//! `i16` values; the plan stores narrow what a small widened copy can stand in for: the
+//! streamed chain's input ([`chain_input`]). And in the int8 encoder a convolution and the
+//! 2x2 pooling after it run in bands of rows ([`fused_pool`]), so the convolution's
+//! full-size output is never held: the pooled rows overwrite the input. The wide plan
+//! (wasm32) holds every int8 activation as `i16` and each layer's whole output.
 
 use crate::arch::{ENCODER_LAYERS, Op, SHAPE_LAYERS};
 use crate::model::{LayerLayout, ModelConfig, Net, Precision, layer_layout};
@@ -36,6 +38,21 @@ use crate::model::{LayerLayout, ModelConfig, Net, Precision, layer_layout};
 pub const STAGE_MAX: usize = 16384;
 /// Layers at the end of the shape network computed slice by slice.
 pub const STREAMED: usize = 3;
+
+/// The memory plan of this target: whether the int8 plan is the compact one, which holds
+/// the streamed chain's input as `i8` ([`chain_input`]) and runs each encoder convolution
+/// with its pooling in bands ([`fused_pool`]), or the wide one, which holds every
+/// activation as `i16` and each layer's whole output. The one decision point: the plan
+/// ([`plan`]), and so [`arena_len`], and the layer walk both follow it, and the path a
+/// target does not take is compiled out.
+///
+/// Compact on every target but wasm32: on a device (Cortex-M, RISC-V) RAM is the scarce
+/// resource (the paper-size int8 arena is 16 KiB smaller), and the x86-64 host runs the
+/// devices' plan, so that the tests check it. In a browser or Node the arena is a few
+/// pages of a growable memory, while the module's size is what the page downloads: the
+/// compact plan's code (about 3 KB of a 71 KB module) is left out there. The outputs are
+/// the same bits either way (the same products and sums, in the same order).
+pub const COMPACT: bool = !cfg!(target_arch = "wasm32");
 
 /// Where a network's activations live in the arena (offsets and lengths in elements).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -148,12 +165,13 @@ pub const fn ring1_slot(last: &LayerLayout, plane: usize) -> usize {
 }
 
 /// The streamed chain's input (the output of the layer before the streamed transposed
-/// convolution `l0`) as held in phase 2: `(stored, wide)` elements. The f32 path keeps it
-/// as it is (`(input_len, 0)`); the int8 path narrows it to `i8`, two values per element
+/// convolution `l0`) as held in phase 2: `(stored, wide)` elements. The f32 path and the
+/// wide int8 plan keep it as it is (`(input_len, 0)`); the compact int8 plan (`narrow`:
+/// [`COMPACT`]) narrows it to `i8`, two values per element
 /// ([`crate::kernels::int8::narrow_i8`]), followed by `wide` elements holding two of its
 /// z-slices widened back to `i16` (`l0` reads two consecutive input slices per output
 /// slice, in increasing order, so each slice is widened once).
-pub const fn chain_input(l0: &LayerLayout, int8: bool) -> (usize, usize) {
+pub const fn chain_input(l0: &LayerLayout, narrow: bool) -> (usize, usize) {
     let slice = match l0.layer.op {
         Op::ConvTranspose3d { size, .. } => match l0.input_len.checked_div(size) {
             Some(v) => v,
@@ -161,17 +179,17 @@ pub const fn chain_input(l0: &LayerLayout, int8: bool) -> (usize, usize) {
         },
         _ => 0,
     };
-    if int8 && slice > 0 {
+    if narrow && slice > 0 {
         (l0.input_len.div_ceil(2), 2 * slice)
     } else {
         (l0.input_len, 0)
     }
 }
 
-/// Whether the int8 walk computes the 3x3 convolution `conv` and the 2x2 max pooling
-/// `pool` after it together, [`fused_rows`] convolution output rows at a time (a band of
-/// [`fused_band`] elements, in the buffer the input is not in), each band's pooled rows
-/// written over the convolution's input in place: when the weights are staged in one block
+/// Whether the compact int8 plan ([`COMPACT`]) computes the 3x3 convolution `conv` and the
+/// 2x2 max pooling `pool` after it together, [`fused_rows`] convolution output rows at a
+/// time (a band of [`fused_band`] elements, in the buffer the input is not in), each band's
+/// pooled rows written over the convolution's input in place: when the weights are staged in one block
 /// (a block per band would restage them), the pooling halves the convolution's map, and a
 /// pooled row is no longer than an input row (so pooled rows `0..m` end before input row
 /// `2 m - 1`, the first that the next band reads).
@@ -216,6 +234,17 @@ pub const fn fused_band(conv: &LayerLayout) -> usize {
 /// field of the config matters) and the precision, so that a firmware can size a static
 /// arena at compile time (see [`crate::arch::NetConfig::arena_len`]).
 pub const fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan {
+    plan_of(config, precision, net, COMPACT)
+}
+
+/// [`plan`] with the compact plan (`compact`, for int8 only) or the wide one, whichever
+/// the target runs ([`COMPACT`]): for the tests of both on one host.
+pub(crate) const fn plan_of(
+    config: &ModelConfig,
+    precision: Precision,
+    net: Net,
+    compact: bool,
+) -> Plan {
     let shape = matches!(net, Net::Shape);
     let n = if shape {
         SHAPE_LAYERS
@@ -225,6 +254,7 @@ pub const fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan 
     let streamed = if shape { min(STREAMED, n) } else { 0 };
     let encoder = ENCODER_LAYERS;
     let int8 = matches!(precision, Precision::Int8);
+    let compact = int8 && compact;
     let image = config.net.image_size * config.net.image_size * 4;
     // Lengths held by each buffer, and which holds the current activation (true = A).
     let (mut a_len, mut b_len, mut in_a) = (image, 0usize, true);
@@ -242,7 +272,7 @@ pub const fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan 
                 stage_len = max(stage_len, rows * l.reduction / 8);
             }
         }
-        let fused = if int8 && i + 1 + streamed < n && i + 1 < encoder {
+        let fused = if compact && i + 1 + streamed < n && i + 1 < encoder {
             match layer_layout(config, net, i + 1) {
                 Some(pool) => fused_pool(&l, &pool),
                 None => false,
@@ -296,7 +326,7 @@ pub const fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan 
             layer_layout(config, net, n - 1),
         );
         if let (Some(l0), Some(l1), Some(l2)) = ls {
-            let (stored, wide) = chain_input(&l0, int8);
+            let (stored, wide) = chain_input(&l0, compact);
             let chain = stored + wide;
             // Ring 0 holds two slices: each output slice of the second streamed layer reads
             // two consecutive ones, in increasing order.
@@ -425,6 +455,19 @@ mod tests {
         );
         let tiny = ModelConfig::new(NetConfig::TINY);
         assert_eq!(TINY_POSE, plan(&tiny, Precision::Int8, Net::Pose));
+        // The host runs the compact plan (the devices'); wasm32 the wide one, whose sizes
+        // the host checks here with `plan_of` (main's before the two-slice ring 0: 72192,
+        // 40960, 10368).
+        assert!(COMPACT);
+        let wide = |net| {
+            let c = ModelConfig::new(net);
+            let len = |n| plan_of(&c, Precision::Int8, n, false).total;
+            len(Net::Shape).max(len(Net::Pose))
+        };
+        assert_eq!(
+            [NetConfig::PAPER, NetConfig::SMALL, NetConfig::TINY].map(wide),
+            [68096, 40960, 9856]
+        );
         for net in [NetConfig::PAPER, NetConfig::SMALL, NetConfig::TINY] {
             for predict_translation in [false, true] {
                 let net = NetConfig {
@@ -440,6 +483,15 @@ mod tests {
                 for p in [Precision::F32, Precision::Int8] {
                     let both = arena_len(&c, p, Net::Shape).max(arena_len(&c, p, Net::Pose));
                     assert_eq!(net.arena_len(p), both, "{net:?} {p:?}");
+                    for n in [Net::Shape, Net::Pose] {
+                        let (compact, wide) = (plan_of(&c, p, n, true), plan_of(&c, p, n, false));
+                        assert_eq!(plan(&c, p, n), plan_of(&c, p, n, COMPACT));
+                        // The compact plan never needs more; f32 has one plan.
+                        assert!(compact.total <= wide.total, "{net:?} {p:?} {n:?}");
+                        if p == Precision::F32 {
+                            assert_eq!(compact, wide);
+                        }
+                    }
                     let size = if p == Precision::Int8 { 2 } else { 4 };
                     assert_eq!(
                         arena_bytes(&c, p, Net::Pose),
@@ -494,8 +546,12 @@ mod tests {
         assert!(int8 <= 160 * 1024, "{int8}");
         let p = plan(&c, Precision::Int8, Net::Shape);
         // The rings do not overlap the streamed chain's input (8^3 x 32 values at offset 0,
-        // narrowed to 8^3 x 16 elements, then two widened slices of 8^2 x 32).
+        // narrowed to 8^3 x 16 elements, then two widened slices of 8^2 x 32; in the wide
+        // plan as they are).
         assert_eq!(p.rings[0], 8 * 8 * 8 * 16 + 2 * 8 * 8 * 32);
+        let wide = plan_of(&c, Precision::Int8, Net::Shape, false);
+        assert_eq!(wide.rings[0], 8 * 8 * 8 * 32);
+        assert!(2 * wide.total <= 160 * 1024, "{}", 2 * wide.total);
         assert!(
             arena_len(&c, Precision::F32, Net::Pose) <= arena_len(&c, Precision::F32, Net::Shape)
         );

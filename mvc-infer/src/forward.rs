@@ -73,8 +73,10 @@ pub(crate) trait Exec<'a>: Sized {
     );
     /// Reports an output to an observer.
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[Self::A]);
-    /// Whether the streamed chain's input is stored narrowed ([`Exec::narrow`]) and widened
-    /// two slices at a time ([`crate::arena::chain_input`]).
+    /// Whether this precision runs the compact plan ([`crate::arena::COMPACT`]): the
+    /// streamed chain's input stored narrowed ([`Exec::narrow`]) and widened two slices at
+    /// a time ([`crate::arena::chain_input`]), and the encoder's convolutions fused with
+    /// their pooling ([`fused_pool`]). A constant, so the path not taken is compiled out.
     const NARROW: bool;
     /// The output zero point of layer `index` of `net` (0 where [`Exec::NARROW`] is false).
     fn out_zero(model: &Model<'a>, net: Net, index: usize) -> Result<i32, Error>;
@@ -304,8 +306,9 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         obs.int8(net, layer, offset, values);
     }
     /// int8 activations fit `i8` (two per arena element): the streamed chain's input, the
-    /// largest buffer of the shape network's last phase, is held so.
-    const NARROW: bool = true;
+    /// largest buffer of the shape network's last phase, is held so, on the targets with
+    /// the compact plan (all but wasm32).
+    const NARROW: bool = crate::arena::COMPACT;
     fn out_zero(model: &Model<'a>, net: Net, index: usize) -> Result<i32, Error> {
         Ok(model.require(net, index, Role::OutputZeroPoint)?.i32_at(0))
     }
@@ -960,11 +963,12 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
     } else {
         0
     };
-    let [input, wide, ring0, ring1, plane] = carve(
+    // (The input and its widened slices carved as one region and split: one region fewer
+    // for `carve`, whose code grows with their number.)
+    let [input, ring0, ring1, plane] = carve(
         arena,
         [
-            (in_off, stored),
-            (in_off + stored, wide_len),
+            (in_off, stored + wide_len),
             (plan.rings[0], 2 * p0),
             (plan.rings[1], 3 * slot1),
             (
@@ -974,6 +978,11 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
         ],
     )
     .ok_or(err)?;
+    let (input, wide) = if E::NARROW {
+        input.split_at_mut_checked(stored).ok_or(err)?
+    } else {
+        (input, &mut [][..])
+    };
     let slice_in = s1 * s1 * cin1;
     let (mut made0, mut made1, mut widened) = (0usize, 0usize, 0usize);
     for z in 0..g {
@@ -1045,7 +1054,9 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
         if planar {
             tc.prepare(0, s.stage);
             let row = planar::row_len(g, cin3);
-            for (y, o) in out.chunks_exact_mut(g).enumerate() {
+            // `max(1)`: `g >= 1` here (inside `0..g`), but said so that no panic path is
+            // left for the compiler to prove away.
+            for (y, o) in out.chunks_exact_mut(g.max(1)).enumerate() {
                 let rows: [&[E::A]; 9] = core::array::from_fn(|t| {
                     let iy = (y + t % 3).checked_sub(1).filter(|&iy| iy < g);
                     match (planes[t / 3], iy) {
