@@ -458,7 +458,10 @@ mod tests {
         // The host runs the compact plan (the devices'); wasm32 the wide one, whose sizes
         // the host checks here with `plan_of` (main's before the two-slice ring 0: 72192,
         // 40960, 10368).
-        assert!(COMPACT);
+        let paper = ModelConfig::new(NetConfig::PAPER);
+        let shape = |compact| plan_of(&paper, Precision::Int8, Net::Shape, compact);
+        assert_eq!(plan(&paper, Precision::Int8, Net::Shape), shape(true));
+        assert_ne!(shape(true), shape(false));
         let wide = |net| {
             let c = ModelConfig::new(net);
             let len = |n| plan_of(&c, Precision::Int8, n, false).total;
@@ -551,7 +554,9 @@ mod tests {
         assert_eq!(p.rings[0], 8 * 8 * 8 * 16 + 2 * 8 * 8 * 32);
         let wide = plan_of(&c, Precision::Int8, Net::Shape, false);
         assert_eq!(wide.rings[0], 8 * 8 * 8 * 32);
-        assert!(2 * wide.total <= 160 * 1024, "{}", 2 * wide.total);
+        // The wide plan's arenas (docs/INFERENCE.md, "Memory").
+        let wide_pose = plan_of(&c, Precision::Int8, Net::Pose, false);
+        assert_eq!([wide.total, wide_pose.total], [68096, 65536]);
         assert!(
             arena_len(&c, Precision::F32, Net::Pose) <= arena_len(&c, Precision::F32, Net::Shape)
         );
