@@ -5,7 +5,7 @@
 //! [`crate::arena::Plan`]'s.
 
 use crate::arch::{Activation, Op};
-use crate::arena::{Plan, block_rows, parity_block_rows, planar_final, ring1_slot};
+use crate::arena::{Plan, block_rows, fused_pool, parity_block_rows, planar_final, ring1_slot};
 use crate::error::{Error, Input};
 use crate::kernels::f32::F32Layer;
 use crate::kernels::int8::{Int8Layer, Requant, stage, stage_panel_cols, uses_panels};
@@ -73,6 +73,17 @@ pub(crate) trait Exec<'a>: Sized {
     );
     /// Reports an output to an observer.
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[Self::A]);
+    /// Whether this precision runs the compact plan ([`crate::arena::COMPACT`]): the
+    /// streamed chain's input stored narrowed ([`Exec::narrow`]) and widened two slices at
+    /// a time ([`crate::arena::chain_input`]), and the encoder's convolutions fused with
+    /// their pooling ([`fused_pool`]). A constant, so the path not taken is compiled out.
+    const NARROW: bool;
+    /// The output zero point of layer `index` of `net` (0 where [`Exec::NARROW`] is false).
+    fn out_zero(model: &Model<'a>, net: Net, index: usize) -> Result<i32, Error>;
+    /// Narrows a layer's output in place; returns the elements it then takes.
+    fn narrow(buf: &mut [Self::A], zero: i32) -> usize;
+    /// Widens values `from..from + out.len()` of a narrowed output into `out`.
+    fn widen(stored: &[Self::A], from: usize, zero: i32, out: &mut [Self::A]);
     /// Whether the one-channel occupancy conv runs on planar slices ([`planar`]) when the
     /// sizes allow it ([`planar::usable`]).
     const PLANAR: bool;
@@ -131,6 +142,19 @@ impl<'a> Exec<'a> for F32Exec<'a> {
     }
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[f32]) {
         obs.f32(net, layer, offset, values);
+    }
+    const NARROW: bool = false;
+    fn out_zero(_: &Model<'a>, _: Net, _: usize) -> Result<i32, Error> {
+        Ok(0)
+    }
+    fn narrow(buf: &mut [f32], _: i32) -> usize {
+        buf.len()
+    }
+    fn widen(stored: &[f32], from: usize, _: i32, out: &mut [f32]) {
+        let src = stored.get(from..).unwrap_or(&[]);
+        for (o, &v) in out.iter_mut().zip(src) {
+            *o = v;
+        }
     }
     const PLANAR: bool = true;
     fn to_planar(slot: &mut [f32], size: usize, cp: usize) {
@@ -280,6 +304,19 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     }
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[i16]) {
         obs.int8(net, layer, offset, values);
+    }
+    /// int8 activations fit `i8` (two per arena element): the streamed chain's input, the
+    /// largest buffer of the shape network's last phase, is held so, on the targets with
+    /// the compact plan (all but wasm32).
+    const NARROW: bool = crate::arena::COMPACT;
+    fn out_zero(model: &Model<'a>, net: Net, index: usize) -> Result<i32, Error> {
+        Ok(model.require(net, index, Role::OutputZeroPoint)?.i32_at(0))
+    }
+    fn narrow(buf: &mut [i16], zero: i32) -> usize {
+        crate::kernels::int8::narrow_i8(buf, zero)
+    }
+    fn widen(stored: &[i16], from: usize, zero: i32, out: &mut [i16]) {
+        crate::kernels::int8::widen_i8(stored, from, zero, out);
     }
     /// Only with the int8 SIMD kernels (`pmaddwd` on x86-64, `dot_i16x8` on wasm32 with
     /// SIMD128); the Cortex-M path keeps its dot-product kernel.
@@ -697,8 +734,36 @@ pub(crate) fn walk<'a, E: Exec<'a>>(
     };
     let mut in_a = true;
     let mut head_offset = 0;
-    for i in 0..end {
+    let mut i = 0;
+    while i < end {
         let l = layer_layout(model.config(), net, i).ok_or(Error::InvalidConfig)?;
+        // A convolution and its pooling together, as the plan has them (`fused_pool`).
+        let pool = if E::NARROW && i + 1 < end && i + 1 < crate::arch::ENCODER_LAYERS {
+            layer_layout(model.config(), net, i + 1).filter(|p| fused_pool(&l, p))
+        } else {
+            None
+        };
+        if let Some(pool) = pool {
+            let (buf, band) = if in_a {
+                (&mut *a_buf, &mut *b_buf)
+            } else {
+                (&mut *b_buf, &mut *a_buf)
+            };
+            let e = E::new(model, net, i)?;
+            conv_pool(
+                &e,
+                (net, i),
+                &l,
+                &pool,
+                buf,
+                band,
+                s,
+                obs,
+                arena_error(plan),
+            )?;
+            i += 2;
+            continue;
+        }
         let (src, dst) = if in_a {
             (&*a_buf, &mut *b_buf)
         } else {
@@ -723,8 +788,65 @@ pub(crate) fn walk<'a, E: Exec<'a>>(
         if i < heads_from {
             in_a = !in_a;
         }
+        i += 1;
     }
     Ok(in_a)
+}
+
+/// A 3x3 convolution (layer `index`, run by `e`) and the 2x2 max pooling after it
+/// ([`fused_pool`]), [`crate::arena::fused_rows`] convolution rows at a time: each band
+/// goes to `band`, is pooled, and its pooled rows are written over the input in `buf` (rows
+/// the later bands no longer read). Both layers' outputs are reported band by band.
+#[allow(clippy::too_many_arguments)]
+fn conv_pool<'a, E: Exec<'a>>(
+    e: &E,
+    (net, index): (Net, usize),
+    l: &LayerLayout,
+    pool: &LayerLayout,
+    buf: &mut [E::A],
+    band: &mut [E::A],
+    s: &mut Scratch<'_>,
+    obs: &mut dyn Observer,
+    err: Error,
+) -> Result<(), Error> {
+    let Op::Conv2d { size, .. } = l.layer.op else {
+        return Err(Error::InvalidConfig);
+    };
+    let (cin, cout) = channels(l.layer.op);
+    let band = band.get_mut(..crate::arena::fused_band(l)).ok_or(err)?;
+    let k = crate::arena::fused_rows(l);
+    let orow = size / 2 * cout;
+    // Pooled values per band.
+    let opool = k / 2 * orow;
+    debug_assert!(
+        pool.output_len == size / 2 * orow && l.input_len <= buf.len() && size % k == 0,
+        "whole bands, the pooled map and the input inside the buffer"
+    );
+    let g = Grid {
+        rows: k,
+        ..Grid::square(size, cin, cout)
+    };
+    // One block of rows (the plan's condition): staged once for every band.
+    let blocks = e.blocks();
+    if blocks == 1 {
+        e.prepare(0, s.stage);
+    }
+    for r in 0..size / k {
+        let input = buf.get(..l.input_len).ok_or(err)?;
+        let planes: [&[E::A]; 3] = [input, &[], &[]];
+        let runs_of = |j, x| kernels::conv2d_runs(k * r + j, x, size, cin);
+        for b in 0..blocks {
+            if blocks > 1 {
+                e.prepare(b, s.stage);
+            }
+            output_grid(e, b, s.stage, &planes, g, &runs_of, band);
+        }
+        E::observe(obs, net, index, r * band.len(), band);
+        let o = buf.get_mut(r * opool..(r + 1) * opool).ok_or(err)?;
+        kernels::maxpool2d_rows(band, k, size, cout, o);
+        E::observe(obs, net, index + 1, r * opool, o);
+    }
+    Ok(())
 }
 
 /// The error of an arena region that does not fit (`plan.total` holds the arena's length).
@@ -830,11 +952,24 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
     let in_off = if in_a { plan.a } else { 0 };
     let total = arena.len();
     let err = arena_error(&Plan { total, ..*plan });
+    // The chain's input, narrowed in place where the precision stores it narrow.
+    let (stored, wide_len) = crate::arena::chain_input(&la, E::NARROW);
+    let zero = if E::NARROW {
+        let z = E::out_zero(model, Net::Shape, n3.checked_sub(1).ok_or(bad)?)?;
+        let whole = arena.get_mut(in_off..in_off + la.input_len).ok_or(err)?;
+        let n = E::narrow(whole, z);
+        debug_assert!(n == stored, "the plan's narrowed length");
+        z
+    } else {
+        0
+    };
+    // (The input and its widened slices carved as one region and split: one region fewer
+    // for `carve`, whose code grows with their number.)
     let [input, ring0, ring1, plane] = carve(
         arena,
         [
-            (in_off, la.input_len),
-            (plan.rings[0], 3 * p0),
+            (in_off, stored + wide_len),
+            (plan.rings[0], 2 * p0),
             (plan.rings[1], 3 * slot1),
             (
                 plan.rings[2],
@@ -843,8 +978,13 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
         ],
     )
     .ok_or(err)?;
+    let (input, wide) = if E::NARROW {
+        input.split_at_mut_checked(stored).ok_or(err)?
+    } else {
+        (input, &mut [][..])
+    };
     let slice_in = s1 * s1 * cin1;
-    let (mut made0, mut made1) = (0usize, 0usize);
+    let (mut made0, mut made1, mut widened) = (0usize, 0usize, 0usize);
     for z in 0..g {
         let need1 = (z + 1).min(g - 1);
         while made1 <= need1 {
@@ -854,10 +994,25 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
                 while made0 <= need0 {
                     let oz0 = made0;
                     let idx0 = kernels::transposed_planes(oz0, s1);
-                    let planes =
-                        idx0.map(|i| i.and_then(|i| input.get(i * slice_in..(i + 1) * slice_in)));
+                    let planes = if E::NARROW {
+                        // Widen the input slices not yet widened (at most one per output
+                        // slice after the first) into the two-slice ring.
+                        let last = idx0.iter().flatten().max().copied().unwrap_or(0);
+                        while widened <= last {
+                            let k = widened % 2;
+                            let to = wide.get_mut(k * slice_in..(k + 1) * slice_in).ok_or(err)?;
+                            E::widen(input, widened * slice_in, zero, to);
+                            widened += 1;
+                        }
+                        let wide = &*wide;
+                        idx0.map(|i| {
+                            i.and_then(|i| wide.get((i % 2) * slice_in..(i % 2 + 1) * slice_in))
+                        })
+                    } else {
+                        idx0.map(|i| i.and_then(|i| input.get(i * slice_in..(i + 1) * slice_in)))
+                    };
                     let slot = ring0
-                        .get_mut((oz0 % 3) * p0..(oz0 % 3 + 1) * p0)
+                        .get_mut((oz0 % 2) * p0..(oz0 % 2 + 1) * p0)
                         .ok_or(err)?;
                     for b in 0..ta.blocks() {
                         // (Staged only for the slices of its parity class: half the staging.)
@@ -871,7 +1026,7 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
                     made0 += 1;
                 }
             }
-            let planes = idx1.map(|i| i.and_then(|i| ring0.get((i % 3) * p0..(i % 3 + 1) * p0)));
+            let planes = idx1.map(|i| i.and_then(|i| ring0.get((i % 2) * p0..(i % 2 + 1) * p0)));
             let slot = ring1
                 .get_mut((oz1 % 3) * slot1..(oz1 % 3 + 1) * slot1)
                 .ok_or(err)?;
@@ -899,7 +1054,9 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
         if planar {
             tc.prepare(0, s.stage);
             let row = planar::row_len(g, cin3);
-            for (y, o) in out.chunks_exact_mut(g).enumerate() {
+            // `max(1)`: `g >= 1` here (inside `0..g`), but said so that no panic path is
+            // left for the compiler to prove away.
+            for (y, o) in out.chunks_exact_mut(g.max(1)).enumerate() {
                 let rows: [&[E::A]; 9] = core::array::from_fn(|t| {
                     let iy = (y + t % 3).checked_sub(1).filter(|&iy| iy < g);
                     match (planes[t / 3], iy) {
