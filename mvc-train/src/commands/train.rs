@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 use clap::Args as ClapArgs;
 
-use crate::train::config::{HypothesisGradient, NetSize, ObsKind, Supervision, TrainConfig};
+use crate::train::config::{
+    DEFAULT_HYPOTHESIS_GRADIENT, HypothesisGradient, NetSize, ObsKind, Supervision, TrainConfig,
+};
 use crate::train::run::{self, RunInfo};
 use clap::Parser as _;
 
@@ -76,10 +78,10 @@ pub struct Args {
     #[arg(long)]
     pub known_rotation: bool,
     /// How the hypothesis probabilities learn: the paper's REINFORCE, or every hypothesis
-    /// scored and the exact gradient of the expected cost (default: exact with depth,
-    /// REINFORCE with masks; docs/TRAINING.md says why).
-    #[arg(long, value_enum)]
-    pub hypothesis_gradient: Option<HypothesisGradient>,
+    /// scored and the exact gradient of the expected cost (docs/TRAINING.md says why exact
+    /// is the default).
+    #[arg(long, value_enum, default_value_t = DEFAULT_HYPOTHESIS_GRADIENT)]
+    pub hypothesis_gradient: HypothesisGradient,
     /// Weight of the translation prior (unknown translation): the batch mean of the
     /// predicted offsets is pulled to zero.
     #[arg(long, default_value_t = crate::train::config::DEFAULT_TRANSLATION_PRIOR)]
@@ -141,9 +143,7 @@ impl Args {
             shape_translation_prior_weight: self.shape_translation_prior,
             scale_priors: self.scale_priors,
             lr_final: self.lr_final,
-            hypothesis_gradient: self
-                .hypothesis_gradient
-                .unwrap_or_else(|| HypothesisGradient::default_for(self.obs)),
+            hypothesis_gradient: self.hypothesis_gradient,
             ..TrainConfig::new(self.supervision, self.obs)
         }
     }

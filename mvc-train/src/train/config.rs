@@ -56,19 +56,14 @@ pub enum HypothesisGradient {
     Exact,
 }
 
-impl HypothesisGradient {
-    /// The default for an observation kind: exact scoring with depth, REINFORCE with masks.
-    /// Measured (docs/RESULTS.md, "What we learned"): on cars with depth, exact scoring took
-    /// Acc_pi/6 from 0.57 to 0.96; on airplane masks it learned consistent poses but shapes
-    /// whose nose and tail the evaluation's shape alignment confuses (Acc_pi/6 0.12-0.16
-    /// against REINFORCE's 0.40-0.54).
-    pub fn default_for(obs: ObsKind) -> HypothesisGradient {
-        match obs {
-            ObsKind::Depth => HypothesisGradient::Exact,
-            ObsKind::Mask => HypothesisGradient::Reinforce,
-        }
-    }
-}
+/// The default hypothesis gradient, with depth and with masks: exact scoring. Measured
+/// (docs/RESULTS.md, "What we learned"): on cars with depth it took Acc_pi/6 from 0.57
+/// (REINFORCE) to 0.96; with masks at 6000 iterations it raised the mean IoU of the six
+/// no-rot and no-rot-trans cells of Table 1 by 0.023 and took every cell's Acc_pi/6 to 0.43 or
+/// more (REINFORCE: airplane no-rot-trans 0.26), car no-rot masks from 0.680 / 0.558 to
+/// 0.757 / 0.975. (Runs whose `run.json` lacks the field read as REINFORCE, what they were
+/// trained with.)
+pub const DEFAULT_HYPOTHESIS_GRADIENT: HypothesisGradient = HypothesisGradient::Exact;
 
 /// The default weight of the translation prior ([`TrainConfig::translation_prior_weight`]).
 pub const DEFAULT_TRANSLATION_PRIOR: f32 = 1.0;
@@ -196,7 +191,7 @@ impl TrainConfig {
             iters: 10_000,
             checkpoint_every: 1000,
             known_rotation: false,
-            hypothesis_gradient: HypothesisGradient::default_for(obs),
+            hypothesis_gradient: DEFAULT_HYPOTHESIS_GRADIENT,
             translation_prior_weight: DEFAULT_TRANSLATION_PRIOR,
             shape_translation_prior_weight: DEFAULT_SHAPE_TRANSLATION_PRIOR,
             scale_priors: true,
