@@ -282,19 +282,28 @@ pub(crate) fn corner_weights(f: [f32; 3]) -> [f32; 8] {
     ]
 }
 
-/// Trilinear interpolation of corner values `v` at offsets `f`: the value and its gradient
-/// with respect to the continuous index (per cell).
+/// The trilinear blend's first two steps: along x the four edges `[e00, e10, e01, e11]`,
+/// then along y the two faces `[f0, f1]` ([`interpolate`] and [`interpolate_value`] share
+/// them, so their values are the same bits).
 #[inline(always)]
-pub(crate) fn interpolate(v: &[f32; 8], f: [f32; 3]) -> (f32, Vec3) {
-    let [fx, fy, fz] = f;
-    // Along x first: four edges.
+fn edges_and_faces(v: &[f32; 8], f: [f32; 3]) -> ([f32; 4], [f32; 2]) {
+    let [fx, fy, _] = f;
     let e00 = v[0] + fx * (v[1] - v[0]);
     let e10 = v[2] + fx * (v[3] - v[2]);
     let e01 = v[4] + fx * (v[5] - v[4]);
     let e11 = v[6] + fx * (v[7] - v[6]);
-    // Then y: two faces, then z.
     let f0 = e00 + fy * (e10 - e00);
     let f1 = e01 + fy * (e11 - e01);
+    ([e00, e10, e01, e11], [f0, f1])
+}
+
+/// Trilinear interpolation of corner values `v` at offsets `f`: the value and its gradient
+/// with respect to the continuous index (per cell).
+#[inline(always)]
+pub(crate) fn interpolate(v: &[f32; 8], f: [f32; 3]) -> (f32, Vec3) {
+    let [_, fy, fz] = f;
+    // Along x first: four edges; then y: two faces, then z.
+    let ([e00, e10, e01, e11], [f0, f1]) = edges_and_faces(v, f);
     let value = f0 + fz * (f1 - f0);
     // d/dz: f1 - f0. d/dy: blend of the y-differences. d/dx: blend of the x-differences.
     let dz = f1 - f0;
@@ -305,19 +314,13 @@ pub(crate) fn interpolate(v: &[f32; 8], f: [f32; 3]) -> (f32, Vec3) {
     (value, Vec3::new(dx, dy, dz))
 }
 
-/// The value of [`interpolate`] alone: the same operations in the same order, so the same
-/// bits (wasm32's loss pass, `consistency::sweep_body`).
+/// The value of [`interpolate`] alone, without the gradient (wasm32's loss pass,
+/// `consistency::sweep_body`).
 #[cfg(any(target_arch = "wasm32", test))]
 #[inline(always)]
 pub(crate) fn interpolate_value(v: &[f32; 8], f: [f32; 3]) -> f32 {
-    let [fx, fy, fz] = f;
-    let e00 = v[0] + fx * (v[1] - v[0]);
-    let e10 = v[2] + fx * (v[3] - v[2]);
-    let e01 = v[4] + fx * (v[5] - v[4]);
-    let e11 = v[6] + fx * (v[7] - v[6]);
-    let f0 = e00 + fy * (e10 - e00);
-    let f1 = e01 + fy * (e11 - e01);
-    f0 + fz * (f1 - f0)
+    let (_, [f0, f1]) = edges_and_faces(v, f);
+    f0 + f[2] * (f1 - f0)
 }
 
 #[cfg(test)]
