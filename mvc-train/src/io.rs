@@ -21,12 +21,166 @@ pub struct Array {
     pub data: Vec<f32>,
 }
 
-/// The deepest bracket nesting an NPY header may have: a plain array's header is a dict
-/// holding a tuple (2); structured dtypes, which [`read_npy`] refuses anyway, nest deeper.
-/// The header parser of `npyz` slows down sharply with nested brackets (a 203-byte file
-/// nesting 25 braces ran past the fuzzer's 10 s timeout), so deeper headers are refused
-/// before it runs.
-pub const MAX_NPY_HEADER_DEPTH: usize = 4;
+/// What an NPY header says, as read by [`npy_header_fields`].
+#[derive(Debug, PartialEq)]
+struct NpyHeader<'a> {
+    /// The dtype string, e.g. `<f4`.
+    descr: &'a str,
+    /// The shape, outermost axis first.
+    shape: Vec<u64>,
+}
+
+/// The text of an NPY header checked against the grammar NumPy writes: a dict literal with
+/// exactly the keys `'descr'` (a string), `'fortran_order'` (`True` or `False`) and `'shape'`
+/// (a tuple of integers), in any order, with optional trailing commas and whitespace. NumPy's
+/// reader refuses other keys too; structured dtypes (a list as `descr`) are not read by this
+/// program. The check is one linear pass, and only a header that passes reaches `npyz`, whose
+/// general Python-literal parser backtracks: a 203-byte header nesting 25 braces took over
+/// 10 s, and the fuzzer's longer garbage headers slowed it to 700 files a second.
+fn npy_header_fields(text: &str) -> std::result::Result<NpyHeader<'_>, String> {
+    let mut p = HeaderText { s: text, at: 0 };
+    p.expect('{')?;
+    let (mut descr, mut fortran, mut shape) = (None, None, None);
+    loop {
+        p.skip_space();
+        if p.eat('}') {
+            break;
+        }
+        let key = p.string()?;
+        p.expect(':')?;
+        p.skip_space();
+        let repeated = match key {
+            "descr" => descr.replace(p.string()?).is_some(),
+            "fortran_order" => fortran.replace(p.boolean()?).is_some(),
+            "shape" => shape.replace(p.tuple()?).is_some(),
+            other => {
+                return Err(format!(
+                    "has the key '{other}'; an NPY header has only 'descr', 'fortran_order' and 'shape'"
+                ));
+            }
+        };
+        if repeated {
+            return Err(format!("gives '{key}' twice"));
+        }
+        p.skip_space();
+        if !p.eat(',') {
+            p.expect('}')?;
+            break;
+        }
+    }
+    if !p.rest().trim().is_empty() {
+        return Err(format!("has text after its closing brace at byte {}", p.at));
+    }
+    match (descr, fortran, shape) {
+        (Some(descr), Some(_), Some(shape)) => Ok(NpyHeader { descr, shape }),
+        _ => Err("lacks one of 'descr', 'fortran_order' and 'shape'".into()),
+    }
+}
+
+/// A cursor over an NPY header's text, for [`npy_header_fields`].
+struct HeaderText<'a> {
+    s: &'a str,
+    at: usize,
+}
+
+impl<'a> HeaderText<'a> {
+    fn rest(&self) -> &'a str {
+        &self.s[self.at..]
+    }
+
+    fn skip_space(&mut self) {
+        let rest = self.rest();
+        self.at += rest.len() - rest.trim_start().len();
+    }
+
+    /// Consumes `c` if it comes next.
+    fn eat(&mut self, c: char) -> bool {
+        let found = self.rest().starts_with(c);
+        if found {
+            self.at += c.len_utf8();
+        }
+        found
+    }
+
+    /// Consumes `c` after optional whitespace, or says what was found instead.
+    fn expect(&mut self, c: char) -> std::result::Result<(), String> {
+        self.skip_space();
+        if self.eat(c) {
+            return Ok(());
+        }
+        Err(match self.rest().chars().next() {
+            Some(found) => format!("has '{found}' at byte {} where '{c}' belongs", self.at),
+            None => format!("ends where '{c}' belongs"),
+        })
+    }
+
+    /// A quoted string without escapes (NumPy's keys and dtype strings have none).
+    fn string(&mut self) -> std::result::Result<&'a str, String> {
+        let rest = self.rest();
+        let quote = match rest.chars().next() {
+            Some(q @ ('\'' | '"')) => q,
+            _ => return Err(format!("has no quoted string at byte {}", self.at)),
+        };
+        let body = &rest[1..];
+        match body.find([quote, '\\']) {
+            Some(n) if body[n..].starts_with(quote) => {
+                self.at += n + 2;
+                Ok(&body[..n])
+            }
+            _ => Err(format!(
+                "has an unterminated or escaped string at byte {}",
+                self.at
+            )),
+        }
+    }
+
+    fn boolean(&mut self) -> std::result::Result<bool, String> {
+        for (word, value) in [("True", true), ("False", false)] {
+            if self.rest().starts_with(word) {
+                self.at += word.len();
+                return Ok(value);
+            }
+        }
+        Err(format!("has no True or False at byte {}", self.at))
+    }
+
+    /// `()`, `(n,)`, `(a, b)` or `(a, b,)` of decimal integers.
+    fn tuple(&mut self) -> std::result::Result<Vec<u64>, String> {
+        self.expect('(')?;
+        let mut dims = Vec::new();
+        loop {
+            self.skip_space();
+            if self.eat(')') {
+                break;
+            }
+            let rest = self.rest();
+            let digits = rest.len() - rest.trim_start_matches(|c: char| c.is_ascii_digit()).len();
+            let dim = rest[..digits].parse::<u64>().map_err(|_| {
+                format!(
+                    "has no dimension (a non-negative integer below 2^64) at byte {}",
+                    self.at
+                )
+            })?;
+            self.at += digits;
+            dims.push(dim);
+            self.skip_space();
+            if self.eat(',') {
+                continue;
+            }
+            if !self.eat(')') {
+                return Err(format!(
+                    "has no ',' or ')' after a dimension at byte {}",
+                    self.at
+                ));
+            }
+            if dims.len() == 1 {
+                return Err("gives a one-dimensional shape without its comma: '(n,)'".into());
+            }
+            break;
+        }
+        Ok(dims)
+    }
+}
 
 /// The header text of an NPY file and where its data starts, when the file has that much.
 fn npy_header(bytes: &[u8]) -> Option<(&str, usize)> {
@@ -48,47 +202,6 @@ fn npy_header(bytes: &[u8]) -> Option<(&str, usize)> {
     Some((header, end))
 }
 
-/// The deepest nesting of `(`, `[` and `{` in `text` (closing brackets end one level, whichever
-/// kind they are).
-fn bracket_depth(text: &str) -> usize {
-    let (mut depth, mut deepest) = (0usize, 0usize);
-    for c in text.chars() {
-        match c {
-            '(' | '[' | '{' => {
-                depth += 1;
-                deepest = deepest.max(depth);
-            }
-            ')' | ']' | '}' => depth = depth.saturating_sub(1),
-            _ => {}
-        }
-    }
-    deepest
-}
-
-/// The shape an NPY header announces and the bytes after the header, when the header can be
-/// read this far (otherwise the NPY reader reports what is wrong).
-fn npy_shape(bytes: &[u8]) -> Option<(Vec<u64>, usize, usize)> {
-    let (header, end) = npy_header(bytes)?;
-    let item = |key: &str| {
-        let at = header.find(key)? + key.len();
-        Some(header[at..].trim_start_matches([' ', '\'', '"', ':']))
-    };
-    let dims = item("shape")?.strip_prefix('(')?;
-    let dims = &dims[..dims.find(')')?];
-    let shape = dims
-        .split(',')
-        .map(str::trim)
-        .filter(|d| !d.is_empty())
-        .map(|d| d.trim_end_matches('L').parse::<u64>().ok())
-        .collect::<Option<Vec<u64>>>()?;
-    // The item size is the dtype's trailing number ('<f4': 4); 1 when it has none.
-    let descr = item("descr")?;
-    let descr = &descr[..descr.find(['\'', '"']).unwrap_or(descr.len())];
-    let digits = descr.trim_start_matches(|c: char| !c.is_ascii_digit());
-    let item_size = digits.parse::<usize>().unwrap_or(1).max(1);
-    Some((shape, item_size, bytes.len() - end))
-}
-
 /// Reads an NPY file of any real or boolean dtype (`f4`, `f8`, `u1`, `i1`, `u2`, `i2`, `i4`,
 /// `i8`, `b1`) into `f32`, C order. The header's shape is checked against the file's length
 /// before any value is read.
@@ -99,24 +212,25 @@ pub fn read_npy(path: &Path) -> Result<Array> {
 
 /// Parses an NPY file held in memory, as [`read_npy`]; `path` names it in errors.
 pub fn parse_npy(bytes: &[u8], path: &Path) -> Result<Array> {
-    if let Some((header, _)) = npy_header(bytes) {
-        let depth = bracket_depth(header);
-        if depth > MAX_NPY_HEADER_DEPTH {
-            bail!(
-                "{}: the NPY header nests brackets {depth} deep, more than the {MAX_NPY_HEADER_DEPTH} this program reads (io::MAX_NPY_HEADER_DEPTH; a plain array needs 2)",
-                path.display()
-            );
-        }
-    }
-    if let Some((shape, item_size, data_bytes)) = npy_shape(bytes) {
-        let needed = shape
+    if let Some((text, end)) = npy_header(bytes) {
+        let header = npy_header_fields(text)
+            .map_err(|e| anyhow::anyhow!("{}: the NPY header {e}", path.display()))?;
+        // The item size is the dtype's trailing number ('<f4': 4); 1 when it has none.
+        let digits = header
+            .descr
+            .trim_start_matches(|c: char| !c.is_ascii_digit());
+        let item_size = digits.parse::<u64>().unwrap_or(1).max(1);
+        let data_bytes = bytes.len() - end;
+        let needed = header
+            .shape
             .iter()
             .try_fold(1u64, |n, &d| n.checked_mul(d))
-            .and_then(|n| n.checked_mul(item_size as u64));
+            .and_then(|n| n.checked_mul(item_size));
         if needed.is_none_or(|n| n > data_bytes as u64) {
             bail!(
-                "{}: the header's shape {shape:?} needs more than the {data_bytes} bytes of data the file holds ({item_size} bytes per value)",
-                path.display()
+                "{}: the header's shape {:?} needs more than the {data_bytes} bytes of data the file holds ({item_size} bytes per value)",
+                path.display(),
+                header.shape
             );
         }
     }
@@ -481,6 +595,15 @@ mod tests {
 
     /// A header whose shape is larger than the file (or whose element count overflows) is
     /// refused before anything is read or allocated (an overflowing shape panicked).
+    /// A version 1.0 NPY file with header text `h` and one `<f4` value 1.0.
+    fn npy_with_header(h: &str) -> Vec<u8> {
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend((h.len() as u16).to_le_bytes());
+        b.extend(h.as_bytes());
+        b.extend(1.0f32.to_le_bytes());
+        b
+    }
+
     #[test]
     fn deeply_nested_npy_headers_are_refused_at_once() {
         // The fuzzer's input (fuzz/seeds/npy/nested-braces): 25 levels of braces. npyz's
@@ -489,28 +612,100 @@ mod tests {
         let start = std::time::Instant::now();
         let e = format!("{:#}", parse_npy(found, Path::new("x.npy")).unwrap_err());
         assert!(
-            e.contains("x.npy: the NPY header nests brackets 25 deep"),
+            e.contains("x.npy: the NPY header has no quoted string at byte 1"),
             "{e}"
         );
         for depth in [5, 2000] {
             let mut h = "{".repeat(depth - 1);
             h.push_str("'descr': '<f4', 'fortran_order': False, 'shape': (1,), }");
-            let mut b = b"\x93NUMPY\x01\x00".to_vec();
-            b.extend((h.len() as u16).to_le_bytes());
-            b.extend(h.as_bytes());
-            b.extend(1.0f32.to_le_bytes());
-            let e = format!("{:#}", parse_npy(&b, Path::new("x.npy")).unwrap_err());
-            assert!(e.contains(&format!("nests brackets {depth} deep")), "{e}");
+            let e = format!(
+                "{:#}",
+                parse_npy(&npy_with_header(&h), Path::new("x.npy")).unwrap_err()
+            );
+            assert!(e.contains("has no quoted string at byte 1"), "{e}");
         }
         assert!(start.elapsed().as_secs_f32() < 1.0, "{:?}", start.elapsed());
-        // A plain header nests 2 deep; up to MAX_NPY_HEADER_DEPTH reaches npyz's own checks.
-        let h = "{'descr': '<f4', 'fortran_order': False, 'shape': (1,), 'x': [[1]]}";
-        let mut b = b"\x93NUMPY\x01\x00".to_vec();
-        b.extend((h.len() as u16).to_le_bytes());
-        b.extend(h.as_bytes());
-        b.extend(1.0f32.to_le_bytes());
-        let r = parse_npy(&b, Path::new("x.npy"));
-        assert!(r.as_ref().is_ok_and(|a| a.data == [1.0]), "{r:?}");
+    }
+
+    /// Every header NumPy writes (and its variants: either quotes, any key order, no trailing
+    /// comma, a 0-d shape, a version 2.0 header) reads; anything else is refused
+    /// by the grammar check before `npyz` sees it, in linear time.
+    #[test]
+    fn npy_headers_are_checked_against_numpys_grammar() {
+        for h in [
+            "{'descr': '<f4', 'fortran_order': False, 'shape': (1,), }          \n",
+            "{\"shape\": (1,), \"descr\": \"<f4\", \"fortran_order\": False}",
+            "{'fortran_order':False,'shape':(1, 1),'descr':'<f4'}",
+            "{'descr': '<f4', 'fortran_order': False, 'shape': (), }",
+        ] {
+            let r = parse_npy(&npy_with_header(h), Path::new("x.npy"));
+            assert!(r.as_ref().is_ok_and(|a| a.data == [1.0]), "{h}: {r:?}");
+        }
+        let h = "{'descr': '<f4', 'fortran_order': False, 'shape': (1,), }\n";
+        let mut v2 = b"\x93NUMPY\x02\x00".to_vec();
+        v2.extend((h.len() as u32).to_le_bytes());
+        v2.extend(h.as_bytes());
+        v2.extend(2.0f32.to_le_bytes());
+        assert_eq!(parse_npy(&v2, Path::new("x.npy")).unwrap().data, [2.0]);
+        for (h, why) in [
+            (
+                "{'descr': '<f4', 'fortran_order': False, 'shape': (1,), 'x': [[1]]}",
+                "has the key 'x'",
+            ),
+            (
+                "{'descr': [('a', '<f4')], 'fortran_order': False, 'shape': (1,)}",
+                "no quoted string at byte 10",
+            ),
+            (
+                "{'descr': '<f4', 'fortran_order': 0, 'shape': (1,)}",
+                "no True or False",
+            ),
+            (
+                "{'descr': '<f4', 'fortran_order': False, 'shape': (1)}",
+                "without its comma",
+            ),
+            (
+                "{'descr': '<f4', 'fortran_order': False, 'shape': (-1,)}",
+                "has no dimension",
+            ),
+            (
+                "{'descr': '<f4', 'fortran_order': False, 'shape': (1L,)}",
+                "no ',' or ')' after a dimension at byte 52",
+            ),
+            ("{'descr': '<f4', 'fortran_order': False}", "lacks one of"),
+            (
+                "{'descr': '<f4', 'descr': '<f4', 'fortran_order': False, 'shape': (1,)}",
+                "gives 'descr' twice",
+            ),
+            (
+                "{'descr': '<f\\4', 'fortran_order': False, 'shape': (1,)}",
+                "escaped string",
+            ),
+            (
+                "{'descr': '<f4', 'fortran_order': False, 'shape': (1,)} x",
+                "text after its closing brace",
+            ),
+            (
+                "{'descr': '<f4' 'fortran_order': False, 'shape': (1,)}",
+                "where '}' belongs",
+            ),
+        ] {
+            let e = format!(
+                "{:#}",
+                parse_npy(&npy_with_header(h), Path::new("x.npy")).unwrap_err()
+            );
+            assert!(
+                e.starts_with("x.npy: the NPY header ") && e.contains(why),
+                "{h}: {e}"
+            );
+        }
+        // Long headers of brackets, quotes and separators: refused at once.
+        let start = std::time::Instant::now();
+        for unit in ["{'", "('(", "[{(", "'descr': (", "{'shape': (1,"] {
+            let h = unit.repeat(60_000 / unit.len());
+            assert!(parse_npy(&npy_with_header(&h), Path::new("x.npy")).is_err());
+        }
+        assert!(start.elapsed().as_secs_f32() < 1.0, "{:?}", start.elapsed());
     }
 
     #[test]
