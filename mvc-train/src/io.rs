@@ -233,6 +233,15 @@ pub fn parse_npy(bytes: &[u8], path: &Path) -> Result<Array> {
                 header.shape
             );
         }
+        // npyz multiplies the dimensions out for its strides whether or not one is 0.
+        let mut nonzero = header.shape.iter().filter(|&&d| d != 0);
+        if nonzero.try_fold(1u64, |n, &d| n.checked_mul(d)).is_none() {
+            bail!(
+                "{}: the header's shape {:?} multiplies out beyond 2^64 (with its zero dimensions left out)",
+                path.display(),
+                header.shape
+            );
+        }
     }
     let npy = npyz::NpyFile::new(bytes)
         .with_context(|| format!("{}: not a valid NPY file", path.display()))?;
@@ -699,6 +708,18 @@ mod tests {
                 "{h}: {e}"
             );
         }
+        // The fuzzer's input (fuzz/seeds/npy/zero-dim-overflow): an empty array whose other
+        // dimensions overflow u64 when multiplied, which panicked inside npyz's strides.
+        let found: &[u8] = include_bytes!("../../fuzz/seeds/npy/zero-dim-overflow");
+        let e = format!("{:#}", parse_npy(found, Path::new("x.npy")).unwrap_err());
+        assert!(e.contains("multiplies out beyond 2^64"), "{e}");
+        let h = "{'descr': '<f4', 'fortran_order': False, 'shape': (0, 3), }";
+        let r = parse_npy(&npy_with_header(h), Path::new("x.npy"));
+        assert!(
+            r.as_ref()
+                .is_ok_and(|a| a.data.is_empty() && a.shape == [0, 3]),
+            "{r:?}"
+        );
         // Long headers of brackets, quotes and separators: refused at once.
         let start = std::time::Instant::now();
         for unit in ["{'", "('(", "[{(", "'descr': (", "{'shape': (1,"] {
