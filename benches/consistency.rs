@@ -1,5 +1,6 @@
 //! The consistency loss at the paper's sizes: one view of 32 x 32 pixels, 80 depth samples per
-//! ray, a 32^3 grid (81,920 sample points). Loss alone and loss + gradients on one thread, and
+//! ray, a 32^3 grid (81,920 sample points). Loss alone (one ray at a time, and eight over a
+//! padded grid: `consistency_lanes`) and loss + gradients on one thread, and
 //! loss + gradients of 8 views on both cores (one gradient buffer per view, as the trainer does).
 //! Throughput is reported in sample points per second.
 
@@ -7,6 +8,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use mvc_infer::consistency::{self, DepthSamples, Observation, RaySettings, View};
+use mvc_infer::consistency_lanes;
 use mvc_infer::geometry::{Intrinsics, Pose};
 use mvc_infer::grid::Grid;
 use rayon::prelude::*;
@@ -65,11 +67,28 @@ fn bench(c: &mut Criterion) {
     g.bench_function("1 view loss, 1 thread", |b| {
         b.iter(|| consistency::loss(&grid, black_box(&views[0]), &settings).unwrap())
     });
+    let mut padded_buf = vec![0.0f32; consistency_lanes::padded_len(G).unwrap()];
+    let padded = consistency_lanes::PaddedGrid::new(&grid, &mut padded_buf).unwrap();
+    g.bench_function("1 view loss, 8 rays at a time, 1 thread", |b| {
+        b.iter(|| consistency_lanes::loss(&padded, black_box(&views[0]), &settings).unwrap())
+    });
     let mut grad = vec![0.0f32; G * G * G];
     g.bench_function("1 view loss+grad, 1 thread", |b| {
         b.iter(|| {
             consistency::loss_and_gradient(&grid, black_box(&views[0]), &settings, &mut grad)
                 .unwrap()
+        })
+    });
+    let mut padded_grad = vec![0.0f32; consistency_lanes::padded_len(G).unwrap()];
+    g.bench_function("1 view loss+grad, 8 rays at a time, 1 thread", |b| {
+        b.iter(|| {
+            consistency_lanes::loss_and_gradient(
+                &padded,
+                black_box(&views[0]),
+                &settings,
+                &mut padded_grad,
+            )
+            .unwrap()
         })
     });
     g.throughput(Throughput::Elements(8 * points));

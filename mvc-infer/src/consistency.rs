@@ -325,23 +325,30 @@ impl PoseGradient {
 
 /// The per-pixel quantities of the loss.
 #[derive(Clone, Copy)]
-struct PixelCost {
+pub(crate) struct PixelCost {
     /// `|d_p - d_i|` is `(psi_target - d_i).abs()` for depth; a constant for masks.
-    kind: CostKind,
+    pub(crate) kind: CostKind,
     /// `psi_{N+1}`.
-    escape: f32,
+    pub(crate) escape: f32,
     /// `w_p`.
-    weight: f32,
+    pub(crate) weight: f32,
 }
 
+/// How a pixel's event cost depends on the sample's depth.
 #[derive(Clone, Copy)]
-enum CostKind {
+pub(crate) enum CostKind {
+    /// `|d_p - d_i|`, with the pixel's depth `d_p`.
     Depth(f32),
+    /// The same cost at every depth (a mask's `1 - m_p`).
     Constant(f32),
 }
 
 impl PixelCost {
-    fn new(obs: &Observation<'_>, index: usize, settings: &RaySettings<'_>) -> PixelCost {
+    pub(crate) fn new(
+        obs: &Observation<'_>,
+        index: usize,
+        settings: &RaySettings<'_>,
+    ) -> PixelCost {
         let depth =
             |d: Option<f32>| PixelCost::depth(d.unwrap_or(settings.background_depth), settings);
         let mask = |m: Option<f32>| PixelCost::mask(m.unwrap_or(0.0), settings);
@@ -385,7 +392,7 @@ impl PixelCost {
     }
 
     #[inline(always)]
-    fn at(&self, depth: f32) -> f32 {
+    pub(crate) fn at(&self, depth: f32) -> f32 {
         match self.kind {
             CostKind::Depth(d) => (d - depth).abs(),
             CostKind::Constant(c) => c,
@@ -394,16 +401,17 @@ impl PixelCost {
 }
 
 /// What one pass over the pixels accumulates.
-struct Totals {
-    loss: f32,
+pub(crate) struct Totals {
+    /// The sum of the pixels' weighted losses (then their mean).
+    pub(crate) loss: f32,
     /// `sum over rays of (sum_i d_i g_i) r_p^T`.
-    rot: Mat3,
+    pub(crate) rot: Mat3,
     /// `sum over all samples of g_i`.
-    sum_g: Vec3,
+    pub(crate) sum_g: Vec3,
 }
 
 /// Checks the inputs shared by every entry point.
-fn check_view(view: &View<'_>) -> Result<(), Error> {
+pub(crate) fn check_view(view: &View<'_>) -> Result<(), Error> {
     view.intrinsics.validate()?;
     view.pose.validate()?;
     let obs = &view.observation;
@@ -420,8 +428,19 @@ fn sample_range<V: Voxel>(
     dir: Vec3,
     depths: &[f32],
 ) -> (usize, usize) {
+    sample_range_at(grid.scale(), origin, dir, depths)
+}
+
+/// [`sample_range`] for a grid of `scale = (G - 1) / 2`.
+#[inline]
+pub(crate) fn sample_range_at(
+    scale: f32,
+    origin: Vec3,
+    dir: Vec3,
+    depths: &[f32],
+) -> (usize, usize) {
     // Some corner is inside iff -1 < g < G on each axis: |c| < 1 + 2 / (G - 1).
-    let bound = 1.0 + 1.0 / grid.scale() + 1e-4;
+    let bound = 1.0 + 1.0 / scale + 1e-4;
     let (mut t0, mut t1) = (f32::NEG_INFINITY, f32::INFINITY);
     for (o, d) in [(origin.x, dir.x), (origin.y, dir.y), (origin.z, dir.z)] {
         if d.abs() < 1e-12 {
@@ -716,7 +735,7 @@ pub fn loss_and_pose_gradient<V: Voxel>(
 }
 
 /// The loss and pose gradient from a gradient sweep's totals.
-fn pose_gradient(view: &View<'_>, totals: Totals) -> (f32, PoseGradient) {
+pub(crate) fn pose_gradient(view: &View<'_>, totals: Totals) -> (f32, PoseGradient) {
     let r = view.pose.rotation.to_matrix();
     let t = view.pose.translation;
     // dL/dR = sum_i g_i (d_i r_p - t)^T; dL/dt = -R^T sum_i g_i.

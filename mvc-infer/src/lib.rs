@@ -2,8 +2,8 @@
 //! ray-consistency loss of "Multi-view Consistency as Supervisory Signal for Learning Shape and
 //! Pose Prediction" (Tulsiani, Efros, Malik, CVPR 2018), for firmware and WebAssembly.
 //!
-//! `#![no_std]`, no allocation, no `unsafe` outside `kernels::x86` (x86-64 SIMD intrinsics)
-//! and `kernels::arm` (the Cortex-M4/M7 `SMLAD` loops, inline assembly, compiled only for
+//! `#![no_std]`, no allocation, no `unsafe` outside `kernels::x86` and `kernels::x86_rays`
+//! (x86-64 SIMD intrinsics) and `kernels::arm` (the Cortex-M4/M7 `SMLAD` loops, inline assembly, compiled only for
 //! `thumbv7em`), no panics on any input: every fallible function returns [`Error`].
 //!
 //! The data flow, module by module:
@@ -47,8 +47,8 @@
 //! # Ok::<(), mvc_infer::Error>(())
 //! ```
 #![no_std]
-// Two modules allow `unsafe`, each documenting why: `kernels::x86` (compile-time SIMD
-// features) and `kernels::arm` (the inline `SMLAD` loops, thumbv7em only).
+// Three modules allow `unsafe`, each documenting why: `kernels::x86` and
+// `kernels::x86_rays` (compile-time SIMD features, the latter's gathers) and `kernels::arm` (the inline `SMLAD` loops, thumbv7em only).
 #![deny(unsafe_code)]
 #![deny(missing_docs)]
 
@@ -59,6 +59,7 @@ pub mod arch;
 pub mod arena;
 pub mod consistency;
 pub mod consistency_fixed;
+pub mod consistency_lanes;
 pub mod error;
 pub mod forward;
 pub mod geometry;

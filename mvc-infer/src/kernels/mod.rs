@@ -29,6 +29,8 @@ pub mod planar;
 mod wasm;
 #[cfg(target_arch = "x86_64")]
 mod x86;
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+pub(crate) mod x86_rays;
 
 /// The int8 SIMD kernels of this target (the outer-product panel, the planar group), where
 /// it has them (`cfg(mvc_panels)`).

@@ -13,8 +13,9 @@
 //! image, at a quarter of the cost.
 
 use anyhow::{Result, anyhow};
-use mvc_infer::consistency::{self, Observation, RaySettings, View};
+use mvc_infer::consistency::{Observation, RaySettings, View};
 use mvc_infer::consistency_fixed::DEPTH_SCALE;
+use mvc_infer::consistency_lanes::{self, PaddedGrid};
 use mvc_infer::geometry::{Intrinsics, Pose};
 use mvc_infer::grid::Grid;
 use rayon::prelude::*;
@@ -97,6 +98,20 @@ pub fn score(
             ))
         })
         .collect::<Result<_>>()?;
+    // Each shape checked and copied into a zero-padded grid once, for all its hypotheses.
+    let len = consistency_lanes::padded_len(grid_size)
+        .ok_or_else(|| anyhow!("a grid of side {grid_size} is too large"))?;
+    let mut buffers = vec![vec![0.0f32; len]; images.len()];
+    let grids: Vec<PaddedGrid<'_>> = images
+        .iter()
+        .zip(buffers.iter_mut())
+        .enumerate()
+        .map(|(i, (c, buf))| {
+            let grid = Grid::new(c.occupancy, grid_size)
+                .map_err(|e| anyhow!("image {i}: predicted occupancy: {e}"))?;
+            PaddedGrid::new(&grid, buf).map_err(|e| anyhow!("image {i}: {e}"))
+        })
+        .collect::<Result<_>>()?;
     let pairs: Vec<(usize, usize)> = images
         .iter()
         .enumerate()
@@ -106,7 +121,7 @@ pub fn score(
         .par_iter()
         .map(|&(i, h)| {
             let c = &images[i];
-            let grid = Grid::new(c.occupancy, grid_size).map_err(|e| anyhow!("{e}"))?;
+            let grid = &grids[i];
             let (k, obs, depth) = &small[i];
             let view = View {
                 intrinsics: *k,
@@ -117,7 +132,7 @@ pub fn score(
                     Observation::Mask(obs)
                 },
             };
-            consistency::loss(&grid, &view, settings)
+            consistency_lanes::loss(grid, &view, settings)
                 .map_err(|e| anyhow!("image {i}, hypothesis {h}: {e}"))
         })
         .collect()
@@ -126,7 +141,7 @@ pub fn score(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mvc_infer::consistency::DepthSamples;
+    use mvc_infer::consistency::{self, DepthSamples};
 
     #[test]
     fn the_quarter_camera_sees_the_odd_pixels_rays() {
