@@ -20,7 +20,7 @@
 //!
 //! On x86-64 builds with AVX2 (the host's `x86-64-v3`) the forward sweep runs in
 //! `kernels::x86_rays`; elsewhere in the portable loop below. The gradient keeps a record of
-//! 40 bytes per sample and ray on the stack (40 KiB at the 128-sample maximum): a host entry
+//! 36 bytes per sample and ray on the stack (36 KiB at the 128-sample maximum): a host entry
 //! point; devices use [`crate::consistency`].
 
 use crate::consistency::{
@@ -158,7 +158,8 @@ fn sweep_view<const GRAD: bool>(
         rot: Mat3::ZERO,
         sum_g: Vec3::ZERO,
     };
-    let mut records = Records::EMPTY;
+    // The records only where the backward sweep reads them (36 KiB to initialise).
+    let mut storage = GRAD.then_some(Records::EMPTY);
     let mut start = 0;
     while start < npix {
         let lanes = LANES.min(npix - start);
@@ -171,9 +172,9 @@ fn sweep_view<const GRAD: bool>(
             simd,
         };
         if depth {
-            chunk.run::<true, GRAD>(&mut totals, &mut records, padded_grad);
+            chunk.run::<true, GRAD>(&mut totals, storage.as_mut(), padded_grad);
         } else {
-            chunk.run::<false, GRAD>(&mut totals, &mut records, padded_grad);
+            chunk.run::<false, GRAD>(&mut totals, storage.as_mut(), padded_grad);
         }
         start += lanes;
     }
@@ -224,7 +225,7 @@ impl Chunk<'_, '_, '_> {
     fn run<const DEPTH: bool, const GRAD: bool>(
         &self,
         totals: &mut Totals,
-        records: &mut Records,
+        records: Option<&mut Records>,
         padded_grad: &mut [f32],
     ) {
         let (grid, view, settings) = (self.grid, self.view, self.settings);
@@ -269,7 +270,7 @@ impl Chunk<'_, '_, '_> {
             target: &target,
             depths,
         };
-        let mut records = if GRAD { Some(records) } else { None };
+        let mut records = records;
         #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
         let swept = if self.simd {
             crate::kernels::x86_rays::sweep::<DEPTH, GRAD>(&rays, first, last, &mut records)
