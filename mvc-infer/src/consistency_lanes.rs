@@ -214,7 +214,11 @@ struct Chunk<'g, 'v, 's> {
     settings: &'s RaySettings<'s>,
     start: usize,
     lanes: usize,
-    /// Whether to use the SIMD forward sweep where there is one.
+    /// Whether to use the SIMD forward sweep where there is one (read only where there is).
+    #[cfg_attr(
+        not(all(target_arch = "x86_64", target_feature = "avx2")),
+        allow(dead_code)
+    )]
     simd: bool,
 }
 
@@ -271,16 +275,7 @@ impl Chunk<'_, '_, '_> {
             depths,
         };
         let mut records = records;
-        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-        let swept = if self.simd {
-            crate::kernels::x86_rays::sweep::<DEPTH, GRAD>(&rays, first, last, &mut records)
-        } else {
-            None
-        };
-        #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
-        let swept = None;
-        let (lp, trans) =
-            swept.unwrap_or_else(|| sweep::<DEPTH, GRAD>(&rays, first, last, &mut records));
+        let (lp, trans) = self.forward::<DEPTH, GRAD>(&rays, first, last, &mut records);
         for l in 0..self.lanes {
             totals.loss += cost[l].weight * (lp[l] + trans[l] * cost[l].escape);
             if let (true, Some(rec)) = (GRAD, records.as_deref()) {
@@ -291,6 +286,26 @@ impl Chunk<'_, '_, '_> {
                 totals.sum_g += g_sum;
             }
         }
+    }
+
+    /// The forward sweep of the chunk's rays: SIMD where the build has it (and `simd`),
+    /// portable otherwise.
+    #[inline(always)]
+    fn forward<const DEPTH: bool, const GRAD: bool>(
+        &self,
+        rays: &Rays<'_>,
+        first: usize,
+        last: usize,
+        records: &mut Option<&mut Records>,
+    ) -> ([f32; 8], [f32; 8]) {
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        if self.simd
+            && let Some(swept) =
+                crate::kernels::x86_rays::sweep::<DEPTH, GRAD>(rays, first, last, records)
+        {
+            return swept;
+        }
+        sweep::<DEPTH, GRAD>(rays, first, last, records)
     }
 }
 
