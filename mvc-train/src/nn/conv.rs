@@ -100,6 +100,47 @@ impl ConvShape {
         self.cout < self.cin
     }
 
+    /// Whether the layer runs in its direct form (see the module docs): 3-D with at most
+    /// [`DIRECT_MAX_COUT`] output channels.
+    pub fn direct(&self) -> bool {
+        self.kernel_depth == 3 && self.cout <= DIRECT_MAX_COUT && self.volume() > 0
+    }
+
+    /// Length of a zero-padded row of the direct form: whole chunks of `chunk()` values
+    /// plus one zero either side.
+    fn padded_row(&self) -> usize {
+        self.side.div_ceil(self.chunk()) * self.chunk() + 2
+    }
+
+    /// Values per accumulator chunk of the direct form (8, 16 or 32 lanes, by `side`).
+    fn chunk(&self) -> usize {
+        match self.side {
+            0..=8 => 8,
+            9..=16 => 16,
+            _ => 32,
+        }
+    }
+
+    /// Floats of `channels` channels with zero-padded rows.
+    fn padded_len(&self, channels: usize) -> usize {
+        channels * self.depth * self.side * self.padded_row()
+    }
+
+    /// Copies `channels` channels of `src` into `dst` with every row zero-padded:
+    /// `dst[row][1 + x] = src[row][x]`, zeros at `0` and from `1 + side` on.
+    fn pad_rows(&self, dst: &mut [f32], src: &[f32], channels: usize) {
+        let (side, len) = (self.side, self.padded_row());
+        let rows = channels * self.depth * side;
+        for (d, s) in dst[..rows * len]
+            .chunks_exact_mut(len)
+            .zip(src.chunks_exact(side))
+        {
+            d[0] = 0.0;
+            d[1..=side].copy_from_slice(s);
+            d[side + 1..].fill(0.0);
+        }
+    }
+
     /// Taps per channel pair, `kd 9`.
     fn taps(&self) -> usize {
         self.kernel_depth * 9
@@ -141,6 +182,24 @@ pub fn conv_forward(
     scratch: &mut Scratch,
 ) {
     shape.check(input.len(), out.len(), weight.len(), bias.len());
+    if shape.direct() {
+        let (padded, _) = scratch.two(shape.padded_len(shape.cin), 0);
+        shape.pad_rows(padded, input, shape.cin);
+        direct_forward(out, padded, weight, bias, shape);
+    } else {
+        conv_forward_gemm(out, input, weight, bias, shape, scratch);
+    }
+}
+
+/// The forward by im2col (or col2im) and GEMMs, plain or adjoint form.
+fn conv_forward_gemm(
+    out: &mut [f32],
+    input: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    shape: ConvShape,
+    scratch: &mut Scratch,
+) {
     let vol = shape.volume();
     let plane = shape.side * shape.side;
     for (row, &b) in out.chunks_exact_mut(vol.max(1)).zip(bias) {
@@ -189,12 +248,29 @@ pub fn conv_backward(
 ) {
     shape.check(input.len(), d_out.len(), weight.len(), d_bias.len());
     assert_eq!(d_weight.len(), weight.len(), "conv: d_weight length");
-    let vol = shape.volume();
-    let plane = shape.side * shape.side;
     // 1. db += sum of dout over positions.
-    for (db, row) in d_bias.iter_mut().zip(d_out.chunks_exact(vol.max(1))) {
+    for (db, row) in d_bias.iter_mut().zip(d_out.chunks_exact(shape.volume().max(1))) {
         *db += row.iter().sum::<f32>();
     }
+    if shape.direct() {
+        conv_backward_direct(d_input, d_weight, d_out, input, weight, shape, scratch);
+    } else {
+        conv_backward_gemm(d_input, d_weight, d_out, input, weight, shape, scratch);
+    }
+}
+
+/// The backward by im2col and GEMMs after the bias gradient, plain or adjoint form.
+fn conv_backward_gemm(
+    d_input: Option<&mut [f32]>,
+    d_weight: &mut [f32],
+    d_out: &[f32],
+    input: &[f32],
+    weight: &[f32],
+    shape: ConvShape,
+    scratch: &mut Scratch,
+) {
+    let vol = shape.volume();
+    let plane = shape.side * shape.side;
     if shape.adjoint() {
         conv_backward_adjoint(d_input, d_weight, d_out, input, weight, shape, scratch);
         return;
@@ -273,6 +349,153 @@ fn conv_backward_adjoint(
     }
 }
 
+/// The direct form applies to 3-D layers with at most this many output channels.
+pub const DIRECT_MAX_COUT: usize = 2;
+
+/// `acc[i] += w[0] r[i] + w[1] r[i + 1] + w[2] r[i + 2]` (in that order, separate multiply and
+/// add): one kernel row's three taps on a chunk of `N` outputs, `r` the padded input from
+/// `x0 - 1` on.
+#[inline(always)]
+fn taps3<const N: usize>(acc: &mut [f32; N], w: &[f32], r: &[f32]) {
+    let (w0, w1, w2) = (w[0], w[1], w[2]);
+    let r0: &[f32; N] = r[..N].try_into().unwrap();
+    let r1: &[f32; N] = r[1..N + 1].try_into().unwrap();
+    let r2: &[f32; N] = r[2..N + 2].try_into().unwrap();
+    for i in 0..N {
+        acc[i] += w0 * r0[i];
+        acc[i] += w1 * r1[i];
+        acc[i] += w2 * r2[i];
+    }
+}
+
+/// The kernel rows `(dz, dy)` (and input rows `(z + dz - 1, y + dy - 1)`) that fall inside
+/// the volume for output row `(z, y)`.
+fn valid_rows(
+    z: usize,
+    y: usize,
+    depth: usize,
+    side: usize,
+) -> impl Iterator<Item = (usize, usize)> {
+    let zs = z.saturating_sub(1)..(z + 2).min(depth);
+    zs.flat_map(move |zz| {
+        (y.saturating_sub(1)..(y + 2).min(side)).map(move |yy| (zz, yy))
+    })
+}
+
+/// The direct forward (see the module docs): `out[co][z][y][..]` = `bias[co]` plus, over input
+/// channels and kernel rows inside the volume, [`taps3`] of the padded input rows, one chunk of
+/// `N` outputs at a time. `padded` is the input through [`ConvShape::pad_rows`]; `weight` is
+/// `(cout, cin, 3, 3, 3)`; an empty `bias` stands for zeros.
+fn direct_forward_n<const N: usize>(
+    out: &mut [f32],
+    padded: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    s: ConvShape,
+) {
+    let (cin, depth, side, len) = (s.cin, s.depth, s.side, s.padded_row());
+    let row = |c: usize, z: usize, y: usize| ((c * depth + z) * side + y) * len;
+    for (co, out) in out.chunks_exact_mut(s.volume()).enumerate() {
+        let b = bias.get(co).copied().unwrap_or(0.0);
+        let w = &weight[co * cin * 27..][..cin * 27];
+        for (zy, out) in out.chunks_exact_mut(side).enumerate() {
+            let (z, y) = (zy / side, zy % side);
+            for (c, out) in out.chunks_mut(N).enumerate() {
+                let mut acc = [b; N];
+                for ci in 0..cin {
+                    for (zz, yy) in valid_rows(z, y, depth, side) {
+                        let tap = (zz + 1 - z) * 9 + (yy + 1 - y) * 3;
+                        let r = &padded[row(ci, zz, yy) + c * N..][..N + 2];
+                        taps3(&mut acc, &w[ci * 27 + tap..], r);
+                    }
+                }
+                out.copy_from_slice(&acc[..out.len()]);
+            }
+        }
+    }
+}
+
+/// [`direct_forward_n`] with the chunk width of `s`.
+fn direct_forward(out: &mut [f32], padded: &[f32], weight: &[f32], bias: &[f32], s: ConvShape) {
+    match s.chunk() {
+        8 => direct_forward_n::<8>(out, padded, weight, bias, s),
+        16 => direct_forward_n::<16>(out, padded, weight, bias, s),
+        _ => direct_forward_n::<32>(out, padded, weight, bias, s),
+    }
+}
+
+/// The direct weight gradient: `acc[(co cin + ci) 27 + tap][i]` = the sum over output rows of
+/// `d_out[co][z][y][x0 + i] x[ci][z + dz - 1][y + dy - 1][x0 + i + dx - 1]`, lane by lane
+/// (`acc` is zeroed first; `pd` and `px` are `d_out` and the input through
+/// [`ConvShape::pad_rows`], so lanes past `side` add zeros).
+fn direct_weight_grad_n<const N: usize>(acc: &mut [f32], pd: &[f32], px: &[f32], s: ConvShape) {
+    let (cin, depth, side, len) = (s.cin, s.depth, s.side, s.padded_row());
+    let row = |c: usize, z: usize, y: usize| ((c * depth + z) * side + y) * len;
+    acc.fill(0.0);
+    for co in 0..s.cout {
+        for z in 0..depth {
+            for y in 0..side {
+                for c in 0..side.div_ceil(N) {
+                    let g: &[f32; N] = pd[row(co, z, y) + 1 + c * N..][..N].try_into().unwrap();
+                    for ci in 0..cin {
+                        for (zz, yy) in valid_rows(z, y, depth, side) {
+                            let tap = (zz + 1 - z) * 9 + (yy + 1 - y) * 3;
+                            let r = &px[row(ci, zz, yy) + c * N..][..N + 2];
+                            let a = &mut acc[((co * cin + ci) * 27 + tap) * N..][..3 * N];
+                            for (dx, a) in a.chunks_exact_mut(N).enumerate() {
+                                let a: &mut [f32; N] = a.try_into().unwrap();
+                                let r: &[f32; N] = r[dx..dx + N].try_into().unwrap();
+                                for i in 0..N {
+                                    a[i] += g[i] * r[i];
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The backward of the direct form (after the bias gradient): `dW` by
+/// [`direct_weight_grad_n`], then, when asked, `d_input` as the direct forward of the padded
+/// `d_out` with the kernel transposed and flipped, `W'[ci][co][26 - t] = W[co][ci][t]`, bias 0.
+fn conv_backward_direct(
+    d_input: Option<&mut [f32]>,
+    d_weight: &mut [f32],
+    d_out: &[f32],
+    input: &[f32],
+    weight: &[f32],
+    s: ConvShape,
+    scratch: &mut Scratch,
+) {
+    let (cin, cout, wl, n) = (s.cin, s.cout, s.weight_len(), s.chunk());
+    let (px, pd, acc) = scratch.three(s.padded_len(cin), s.padded_len(cout), wl * n + wl);
+    s.pad_rows(px, input, cin);
+    s.pad_rows(pd, d_out, cout);
+    let (acc, flipped) = acc.split_at_mut(wl * n);
+    match n {
+        8 => direct_weight_grad_n::<8>(acc, pd, px, s),
+        16 => direct_weight_grad_n::<16>(acc, pd, px, s),
+        _ => direct_weight_grad_n::<32>(acc, pd, px, s),
+    }
+    for (dw, lanes) in d_weight.iter_mut().zip(acc.chunks_exact(n)) {
+        *dw += lanes.iter().sum::<f32>();
+    }
+    if let Some(d) = d_input {
+        assert_eq!(d.len(), input.len(), "conv: d_input length");
+        for co in 0..cout {
+            for ci in 0..cin {
+                for t in 0..27 {
+                    flipped[(ci * cout + co) * 27 + 26 - t] = weight[(co * cin + ci) * 27 + t];
+                }
+            }
+        }
+        let transposed = ConvShape { cin: cout, cout: cin, ..s };
+        direct_forward(d, pd, flipped, &[], transposed);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -287,6 +510,88 @@ mod tests {
         let mut out = vec![0.0; 64];
         conv_forward(&mut out, &x, &w, &[1.0], shape, &mut Scratch::default());
         assert!(out.iter().zip(&x).all(|(o, x)| *o == 2.0 * x + 1.0));
+    }
+
+    /// Deterministic values in `[-1, 1)` (a multiplicative hash of the index and `seed`).
+    fn values(n: usize, seed: u32) -> Vec<f32> {
+        (0..n as u32)
+            .map(|i| {
+                let h = (i ^ seed.wrapping_mul(0x85EB_CA6B)).wrapping_mul(0x9E37_79B9);
+                let h = (h ^ (h >> 15)).wrapping_mul(0x2C1B_3C6D);
+                (h >> 8) as f32 / 8_388_608.0 - 1.0
+            })
+            .collect()
+    }
+
+    /// `a` equals `b` up to `1e-5` of `b`'s largest magnitude (the two forms add the same
+    /// products in different orders).
+    fn assert_close(what: &str, a: &[f32], b: &[f32]) {
+        assert_eq!(a.len(), b.len(), "{what}: lengths");
+        let scale = b.iter().fold(1e-6f32, |m, v| m.max(v.abs()));
+        for (i, (x, y)) in a.iter().zip(b).enumerate() {
+            assert!(
+                (x - y).abs() <= 1e-5 * scale,
+                "{what}[{i}]: direct {x} vs gemm {y} (scale {scale})"
+            );
+        }
+    }
+
+    #[test]
+    fn direct_form_matches_the_gemm_forms() {
+        for (cin, cout, side) in [
+            (1, 1, 4),
+            (3, 1, 5),
+            (8, 1, 4),
+            (8, 1, 5),
+            (3, 2, 5),
+            (1, 2, 7),
+            (2, 1, 9),
+            (3, 1, 17),
+            (1, 1, 32),
+            (3, 1, 32),
+            (8, 1, 32),
+            (8, 2, 20),
+        ] {
+            let s = ConvShape::conv3d(cin, cout, side);
+            assert!(s.direct(), "{s:?}");
+            let what = |t: &str| format!("{t} {cin}->{cout} @{side}");
+            let seed = (cin * 100 + cout * 10 + side) as u32;
+            let x = values(cin * s.volume(), seed);
+            let w = values(s.weight_len(), seed + 1);
+            let b = values(cout, seed + 2);
+            let g = values(cout * s.volume(), seed + 3);
+            let mut sc = Scratch::new();
+            let (mut out, mut out_g) = (vec![f32::NAN; g.len()], vec![f32::NAN; g.len()]);
+            conv_forward(&mut out, &x, &w, &b, s, &mut sc);
+            conv_forward_gemm(&mut out_g, &x, &w, &b, s, &mut Scratch::new());
+            assert_close(&what("forward"), &out, &out_g);
+            // Parameter gradients accumulate onto what is there; d_input is overwritten.
+            let (mut dx, mut dw, mut db) = (vec![f32::NAN; x.len()], w.clone(), b.clone());
+            conv_backward(Some(&mut dx), &mut dw, &mut db, &g, &x, &w, s, &mut sc);
+            let (mut dx_g, mut dw_g, mut db_g) = (vec![f32::NAN; x.len()], w.clone(), b.clone());
+            for (db, row) in db_g.iter_mut().zip(g.chunks_exact(s.volume())) {
+                *db += row.iter().sum::<f32>();
+            }
+            let mut sg = Scratch::new();
+            conv_backward_gemm(Some(&mut dx_g), &mut dw_g, &g, &x, &w, s, &mut sg);
+            assert_close(&what("d_input"), &dx, &dx_g);
+            assert_close(&what("d_weight"), &dw, &dw_g);
+            assert_close(&what("d_bias"), &db, &db_g);
+            // Without d_input, the same parameter gradients.
+            let (mut dw2, mut db2) = (w.clone(), b.clone());
+            conv_backward(None, &mut dw2, &mut db2, &g, &x, &w, s, &mut sc);
+            assert!(dw2 == dw && db2 == db, "{}", what("without d_input"));
+        }
+    }
+
+    #[test]
+    fn direct_form_runs_for_small_3d_outputs_only() {
+        assert!(ConvShape::conv3d(8, 1, 32).direct());
+        assert!(ConvShape::conv3d(8, 2, 32).direct());
+        assert!(!ConvShape::conv3d(8, 3, 32).direct());
+        assert!(!ConvShape::conv3d(16, 17, 32).direct());
+        assert!(!ConvShape::conv2d(8, 1, 32).direct());
+        assert!(!ConvShape::conv3d(8, 1, 0).direct());
     }
 
     #[test]
