@@ -106,38 +106,32 @@ impl ConvShape {
         self.kernel_depth == 3 && self.cout <= DIRECT_MAX_COUT && self.volume() > 0
     }
 
-    /// Length of a zero-padded row of the direct form: whole chunks of `chunk()` values
-    /// plus one zero either side.
-    fn padded_row(&self) -> usize {
-        self.side.div_ceil(self.chunk()) * self.chunk() + 2
-    }
-
-    /// Values per accumulator chunk of the direct form (8, 16 or 32 lanes, by `side`).
-    fn chunk(&self) -> usize {
-        match self.side {
-            0..=8 => 8,
-            9..=16 => 16,
-            _ => 32,
-        }
-    }
-
-    /// Floats of `channels` channels with zero-padded rows.
+    /// Floats of `channels` channels zero-padded by one on every side,
+    /// `(channels, depth + 2, side + 2, side + 2)`.
     fn padded_len(&self, channels: usize) -> usize {
-        channels * self.depth * self.side * self.padded_row()
+        channels * (self.depth + 2) * (self.side + 2) * (self.side + 2)
     }
 
-    /// Copies `channels` channels of `src` into `dst` with every row zero-padded:
-    /// `dst[row][1 + x] = src[row][x]`, zeros at `0` and from `1 + side` on.
-    fn pad_rows(&self, dst: &mut [f32], src: &[f32], channels: usize) {
-        let (side, len) = (self.side, self.padded_row());
-        let rows = channels * self.depth * side;
-        for (d, s) in dst[..rows * len]
-            .chunks_exact_mut(len)
-            .zip(src.chunks_exact(side))
-        {
-            d[0] = 0.0;
-            d[1..=side].copy_from_slice(s);
-            d[side + 1..].fill(0.0);
+    /// Copies `channels` channels of `src` (`(channels, depth, side, side)`) into `dst`,
+    /// zero-padded by one on every side (`dst[c][z + 1][y + 1][x + 1] = src[c][z][y][x]`).
+    fn pad(&self, dst: &mut [f32], src: &[f32], channels: usize) {
+        let (depth, side, len) = (self.depth, self.side, self.side + 2);
+        let planes = dst[..self.padded_len(channels)].chunks_exact_mut(len * len);
+        for (i, plane) in planes.enumerate() {
+            let z = i % (depth + 2);
+            if z == 0 || z == depth + 1 {
+                plane.fill(0.0);
+                continue;
+            }
+            let src = &src[((i / (depth + 2)) * depth + z - 1) * side * side..][..side * side];
+            plane[..len].fill(0.0);
+            plane[(side + 1) * len..].fill(0.0);
+            let rows = plane[len..(side + 1) * len].chunks_exact_mut(len);
+            for (d, s) in rows.zip(src.chunks_exact(side)) {
+                d[0] = 0.0;
+                d[1..=side].copy_from_slice(s);
+                d[side + 1] = 0.0;
+            }
         }
     }
 
@@ -183,9 +177,10 @@ pub fn conv_forward(
 ) {
     shape.check(input.len(), out.len(), weight.len(), bias.len());
     if shape.direct() {
-        let (padded, _) = scratch.two(shape.padded_len(shape.cin), 0);
-        shape.pad_rows(padded, input, shape.cin);
-        direct_forward(out, padded, weight, bias, shape);
+        let plane = shape.side * (shape.side + 2);
+        let (padded, acc) = scratch.two(shape.padded_len(shape.cin), plane);
+        shape.pad(padded, input, shape.cin);
+        direct_forward(out, padded, weight, bias, shape, acc);
     } else {
         conv_forward_gemm(out, input, weight, bias, shape, scratch);
     }
@@ -352,114 +347,96 @@ fn conv_backward_adjoint(
 /// The direct form applies to 3-D layers with at most this many output channels.
 pub const DIRECT_MAX_COUT: usize = 2;
 
-/// `acc[i] += w[0] r[i] + w[1] r[i + 1] + w[2] r[i + 2]` (in that order, separate multiply and
-/// add): one kernel row's three taps on a chunk of `N` outputs, `r` the padded input from
-/// `x0 - 1` on.
+/// One kernel plane on one output plane: `acc[j] += sum over (dy, dx) of
+/// w[3 dy + dx] src[j + dy len + dx]` for `j < acc.len()`, separate multiplies and adds, each
+/// kernel row's three products summed first. With `src` a padded input plane (row stride
+/// `len = side + 2`) and `j = y len + x`, that is the plane's contribution to output `(y, x)`
+/// for `x < side` (`x = side, side + 1` are padding, computed and discarded).
 #[inline(always)]
-fn taps3<const N: usize>(acc: &mut [f32; N], w: &[f32], r: &[f32]) {
-    let (w0, w1, w2) = (w[0], w[1], w[2]);
-    let r0: &[f32; N] = r[..N].try_into().unwrap();
-    let r1: &[f32; N] = r[1..N + 1].try_into().unwrap();
-    let r2: &[f32; N] = r[2..N + 2].try_into().unwrap();
-    for i in 0..N {
-        acc[i] += w0 * r0[i];
-        acc[i] += w1 * r1[i];
-        acc[i] += w2 * r2[i];
+fn taps9(acc: &mut [f32], w: &[f32], src: &[f32], len: usize) {
+    let n = acc.len();
+    let w: &[f32; 9] = w[..9].try_into().unwrap();
+    let r = |o: usize| &src[o..o + n];
+    let (a0, a1, a2) = (r(0), r(1), r(2));
+    let (b0, b1, b2) = (r(len), r(len + 1), r(len + 2));
+    let (c0, c1, c2) = (r(2 * len), r(2 * len + 1), r(2 * len + 2));
+    for j in 0..n {
+        let ra = w[0] * a0[j] + w[1] * a1[j] + w[2] * a2[j];
+        let rb = w[3] * b0[j] + w[4] * b1[j] + w[5] * b2[j];
+        let rc = w[6] * c0[j] + w[7] * c1[j] + w[8] * c2[j];
+        acc[j] += ra + rb + rc;
     }
 }
 
-/// The kernel rows `(dz, dy)` (and input rows `(z + dz - 1, y + dy - 1)`) that fall inside
-/// the volume for output row `(z, y)`.
-fn valid_rows(
-    z: usize,
-    y: usize,
-    depth: usize,
-    side: usize,
-) -> impl Iterator<Item = (usize, usize)> {
-    let zs = z.saturating_sub(1)..(z + 2).min(depth);
-    zs.flat_map(move |zz| {
-        (y.saturating_sub(1)..(y + 2).min(side)).map(move |yy| (zz, yy))
-    })
-}
-
-/// The direct forward (see the module docs): `out[co][z][y][..]` = `bias[co]` plus, over input
-/// channels and kernel rows inside the volume, [`taps3`] of the padded input rows, one chunk of
-/// `N` outputs at a time. `padded` is the input through [`ConvShape::pad_rows`]; `weight` is
+/// The direct forward (see the module docs): output plane `(co, z)` = `bias[co]` plus
+/// [`taps9`] over input channels `ci` and kernel planes `dz` of padded input plane
+/// `(ci, z + dz)`, accumulated in `acc` (`side (side + 2)` floats, row stride `side + 2`) and
+/// then copied out. `padded` is the input through [`ConvShape::pad`]; `weight` is
 /// `(cout, cin, 3, 3, 3)`; an empty `bias` stands for zeros.
-fn direct_forward_n<const N: usize>(
+fn direct_forward(
     out: &mut [f32],
     padded: &[f32],
     weight: &[f32],
     bias: &[f32],
     s: ConvShape,
+    acc: &mut [f32],
 ) {
-    let (cin, depth, side, len) = (s.cin, s.depth, s.side, s.padded_row());
-    let row = |c: usize, z: usize, y: usize| ((c * depth + z) * side + y) * len;
+    let (cin, depth, side, len) = (s.cin, s.depth, s.side, s.side + 2);
+    let acc = &mut acc[..side * len];
+    // The last two positions are padding, and reading them would run past the input plane.
+    let n = side * len - 2;
+    let plane = |c: usize, z: usize| &padded[(c * (depth + 2) + z) * len * len..][..len * len];
     for (co, out) in out.chunks_exact_mut(s.volume()).enumerate() {
-        let b = bias.get(co).copied().unwrap_or(0.0);
         let w = &weight[co * cin * 27..][..cin * 27];
-        for (zy, out) in out.chunks_exact_mut(side).enumerate() {
-            let (z, y) = (zy / side, zy % side);
-            for (c, out) in out.chunks_mut(N).enumerate() {
-                let mut acc = [b; N];
-                for ci in 0..cin {
-                    for (zz, yy) in valid_rows(z, y, depth, side) {
-                        let tap = (zz + 1 - z) * 9 + (yy + 1 - y) * 3;
-                        let r = &padded[row(ci, zz, yy) + c * N..][..N + 2];
-                        taps3(&mut acc, &w[ci * 27 + tap..], r);
-                    }
+        let b = bias.get(co).copied().unwrap_or(0.0);
+        for (z, out) in out.chunks_exact_mut(side * side).enumerate() {
+            acc.fill(b);
+            for ci in 0..cin {
+                for dz in 0..3 {
+                    taps9(&mut acc[..n], &w[ci * 27 + dz * 9..], plane(ci, z + dz), len);
                 }
-                out.copy_from_slice(&acc[..out.len()]);
+            }
+            for (o, a) in out.chunks_exact_mut(side).zip(acc.chunks_exact(len)) {
+                o.copy_from_slice(&a[..side]);
             }
         }
     }
 }
 
-/// [`direct_forward_n`] with the chunk width of `s`.
-fn direct_forward(out: &mut [f32], padded: &[f32], weight: &[f32], bias: &[f32], s: ConvShape) {
-    match s.chunk() {
-        8 => direct_forward_n::<8>(out, padded, weight, bias, s),
-        16 => direct_forward_n::<16>(out, padded, weight, bias, s),
-        _ => direct_forward_n::<32>(out, padded, weight, bias, s),
-    }
-}
-
-/// The direct weight gradient: `acc[(co cin + ci) 27 + tap][i]` = the sum over output rows of
-/// `d_out[co][z][y][x0 + i] x[ci][z + dz - 1][y + dy - 1][x0 + i + dx - 1]`, lane by lane
-/// (`acc` is zeroed first; `pd` and `px` are `d_out` and the input through
-/// [`ConvShape::pad_rows`], so lanes past `side` add zeros).
-fn direct_weight_grad_n<const N: usize>(acc: &mut [f32], pd: &[f32], px: &[f32], s: ConvShape) {
-    let (cin, depth, side, len) = (s.cin, s.depth, s.side, s.padded_row());
-    let row = |c: usize, z: usize, y: usize| ((c * depth + z) * side + y) * len;
-    acc.fill(0.0);
-    for co in 0..s.cout {
-        for z in 0..depth {
-            for y in 0..side {
-                for c in 0..side.div_ceil(N) {
-                    let g: &[f32; N] = pd[row(co, z, y) + 1 + c * N..][..N].try_into().unwrap();
-                    for ci in 0..cin {
-                        for (zz, yy) in valid_rows(z, y, depth, side) {
-                            let tap = (zz + 1 - z) * 9 + (yy + 1 - y) * 3;
-                            let r = &px[row(ci, zz, yy) + c * N..][..N + 2];
-                            let a = &mut acc[((co * cin + ci) * 27 + tap) * N..][..3 * N];
-                            for (dx, a) in a.chunks_exact_mut(N).enumerate() {
-                                let a: &mut [f32; N] = a.try_into().unwrap();
-                                let r: &[f32; N] = r[dx..dx + N].try_into().unwrap();
-                                for i in 0..N {
-                                    a[i] += g[i] * r[i];
-                                }
-                            }
-                        }
-                    }
-                }
+/// Nine dot products of one kernel plane: `dot[3 dy + dx] = sum over j < g.len() of
+/// g[j] src[j + dy len + dx]`, each in 8 lanes summed in order at the end (`g` an output
+/// gradient plane with row stride `len`, zeros in its padding columns; `src` a padded input
+/// plane).
+#[inline(always)]
+fn grad9(g: &[f32], src: &[f32], len: usize) -> [f32; 9] {
+    const L: usize = 8;
+    let n = g.len();
+    let offsets = [0, 1, 2, len, len + 1, len + 2, 2 * len, 2 * len + 1, 2 * len + 2];
+    let r: [&[f32]; 9] = offsets.map(|o| &src[o..o + n]);
+    let mut lanes = [[0.0f32; L]; 9];
+    let whole = n / L * L;
+    for j in (0..whole).step_by(L) {
+        let gj: &[f32; L] = g[j..j + L].try_into().unwrap();
+        for (lane, r) in lanes.iter_mut().zip(&r) {
+            let rj: &[f32; L] = r[j..j + L].try_into().unwrap();
+            for k in 0..L {
+                lane[k] += gj[k] * rj[k];
             }
         }
     }
+    for j in whole..n {
+        for (lane, r) in lanes.iter_mut().zip(&r) {
+            lane[j - whole] += g[j] * r[j];
+        }
+    }
+    lanes.map(|l| l.iter().sum())
 }
 
-/// The backward of the direct form (after the bias gradient): `dW` by
-/// [`direct_weight_grad_n`], then, when asked, `d_input` as the direct forward of the padded
-/// `d_out` with the kernel transposed and flipped, `W'[ci][co][26 - t] = W[co][ci][t]`, bias 0.
+/// The backward of the direct form (after the bias gradient). `dW[co][ci][dz]` (nine taps)
+/// adds, output plane `z` by output plane, the [`grad9`] dot products of the gradient plane
+/// `(co, z)` (copied to row stride `side + 2`, zero padding columns) with padded input plane
+/// `(ci, z + dz)`. `d_input` (when asked) is the direct forward of the padded `d_out` with the
+/// kernel transposed and flipped, `W'[ci][co][26 - t] = W[co][ci][t]`, bias 0.
 fn conv_backward_direct(
     d_input: Option<&mut [f32]>,
     d_weight: &mut [f32],
@@ -469,18 +446,29 @@ fn conv_backward_direct(
     s: ConvShape,
     scratch: &mut Scratch,
 ) {
-    let (cin, cout, wl, n) = (s.cin, s.cout, s.weight_len(), s.chunk());
-    let (px, pd, acc) = scratch.three(s.padded_len(cin), s.padded_len(cout), wl * n + wl);
-    s.pad_rows(px, input, cin);
-    s.pad_rows(pd, d_out, cout);
-    let (acc, flipped) = acc.split_at_mut(wl * n);
-    match n {
-        8 => direct_weight_grad_n::<8>(acc, pd, px, s),
-        16 => direct_weight_grad_n::<16>(acc, pd, px, s),
-        _ => direct_weight_grad_n::<32>(acc, pd, px, s),
-    }
-    for (dw, lanes) in d_weight.iter_mut().zip(acc.chunks_exact(n)) {
-        *dw += lanes.iter().sum::<f32>();
+    let (cin, cout, depth, side, wl) = (s.cin, s.cout, s.depth, s.side, s.weight_len());
+    let len = side + 2;
+    let (px, pd, small) = scratch.three(s.padded_len(cin), s.padded_len(cout), side * len + wl);
+    s.pad(px, input, cin);
+    let (g, flipped) = small.split_at_mut(side * len);
+    let n = side * len - 2;
+    let plane = |c: usize, z: usize| &px[(c * (depth + 2) + z) * len * len..][..len * len];
+    for (co, d_out) in d_out.chunks_exact(s.volume()).enumerate() {
+        for (z, d_out) in d_out.chunks_exact(side * side).enumerate() {
+            for (g, d) in g.chunks_exact_mut(len).zip(d_out.chunks_exact(side)) {
+                g[..side].copy_from_slice(d);
+                g[side..].fill(0.0);
+            }
+            for ci in 0..cin {
+                for dz in 0..3 {
+                    let dots = grad9(&g[..n], plane(ci, z + dz), len);
+                    let t = (co * cin + ci) * 27 + dz * 9;
+                    for (dw, v) in d_weight[t..t + 9].iter_mut().zip(dots) {
+                        *dw += v;
+                    }
+                }
+            }
+        }
     }
     if let Some(d) = d_input {
         assert_eq!(d.len(), input.len(), "conv: d_input length");
@@ -491,8 +479,9 @@ fn conv_backward_direct(
                 }
             }
         }
+        s.pad(pd, d_out, cout);
         let transposed = ConvShape { cin: cout, cout: cin, ..s };
-        direct_forward(d, pd, flipped, &[], transposed);
+        direct_forward(d, pd, flipped, &[], transposed, g);
     }
 }
 
