@@ -244,7 +244,10 @@ pub fn conv_backward(
     shape.check(input.len(), d_out.len(), weight.len(), d_bias.len());
     assert_eq!(d_weight.len(), weight.len(), "conv: d_weight length");
     // 1. db += sum of dout over positions.
-    for (db, row) in d_bias.iter_mut().zip(d_out.chunks_exact(shape.volume().max(1))) {
+    for (db, row) in d_bias
+        .iter_mut()
+        .zip(d_out.chunks_exact(shape.volume().max(1)))
+    {
         *db += row.iter().sum::<f32>();
     }
     if shape.direct() {
@@ -393,7 +396,12 @@ fn direct_forward(
             acc.fill(b);
             for ci in 0..cin {
                 for dz in 0..3 {
-                    taps9(&mut acc[..n], &w[ci * 27 + dz * 9..], plane(ci, z + dz), len);
+                    taps9(
+                        &mut acc[..n],
+                        &w[ci * 27 + dz * 9..],
+                        plane(ci, z + dz),
+                        len,
+                    );
                 }
             }
             for (o, a) in out.chunks_exact_mut(side).zip(acc.chunks_exact(len)) {
@@ -404,33 +412,47 @@ fn direct_forward(
 }
 
 /// Nine dot products of one kernel plane: `dot[3 dy + dx] = sum over j < g.len() of
-/// g[j] src[j + dy len + dx]`, each in 8 lanes summed in order at the end (`g` an output
-/// gradient plane with row stride `len`, zeros in its padding columns; `src` a padded input
-/// plane).
+/// g[j] src[j + dy len + dx]` (`g` an output gradient plane with row stride `len`, zeros in
+/// its padding columns; `src` a padded input plane), each in [`LANES`] lanes (and one for the
+/// last `g.len() % LANES` positions) summed in order at the end, one kernel row at a time.
 #[inline(always)]
 fn grad9(g: &[f32], src: &[f32], len: usize) -> [f32; 9] {
-    const L: usize = 8;
     let n = g.len();
-    let offsets = [0, 1, 2, len, len + 1, len + 2, 2 * len, 2 * len + 1, 2 * len + 2];
-    let r: [&[f32]; 9] = offsets.map(|o| &src[o..o + n]);
-    let mut lanes = [[0.0f32; L]; 9];
-    let whole = n / L * L;
-    for j in (0..whole).step_by(L) {
-        let gj: &[f32; L] = g[j..j + L].try_into().unwrap();
-        for (lane, r) in lanes.iter_mut().zip(&r) {
-            let rj: &[f32; L] = r[j..j + L].try_into().unwrap();
-            for k in 0..L {
-                lane[k] += gj[k] * rj[k];
+    let mut dots = [0.0; 9];
+    for dy in 0..3 {
+        let r = |dx: usize| &src[dy * len + dx..][..n];
+        let (r0, r1, r2) = (r(0), r(1), r(2));
+        let (mut l0, mut l1, mut l2) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+        let chunks = g
+            .chunks_exact(LANES)
+            .zip(r0.chunks_exact(LANES))
+            .zip(r1.chunks_exact(LANES).zip(r2.chunks_exact(LANES)));
+        for ((g, r0), (r1, r2)) in chunks {
+            for k in 0..LANES {
+                l0[k] += g[k] * r0[k];
+                l1[k] += g[k] * r1[k];
+                l2[k] += g[k] * r2[k];
             }
         }
-    }
-    for j in whole..n {
-        for (lane, r) in lanes.iter_mut().zip(&r) {
-            lane[j - whole] += g[j] * r[j];
+        let mut tail = [0.0f32; 3];
+        for j in n / LANES * LANES..n {
+            tail[0] += g[j] * r0[j];
+            tail[1] += g[j] * r1[j];
+            tail[2] += g[j] * r2[j];
         }
+        let mut sums = tail;
+        for k in 0..LANES {
+            sums[0] += l0[k];
+            sums[1] += l1[k];
+            sums[2] += l2[k];
+        }
+        dots[3 * dy..3 * dy + 3].copy_from_slice(&sums);
     }
-    lanes.map(|l| l.iter().sum())
+    dots
 }
+
+/// Lanes of [`grad9`]'s partial sums (two AVX2 vectors per dot product).
+const LANES: usize = 16;
 
 /// The backward of the direct form (after the bias gradient). `dW[co][ci][dz]` (nine taps)
 /// adds, output plane `z` by output plane, the [`grad9`] dot products of the gradient plane
@@ -480,7 +502,11 @@ fn conv_backward_direct(
             }
         }
         s.pad(pd, d_out, cout);
-        let transposed = ConvShape { cin: cout, cout: cin, ..s };
+        let transposed = ConvShape {
+            cin: cout,
+            cout: cin,
+            ..s
+        };
         direct_forward(d, pd, flipped, &[], transposed, g);
     }
 }
