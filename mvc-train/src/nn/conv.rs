@@ -21,6 +21,20 @@
 //! from about 161 ms to about 69 ms: the plain form's im2col/col2im of 216 rows and its
 //! 1-row products were a quarter of the step (`perf record`).
 //!
+//! A *direct* convolution for that layer (3-D, `cout <= 2`: zero-padded input planes, each
+//! kernel plane's nine taps as separate AVX2 multiplies and adds over a whole output plane,
+//! `dW` as dot products in 16 register lanes, `d_input` as the same loop on the padded `dout`
+//! with the kernel transposed and flipped) was measured against the adjoint form and is not
+//! used: it is slower here. 8 -> 1 channels at 32^3, 8 images, one thread, minimum of 30 runs,
+//! AMD EPYC Zen 5, 2 cores, shared (issue 19): forward 2.44 ms against 1.99 (2.65 against 2.37
+//! on 8 distinct images, 8 MB of input as in training), backward 5.3 ms against 4.5; its `dW` alone, 2.9 ms,
+//! beats the adjoint's `im2col(dout)` and `dF` (3.5 ms), but with the adjoint `d_input`, which
+//! then computes `im2col(dout)` for itself, the backward is 4.5 ms, no gain. faer picks AVX-512
+//! FMA kernels at run time; the portable loops, built for x86-64-v3 and unfused, peak at
+//! half of that rate. In `layer_profile` the layer's forward is about 5.8 ms of CPU, of
+//! which the convolution (timed alone on 8 distinct images) is 2.4 ms and the sigmoid on its
+//! output 0.7 ms: the rest is spent outside this module.
+//!
 //! A 3-D input is processed in slabs of whole planes so that the column matrices stay under
 //! [`SLAB_VALUES`] floats (in L2 cache); they are recomputed in the backward instead of kept.
 
@@ -100,41 +114,6 @@ impl ConvShape {
         self.cout < self.cin
     }
 
-    /// Whether the layer runs in its direct form (see the module docs): 3-D with at most
-    /// [`DIRECT_MAX_COUT`] output channels.
-    pub fn direct(&self) -> bool {
-        self.kernel_depth == 3 && self.cout <= DIRECT_MAX_COUT && self.volume() > 0
-    }
-
-    /// Floats of `channels` channels zero-padded by one on every side,
-    /// `(channels, depth + 2, side + 2, side + 2)`.
-    fn padded_len(&self, channels: usize) -> usize {
-        channels * (self.depth + 2) * (self.side + 2) * (self.side + 2)
-    }
-
-    /// Copies `channels` channels of `src` (`(channels, depth, side, side)`) into `dst`,
-    /// zero-padded by one on every side (`dst[c][z + 1][y + 1][x + 1] = src[c][z][y][x]`).
-    fn pad(&self, dst: &mut [f32], src: &[f32], channels: usize) {
-        let (depth, side, len) = (self.depth, self.side, self.side + 2);
-        let planes = dst[..self.padded_len(channels)].chunks_exact_mut(len * len);
-        for (i, plane) in planes.enumerate() {
-            let z = i % (depth + 2);
-            if z == 0 || z == depth + 1 {
-                plane.fill(0.0);
-                continue;
-            }
-            let src = &src[((i / (depth + 2)) * depth + z - 1) * side * side..][..side * side];
-            plane[..len].fill(0.0);
-            plane[(side + 1) * len..].fill(0.0);
-            let rows = plane[len..(side + 1) * len].chunks_exact_mut(len);
-            for (d, s) in rows.zip(src.chunks_exact(side)) {
-                d[0] = 0.0;
-                d[1..=side].copy_from_slice(s);
-                d[side + 1] = 0.0;
-            }
-        }
-    }
-
     /// Taps per channel pair, `kd 9`.
     fn taps(&self) -> usize {
         self.kernel_depth * 9
@@ -176,25 +155,6 @@ pub fn conv_forward(
     scratch: &mut Scratch,
 ) {
     shape.check(input.len(), out.len(), weight.len(), bias.len());
-    if shape.direct() {
-        let plane = shape.side * (shape.side + 2);
-        let (padded, acc) = scratch.two(shape.padded_len(shape.cin), plane);
-        shape.pad(padded, input, shape.cin);
-        direct_forward(out, padded, weight, bias, shape, acc);
-    } else {
-        conv_forward_gemm(out, input, weight, bias, shape, scratch);
-    }
-}
-
-/// The forward by im2col (or col2im) and GEMMs, plain or adjoint form.
-fn conv_forward_gemm(
-    out: &mut [f32],
-    input: &[f32],
-    weight: &[f32],
-    bias: &[f32],
-    shape: ConvShape,
-    scratch: &mut Scratch,
-) {
     let vol = shape.volume();
     let plane = shape.side * shape.side;
     for (row, &b) in out.chunks_exact_mut(vol.max(1)).zip(bias) {
@@ -243,32 +203,12 @@ pub fn conv_backward(
 ) {
     shape.check(input.len(), d_out.len(), weight.len(), d_bias.len());
     assert_eq!(d_weight.len(), weight.len(), "conv: d_weight length");
-    // 1. db += sum of dout over positions.
-    for (db, row) in d_bias
-        .iter_mut()
-        .zip(d_out.chunks_exact(shape.volume().max(1)))
-    {
-        *db += row.iter().sum::<f32>();
-    }
-    if shape.direct() {
-        conv_backward_direct(d_input, d_weight, d_out, input, weight, shape, scratch);
-    } else {
-        conv_backward_gemm(d_input, d_weight, d_out, input, weight, shape, scratch);
-    }
-}
-
-/// The backward by im2col and GEMMs after the bias gradient, plain or adjoint form.
-fn conv_backward_gemm(
-    d_input: Option<&mut [f32]>,
-    d_weight: &mut [f32],
-    d_out: &[f32],
-    input: &[f32],
-    weight: &[f32],
-    shape: ConvShape,
-    scratch: &mut Scratch,
-) {
     let vol = shape.volume();
     let plane = shape.side * shape.side;
+    // 1. db += sum of dout over positions.
+    for (db, row) in d_bias.iter_mut().zip(d_out.chunks_exact(vol.max(1))) {
+        *db += row.iter().sum::<f32>();
+    }
     if shape.adjoint() {
         conv_backward_adjoint(d_input, d_weight, d_out, input, weight, shape, scratch);
         return;
@@ -347,170 +287,6 @@ fn conv_backward_adjoint(
     }
 }
 
-/// The direct form applies to 3-D layers with at most this many output channels.
-pub const DIRECT_MAX_COUT: usize = 2;
-
-/// One kernel plane on one output plane: `acc[j] += sum over (dy, dx) of
-/// w[3 dy + dx] src[j + dy len + dx]` for `j < acc.len()`, separate multiplies and adds, each
-/// kernel row's three products summed first. With `src` a padded input plane (row stride
-/// `len = side + 2`) and `j = y len + x`, that is the plane's contribution to output `(y, x)`
-/// for `x < side` (`x = side, side + 1` are padding, computed and discarded).
-#[inline(always)]
-fn taps9(acc: &mut [f32], w: &[f32], src: &[f32], len: usize) {
-    let n = acc.len();
-    let w: &[f32; 9] = w[..9].try_into().unwrap();
-    let r = |o: usize| &src[o..o + n];
-    let (a0, a1, a2) = (r(0), r(1), r(2));
-    let (b0, b1, b2) = (r(len), r(len + 1), r(len + 2));
-    let (c0, c1, c2) = (r(2 * len), r(2 * len + 1), r(2 * len + 2));
-    for j in 0..n {
-        let ra = w[0] * a0[j] + w[1] * a1[j] + w[2] * a2[j];
-        let rb = w[3] * b0[j] + w[4] * b1[j] + w[5] * b2[j];
-        let rc = w[6] * c0[j] + w[7] * c1[j] + w[8] * c2[j];
-        acc[j] += ra + rb + rc;
-    }
-}
-
-/// The direct forward (see the module docs): output plane `(co, z)` = `bias[co]` plus
-/// [`taps9`] over input channels `ci` and kernel planes `dz` of padded input plane
-/// `(ci, z + dz)`, accumulated in `acc` (`side (side + 2)` floats, row stride `side + 2`) and
-/// then copied out. `padded` is the input through [`ConvShape::pad`]; `weight` is
-/// `(cout, cin, 3, 3, 3)`; an empty `bias` stands for zeros.
-fn direct_forward(
-    out: &mut [f32],
-    padded: &[f32],
-    weight: &[f32],
-    bias: &[f32],
-    s: ConvShape,
-    acc: &mut [f32],
-) {
-    let (cin, depth, side, len) = (s.cin, s.depth, s.side, s.side + 2);
-    let acc = &mut acc[..side * len];
-    // The last two positions are padding, and reading them would run past the input plane.
-    let n = side * len - 2;
-    let plane = |c: usize, z: usize| &padded[(c * (depth + 2) + z) * len * len..][..len * len];
-    for (co, out) in out.chunks_exact_mut(s.volume()).enumerate() {
-        let w = &weight[co * cin * 27..][..cin * 27];
-        let b = bias.get(co).copied().unwrap_or(0.0);
-        for (z, out) in out.chunks_exact_mut(side * side).enumerate() {
-            acc.fill(b);
-            for ci in 0..cin {
-                for dz in 0..3 {
-                    taps9(
-                        &mut acc[..n],
-                        &w[ci * 27 + dz * 9..],
-                        plane(ci, z + dz),
-                        len,
-                    );
-                }
-            }
-            for (o, a) in out.chunks_exact_mut(side).zip(acc.chunks_exact(len)) {
-                o.copy_from_slice(&a[..side]);
-            }
-        }
-    }
-}
-
-/// Nine dot products of one kernel plane: `dot[3 dy + dx] = sum over j < g.len() of
-/// g[j] src[j + dy len + dx]` (`g` an output gradient plane with row stride `len`, zeros in
-/// its padding columns; `src` a padded input plane), each in [`LANES`] lanes (and one for the
-/// last `g.len() % LANES` positions) summed in order at the end, one kernel row at a time.
-#[inline(always)]
-fn grad9(g: &[f32], src: &[f32], len: usize) -> [f32; 9] {
-    let n = g.len();
-    let mut dots = [0.0; 9];
-    for dy in 0..3 {
-        let r = |dx: usize| &src[dy * len + dx..][..n];
-        let (r0, r1, r2) = (r(0), r(1), r(2));
-        let (mut l0, mut l1, mut l2) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
-        let chunks = g
-            .chunks_exact(LANES)
-            .zip(r0.chunks_exact(LANES))
-            .zip(r1.chunks_exact(LANES).zip(r2.chunks_exact(LANES)));
-        for ((g, r0), (r1, r2)) in chunks {
-            for k in 0..LANES {
-                l0[k] += g[k] * r0[k];
-                l1[k] += g[k] * r1[k];
-                l2[k] += g[k] * r2[k];
-            }
-        }
-        let mut tail = [0.0f32; 3];
-        for j in n / LANES * LANES..n {
-            tail[0] += g[j] * r0[j];
-            tail[1] += g[j] * r1[j];
-            tail[2] += g[j] * r2[j];
-        }
-        let mut sums = tail;
-        for k in 0..LANES {
-            sums[0] += l0[k];
-            sums[1] += l1[k];
-            sums[2] += l2[k];
-        }
-        dots[3 * dy..3 * dy + 3].copy_from_slice(&sums);
-    }
-    dots
-}
-
-/// Lanes of [`grad9`]'s partial sums (two AVX2 vectors per dot product).
-const LANES: usize = 16;
-
-/// The backward of the direct form (after the bias gradient). `dW[co][ci][dz]` (nine taps)
-/// adds, output plane `z` by output plane, the [`grad9`] dot products of the gradient plane
-/// `(co, z)` (copied to row stride `side + 2`, zero padding columns) with padded input plane
-/// `(ci, z + dz)`. `d_input` (when asked) is the direct forward of the padded `d_out` with the
-/// kernel transposed and flipped, `W'[ci][co][26 - t] = W[co][ci][t]`, bias 0.
-fn conv_backward_direct(
-    d_input: Option<&mut [f32]>,
-    d_weight: &mut [f32],
-    d_out: &[f32],
-    input: &[f32],
-    weight: &[f32],
-    s: ConvShape,
-    scratch: &mut Scratch,
-) {
-    let (cin, cout, depth, side, wl) = (s.cin, s.cout, s.depth, s.side, s.weight_len());
-    let len = side + 2;
-    let (px, pd, small) = scratch.three(s.padded_len(cin), s.padded_len(cout), side * len + wl);
-    s.pad(px, input, cin);
-    let (g, flipped) = small.split_at_mut(side * len);
-    let n = side * len - 2;
-    let plane = |c: usize, z: usize| &px[(c * (depth + 2) + z) * len * len..][..len * len];
-    for (co, d_out) in d_out.chunks_exact(s.volume()).enumerate() {
-        for (z, d_out) in d_out.chunks_exact(side * side).enumerate() {
-            for (g, d) in g.chunks_exact_mut(len).zip(d_out.chunks_exact(side)) {
-                g[..side].copy_from_slice(d);
-                g[side..].fill(0.0);
-            }
-            for ci in 0..cin {
-                for dz in 0..3 {
-                    let dots = grad9(&g[..n], plane(ci, z + dz), len);
-                    let t = (co * cin + ci) * 27 + dz * 9;
-                    for (dw, v) in d_weight[t..t + 9].iter_mut().zip(dots) {
-                        *dw += v;
-                    }
-                }
-            }
-        }
-    }
-    if let Some(d) = d_input {
-        assert_eq!(d.len(), input.len(), "conv: d_input length");
-        for co in 0..cout {
-            for ci in 0..cin {
-                for t in 0..27 {
-                    flipped[(ci * cout + co) * 27 + 26 - t] = weight[(co * cin + ci) * 27 + t];
-                }
-            }
-        }
-        s.pad(pd, d_out, cout);
-        let transposed = ConvShape {
-            cin: cout,
-            cout: cin,
-            ..s
-        };
-        direct_forward(d, pd, flipped, &[], transposed, g);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -525,88 +301,6 @@ mod tests {
         let mut out = vec![0.0; 64];
         conv_forward(&mut out, &x, &w, &[1.0], shape, &mut Scratch::default());
         assert!(out.iter().zip(&x).all(|(o, x)| *o == 2.0 * x + 1.0));
-    }
-
-    /// Deterministic values in `[-1, 1)` (a multiplicative hash of the index and `seed`).
-    fn values(n: usize, seed: u32) -> Vec<f32> {
-        (0..n as u32)
-            .map(|i| {
-                let h = (i ^ seed.wrapping_mul(0x85EB_CA6B)).wrapping_mul(0x9E37_79B9);
-                let h = (h ^ (h >> 15)).wrapping_mul(0x2C1B_3C6D);
-                (h >> 8) as f32 / 8_388_608.0 - 1.0
-            })
-            .collect()
-    }
-
-    /// `a` equals `b` up to `1e-5` of `b`'s largest magnitude (the two forms add the same
-    /// products in different orders).
-    fn assert_close(what: &str, a: &[f32], b: &[f32]) {
-        assert_eq!(a.len(), b.len(), "{what}: lengths");
-        let scale = b.iter().fold(1e-6f32, |m, v| m.max(v.abs()));
-        for (i, (x, y)) in a.iter().zip(b).enumerate() {
-            assert!(
-                (x - y).abs() <= 1e-5 * scale,
-                "{what}[{i}]: direct {x} vs gemm {y} (scale {scale})"
-            );
-        }
-    }
-
-    #[test]
-    fn direct_form_matches_the_gemm_forms() {
-        for (cin, cout, side) in [
-            (1, 1, 4),
-            (3, 1, 5),
-            (8, 1, 4),
-            (8, 1, 5),
-            (3, 2, 5),
-            (1, 2, 7),
-            (2, 1, 9),
-            (3, 1, 17),
-            (1, 1, 32),
-            (3, 1, 32),
-            (8, 1, 32),
-            (8, 2, 20),
-        ] {
-            let s = ConvShape::conv3d(cin, cout, side);
-            assert!(s.direct(), "{s:?}");
-            let what = |t: &str| format!("{t} {cin}->{cout} @{side}");
-            let seed = (cin * 100 + cout * 10 + side) as u32;
-            let x = values(cin * s.volume(), seed);
-            let w = values(s.weight_len(), seed + 1);
-            let b = values(cout, seed + 2);
-            let g = values(cout * s.volume(), seed + 3);
-            let mut sc = Scratch::new();
-            let (mut out, mut out_g) = (vec![f32::NAN; g.len()], vec![f32::NAN; g.len()]);
-            conv_forward(&mut out, &x, &w, &b, s, &mut sc);
-            conv_forward_gemm(&mut out_g, &x, &w, &b, s, &mut Scratch::new());
-            assert_close(&what("forward"), &out, &out_g);
-            // Parameter gradients accumulate onto what is there; d_input is overwritten.
-            let (mut dx, mut dw, mut db) = (vec![f32::NAN; x.len()], w.clone(), b.clone());
-            conv_backward(Some(&mut dx), &mut dw, &mut db, &g, &x, &w, s, &mut sc);
-            let (mut dx_g, mut dw_g, mut db_g) = (vec![f32::NAN; x.len()], w.clone(), b.clone());
-            for (db, row) in db_g.iter_mut().zip(g.chunks_exact(s.volume())) {
-                *db += row.iter().sum::<f32>();
-            }
-            let mut sg = Scratch::new();
-            conv_backward_gemm(Some(&mut dx_g), &mut dw_g, &g, &x, &w, s, &mut sg);
-            assert_close(&what("d_input"), &dx, &dx_g);
-            assert_close(&what("d_weight"), &dw, &dw_g);
-            assert_close(&what("d_bias"), &db, &db_g);
-            // Without d_input, the same parameter gradients.
-            let (mut dw2, mut db2) = (w.clone(), b.clone());
-            conv_backward(None, &mut dw2, &mut db2, &g, &x, &w, s, &mut sc);
-            assert!(dw2 == dw && db2 == db, "{}", what("without d_input"));
-        }
-    }
-
-    #[test]
-    fn direct_form_runs_for_small_3d_outputs_only() {
-        assert!(ConvShape::conv3d(8, 1, 32).direct());
-        assert!(ConvShape::conv3d(8, 2, 32).direct());
-        assert!(!ConvShape::conv3d(8, 3, 32).direct());
-        assert!(!ConvShape::conv3d(16, 17, 32).direct());
-        assert!(!ConvShape::conv2d(8, 1, 32).direct());
-        assert!(!ConvShape::conv3d(8, 1, 0).direct());
     }
 
     #[test]
