@@ -112,6 +112,22 @@ fn bench(c: &mut Criterion) {
             })
         })
     });
+    let mut padded_grads = vec![vec![0.0f32; consistency_lanes::padded_len(G).unwrap()]; 8];
+    g.bench_function("8 views loss+grad, 8 rays at a time, 2 threads", |b| {
+        b.iter(|| {
+            pool.install(|| {
+                views
+                    .par_iter()
+                    .zip(padded_grads.par_iter_mut())
+                    .map(|(v, gr)| {
+                        consistency_lanes::loss_and_gradient(&padded, v, &settings, gr)
+                            .unwrap()
+                            .0
+                    })
+                    .sum::<f32>()
+            })
+        })
+    });
     g.finish();
 }
 
