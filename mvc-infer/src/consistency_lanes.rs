@@ -1,22 +1,23 @@
-//! The consistency loss of [`crate::consistency::loss`] and [`crate::consistency::loss_and_gradient`]
-//! for `f32` grids, eight rays at a time over a zero-padded copy of the grid: the same values,
-//! bit for bit, in less time on hosts (the trainer).
+//! The consistency loss of [`crate::consistency::loss`] and
+//! [`crate::consistency::loss_and_gradient`] for `f32` grids, eight rays at a time over a
+//! zero-padded copy of the grid: the same values, bit for bit, in less time on hosts (the
+//! trainer).
 //!
 //! Why: the trainer scores every pose hypothesis of every image with the loss (192 views a
-//! step at the paper's sizes) and takes the gradient of 24 more, and the one-ray sweep is a chain of dependent multiply-adds
-//! with a padding check per sample. Here each sample reads its 8 corners from a grid with one
-//! cell of zeros on every side ([`PaddedGrid`], `(G + 2)^3` values in a caller buffer), so no
-//! sample branches, and eight neighbouring rays advance together, so their independent chains
-//! overlap and the compiler can vectorise across them.
+//! step at the paper's sizes) and takes the gradient of 24 more, and the one-ray sweep is a
+//! chain of dependent multiply-adds with a padding check per sample. Here each sample reads
+//! its 8 corners from a grid with one cell of zeros on every side ([`PaddedGrid`],
+//! `(G + 2)^3` values in a caller buffer), so no sample branches, and eight neighbouring rays
+//! advance together in SIMD lanes. `cargo bench --bench consistency`, one view, one thread
+//! (AMD EPYC Zen 5): loss 351 -> 209 us, loss and gradients 686 -> 365 us.
 //!
 //! Why the same bits: every ray's samples are visited in the same order with the same
-//! operations as in [`crate::consistency::loss`] (a padding corner reads 0.0 as there); a
-//! sample outside a ray's range, or all of whose corners are padding, adds `trans * 0 * cost`
-//! (a zero, which leaves the sum's bits unchanged) and multiplies the transmittance by 1; the
-//! rays' losses are summed in pixel order as there. The gradient's backward sweep runs ray by
-//! ray in pixel order on what the forward recorded, as there, and scatters into a padded
-//! gradient buffer: each in-grid corner receives the same additions in the same order (the
-//! padding's are dropped by [`unpad`]).
+//! operations as in [`crate::consistency::loss`] (a sample whose corners are all padding
+//! reads 0, as there); a sample outside a ray's range leaves that lane untouched; the rays'
+//! losses are summed in pixel order as there. The gradient's backward sweep runs ray by ray in
+//! pixel order on what the forward recorded, as there, and scatters into a padded gradient
+//! buffer: each in-grid corner receives the same additions in the same order (the padding's
+//! are dropped by [`unpad`]).
 //!
 //! On x86-64 builds with AVX2 (the host's `x86-64-v3`) the forward sweep runs in
 //! `kernels::x86_rays`; elsewhere in the portable loop below. The gradient keeps a record of

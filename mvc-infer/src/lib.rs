@@ -12,6 +12,8 @@
 //! - [`consistency`]: how well an occupancy grid seen from a pose explains a depth or mask
 //!   image, with the exact gradient with respect to every voxel and the pose;
 //!   [`consistency_fixed`]: the same score in fixed point, for devices without an FPU;
+//!   [`consistency_lanes`]: the same loss and gradients, bit for bit, eight rays at a time
+//!   over a zero-padded grid (the trainer's, on hosts);
 //! - [`arch`]: the two networks' layer lists; [`model`]: the `.mvc` weights format (parse,
 //!   validate, read tensors in place); [`kernels`]: the f32 and int8 layer kernels;
 //!   [`forward`] and [`arena`]: the layer walk inside one caller-provided arena;
