@@ -25,12 +25,12 @@
 //! point; devices use [`crate::consistency`].
 
 use crate::consistency::{
-    CostKind, MAX_DEPTH_SAMPLES, PixelCost, PoseGradient, RaySettings, Totals, View, check_view,
-    pose_gradient, sample_range_at,
+    CostKind, MAX_DEPTH_SAMPLES, Observation, PixelCost, PoseGradient, RaySettings, Totals, View,
+    check_view, pose_gradient, sample_range_at,
 };
 use crate::error::{Error, Input, check_len};
 use crate::geometry::{Mat3, Vec3};
-use crate::grid::{Grid, corner_weights};
+use crate::grid::{Grid, corner_weights, interpolate, locate};
 
 /// Rays advanced together.
 pub const LANES: usize = 8;
@@ -151,8 +151,8 @@ fn sweep_view<const GRAD: bool>(
 ) -> Totals {
     let npix = view.intrinsics.pixels();
     let depth = matches!(
-        PixelCost::new(&view.observation, 0, settings).kind,
-        CostKind::Depth(_)
+        view.observation,
+        Observation::Depth(_) | Observation::DepthU16(_)
     );
     let mut totals = Totals {
         loss: 0.0,
@@ -230,7 +230,7 @@ impl Chunk<'_, '_, '_> {
     fn run<const DEPTH: bool, const GRAD: bool>(
         &self,
         totals: &mut Totals,
-        records: Option<&mut Records>,
+        mut records: Option<&mut Records>,
         padded_grad: &mut [f32],
     ) {
         let (grid, view, settings) = (self.grid, self.view, self.settings);
@@ -275,7 +275,6 @@ impl Chunk<'_, '_, '_> {
             target: &target,
             depths,
         };
-        let mut records = records;
         let (lp, trans) = self.forward::<DEPTH, GRAD>(&rays, first, last, &mut records);
         for l in 0..self.lanes {
             totals.loss += cost[l].weight * (lp[l] + trans[l] * cost[l].escape);
@@ -399,7 +398,6 @@ fn sweep<const DEPTH: bool, const GRAD: bool>(
 ) -> ([f32; 8], [f32; 8]) {
     let p = rays.side;
     let (sy, sz) = (p, p * p);
-    let upper = (p - 3) as f32 + 1.0;
     let [ox, oy, oz] = rays.origin;
     let mut trans = [1.0f32; LANES];
     let mut lp = [0.0f32; LANES];
@@ -409,26 +407,18 @@ fn sweep<const DEPTH: bool, const GRAD: bool>(
             if n_lane < rays.lo[l] || n_lane >= rays.hi[l] {
                 continue;
             }
-            let g = [
-                (ox + rays.dir[0][l] * d + 1.0) * rays.scale,
-                (oy + rays.dir[1][l] * d + 1.0) * rays.scale,
-                (oz + rays.dir[2][l] * d + 1.0) * rays.scale,
-            ];
-            let inside = g.iter().all(|&v| v > -1.0 && v < upper + 1.0);
-            // Floor by truncation, as `Grid::locate` (exact for the values inside).
-            let fl = g.map(|v| {
-                let t = v as i32;
-                t - i32::from(v < t as f32)
+            let point = Vec3::new(
+                ox + rays.dir[0][l] * d,
+                oy + rays.dir[1][l] * d,
+                oz + rays.dir[2][l] * d,
+            );
+            let cell = locate(rays.scale, p - 2, point);
+            // The lower corner in the padded grid: `base + 1` is in `0..=G` per axis.
+            let b = cell.map(|c| {
+                let [x, y, z] = c.base.map(|v| (v + 1) as usize);
+                (z * p + y) * p + x
             });
-            let frac = [
-                g[0] - fl[0] as f32,
-                g[1] - fl[1] as f32,
-                g[2] - fl[2] as f32,
-            ];
-            // The lower corner in the padded grid: `fl + 1` is in `0..=G` inside.
-            let b = inside.then(|| {
-                ((fl[2] + 1) as usize * p + (fl[1] + 1) as usize) * p + (fl[0] + 1) as usize
-            });
+            let frac = cell.map_or([0.0; 3], |c| c.frac);
             let (o, dg) = if let Some(b) = b {
                 let at = |i: usize| rays.values.get(b + i).copied().unwrap_or(0.0);
                 let v = [
@@ -441,7 +431,7 @@ fn sweep<const DEPTH: bool, const GRAD: bool>(
                     at(sz + sy),
                     at(sz + sy + 1),
                 ];
-                crate::grid::interpolate(&v, frac)
+                interpolate(&v, frac)
             } else {
                 (0.0, Vec3::ZERO)
             };

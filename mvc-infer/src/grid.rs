@@ -152,29 +152,7 @@ impl<'a, V: Voxel> Grid<'a, V> {
     /// (the sample reads 0 and has zero gradient).
     #[inline(always)]
     pub(crate) fn locate(&self, p: Vec3) -> Option<Cell> {
-        let g = [
-            (p.x + 1.0) * self.scale,
-            (p.y + 1.0) * self.scale,
-            (p.z + 1.0) * self.scale,
-        ];
-        let hi = (self.size - 1) as f32;
-        // Some corner is inside iff -1 < g < G - 1 + 1 on every axis (NaN fails too).
-        if !g.iter().all(|&v| v > -1.0 && v < hi + 1.0) {
-            return None;
-        }
-        // Floor by truncation (the values are in (-1, G), so `as i32` is exact and in range).
-        let fl = g.map(|v| {
-            let t = v as i32;
-            t - i32::from(v < t as f32)
-        });
-        Some(Cell {
-            base: fl,
-            frac: [
-                g[0] - fl[0] as f32,
-                g[1] - fl[1] as f32,
-                g[2] - fl[2] as f32,
-            ],
-        })
+        locate(self.scale, self.size, p)
     }
 
     /// Whether a cell's 8 corners are all inside the grid (so no padding check is needed).
@@ -262,6 +240,35 @@ impl<'a, V: Voxel> Grid<'a, V> {
             corners,
         }
     }
+}
+
+/// [`Grid::locate`] for a grid of `size` cells a side and `scale = (size - 1) / 2` (also
+/// what `consistency_lanes` reads its padded grid with).
+#[inline(always)]
+pub(crate) fn locate(scale: f32, size: usize, p: Vec3) -> Option<Cell> {
+    let g = [
+        (p.x + 1.0) * scale,
+        (p.y + 1.0) * scale,
+        (p.z + 1.0) * scale,
+    ];
+    let hi = (size - 1) as f32;
+    // Some corner is inside iff -1 < g < G - 1 + 1 on every axis (NaN fails too).
+    if !g.iter().all(|&v| v > -1.0 && v < hi + 1.0) {
+        return None;
+    }
+    // Floor by truncation (the values are in (-1, G), so `as i32` is exact and in range).
+    let fl = g.map(|v| {
+        let t = v as i32;
+        t - i32::from(v < t as f32)
+    });
+    Some(Cell {
+        base: fl,
+        frac: [
+            g[0] - fl[0] as f32,
+            g[1] - fl[1] as f32,
+            g[2] - fl[2] as f32,
+        ],
+    })
 }
 
 /// The 8 trilinear weights of fractional offsets `f`, in corner order `dx + 2 dy + 4 dz`.
