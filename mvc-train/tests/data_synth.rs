@@ -268,3 +268,38 @@ fn cars_are_front_back_asymmetric() {
         "cars are too symmetric front to back: {mean:.3}"
     );
 }
+
+#[test]
+fn finer_observations_see_the_same_views() {
+    let coarse = small(Category::Airplane, 2, 5);
+    let mut fine = coarse.clone();
+    fine.view = fine.view.with_observation_size(64).unwrap();
+    for bad in [0, 7, 9, 130, 256] {
+        assert!(coarse.view.clone().with_observation_size(bad).is_err(), "{bad}");
+    }
+    let a = synth::instance(&coarse, 1, Split::Train).unwrap().instance;
+    let b = synth::instance(&fine, 1, Split::Train).unwrap().instance;
+    assert_eq!(a.voxels, b.voxels);
+    for (va, vb) in a.views.iter().zip(&b.views) {
+        // The same camera and RGB; only the depth and mask images are finer.
+        assert_eq!(va.true_pose, vb.true_pose);
+        assert_eq!(va.rgb, vb.rgb);
+        assert_eq!((vb.intrinsics.width, vb.intrinsics.height), (64, 64));
+        assert_eq!(vb.mask.len(), 64 * 64);
+        assert_eq!(vb.depth.as_ref().map(Vec::len), Some(64 * 64));
+        // Each coarse pixel's centre lies between four fine pixels: where all four agree on
+        // the mask, the coarse pixel agrees with them.
+        let (mut agree, mut total) = (0, 0);
+        for v in 0..32 {
+            for u in 0..32 {
+                let quad = [(0, 0), (0, 1), (1, 0), (1, 1)]
+                    .map(|(dv, du)| vb.mask[(2 * v + dv) * 64 + 2 * u + du]);
+                if quad.iter().all(|&m| m == quad[0]) {
+                    total += 1;
+                    agree += usize::from(va.mask[v * 32 + u] == quad[0]);
+                }
+            }
+        }
+        assert!(total > 900 && agree == total, "{agree} of {total}");
+    }
+}

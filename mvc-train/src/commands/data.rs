@@ -58,13 +58,17 @@ pub struct ViewArgs {
     /// Depth file format.
     #[arg(long, value_enum, default_value_t = DepthFormat::Png)]
     pub depth_format: DepthFormat,
+    /// Side of the depth and mask images, pixels (even, 8 to 128; the field of view and the
+    /// 64 x 64 RGB images stay the same).
+    #[arg(long, default_value_t = 32)]
+    pub obs_size: usize,
     /// The seed of everything.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
 }
 
 impl ViewArgs {
-    fn config(&self) -> ViewConfig {
+    fn config(&self) -> Result<ViewConfig> {
         ViewConfig {
             views: self.views,
             elevation_deg: (self.elevation_min, self.elevation_max),
@@ -77,6 +81,7 @@ impl ViewArgs {
             depth_format: self.depth_format,
             ..ViewConfig::default()
         }
+        .with_observation_size(self.obs_size)
     }
 }
 
@@ -313,7 +318,7 @@ fn run_command(cmd: &DataCommand) -> Result<()> {
                 category: *category,
                 instances: *instances,
                 seed: view.seed,
-                view: view.config(),
+                view: view.config()?,
             };
             let bar = progress_bar(*instances as u64, "synth");
             let w = synth::write_dataset(&cfg, out, &bar);
@@ -336,7 +341,7 @@ fn run_command(cmd: &DataCommand) -> Result<()> {
                 orient: Orient::default(),
                 category: category.clone(),
                 seed: view.seed,
-                view: view.config(),
+                view: view.config()?,
                 voxel_check: *voxel_check,
             };
             let bar = progress_bar(0, "meshes");

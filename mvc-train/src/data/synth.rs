@@ -42,7 +42,7 @@ pub struct ViewConfig {
     pub translation_range: f32,
     /// RGB supersampling per axis.
     pub supersample: usize,
-    /// The depth and mask camera (the RGB camera is it scaled by 2).
+    /// The depth and mask camera (the RGB camera is it scaled to [`RGB_SIZE`] pixels).
     pub intrinsics: Intrinsics,
     /// Side of the ground-truth voxel grid.
     pub grid_size: usize,
@@ -64,6 +64,12 @@ impl Default for ViewConfig {
         }
     }
 }
+
+/// Side of the RGB images, pixels: the networks' input.
+pub const RGB_SIZE: usize = 64;
+
+/// Sides of the depth and mask images `ViewConfig::with_observation_size` accepts.
+pub const OBSERVATION_SIZES: core::ops::RangeInclusive<usize> = 8..=128;
 
 /// The default half-range of the translation offsets of `--translate`.
 pub const DEFAULT_TRANSLATION: f32 = 0.2;
@@ -106,9 +112,27 @@ impl ViewConfig {
         Ok(())
     }
 
-    /// The RGB camera: the observation camera at twice its resolution.
+    /// The RGB camera: the observation camera scaled to [`RGB_SIZE`] pixels.
     pub fn rgb_intrinsics(&self) -> Intrinsics {
-        self.intrinsics.scaled(2.0)
+        self.intrinsics
+            .scaled(RGB_SIZE as f32 / self.intrinsics.width as f32)
+    }
+
+    /// The same views with `side` x `side` depth and mask images: the default camera
+    /// ([`Intrinsics::DEFAULT`], 32 x 32) scaled, so the field of view is unchanged and the
+    /// RGB images stay [`RGB_SIZE`] pixels. `side` must be even and in
+    /// [`OBSERVATION_SIZES`] (the hypothesis scoring reads every other pixel).
+    pub fn with_observation_size(mut self, side: usize) -> Result<ViewConfig> {
+        if !OBSERVATION_SIZES.contains(&side) || side % 2 != 0 {
+            bail!(
+                "observation size {side} must be even and in {}..={}",
+                OBSERVATION_SIZES.start(),
+                OBSERVATION_SIZES.end()
+            );
+        }
+        let k = Intrinsics::DEFAULT;
+        self.intrinsics = k.scaled(side as f32 / k.width as f32);
+        Ok(self)
     }
 
     /// The generator record of `dataset.json`.
