@@ -7,14 +7,16 @@
 #      QEMU with ../shared/tools/run-cortex-m.sh or scripts/run-riscv.sh and compares its
 #      digests with the host's;
 #   3. sizes the images (llvm-size) and enforces the budgets of the paper-size int8 M4 image:
-#      flash <= 1.25 MiB, RAM <= 176 KiB (the plain example has its own budget, step 6);
+#      flash <= 1.25 MiB, RAM <= 176 KiB (the plain example has its own budgets, step 6:
+#      code + weights, and RAM <= 128 KiB);
 #   4. turns SysTick counts into executed instructions per layer and per network (checked
 #      against the runner's exact `insns:` total) and instructions per multiply-add, and
 #      enforces the Cortex-M4 networks' instructions per MAC (ceilings below);
 #   5. builds mvc-wasm (scripts/build-wasm.sh: cargo, then wasm-opt -Oz), reports its size and
 #      runs the Node test against the host bit for bit;
 #   6. builds the plain inference example (`mvc-plain`: parse, shape, pose, print) for the M4,
-#      runs it, compares its pose and occupied-voxel count with the host's, sizes it, and
+#      runs it, compares its pose, occupied-voxel count and shape digest with the host's,
+#      sizes it (RAM <= 128 KiB), and
 #      links it with `--features panic-free-proof` (fails if any panic is reachable); every
 #      other image must not link `panic_fmt` (no reachable panic either).
 # Writes everything under target/selftest/ and the summary to target/selftest/summary.md.
@@ -176,6 +178,10 @@ cells=$(wc -c <"$out/paper/occupancy.u8")
 occupied=$(od -An -v -tu1 "$out/paper/occupancy.u8" | awk '{ for (i = 1; i <= NF; i++) if ($i >= 128) n++ } END { print n + 0 }')
 grep -q "^occupied $occupied of $cells " "$out/fw/plain.txt" ||
   die "firmware plain: '$(grep -m1 '^occupied' "$out/fw/plain.txt")', host: $occupied of $cells"
+# The CRC-32 of the streamed occupancy bytes, in grid order: the host's `digest shape`.
+want=$(grep -m1 '^digest shape ' "$out/paper/expected.txt" || true)
+got=$(grep -m1 '^digest shape ' "$out/fw/plain.txt" || true)
+[ -n "$want" ] && [ "$got" = "$want" ] || die "firmware plain: '$got', host: '$want'"
 # The proof of no panics: the panic handler calls an undefined function, so the link fails
 # if any panic path is reachable from the plain example.
 step "plain firmware, panic-free link (--features panic-free-proof)"
@@ -225,7 +231,7 @@ for row in "plain thumbv7em-none-eabihf mps2-an386 paper" "m4 thumbv7em-none-eab
   ram=$(ram_of "$e" "$name")
   insns=$(awk '/^insns:/ { print $2 }' "$out/fw/$name.err")
   stages="$(grep -c '^digest ' "$out/fw/$name.txt" || true) equal"
-  [ "$name" != plain ] || stages="pose, voxel count equal"
+  [ "$name" != plain ] || stages="pose, voxel count, shape digest equal"
   echo "| $name | $target | $machine | $vectors | $stages | $fl | $ram ($((ram - st)) + $st) | $insns |" >>"$summary.tmp"
 done
 
@@ -253,6 +259,9 @@ echo "Flash without the self-test's inputs ($inputs B): $shipped (the product bu
 # (<= 1,191,808 B); the int8 paper-size blob alone is 1,172,756 B, so that does not hold yet.
 # Enforced: what holds now with about 12 KB of headroom (measured 1,217,480 B on 2026-12-21).
 plain_budget=1230000
+# Issue 14's RAM target for the shape network: arena + occupancy + stack <= 128 KiB. The
+# plain example streams the occupancy (`shape::predict_int8_slices`), so it holds no grid.
+plain_ram_budget=131072
 plain_flash=$(flash_of "$plain_elf")
 plain_image=$(wc -c <"$out/paper/image.rgb")
 plain_blob=$(wc -c <"$out/paper/model.mvc")
@@ -264,10 +273,12 @@ plain_ram=$(ram_of "$plain_elf" plain)
     "$plain_cw B (the blob $plain_blob B, code and constants $((plain_cw - plain_blob)) B) + the input image" \
     "$plain_image B; budget $plain_cw <= $plain_budget (issue 14's target, 1,191,808 B, not met: the blob" \
     "alone is $plain_blob B). RAM $plain_ram B (static $((plain_ram - $(stack_of "$out/fw/plain.txt"))) +" \
-    "stack $(stack_of "$out/fw/plain.txt")). Panic-free link (\`--features panic-free-proof\`): passed."
-  grep -E '^(pose|translation|occupied|time) ' "$out/fw/plain.txt" | sed 's/^/    /'
+    "stack $(stack_of "$out/fw/plain.txt")); budget $plain_ram <= $plain_ram_budget." \
+    "Panic-free link (\`--features panic-free-proof\`): passed."
+  grep -E '^(pose|translation|occupied|digest|time) ' "$out/fw/plain.txt" | sed 's/^/    /'
 } >>"$summary.tmp"
 [ "$plain_cw" -le "$plain_budget" ] || die "plain firmware code + weights $plain_cw B > $plain_budget B"
+[ "$plain_ram" -le "$plain_ram_budget" ] || die "plain firmware RAM $plain_ram B > $plain_ram_budget B"
 
 # SysTick ticks -> instructions, checked against the plugin's exact count: the timed part
 # (`time total`) is all but the start-up (painting the stack region), the stack scan and

@@ -201,6 +201,25 @@ fn paper_int8_agrees_with_f32_within_the_planned_arena() {
         shape::predict_int8(&model, &imgs[0], &mut short, &mut occ),
         Err(mvc_infer::Error::BufferSize { .. })
     ));
+    // The streamed slices are the grid's, in order, for every image.
+    for img in &imgs[..3] {
+        shape::predict_int8(&model, img, &mut ar, &mut occ).unwrap();
+        let mut streamed = Vec::new();
+        let mut next = 0;
+        shape::predict_int8_slices(&model, img, &mut ar, &mut |z, bytes| {
+            assert_eq!((z, bytes.len()), (next, 32 * 32));
+            next += 1;
+            streamed.extend_from_slice(bytes);
+        })
+        .unwrap();
+        assert!(streamed == occ, "streamed slices differ from the grid");
+    }
+    let mut called = false;
+    assert!(matches!(
+        shape::predict_int8_slices(&model, &imgs[0], &mut short, &mut |_, _| called = true),
+        Err(mvc_infer::Error::BufferSize { .. })
+    ));
+    assert!(!called, "no slice before the arena is checked");
     // f32 peak.
     let (fblob, _) =
         export::write_model(&config, &shape_net, &pose_net, Format::F32, &imgs, 0.5).unwrap();
@@ -231,6 +250,10 @@ fn paper_int8_agrees_with_f32_within_the_planned_arena() {
     );
     assert!(matches!(
         shape::predict_int8(&fm, &imgs[0], &mut vec![0i16; planned], &mut [0u8; 32768]),
+        Err(mvc_infer::Error::WrongPrecision)
+    ));
+    assert!(matches!(
+        shape::predict_int8_slices(&fm, &imgs[0], &mut vec![0i16; planned], &mut |_, _| ()),
         Err(mvc_infer::Error::WrongPrecision)
     ));
 }

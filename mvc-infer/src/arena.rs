@@ -34,8 +34,11 @@
 use crate::arch::{ENCODER_LAYERS, Op, SHAPE_LAYERS};
 use crate::model::{LayerLayout, ModelConfig, Net, Precision, layer_layout};
 
-/// The largest staged weight block of the int8 path, in `i16` values (32 KiB).
-pub const STAGE_MAX: usize = 16384;
+/// The largest staged weight block of the int8 path, in `i16` values (24 KiB). The
+/// transposed convolutions whose rows do not fit it a panel at a time are staged one parity
+/// class at a time ([`parity_block_rows`]); at the paper's sizes this size costs no
+/// instructions on the Cortex-M4 against 32 KiB (`scripts/embed-check.sh`, docs/EMBEDDING.md).
+pub const STAGE_MAX: usize = 12288;
 /// Layers at the end of the shape network computed slice by slice.
 pub const STREAMED: usize = 3;
 
@@ -103,8 +106,8 @@ pub const fn block_rows(l: &LayerLayout) -> usize {
 
 /// For an int8 transposed convolution whose staged rows are too few for a panel: the rows
 /// staged at once when the weights are staged one parity class at a time (each output
-/// voxel reads only its class's eighth of every row), if that makes whole panels. (Used by
-/// the x86-64 kernels; planned for on every target.)
+/// voxel reads only its class's eighth of every row), if that makes whole panels. Every
+/// target's kernels use it (on the devices it keeps the Cortex-M tiles' two rows a block).
 pub const fn parity_block_rows(l: &LayerLayout) -> Option<usize> {
     use crate::kernels::int8::PANEL_I16;
     let cols = l.reduction / 8;
@@ -152,11 +155,18 @@ pub const fn planar_final(l: &LayerLayout) -> bool {
     }
 }
 
+/// Whether this target's int8 kernels run the final layer planar when [`planar_final`]
+/// allows (the outer-product hosts: x86-64, wasm32 with SIMD128); the f32 kernels always
+/// do. Where they do not (the devices: Cortex-M, RISC-V), the plan gives the ring of the
+/// final layer's input no planar room ([`ring1_slot`]): a device's plan does not pay for a
+/// host's layout (3,072 B at the paper's sizes).
+pub const INT8_PLANAR: bool = cfg!(mvc_panels);
+
 /// The values per slot of the ring holding the final layer's input slices (`plane` values
-/// each, or a planar slice when [`planar_final`]).
-pub const fn ring1_slot(last: &LayerLayout, plane: usize) -> usize {
+/// each, or a planar slice when the kernels run it `planar` and [`planar_final`] allows).
+pub const fn ring1_slot(last: &LayerLayout, plane: usize, planar: bool) -> usize {
     match last.layer.op {
-        Op::Conv3d { size, cin, .. } if planar_final(last) => max(
+        Op::Conv3d { size, cin, .. } if planar && planar_final(last) => max(
             crate::kernels::planar::slice_len(size, crate::model::layout::padded(cin)),
             plane,
         ),
@@ -234,16 +244,18 @@ pub const fn fused_band(conv: &LayerLayout) -> usize {
 /// field of the config matters) and the precision, so that a firmware can size a static
 /// arena at compile time (see [`crate::arch::NetConfig::arena_len`]).
 pub const fn plan(config: &ModelConfig, precision: Precision, net: Net) -> Plan {
-    plan_of(config, precision, net, COMPACT)
+    plan_of(config, precision, net, COMPACT, INT8_PLANAR)
 }
 
 /// [`plan`] with the compact plan (`compact`, for int8 only) or the wide one, whichever
-/// the target runs ([`COMPACT`]): for the tests of both on one host.
+/// the target runs ([`COMPACT`]), and int8 kernels that run the final layer planar or not
+/// ([`INT8_PLANAR`]): for the tests of every target's plan on one host.
 pub(crate) const fn plan_of(
     config: &ModelConfig,
     precision: Precision,
     net: Net,
     compact: bool,
+    int8_planar: bool,
 ) -> Plan {
     let shape = matches!(net, Net::Shape);
     let n = if shape {
@@ -332,7 +344,7 @@ pub(crate) const fn plan_of(
             // two consecutive ones, in increasing order.
             let rings = [
                 2 * plane_len(&l0),
-                3 * ring1_slot(&l2, plane_len(&l1)),
+                3 * ring1_slot(&l2, plane_len(&l1), !int8 || int8_planar),
                 if int8 { plane_len(&l2) } else { 0 },
             ];
             let total = rings[0] + rings[1] + rings[2];
@@ -451,7 +463,7 @@ mod tests {
     fn const_sizes_are_the_runtime_sizes() {
         assert_eq!(
             [PAPER_I16, SMALL_I16, TINY_I16, TINY_ARENA.len()],
-            [64000, 28672, 9600, 9600]
+            [59904, 28672, 9600, 9600]
         );
         let tiny = ModelConfig::new(NetConfig::TINY);
         assert_eq!(TINY_POSE, plan(&tiny, Precision::Int8, Net::Pose));
@@ -459,17 +471,17 @@ mod tests {
         // the host checks here with `plan_of` (main's before the two-slice ring 0: 72192,
         // 40960, 10368).
         let paper = ModelConfig::new(NetConfig::PAPER);
-        let shape = |compact| plan_of(&paper, Precision::Int8, Net::Shape, compact);
+        let shape = |compact| plan_of(&paper, Precision::Int8, Net::Shape, compact, true);
         assert_eq!(plan(&paper, Precision::Int8, Net::Shape), shape(true));
         assert_ne!(shape(true), shape(false));
         let wide = |net| {
             let c = ModelConfig::new(net);
-            let len = |n| plan_of(&c, Precision::Int8, n, false).total;
+            let len = |n| plan_of(&c, Precision::Int8, n, false, true).total;
             len(Net::Shape).max(len(Net::Pose))
         };
         assert_eq!(
             [NetConfig::PAPER, NetConfig::SMALL, NetConfig::TINY].map(wide),
-            [68096, 40960, 9856]
+            [64000, 40960, 9856]
         );
         for net in [NetConfig::PAPER, NetConfig::SMALL, NetConfig::TINY] {
             for predict_translation in [false, true] {
@@ -487,8 +499,11 @@ mod tests {
                     let both = arena_len(&c, p, Net::Shape).max(arena_len(&c, p, Net::Pose));
                     assert_eq!(net.arena_len(p), both, "{net:?} {p:?}");
                     for n in [Net::Shape, Net::Pose] {
-                        let (compact, wide) = (plan_of(&c, p, n, true), plan_of(&c, p, n, false));
-                        assert_eq!(plan(&c, p, n), plan_of(&c, p, n, COMPACT));
+                        let (compact, wide) = (
+                            plan_of(&c, p, n, true, true),
+                            plan_of(&c, p, n, false, true),
+                        );
+                        assert_eq!(plan(&c, p, n), plan_of(&c, p, n, COMPACT, INT8_PLANAR));
                         // The compact plan never needs more; f32 has one plan.
                         assert!(compact.total <= wide.total, "{net:?} {p:?} {n:?}");
                         if p == Precision::F32 {
@@ -552,11 +567,16 @@ mod tests {
         // narrowed to 8^3 x 16 elements, then two widened slices of 8^2 x 32; in the wide
         // plan as they are).
         assert_eq!(p.rings[0], 8 * 8 * 8 * 16 + 2 * 8 * 8 * 32);
-        let wide = plan_of(&c, Precision::Int8, Net::Shape, false);
+        let wide = plan_of(&c, Precision::Int8, Net::Shape, false, true);
         assert_eq!(wide.rings[0], 8 * 8 * 8 * 32);
         // The wide plan's arenas (docs/INFERENCE.md, "Memory").
-        let wide_pose = plan_of(&c, Precision::Int8, Net::Pose, false);
-        assert_eq!([wide.total, wide_pose.total], [68096, 65536]);
+        let wide_pose = plan_of(&c, Precision::Int8, Net::Pose, false, true);
+        assert_eq!([wide.total, wide_pose.total], [64000, 61440]);
+        // The devices' plan (compact, no planar room in the final layer's ring): three
+        // slots of `32^2 x 8` values instead of `32 x 8 x 34` (docs/EMBEDDING.md).
+        let device = plan_of(&c, Precision::Int8, Net::Shape, true, false);
+        assert_eq!(device.total, 58368);
+        assert_eq!(device.rings[2] - device.rings[1], 3 * 32 * 32 * 8);
         assert!(
             arena_len(&c, Precision::F32, Net::Pose) <= arena_len(&c, Precision::F32, Net::Shape)
         );

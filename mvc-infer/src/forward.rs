@@ -8,7 +8,7 @@ use crate::arch::{Activation, Op};
 use crate::arena::{Plan, block_rows, fused_pool, parity_block_rows, planar_final, ring1_slot};
 use crate::error::{Error, Input};
 use crate::kernels::f32::F32Layer;
-use crate::kernels::int8::{Int8Layer, Requant, stage, stage_panel_cols, uses_panels};
+use crate::kernels::int8::{Int8Layer, Requant, stage_cols, stage_panel_cols, uses_panels};
 use crate::kernels::{self, Runs, planar};
 
 use crate::model::format::NET_LEVEL;
@@ -185,7 +185,7 @@ impl Int8Exec<'_> {
     /// Block `block`'s rows, its staged columns and whether they are staged in panels.
     fn block_of(&self, block: usize) -> (usize, usize, core::ops::Range<usize>, bool) {
         let red = self.layout.reduction;
-        let (rb, cols) = if cfg!(mvc_panels) && self.by_parity {
+        let (rb, cols) = if self.by_parity {
             let per = red / 8;
             (block / 8, (block % 8) * per..(block % 8 + 1) * per)
         } else {
@@ -229,11 +229,7 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             activation: layout.layer.activation,
             final_layer,
         };
-        let parity_rows = if cfg!(mvc_panels) {
-            parity_block_rows(&layout)
-        } else {
-            None
-        };
+        let parity_rows = parity_block_rows(&layout);
         Ok(Int8Exec {
             weight: model.require(net, index, Role::Weight)?,
             layout,
@@ -250,21 +246,17 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     fn blocks(&self) -> usize {
         // `block_rows >= 1` (set so above); `max(1)` again keeps a division-by-zero panic out.
         let rows = self.layout.rows.div_ceil(self.block_rows.max(1));
-        if cfg!(mvc_panels) && self.by_parity {
-            8 * rows
-        } else {
-            rows
-        }
+        if self.by_parity { 8 * rows } else { rows }
     }
     fn parity(&self, block: usize) -> Option<usize> {
-        (cfg!(mvc_panels) && self.by_parity).then_some(block % 8)
+        self.by_parity.then_some(block % 8)
     }
     fn prepare(&self, block: usize, stage_buf: &mut [i16]) {
         let (r0, r1, cols, panels) = self.block_of(block);
         if panels {
             stage_panel_cols(&self.weight, r0, r1, cols, stage_buf);
         } else {
-            stage(&self.weight, r0, r1, stage_buf);
+            stage_cols(&self.weight, r0, r1, cols, stage_buf);
         }
     }
     fn positions(
@@ -295,7 +287,7 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             ))]
             lanes: &self.lanes,
         };
-        if cfg!(mvc_panels) && cols.start > 0 {
+        if cols.start > 0 {
             let runs = runs.weights_from(cols.start);
             layer.positions(planes, &runs, stride, n, out, o0, ostride, cp);
         } else {
@@ -320,7 +312,7 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     }
     /// Only with the int8 SIMD kernels (`pmaddwd` on x86-64, `dot_i16x8` on wasm32 with
     /// SIMD128); the Cortex-M path keeps its dot-product kernel.
-    const PLANAR: bool = cfg!(mvc_panels);
+    const PLANAR: bool = crate::arena::INT8_PLANAR;
     fn to_planar(slot: &mut [i16], size: usize, cp: usize) {
         planar::to_planar_i16(slot, size, cp);
     }
@@ -947,7 +939,7 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
         E::new(model, Net::Shape, n1)?,
     );
     let [p0, p1, p2] = plan.ring_planes;
-    let slot1 = ring1_slot(&lc, p1);
+    let slot1 = ring1_slot(&lc, p1, E::PLANAR);
     let planar = E::PLANAR && planar_final(&lc);
     let in_off = if in_a { plan.a } else { 0 };
     let total = arena.len();

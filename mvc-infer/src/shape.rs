@@ -137,6 +137,60 @@ pub fn predict_int8_observed(
     obs: &mut dyn Observer,
 ) -> Result<(), Error> {
     let g = check_io(model, Precision::Int8, occupancy.len())?;
+    let plane = g * g;
+    int8_slices(model, image, arena, obs, &mut |z, bytes| {
+        let out = occupancy.get_mut(z * plane..(z + 1) * plane);
+        // (`check_io` checked the occupancy's length: a slice outside it is a bug.)
+        debug_assert!(out.is_some(), "occupancy slice inside the grid");
+        // (A zip, not `copy_from_slice`: no length-mismatch panic path.)
+        for (o, &b) in out.unwrap_or(&mut []).iter_mut().zip(bytes) {
+            *o = b;
+        }
+    })
+}
+
+/// As [`predict_int8`], without the `G^3` grid: each z-slice of the occupancy bytes
+/// (`G^2` of them, `[y][x]`, slice `z` of the grid) is handed to `sink(z, bytes)` as soon as
+/// it is made, in increasing `z`. A firmware that only needs what it computes from the
+/// slices (a count, a bit grid, a digest, a stream to a host) saves the grid's `G^3` bytes
+/// of RAM (32 KiB at the paper's sizes). The bytes and their order are
+/// [`predict_int8`]'s.
+///
+/// ```
+/// # fn demo(blob: &[u8], image: &[u8]) -> Result<(), mvc_infer::Error> {
+/// use mvc_infer::{model::Model, shape};
+/// let model = Model::parse(blob)?;
+/// let mut arena = vec![0i16; model.arena_len()];
+/// let mut occupied = 0;
+/// shape::predict_int8_slices(&model, image, &mut arena, &mut |_z, bytes| {
+///     occupied += bytes.iter().filter(|&&b| b >= 128).count();
+/// })?;
+/// # Ok(()) }
+/// ```
+///
+/// # Errors
+/// As [`predict_int8`] (there is no grid to be of the wrong size).
+pub fn predict_int8_slices(
+    model: &Model<'_>,
+    image: &[u8],
+    arena: &mut [i16],
+    sink: &mut dyn FnMut(usize, &[u8]),
+) -> Result<(), Error> {
+    if model.precision() != Precision::Int8 {
+        return Err(Error::WrongPrecision);
+    }
+    int8_slices(model, image, arena, &mut NoObserver, sink)
+}
+
+/// The int8 shape network with the occupancy bytes of slice `z` handed to `sink(z, bytes)`.
+/// One instantiation of the streamed tail serves every int8 entry point (`dyn` sinks).
+fn int8_slices(
+    model: &Model<'_>,
+    image: &[u8],
+    arena: &mut [i16],
+    obs: &mut dyn Observer,
+    sink: &mut dyn FnMut(usize, &[u8]),
+) -> Result<(), Error> {
     let p = plan(model.config(), Precision::Int8, Net::Shape);
     forward::check_arena(arena.len(), &p)?;
     let n = crate::arch::SHAPE_LAYERS;
@@ -147,18 +201,26 @@ pub fn predict_int8_observed(
     let mut s = Scratch { stage };
     let in_a =
         forward::walk::<Int8Exec>(model, Net::Shape, n - 3, usize::MAX, &p, main, &mut s, obs)?;
-    let plane = g * g;
+    // The bytes of one slice, on the stack (`G^2`, 1 KiB: the grid's side is fixed).
+    let mut bytes = [0u8; SLICE_BYTES];
+    let g = model.config().net.grid_size();
+    debug_assert!(
+        g * g == SLICE_BYTES,
+        "the grid's side is the architecture's"
+    );
     forward::stream_tail::<Int8Exec, _>(model, &p, main, in_a, &mut s, obs, &mut [], |z, slice| {
-        let out = occupancy.get_mut(z * plane..(z + 1) * plane);
-        // (`check_io` checked the occupancy's length: a slice outside it is a bug. The
-        // assert reads only `out`: a new capture would change the release code.)
-        debug_assert!(out.is_some(), "occupancy slice inside the grid");
-        let out = out.unwrap_or(&mut []);
-        for (o, &v) in out.iter_mut().zip(slice.iter()) {
+        for (o, &v) in bytes.iter_mut().zip(slice.iter()) {
             *o = lut::q16_to_u8(lut::lookup_signed(&table, v));
         }
+        sink(z, &bytes);
     })
 }
+
+/// Bytes of one occupancy z-slice, `G^2` (the grid's side `G` is the architecture's, 32).
+const SLICE_BYTES: usize = {
+    let g = crate::arch::NetConfig::PAPER.grid_size();
+    g * g
+};
 
 /// Occupancy bytes (`255` = 1) as f32 values in `[0, 1]` ([`crate::grid::byte_occupancy`];
 /// the consistency loss and refinement also read the bytes directly, as a `Grid<u8>`).

@@ -275,7 +275,10 @@ fn finer_observations_see_the_same_views() {
     let mut fine = coarse.clone();
     fine.view = fine.view.with_observation_size(64).unwrap();
     for bad in [0, 7, 9, 130, 256] {
-        assert!(coarse.view.clone().with_observation_size(bad).is_err(), "{bad}");
+        assert!(
+            coarse.view.clone().with_observation_size(bad).is_err(),
+            "{bad}"
+        );
     }
     let a = synth::instance(&coarse, 1, Split::Train).unwrap().instance;
     let b = synth::instance(&fine, 1, Split::Train).unwrap().instance;

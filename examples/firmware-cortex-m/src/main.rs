@@ -61,7 +61,8 @@ fn selftest(out: &mut platform::Out) -> Result<(), i32> {
     // Safety: the one call of the program.
     let mem = unsafe { memory::take() };
     #[cfg(not(given_occupancy))]
-    let occupancy = Occupancy::Predict(mem.occupancy);
+    // Safety: the one call of the program.
+    let occupancy = Occupancy::Predict(unsafe { memory::take_occupancy() });
     #[cfg(given_occupancy)]
     let occupancy = Occupancy::Given(vectors::GIVEN_OCCUPANCY);
     let inputs = Inputs {

@@ -1,5 +1,5 @@
-//! The firmware's RAM: one static buffer for the networks' int8 arena, the occupancy grid,
-//! and the stack's high-water mark (the platform fills the unused stack with a pattern before
+//! The firmware's RAM: one static buffer for the networks' int8 arena, the occupancy grid
+//! (linked only by a program that takes it), and the stack's high-water mark (the platform fills the unused stack with a pattern before
 //! the self-test: cortex-m-rt's `paint-stack` at reset, `riscv::paint_stack` at the start of
 //! `main`). The consistency loss and refinement need no buffer of their own.
 
@@ -35,24 +35,32 @@ static mut OCCUPANCY: [u8; CELLS] = [0; CELLS];
 pub struct Memory {
     /// The arena.
     pub arena: &'static mut [i16],
-    /// The occupancy grid.
-    #[cfg(not(given_occupancy))]
-    pub occupancy: &'static mut [u8],
 }
 
-/// The static buffers. Call once.
+/// The static arena. Call once.
 ///
 /// # Safety
-/// At most one call in the program: each call hands out `&'static mut` to the same statics.
+/// At most one call in the program: each call hands out `&'static mut` to the same static.
 pub unsafe fn take() -> Memory {
-    // Safety: the caller calls this once, and nothing else names the statics.
+    // Safety: the caller calls this once, and nothing else names the static.
     unsafe {
         Memory {
             arena: &mut *addr_of_mut!(ARENA),
-            #[cfg(not(given_occupancy))]
-            occupancy: &mut *addr_of_mut!(OCCUPANCY),
         }
     }
+}
+
+/// The static occupancy grid, for a program that keeps the whole grid (the self-test; the
+/// plain example streams it and links no grid). Call once.
+///
+/// # Safety
+/// At most one call in the program, as [`take`].
+#[cfg(not(given_occupancy))]
+// (Unused in the plain example, which includes this module too.)
+#[allow(dead_code)]
+pub unsafe fn take_occupancy() -> &'static mut [u8] {
+    // Safety: the caller calls this once, and nothing else names the static.
+    unsafe { &mut *addr_of_mut!(OCCUPANCY) }
 }
 
 /// The arena's bytes, for the report.

@@ -64,14 +64,31 @@ pub const fn uses_panels(block_rows: usize, reduction: usize) -> bool {
 
 /// Copies rows `r0..r1` of an `i8` weight tensor into `out` as `i16` (as many as fit).
 pub fn stage(weight: &Tensor<'_>, r0: usize, r1: usize, out: &mut [i16]) {
-    let cols = weight.cols;
+    stage_cols(weight, r0, r1, 0..weight.cols, out);
+}
+
+/// [`stage`] of the columns `cols` of each row only, row after row (as if the rows were
+/// those columns): one parity class of a transposed convolution's rows
+/// ([`crate::arena::parity_block_rows`]).
+pub fn stage_cols(
+    weight: &Tensor<'_>,
+    r0: usize,
+    r1: usize,
+    cols: core::ops::Range<usize>,
+    out: &mut [i16],
+) {
+    let width = weight.cols;
     debug_assert!(
-        r0 <= r1 && r1 * cols <= weight.bytes.len(),
+        r0 <= r1 && r1 * width <= weight.bytes.len() && cols.end <= width,
         "staged rows inside the weight tensor"
     );
-    let src = weight.bytes.get(r0 * cols..r1 * cols).unwrap_or(&[]);
-    for (o, &b) in out.iter_mut().zip(src.iter()) {
-        *o = i16::from(b as i8);
+    let rows = weight.bytes.get(r0 * width..r1 * width).unwrap_or(&[]);
+    let dst = out.chunks_mut(cols.len().max(1));
+    for (o, row) in dst.zip(rows.chunks_exact(width.max(1))) {
+        let src = row.get(cols.clone()).unwrap_or(&[]);
+        for (o, &b) in o.iter_mut().zip(src) {
+            *o = i16::from(b as i8);
+        }
     }
 }
 

@@ -16,6 +16,9 @@ use crate::error::Error;
 /// accumulator cannot overflow.
 pub const MAX_INT8_REDUCTION: usize = 65536;
 
+/// (Not inlined: on a device its frame, the tensor table's checks, is gone before the
+/// networks run: 2.9 KB less peak stack in the plain firmware.)
+#[inline(never)]
 pub(super) fn parse(bytes: &[u8]) -> Result<Model<'_>, Error> {
     let len = bytes.len();
     let min = TABLE_OFFSET + CRC_LEN;

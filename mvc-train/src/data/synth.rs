@@ -123,7 +123,7 @@ impl ViewConfig {
     /// RGB images stay [`RGB_SIZE`] pixels. `side` must be even and in
     /// [`OBSERVATION_SIZES`] (the hypothesis scoring reads every other pixel).
     pub fn with_observation_size(mut self, side: usize) -> Result<ViewConfig> {
-        if !OBSERVATION_SIZES.contains(&side) || side % 2 != 0 {
+        if !OBSERVATION_SIZES.contains(&side) || !side.is_multiple_of(2) {
             bail!(
                 "observation size {side} must be even and in {}..={}",
                 OBSERVATION_SIZES.start(),

@@ -1,8 +1,10 @@
 //! Plain inference: the program an embedder writes. The int8 model blob and one RGB image
-//! are in flash (`include_bytes!`, from the test-vector folder by `build.rs`), the arena and
-//! the occupancy grid are statics (`memory.rs`, sized at compile time). It parses the blob,
-//! runs the shape network and the pose network on the image, prints the most probable
-//! hypothesis' azimuth and elevation, the translation and the count of occupied voxels over
+//! are in flash (`include_bytes!`, from the test-vector folder by `build.rs`), the arena is a
+//! static (`memory.rs`, sized at compile time). It parses the blob, runs the shape network
+//! on the image with the occupancy streamed one z-slice at a time
+//! (`shape::predict_int8_slices`: no `32^3` grid in RAM), counting the occupied voxels and
+//! the CRC-32 of the bytes as they come, then the pose network, prints the most probable
+//! hypothesis' azimuth and elevation, the translation, the count and the CRC over
 //! semihosting and exits with 0 (or 10 + the failed step: parse, shape, pose).
 //!
 //! Nothing else: no `mvc-selftest`, no digests, no consistency loss or refinement. Built with
@@ -30,7 +32,7 @@ mod vectors {
 
 use core::fmt::Write;
 
-use mvc_infer::model::{Model, Precision};
+use mvc_infer::model::{Model, Precision, crc32_update};
 use mvc_infer::{Error, pose, shape};
 use platform::{BOARD, CLOCK, CORE_HZ};
 
@@ -66,6 +68,59 @@ fn millidegrees(radians: f32) -> i32 {
     (if md < 0.0 { md - 0.5 } else { md + 0.5 }) as i32
 }
 
+/// The shape network on the image, with what this program needs of the grid made slice by
+/// slice: the occupied voxels, the cells, and the CRC-32 of the bytes in grid order (the
+/// host's `digest shape`). (A function of its own, not inlined: its stack frame, with the
+/// network's, is gone before the pose network's is made.)
+#[inline(never)]
+fn shape_summary(model: &Model<'_>, arena: &mut [i16]) -> Result<(usize, usize, u32), Error> {
+    let (mut occupied, mut cells, mut crc) = (0usize, 0usize, 0xFFFF_FFFFu32);
+    shape::predict_int8_slices(model, vectors::IMAGE, arena, &mut |_z, bytes| {
+        occupied += bytes.iter().filter(|&&b| b >= OCCUPIED).count();
+        cells += bytes.len();
+        crc = crc32_update(crc, bytes);
+    })?;
+    Ok((occupied, cells, !crc))
+}
+
+/// The most probable pose hypothesis (the first of equals) and the translation.
+struct Best {
+    /// Its index.
+    index: usize,
+    /// The number of hypotheses.
+    hypotheses: usize,
+    /// Azimuth, radians.
+    azimuth: f32,
+    /// Elevation, radians.
+    elevation: f32,
+    /// Its probability.
+    probability: f32,
+    /// The translation (the default one when the model predicts none).
+    translation: mvc_infer::geometry::Vec3,
+    /// Whether the model predicted the translation.
+    predicted_translation: bool,
+}
+
+/// The pose network on the image, reduced to what this program prints. (Not inlined, as
+/// [`shape_summary`]: the hypotheses' frame is gone when this returns.)
+#[inline(never)]
+fn best_pose(model: &Model<'_>, arena: &mut [i16]) -> Result<Best, Error> {
+    let fixed = pose::predict_int8(model, vectors::IMAGE, arena)?;
+    let prediction = fixed.to_prediction(model.config());
+    let (azimuth, elevation, probability) = prediction
+        .best()
+        .map_or((0.0, 0.0, 0.0), |h| (h.azimuth, h.elevation, h.probability));
+    Ok(Best {
+        index: prediction.best_index(),
+        hypotheses: prediction.hypotheses.len(),
+        azimuth,
+        elevation,
+        probability,
+        translation: prediction.translation,
+        predicted_translation: fixed.translation.is_some(),
+    })
+}
+
 fn infer(out: &mut platform::Out) -> Result<(), i32> {
     let w = |r: core::fmt::Result| r.map_err(|_| WRITE_FAILED);
     // The step's status, after printing its error.
@@ -89,24 +144,18 @@ fn infer(out: &mut platform::Out) -> Result<(), i32> {
     }
 
     let t0 = clock.now();
-    shape::predict_int8(&model, vectors::IMAGE, mem.arena, mem.occupancy)
-        .map_err(|e| failed(out, "shape", e, SHAPE_FAILED))?;
+    let (occupied, cells, crc) =
+        shape_summary(&model, mem.arena).map_err(|e| failed(out, "shape", e, SHAPE_FAILED))?;
     let t1 = clock.now();
-    let fixed = pose::predict_int8(&model, vectors::IMAGE, mem.arena)
-        .map_err(|e| failed(out, "pose", e, POSE_FAILED))?;
+    let best = best_pose(&model, mem.arena).map_err(|e| failed(out, "pose", e, POSE_FAILED))?;
     let t2 = clock.now();
-
-    let prediction = fixed.to_prediction(model.config());
-    let k = prediction.best_index();
-    let (best, t) = (prediction.best(), prediction.translation);
-    let (azimuth, elevation, probability) =
-        best.map_or((0.0, 0.0, 0.0), |h| (h.azimuth, h.elevation, h.probability));
-    let occupied = mem.occupancy.iter().filter(|&&b| b >= OCCUPIED).count();
+    let (k, t) = (best.index, best.translation);
+    let (azimuth, elevation, probability) = (best.azimuth, best.elevation, best.probability);
 
     w(writeln!(
         out,
         "pose hypothesis {k} of {} azimuth_mdeg {} elevation_mdeg {} probability_e4 {}",
-        prediction.hypotheses.len(),
+        best.hypotheses,
         millidegrees(azimuth),
         millidegrees(elevation),
         (probability * 10_000.0 + 0.5) as u32
@@ -114,7 +163,7 @@ fn infer(out: &mut platform::Out) -> Result<(), i32> {
     w(writeln!(
         out,
         "translation {} mm {} {} {}",
-        if fixed.translation.is_some() {
+        if best.predicted_translation {
             "predicted"
         } else {
             "default"
@@ -135,9 +184,9 @@ fn infer(out: &mut platform::Out) -> Result<(), i32> {
     ))?;
     w(writeln!(
         out,
-        "occupied {occupied} of {} (occupancy >= 0.5)",
-        mem.occupancy.len()
+        "occupied {occupied} of {cells} (occupancy >= 0.5)"
     ))?;
+    w(writeln!(out, "digest shape {crc:#010x}"))?;
     w(writeln!(
         out,
         "time shape {} pose {} ticks of {CLOCK} at {CORE_HZ} Hz",
