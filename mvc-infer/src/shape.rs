@@ -138,13 +138,14 @@ pub fn predict_int8_observed(
 ) -> Result<(), Error> {
     let g = check_io(model, Precision::Int8, occupancy.len())?;
     let plane = g * g;
-    int8_slices(model, image, arena, obs, &mut |z, bytes| {
+    int8_tail(model, image, arena, obs, |table, z, slice| {
         let out = occupancy.get_mut(z * plane..(z + 1) * plane);
-        // (`check_io` checked the occupancy's length: a slice outside it is a bug.)
+        // (`check_io` checked the occupancy's length: a slice outside it is a bug. The
+        // assert reads only `out`: a new capture would change the release code.)
         debug_assert!(out.is_some(), "occupancy slice inside the grid");
-        // (A zip, not `copy_from_slice`: no length-mismatch panic path.)
-        for (o, &b) in out.unwrap_or(&mut []).iter_mut().zip(bytes) {
-            *o = b;
+        let out = out.unwrap_or(&mut []);
+        for (o, &v) in out.iter_mut().zip(slice.iter()) {
+            *o = lut::q16_to_u8(lut::lookup_signed(table, v));
         }
     })
 }
@@ -179,17 +180,35 @@ pub fn predict_int8_slices(
     if model.precision() != Precision::Int8 {
         return Err(Error::WrongPrecision);
     }
-    int8_slices(model, image, arena, &mut NoObserver, sink)
+    // The bytes of one slice, on the stack (`G^2`, 1 KiB: the grid's side is fixed).
+    let mut bytes = [0u8; SLICE_BYTES];
+    debug_assert!(
+        model.config().net.grid_size().pow(2) == SLICE_BYTES,
+        "the grid's side is the architecture's"
+    );
+    int8_tail(model, image, arena, &mut NoObserver, |table, z, slice| {
+        for (o, &v) in bytes.iter_mut().zip(slice.iter()) {
+            *o = lut::q16_to_u8(lut::lookup_signed(table, v));
+        }
+        sink(z, &bytes);
+    })
 }
 
-/// The int8 shape network with the occupancy bytes of slice `z` handed to `sink(z, bytes)`.
-/// One instantiation of the streamed tail serves every int8 entry point (`dyn` sinks).
-fn int8_slices(
+/// Bytes of one occupancy z-slice, `G^2` (the grid's side `G` is the architecture's, 32).
+const SLICE_BYTES: usize = {
+    let g = crate::arch::NetConfig::PAPER.grid_size();
+    g * g
+};
+
+/// The int8 shape network, each occupancy pre-activation slice `z` handed to
+/// `sink(table, z, slice)` with the occupancy table. (Generic: a program that calls one of
+/// the int8 entry points gets one copy of the streamed tail, inlined with its sink.)
+fn int8_tail<F: FnMut(&crate::model::Tensor<'_>, usize, &mut [i16])>(
     model: &Model<'_>,
     image: &[u8],
     arena: &mut [i16],
     obs: &mut dyn Observer,
-    sink: &mut dyn FnMut(usize, &[u8]),
+    mut sink: F,
 ) -> Result<(), Error> {
     let p = plan(model.config(), Precision::Int8, Net::Shape);
     forward::check_arena(arena.len(), &p)?;
@@ -201,26 +220,10 @@ fn int8_slices(
     let mut s = Scratch { stage };
     let in_a =
         forward::walk::<Int8Exec>(model, Net::Shape, n - 3, usize::MAX, &p, main, &mut s, obs)?;
-    // The bytes of one slice, on the stack (`G^2`, 1 KiB: the grid's side is fixed).
-    let mut bytes = [0u8; SLICE_BYTES];
-    let g = model.config().net.grid_size();
-    debug_assert!(
-        g * g == SLICE_BYTES,
-        "the grid's side is the architecture's"
-    );
     forward::stream_tail::<Int8Exec, _>(model, &p, main, in_a, &mut s, obs, &mut [], |z, slice| {
-        for (o, &v) in bytes.iter_mut().zip(slice.iter()) {
-            *o = lut::q16_to_u8(lut::lookup_signed(&table, v));
-        }
-        sink(z, &bytes);
+        sink(&table, z, slice)
     })
 }
-
-/// Bytes of one occupancy z-slice, `G^2` (the grid's side `G` is the architecture's, 32).
-const SLICE_BYTES: usize = {
-    let g = crate::arch::NetConfig::PAPER.grid_size();
-    g * g
-};
 
 /// Occupancy bytes (`255` = 1) as f32 values in `[0, 1]` ([`crate::grid::byte_occupancy`];
 /// the consistency loss and refinement also read the bytes directly, as a `Grid<u8>`).

@@ -77,16 +77,17 @@ pub fn stage_cols(
     cols: core::ops::Range<usize>,
     out: &mut [i16],
 ) {
-    let width = weight.cols;
+    let (width, n) = (weight.cols, cols.len());
     debug_assert!(
         r0 <= r1 && r1 * width <= weight.bytes.len() && cols.end <= width,
         "staged rows inside the weight tensor"
     );
-    let rows = weight.bytes.get(r0 * width..r1 * width).unwrap_or(&[]);
-    let dst = out.chunks_mut(cols.len().max(1));
-    for (o, row) in dst.zip(rows.chunks_exact(width.max(1))) {
-        let src = row.get(cols.clone()).unwrap_or(&[]);
-        for (o, &b) in o.iter_mut().zip(src) {
+    for (k, r) in (r0..r1).enumerate() {
+        let src = weight
+            .bytes
+            .get(r * width + cols.start..r * width + cols.end);
+        let dst = out.get_mut(k * n..(k + 1) * n);
+        for (o, &b) in dst.unwrap_or(&mut []).iter_mut().zip(src.unwrap_or(&[])) {
             *o = i16::from(b as i8);
         }
     }
