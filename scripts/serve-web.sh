@@ -4,9 +4,8 @@
 #
 #   scripts/serve-web.sh [MODEL.mvc] [PORT]
 #
-# MODEL defaults to the embed check's trained test model (target/selftest/trained/model.mvc)
-# if it exists, else a random-init paper-size int8 blob made with `mvc export` (its voxels
-# are noise: pass a blob exported from a trained run, `mvc export --run RUN --format int8`).
+# MODEL defaults to examples/web/models/car.mvc, the int8 model `mvc demo` trains (600
+# procedural cars, no shape or pose labels; the bundled images are test renders it never saw).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
@@ -20,13 +19,6 @@ command -v wasm-opt >/dev/null || {
   export WASM_OPT=skip
 }
 scripts/build-wasm.sh examples/web/assets/mvc_wasm.wasm
-if [ -z "$model" ]; then
-  model=$root/target/selftest/trained/model.mvc
-  if [ ! -s "$model" ]; then
-    model=$root/examples/web/assets/random-paper.mvc
-    [ -s "$model" ] || cargo run --release -q -p mvc-train --bin mvc -- export --random-init 1 \
-      --size paper --format int8 --out "$model" >/dev/null
-  fi
-fi
+model=${model:-$root/examples/web/models/car.mvc}
 [ "$model" -ef examples/web/assets/model.mvc ] || cp "$model" examples/web/assets/model.mvc
 exec node examples/web/serve.mjs "$port"

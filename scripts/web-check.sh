@@ -96,7 +96,7 @@ node_test scalar.txt MVC_WASM="$out/mvc_wasm_scalar.wasm" MVC_VECTORS="$all" \
 step "the web page in headless Chromium"
 (cd examples/web && { [ -d node_modules/puppeteer-core ] && [ node_modules/.package-lock.json -nt package-lock.json ] ||
   npm ci --no-audit --no-fund --loglevel=error; })
-node_test browser.txt MVC="$mvc" MVC_WASM="$out/mvc_wasm.wasm" MVC_MODEL="$vectors/trained/model.mvc" \
+node_test browser.txt MVC="$mvc" MVC_WASM="$out/mvc_wasm.wasm" MVC_MODEL="$root/examples/web/models/car.mvc" \
   CHROMIUM="$chromium" SCREENSHOT="$out/page.png" node --test examples/web/test/
 [ -s "$out/page.png" ] || die "no screenshot"
 {

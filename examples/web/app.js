@@ -6,7 +6,7 @@ import { load } from '../../mvc-wasm/js/index.js';
 const params = new URLSearchParams(location.search);
 const WASM = params.get('wasm') ?? 'assets/mvc_wasm.wasm';
 const MODEL = params.get('model') ?? 'assets/model.mvc';
-const BUNDLED = ['images/chair_0.png', 'images/chair_3.png', 'images/chair_7.png'];
+const BUNDLED = ['images/car_00001_1.png', 'images/car_00006_2.png', 'images/car_00011_0.png'];
 const VIEWS = 6;
 const ELEVATION = (25 * Math.PI) / 180;
 

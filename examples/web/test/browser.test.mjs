@@ -21,7 +21,7 @@ const { MVC, MVC_WASM, MVC_MODEL } = process.env;
 if (!MVC || !MVC_WASM || !MVC_MODEL) throw new Error('set MVC (the host binary), MVC_WASM and MVC_MODEL');
 const chromium = process.env.CHROMIUM ?? '/usr/bin/chromium';
 const screenshot = process.env.SCREENSHOT ?? join(web, '../../target/web/page.png');
-const images = ['images/chair_0.png', 'images/chair_3.png', 'images/chair_7.png'];
+const images = ['images/car_00001_1.png', 'images/car_00006_2.png', 'images/car_00011_0.png'];
 
 let server;
 let browser;
