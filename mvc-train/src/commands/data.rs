@@ -62,6 +62,10 @@ pub struct ViewArgs {
     /// 64 x 64 RGB images stay the same).
     #[arg(long, default_value_t = 32)]
     pub obs_size: usize,
+    /// Masks as the fraction of each pixel the object covers, on N x N sub-samples (1: each
+    /// pixel sampled at its centre, as the depth).
+    #[arg(long, default_value_t = 1)]
+    pub mask_supersample: usize,
     /// The seed of everything.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -79,6 +83,7 @@ impl ViewArgs {
             },
             supersample: self.supersample,
             depth_format: self.depth_format,
+            mask_supersample: self.mask_supersample,
             ..ViewConfig::default()
         }
         .with_observation_size(self.obs_size)

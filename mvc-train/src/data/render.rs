@@ -129,6 +129,25 @@ pub fn depth_and_mask(
     (depth, mask)
 }
 
+/// The mask of `mesh` from `pose` as the fraction of each pixel of `k` the object covers,
+/// estimated on `n x n` sub-pixel samples (the point-sampled mask of [`depth_and_mask`] when
+/// `n` is 1): a part thinner than a pixel gets a fraction instead of 0 or 1.
+pub fn coverage_mask(mesh: &Mesh, pose: &Pose, k: &Intrinsics, n: usize) -> Vec<f32> {
+    let n = n.max(1);
+    let fine = rasterize(mesh, pose, &k.scaled(n as f32));
+    let (w, fw) = (k.width, k.width * n);
+    let mut mask = vec![0.0f32; k.width * k.height];
+    for (i, &t) in fine.triangle.iter().enumerate() {
+        if t != u32::MAX {
+            let (fx, fy) = (i % fw, i / fw);
+            mask[(fy / n) * w + fx / n] += 1.0;
+        }
+    }
+    let per = 1.0 / (n * n) as f32;
+    mask.iter_mut().for_each(|m| *m *= per);
+    mask
+}
+
 /// The RGB image of `mesh` from `pose` with camera `k` (`k.width * k.height * 3` bytes, rows top
 /// to bottom, RGB interleaved), drawn at `supersample` times the resolution and averaged.
 pub fn rgb(mesh: &Mesh, pose: &Pose, k: &Intrinsics, light: &Light, supersample: usize) -> Vec<u8> {
@@ -235,6 +254,33 @@ mod tests {
             }
         }
         assert!(hits > 100, "{hits}");
+    }
+
+    #[test]
+    fn coverage_masks_are_fractions_that_agree_with_the_point_mask() {
+        let m = slab();
+        let pose = Pose::look_at(0.7, 0.3, 4.0);
+        let k = Intrinsics::DEFAULT;
+        let (_, point) = depth_and_mask(&m, &pose, &k, DEFAULT_BACKGROUND_DEPTH);
+        assert_eq!(coverage_mask(&m, &pose, &k, 1), point);
+        let soft = coverage_mask(&m, &pose, &k, 4);
+        let partial = soft.iter().filter(|&&c| c > 0.0 && c < 1.0).count();
+        // The slab's edges cross pixels: some are partly covered, by sixteenths.
+        assert!(partial > 10, "{partial}");
+        assert!(
+            soft.iter()
+                .all(|&c| (c * 16.0 - (c * 16.0).round()).abs() < 1e-4)
+        );
+        // The covered area agrees with the point-sampled one to within the edge pixels.
+        let (a, b) = (soft.iter().sum::<f32>(), point.iter().sum::<f32>());
+        assert!((a - b).abs() < partial as f32, "{a} vs {b}");
+        // Pixels wholly covered or wholly missed are so at their centres too (the slab's
+        // image is convex and larger than a pixel).
+        for (i, (&c, &p)) in soft.iter().zip(&point).enumerate() {
+            if c == 1.0 || c == 0.0 {
+                assert_eq!(c, p, "pixel {i}");
+            }
+        }
     }
 
     #[test]

@@ -48,6 +48,9 @@ pub struct ViewConfig {
     pub grid_size: usize,
     /// How depth files are written.
     pub depth_format: DepthFormat,
+    /// Masks as the fraction of each pixel the object covers, on this many sub-samples per
+    /// axis ([`render::coverage_mask`]); 1 samples each pixel at its centre, as the depth.
+    pub mask_supersample: usize,
 }
 
 impl Default for ViewConfig {
@@ -61,6 +64,7 @@ impl Default for ViewConfig {
             intrinsics: Intrinsics::DEFAULT,
             grid_size: NetConfig::PAPER.grid_size(),
             depth_format: DepthFormat::Png,
+            mask_supersample: 1,
         }
     }
 }
@@ -102,6 +106,12 @@ impl ViewConfig {
         }
         if self.supersample == 0 || self.supersample > 16 {
             bail!("supersample {} must be in 1..=16", self.supersample);
+        }
+        if self.mask_supersample == 0 || self.mask_supersample > 16 {
+            bail!(
+                "mask supersample {} must be in 1..=16",
+                self.mask_supersample
+            );
         }
         if self.grid_size < 2 || self.grid_size > 256 {
             bail!("grid size {} must be in 2..=256", self.grid_size);
@@ -199,7 +209,10 @@ pub fn sample_view(rng: &mut Rng, cfg: &ViewConfig) -> (Pose, Light) {
 pub fn render_view(mesh: &Mesh, pose: &Pose, light: &Light, cfg: &ViewConfig) -> ViewData {
     let k = cfg.intrinsics;
     let rgb = render::rgb(mesh, pose, &cfg.rgb_intrinsics(), light, cfg.supersample);
-    let (depth, mask) = render::depth_and_mask(mesh, pose, &k, DEFAULT_BACKGROUND_DEPTH);
+    let (depth, mut mask) = render::depth_and_mask(mesh, pose, &k, DEFAULT_BACKGROUND_DEPTH);
+    if cfg.mask_supersample > 1 {
+        mask = render::coverage_mask(mesh, pose, &k, cfg.mask_supersample);
+    }
     ViewData {
         rgb,
         depth: Some(depth),
