@@ -19,7 +19,7 @@ out=$root/target/web
 vectors=$root/target/selftest
 mvc=$root/target/release/mvc
 # The release module without weights must stay within this many bytes: issue 15's 64 KB
-# (64,731 B at commit 9faacd6; docs/EMBEDDING.md says where the bytes go).
+# (65,033 B on 2026-12-24; docs/EMBEDDING.md says where the bytes go).
 budget=${WASM_BUDGET:-65536}
 mkdir -p "$out"
 summary=$out/summary.md
