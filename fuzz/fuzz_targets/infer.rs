@@ -1,6 +1,6 @@
 //! The networks on valid blobs (the tiny int8 and f32 seeds, parsed once) with arbitrary
 //! images: shape and pose prediction at both precisions must return results or typed errors,
-//! never panic. One path per input, chosen by its first byte (bits 4-5), so each run is one
+//! never panic, and the int8 shape network's streamed slices must be its grid's bytes. One path per input, chosen by its first byte (bits 4-5), so each run is one
 //! forward pass; bit 0 gives a wrongly sized arena and bits 6-7 a wrongly sized image. The
 //! consistency losses and refinement are fuzzed by the `consistency` target.
 #![no_main]
@@ -41,7 +41,16 @@ fuzz_target!(|data: &[u8]| {
     match (mode >> 4) & 3 {
         0 => {
             let mut arena = vec![0i16; mq.arena_len().saturating_sub(short)];
-            if shape::predict_int8(mq, image, &mut arena, &mut occ_q).is_ok() {
+            let grid = shape::predict_int8(mq, image, &mut arena, &mut occ_q);
+            // The streamed slices: the grid's bytes in order, or the same error.
+            let mut streamed = Vec::with_capacity(occ_q.len());
+            let slices = shape::predict_int8_slices(mq, image, &mut arena, &mut |z, bytes| {
+                assert_eq!(z * g * g, streamed.len());
+                streamed.extend_from_slice(bytes);
+            });
+            assert_eq!(grid, slices);
+            if grid.is_ok() {
+                assert!(streamed == occ_q);
                 let mut occ = vec![0.0f32; occ_q.len()];
                 shape::occupancy_to_f32(&occ_q, &mut occ);
                 assert!(occ.iter().all(|v| (0.0..=1.0).contains(v)));
