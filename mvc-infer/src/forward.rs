@@ -823,7 +823,9 @@ fn conv_pool<'a, E: Exec<'a>>(
     if blocks == 1 {
         e.prepare(0, s.stage);
     }
-    for r in 0..size / k {
+    // (`checked_div`: `k >= 2` (`fused_rows`), said so that no division-by-zero panic path
+    // is left for the compiler to prove away.)
+    for r in 0..size.checked_div(k).unwrap_or(0) {
         let input = buf.get(..l.input_len).ok_or(err)?;
         let planes: [&[E::A]; 3] = [input, &[], &[]];
         let runs_of = |j, x| kernels::conv2d_runs(k * r + j, x, size, cin);
