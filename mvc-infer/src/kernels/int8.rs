@@ -82,6 +82,14 @@ pub fn stage_cols(
         r0 <= r1 && r1 * width <= weight.bytes.len() && cols.end <= width,
         "staged rows inside the weight tensor"
     );
+    if n == width {
+        // Whole rows: one contiguous run of bytes.
+        let src = weight.bytes.get(r0 * width..r1 * width).unwrap_or(&[]);
+        for (o, &b) in out.iter_mut().zip(src) {
+            *o = i16::from(b as i8);
+        }
+        return;
+    }
     for (k, r) in (r0..r1).enumerate() {
         let src = weight
             .bytes
