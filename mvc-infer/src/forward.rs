@@ -55,6 +55,13 @@ pub(crate) trait Exec<'a>: Sized {
     }
     /// Stages block `block`'s weights.
     fn prepare(&self, block: usize, stage: &mut [i16]);
+    /// A dense layer on `x` straight from its weights, with no staging, where the backend
+    /// does so (int8 on wasm32 with SIMD128: a dense layer's weights serve one position, so
+    /// staging them cost as much as the products); `false` where it does not.
+    fn dense(&self, x: &[Self::A], out: &mut [Self::A]) -> bool {
+        let _ = (x, out);
+        false
+    }
     /// Computes block `block`'s channels of `n` positions whose runs are `runs` shifted by
     /// `p * stride` (see [`crate::kernels::f32::F32Layer::positions`]).
     #[allow(clippy::too_many_arguments)]
@@ -250,6 +257,19 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     }
     fn parity(&self, block: usize) -> Option<usize> {
         self.by_parity.then_some(block % 8)
+    }
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    fn dense(&self, x: &[i16], out: &mut [i16]) -> bool {
+        let rows = self.layout.rows;
+        for (r, o) in out.iter_mut().enumerate() {
+            *o = if r < rows {
+                let acc = crate::kernels::wasm::dot_i8(x, self.weight.row(r));
+                self.requant.apply(r, acc)
+            } else {
+                0
+            };
+        }
+        true
     }
     fn prepare(&self, block: usize, stage_buf: &mut [i16]) {
         let (r0, r1, cols, panels) = self.block_of(block);
@@ -540,6 +560,9 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
             let x = input.get(..l.reduction).unwrap_or(input);
             let planes: [&[E::A]; 3] = [x, &[], &[]];
             let cp = out.len();
+            if e.dense(x, out) {
+                return;
+            }
             for b in 0..e.blocks() {
                 e.prepare(b, s.stage);
                 e.positions(

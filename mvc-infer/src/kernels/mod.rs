@@ -26,7 +26,7 @@ pub mod int8;
 pub mod lut;
 pub mod planar;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-mod wasm;
+pub(crate) mod wasm;
 #[cfg(target_arch = "x86_64")]
 mod x86;
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]

@@ -22,10 +22,11 @@
 use super::Run;
 use super::int8::RowParams;
 use core::arch::wasm32::{
-    i16x8, i16x8_extract_lane, i16x8_narrow_i32x4, i16x8_shuffle, i32x4_add, i32x4_dot_i16x8,
-    i32x4_extract_lane, i32x4_max, i32x4_min, i32x4_shr, i32x4_shuffle, i32x4_splat, i64x2_add,
-    i64x2_extmul_high_i32x4, i64x2_extmul_low_i32x4, i64x2_gt, i64x2_lt, i64x2_shuffle,
-    i64x2_splat, i64x2_sub, u64x2, u64x2_shr, v128, v128_and, v128_bitselect, v128_xor,
+    i16x8, i16x8_extend_low_i8x16, i16x8_extract_lane, i16x8_narrow_i32x4, i16x8_shuffle,
+    i32x4_add, i32x4_dot_i16x8, i32x4_extract_lane, i32x4_max, i32x4_min, i32x4_shr, i32x4_shuffle,
+    i32x4_splat, i64x2_add, i64x2_extmul_high_i32x4, i64x2_extmul_low_i32x4, i64x2_gt, i64x2_lt,
+    i64x2_shuffle, i64x2_splat, i64x2_sub, u64x2, u64x2_shr, v128, v128_and, v128_bitselect,
+    v128_xor,
 };
 
 /// `for $i in 0..$n $body` written out, for a constant `$n <= 8`: each index a constant
@@ -49,6 +50,27 @@ macro_rules! unroll {
 #[inline(always)]
 fn load8(x: &[i16; 8]) -> v128 {
     i16x8(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7])
+}
+
+/// `sum_k x[k] * w[k]` over the shorter of the two, `w` the `i8` weights of one row as they
+/// are in the blob (no staging): 8 at a time, widened in a register, one `dot_i16x8` each.
+/// Exact (wrapping) `i32`, as every int8 sum, so any order gives the same value.
+pub fn dot_i8(x: &[i16], w: &[u8]) -> i32 {
+    let (xs, xr) = x.as_chunks::<8>();
+    let (ws, wr) = w.as_chunks::<8>();
+    let mut acc = zero();
+    for (x8, w8) in xs.iter().zip(ws) {
+        let w = i16x8_extend_low_i8x16(i64x2_splat(i64::from_le_bytes(*w8)));
+        acc = i32x4_add(acc, i32x4_dot_i16x8(load8(x8), w));
+    }
+    let tail = if xs.len() == ws.len() {
+        xr.iter().zip(wr).fold(0i32, |s, (&x, &w)| {
+            s.wrapping_add(i32::from(x) * i32::from(w as i8))
+        })
+    } else {
+        0
+    };
+    lanes(acc).iter().fold(tail, |s, &v| s.wrapping_add(v))
 }
 
 /// The zero vector.
