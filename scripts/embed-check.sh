@@ -310,9 +310,9 @@ untimed=$((m4_insns - timed))
     }' "$m4"
 } >>"$summary.tmp"
 # The Cortex-M4's instructions per MAC (the SMLAD tiles of mvc-infer/src/kernels/arm.rs):
-# enforced ceilings a little above what they measure (shape 1.86, pose 2.30 on 2026-12-24;
+# enforced ceilings a little above what they measure (shape 1.80, pose 2.32 on 2026-12-24;
 # issue 14 asks for <= 1.5 and <= 2.0, not met yet).
-m4_shape_ceiling=1.90
+m4_shape_ceiling=1.85
 m4_pose_ceiling=2.35
 read -r m4_shape_ipm m4_pose_ipm <<<"$(awk -v k="$per_tick" '
   /^layer / { macs[$2] += $6 } /^time (shape|pose) / { t[$2] = $3 * k }
