@@ -16,6 +16,24 @@
 //! only corners are computed alone. [`f32`](mod@f32) and [`int8`] add the bias, the
 //! requantization and the activation; [`planar`] computes the one-channel occupancy conv
 //! along x; [`lut`] reads the int8 path's output nonlinearities.
+//!
+//! # Which backend runs where
+//!
+//! Chosen at compile time by the `cfg`s `mvc-infer/build.rs` sets from the target (and, for
+//! the f32 512-bit kernels, at run time by the CPU); every backend computes the portable
+//! kernels' exact int8 sums (checked bit for bit: [`check`], the Node and firmware digests of
+//! `scripts/embed-check.sh`), so the choice changes speed, never an int8 result.
+//!
+//! | target | `cfg` | int8 convolutions | int8 occupancy conv | int8 dense | int8 staging | f32 |
+//! |---|---|---|---|---|---|---|
+//! | x86-64 (AVX2; AVX-512 at run time) | `mvc_panels`, `mvc_fma`, `mvc_wide` | 8-row `pmaddwd` panels (`x86`) | planar rows (`x86`) | panels | panels, transposed convs by parity class | 16-channel FMA panels, 512-bit where the CPU has it |
+//! | wasm32 with SIMD128 | `mvc_panels` | 8-row `dot_i16x8` panels (`wasm`) | planar rows (`wasm`) | straight from the `i8` weights (`wasm::dot_i8`) | panels, by parity class | [`dot`] |
+//! | thumbv7em (Cortex-M4/M7) | `mvc_dsp` | 2x2 `SMLAD` tiles (`arm`) | 4x1 `SMLAD` tiles, channels-last | 1x2 tiles | `i16` rows, by parity class | [`dot`] |
+//! | thumbv6m, riscv32imac, wasm32 without SIMD | none | [`ROWS`]-row dot products ([`dot`]) | the same | the same | `i16` rows, by parity class | [`dot`] |
+//!
+//! The memory plan follows the same two questions ([`crate::arena::COMPACT`] for wasm32,
+//! [`crate::arena::INT8_PLANAR`] for the planar occupancy conv): a device's plan does not hold
+//! a host's layout.
 
 #[cfg(any(mvc_dsp, test))]
 mod arm;
