@@ -17,6 +17,8 @@
 use anyhow::{Result, anyhow};
 use mvc_infer::geometry::Vec3;
 use mvc_train::data::dataset::{Dataset, Instance, Split};
+use mvc_train::data::voxelize::cell_centre;
+use mvc_train::metrics::iou;
 use rayon::prelude::*;
 
 fn main() -> Result<()> {
@@ -66,9 +68,10 @@ fn main() -> Result<()> {
 fn hull_ious(inst: &Instance, g: usize, views: usize) -> Result<(f64, f64, f64)> {
     let truth = inst.voxels.as_ref().ok_or_else(|| anyhow!("no voxels"))?;
     let cell = 2.0 / (g - 1) as f32;
-    let centre = |i: usize| -1.0 + i as f32 * cell;
-    let mut mask_hull = vec![true; g * g * g];
-    let mut depth_hull = vec![true; g * g * g];
+    let centre = |i: usize| cell_centre(i, g);
+    // 1 kept, 0 carved (as the voxels: `metrics::iou` scores them).
+    let mut mask_hull = vec![1.0f32; g * g * g];
+    let mut depth_hull = vec![1.0f32; g * g * g];
     for view in inst.views.iter().take(views) {
         let pose = view.true_pose.ok_or_else(|| anyhow!("no true pose"))?;
         let depth = view.depth.as_deref().ok_or_else(|| anyhow!("no depth"))?;
@@ -84,34 +87,25 @@ fn hull_ious(inst: &Instance, g: usize, views: usize) -> Result<(f64, f64, f64)>
                     }
                     let px = v as usize * k.width + u as usize;
                     if view.mask[px] < 0.5 {
-                        mask_hull[at] = false;
-                        depth_hull[at] = false;
+                        mask_hull[at] = 0.0;
+                        depth_hull[at] = 0.0;
                     } else if p.z < depth[px] - cell {
-                        depth_hull[at] = false;
+                        depth_hull[at] = 0.0;
                     }
                 }
             }
         }
     }
-    let iou = |hull: &[bool]| {
-        let (mut inter, mut union) = (0usize, 0usize);
-        for (&h, &t) in hull.iter().zip(truth) {
-            let t = t > 0.5;
-            inter += usize::from(h && t);
-            union += usize::from(h || t);
-        }
-        inter as f64 / union.max(1) as f64
-    };
     let (kept, occupied) = depth_hull
         .iter()
         .zip(truth)
         .filter(|(_, t)| **t > 0.5)
         .fold((0usize, 0usize), |(k, n), (&h, _)| {
-            (k + usize::from(h), n + 1)
+            (k + usize::from(h > 0.5), n + 1)
         });
     Ok((
-        iou(&mask_hull),
-        iou(&depth_hull),
+        f64::from(iou(&mask_hull, truth, 0.5)),
+        f64::from(iou(&depth_hull, truth, 0.5)),
         kept as f64 / occupied.max(1) as f64,
     ))
 }
