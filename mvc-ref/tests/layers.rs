@@ -465,3 +465,26 @@ proptest! {
         check_ct_backward(&c, Some(&coords))?;
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(1))]
+
+    /// The shape network's two largest layers at their paper sizes, which run the direct
+    /// AVX-512 kernels where the CPU has them (`conv_direct`, `conv_transpose_direct`; the
+    /// GEMM form elsewhere): forward against the reference everywhere, backward at 6 random
+    /// coordinates per tensor (each difference is a 7 M (conv) or 34 M (transposed) multiply-
+    /// add reference run).
+    #[test]
+    fn the_direct_layers_match_the_reference(
+        c in conv_case(8..=8, 1..=1, 32..=32, 3),
+        t in ct_case(16..=16, 8..=8, 16..=16),
+        coords in prop::collection::vec(0usize..1_000_000, 6),
+    ) {
+        check_conv_all(&c, Some(&coords))?;
+        let (s, x, w, b, _) = &t;
+        let mut out = vec![f32::NAN; s.output_len()];
+        conv_transpose_forward(&mut out, x, w, b, *s, &mut Scratch::new());
+        check_forward(&out, &ct_ref(*s, &f64s(x), &f64s(w), &f64s(b)), 8 * s.cin)?;
+        check_ct_backward(&t, Some(&coords))?;
+    }
+}

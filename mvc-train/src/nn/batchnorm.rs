@@ -90,7 +90,7 @@ pub struct BnSaved {
 }
 
 /// Sums `f(a[i], b[i])` over `i` in `f64`, eight lanes at a time (vectorises; fixed order).
-fn sum2(a: &[f32], b: &[f32], f: impl Fn(f32, f32) -> f64) -> f64 {
+pub(crate) fn sum2(a: &[f32], b: &[f32], f: impl Fn(f32, f32) -> f64) -> f64 {
     let mut acc = [0.0f64; 8];
     let (ac, bc) = (a.chunks_exact(8), b.chunks_exact(8));
     let (ar, br) = (ac.remainder(), bc.remainder());

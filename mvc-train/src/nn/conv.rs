@@ -39,6 +39,7 @@
 //! [`SLAB_VALUES`] floats (in L2 cache); they are recomputed in the backward instead of kept.
 
 use super::Scratch;
+use super::conv_direct as direct;
 use super::gemm::{View, gemm};
 use super::im2col::{Patches, col2im_add, im2col};
 
@@ -142,7 +143,8 @@ impl ConvShape {
     }
 }
 
-/// `out = conv(input, weight) + bias` for one image (see the module docs).
+/// `out = conv(input, weight) + bias` for one image (see the module docs; the 8 -> 1 channel
+/// layer at 32^3 runs [`direct`] where the CPU allows).
 ///
 /// # Panics
 /// If a slice's length does not match `shape`.
@@ -155,6 +157,22 @@ pub fn conv_forward(
     scratch: &mut Scratch,
 ) {
     shape.check(input.len(), out.len(), weight.len(), bias.len());
+    if direct::runs(shape) {
+        direct::forward(out, input, weight, bias);
+        return;
+    }
+    forward_gemm(out, input, weight, bias, shape, scratch);
+}
+
+/// The GEMM form of [`conv_forward`] for every shape.
+fn forward_gemm(
+    out: &mut [f32],
+    input: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    shape: ConvShape,
+    scratch: &mut Scratch,
+) {
     let vol = shape.volume();
     let plane = shape.side * shape.side;
     for (row, &b) in out.chunks_exact_mut(vol.max(1)).zip(bias) {
@@ -204,11 +222,28 @@ pub fn conv_backward(
     shape.check(input.len(), d_out.len(), weight.len(), d_bias.len());
     assert_eq!(d_weight.len(), weight.len(), "conv: d_weight length");
     let vol = shape.volume();
-    let plane = shape.side * shape.side;
     // 1. db += sum of dout over positions.
     for (db, row) in d_bias.iter_mut().zip(d_out.chunks_exact(vol.max(1))) {
-        *db += row.iter().sum::<f32>();
+        *db += super::sum(row);
     }
+    if direct::runs(shape) {
+        direct::backward(d_input, d_weight, d_out, input, weight);
+        return;
+    }
+    backward_gemm(d_input, d_weight, d_out, input, weight, shape, scratch);
+}
+
+/// Steps 2-3 of [`conv_backward`] in the GEMM form, for every shape.
+fn backward_gemm(
+    d_input: Option<&mut [f32]>,
+    d_weight: &mut [f32],
+    d_out: &[f32],
+    input: &[f32],
+    weight: &[f32],
+    shape: ConvShape,
+    scratch: &mut Scratch,
+) {
+    let (vol, plane) = (shape.volume(), shape.side * shape.side);
     if shape.adjoint() {
         conv_backward_adjoint(d_input, d_weight, d_out, input, weight, shape, scratch);
         return;
@@ -301,6 +336,43 @@ mod tests {
         let mut out = vec![0.0; 64];
         conv_forward(&mut out, &x, &w, &[1.0], shape, &mut Scratch::default());
         assert!(out.iter().zip(&x).all(|(o, x)| *o == 2.0 * x + 1.0));
+    }
+
+    /// The direct 8 -> 1 layer ([`direct`]) against the GEMM form: forward, input and weight
+    /// gradients agree to f32 rounding.
+    #[test]
+    fn the_direct_layer_equals_the_gemm_form() {
+        let s = ConvShape::conv3d(direct::CIN, 1, direct::SIDE);
+        if !direct::runs(s) {
+            eprintln!("no AVX-512F here: the direct layer is not used, nothing to compare");
+            return;
+        }
+        let val = |i: usize, k: usize| (((i * 7919 + k * 104_729) % 1000) as f32) / 500.0 - 1.0;
+        let x: Vec<f32> = (0..s.cin * s.volume()).map(|i| val(i, 1)).collect();
+        let w: Vec<f32> = (0..s.weight_len()).map(|i| val(i, 2) * 0.1).collect();
+        let dy: Vec<f32> = (0..s.volume()).map(|i| val(i, 3)).collect();
+        let mut sc = Scratch::default();
+        let close = |got: &[f32], want: &[f32], what: &str| {
+            let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
+            let worst = got
+                .iter()
+                .zip(want)
+                .fold(0f32, |m, (g, w)| m.max((g - w).abs()));
+            assert!(
+                worst <= 1e-5 * scale,
+                "{what}: worst {worst} of scale {scale}"
+            );
+        };
+        let (mut got, mut want) = (vec![f32::NAN; s.volume()], vec![0.0; s.volume()]);
+        conv_forward(&mut got, &x, &w, &[0.25], s, &mut sc);
+        forward_gemm(&mut want, &x, &w, &[0.25], s, &mut sc);
+        close(&got, &want, "forward");
+        let (mut dx, mut dw, mut db) = (vec![f32::NAN; x.len()], vec![0.5; w.len()], [0.0]);
+        conv_backward(Some(&mut dx), &mut dw, &mut db, &dy, &x, &w, s, &mut sc);
+        let (mut gx, mut gw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
+        backward_gemm(Some(&mut gx), &mut gw, &dy, &x, &w, s, &mut sc);
+        close(&dx, &gx, "input gradient");
+        close(&dw, &gw, "weight gradient");
     }
 
     #[test]

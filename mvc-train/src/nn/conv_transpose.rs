@@ -13,6 +13,7 @@
 
 use super::Scratch;
 use super::conv::SLAB_VALUES;
+use super::conv_transpose_direct as direct;
 use super::gemm::{View, gemm};
 
 /// One transposed convolution's sizes.
@@ -161,11 +162,29 @@ fn gather_row(c: [&mut [f32]; 4], d: &[f32]) {
     c3[n - 1] = 0.0;
 }
 
-/// `out = conv_transpose(input, weight) + bias` for one image (see the module docs).
+/// `out = conv_transpose(input, weight) + bias` for one image (see the module docs; the
+/// 16 -> 8 channel layer at side 16 runs [`direct`] where the CPU allows).
 ///
 /// # Panics
 /// If a slice's length does not match `shape`.
 pub fn conv_transpose_forward(
+    out: &mut [f32],
+    input: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    shape: ConvTransposeShape,
+    scratch: &mut Scratch,
+) {
+    if direct::runs(shape) {
+        let (packed, _) = scratch.two(direct::forward_scratch(), 0);
+        direct::forward(out, input, weight, bias, packed);
+        return;
+    }
+    forward_gemm(out, input, weight, bias, shape, scratch);
+}
+
+/// The GEMM form of [`conv_transpose_forward`] for every shape.
+fn forward_gemm(
     out: &mut [f32],
     input: &[f32],
     weight: &[f32],
@@ -296,11 +315,31 @@ pub fn conv_transpose_backward(
         d_weight.len() == weight.len() && d_bias.len() == s.cout,
         "conv_transpose: gradient lengths"
     );
-    let (n, vol) = (s.side, s.side.pow(3));
+    let vol = s.side.pow(3);
     // 1. db += sum of dout.
     for (db, row) in d_bias.iter_mut().zip(d_out.chunks_exact((8 * vol).max(1))) {
-        *db += row.iter().sum::<f32>();
+        *db += super::sum(row);
     }
+    if direct::runs(s) {
+        let (taps, by_tap) = direct::backward_scratch();
+        let buffers = scratch.two(taps, by_tap);
+        direct::backward(d_input, d_weight, d_out, input, weight, buffers);
+        return;
+    }
+    backward_gemm(d_input, d_weight, d_out, input, weight, s, scratch);
+}
+
+/// Steps 2-4 of [`conv_transpose_backward`] in the GEMM form, for every shape.
+fn backward_gemm(
+    d_input: Option<&mut [f32]>,
+    d_weight: &mut [f32],
+    d_out: &[f32],
+    input: &[f32],
+    weight: &[f32],
+    s: ConvTransposeShape,
+    scratch: &mut Scratch,
+) {
+    let (n, vol) = (s.side, s.side.pow(3));
     let mut d_input = d_input;
     let w = View::new(weight, s.cin, s.cout * 64);
     for (z0, z1) in s.slabs() {
@@ -388,7 +427,7 @@ pub fn conv_transpose_backward_images(
             let dout = &d_out[img * ol..(img + 1) * ol];
             // 1. db += sum of dout (this image).
             for (db, row) in d_bias.iter_mut().zip(dout.chunks_exact(8 * vol)) {
-                *db += row.iter().sum::<f32>();
+                *db += super::sum(row);
             }
             // 2. D_j = vol2col(dout), columns j vol.. of the group's matrix.
             for_each_row_in(s, 0, n, stride, j * vol, |c, o| {
@@ -437,6 +476,48 @@ mod tests {
         let ones = out.iter().filter(|&&v| v == 1.5).count();
         assert_eq!(ones, 27);
         assert_eq!(out.iter().filter(|&&v| v == 0.5).count(), 64 - 27);
+    }
+
+    /// The direct 16 -> 8 layer ([`direct`]) against the GEMM form: forward, input and weight
+    /// gradients agree to f32 rounding of sums of 128 (forward) to 512 (gradients) terms.
+    #[test]
+    fn the_direct_layer_equals_the_gemm_form() {
+        let s = ConvTransposeShape {
+            cin: direct::CIN,
+            cout: direct::COUT,
+            side: direct::SIDE,
+        };
+        if !direct::runs(s) {
+            eprintln!("no AVX-512F here: the direct layer is not used, nothing to compare");
+            return;
+        }
+        let val = |i: usize, k: usize| (((i * 7919 + k * 104_729) % 1000) as f32) / 500.0 - 1.0;
+        let x: Vec<f32> = (0..s.input_len()).map(|i| val(i, 1)).collect();
+        let w: Vec<f32> = (0..s.weight_len()).map(|i| val(i, 2) * 0.1).collect();
+        let b: Vec<f32> = (0..s.cout).map(|i| val(i, 4)).collect();
+        let dy: Vec<f32> = (0..s.output_len()).map(|i| val(i, 3)).collect();
+        let mut sc = Scratch::default();
+        let close = |got: &[f32], want: &[f32], what: &str| {
+            let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
+            let worst = got
+                .iter()
+                .zip(want)
+                .fold(0f32, |m, (g, w)| m.max((g - w).abs()));
+            assert!(
+                worst <= 1e-5 * scale,
+                "{what}: worst {worst} of scale {scale}"
+            );
+        };
+        let (mut got, mut want) = (vec![f32::NAN; s.output_len()], vec![0.0; s.output_len()]);
+        conv_transpose_forward(&mut got, &x, &w, &b, s, &mut sc);
+        forward_gemm(&mut want, &x, &w, &b, s, &mut sc);
+        close(&got, &want, "forward");
+        let (mut dx, mut dw, mut db) = (vec![f32::NAN; x.len()], vec![0.5; w.len()], [0.0; 8]);
+        conv_transpose_backward(Some(&mut dx), &mut dw, &mut db, &dy, &x, &w, s, &mut sc);
+        let (mut gx, mut gw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
+        backward_gemm(Some(&mut gx), &mut gw, &dy, &x, &w, s, &mut sc);
+        close(&dx, &gx, "input gradient");
+        close(&dw, &gw, "weight gradient");
     }
 
     /// The grouped forward and backward give the one-image-at-a-time results bit for bit

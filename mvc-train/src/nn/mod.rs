@@ -16,9 +16,12 @@
 //! `mvc-ref/tests/layers.rs`.
 
 pub mod activation;
+pub mod avx512;
 pub mod batchnorm;
 pub mod conv;
+pub mod conv_direct;
 pub mod conv_transpose;
+pub mod conv_transpose_direct;
 pub mod gemm;
 pub mod im2col;
 pub mod linear;
@@ -38,6 +41,13 @@ pub use conv_transpose::{
 pub use linear::{LinearShape, linear_backward, linear_forward};
 pub use maxpool::{maxpool2_backward, maxpool2_forward};
 pub use softmax::{softmax_backward, softmax_forward};
+
+/// The sum of `values` in `f64`, eight lanes at a time (vectorises; a fixed order): the bias
+/// gradients' sums over positions, which one serial `f32` chain made latency-bound (2.5 ms of
+/// a step's 8 images at 32^3, `perf record`).
+pub(crate) fn sum(values: &[f32]) -> f32 {
+    batchnorm::sum2(values, values, |a, _| f64::from(a)) as f32
+}
 
 /// Reusable work buffers for the im2col-based layers (one per thread), so that a training step
 /// allocates nothing once warmed up.
