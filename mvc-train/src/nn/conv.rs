@@ -21,19 +21,13 @@
 //! from about 161 ms to about 69 ms: the plain form's im2col/col2im of 216 rows and its
 //! 1-row products were a quarter of the step (`perf record`).
 //!
-//! A *direct* convolution for that layer (3-D, `cout <= 2`: zero-padded input planes, each
-//! kernel plane's nine taps as separate AVX2 multiplies and adds over a whole output plane,
-//! `dW` as dot products in 16 register lanes, `d_input` as the same loop on the padded `dout`
-//! with the kernel transposed and flipped) was measured against the adjoint form and is not
-//! used: it is slower here. 8 -> 1 channels at 32^3, 8 images, one thread, minimum of 30 runs,
-//! AMD EPYC Zen 5, 2 cores, shared (issue 19): forward 2.44 ms against 1.99 (2.65 against 2.37
-//! on 8 distinct images, 8 MB of input as in training), backward 5.3 ms against 4.5; its `dW` alone, 2.9 ms,
-//! beats the adjoint's `im2col(dout)` and `dF` (3.5 ms), but with the adjoint `d_input`, which
-//! then computes `im2col(dout)` for itself, the backward is 4.5 ms, no gain. faer picks AVX-512
-//! FMA kernels at run time; the portable loops, built for x86-64-v3 and unfused, peak at
-//! half of that rate. In `layer_profile` the layer's forward is about 5.8 ms of CPU, of
-//! which the convolution (timed alone on 8 distinct images) is 2.4 ms and the sigmoid on its
-//! output 0.7 ms: the rest is spent outside this module.
+//! Where the CPU has AVX-512F, that layer at the paper's size (8 -> 1 channels at 32^3) runs
+//! the direct kernel of [`super::conv_direct`] instead, with fused multiply-adds in 512-bit
+//! registers and no column matrix: 8 images, one thread, forward 3.00 against 4.12 ms of CPU
+//! and backward 1.44 against 3.62 ms for this form (`layer_profile`, docs/TRAINING.md; the
+//! forward rows include the sigmoid). A direct form in portable loops (x86-64-v3, unfused
+//! multiplies and adds) had been slower than this one (forward 2.44 against 1.99 ms, backward
+//! 5.3 against 4.5 ms, CHANGELOG.md).
 //!
 //! A 3-D input is processed in slabs of whole planes so that the column matrices stay under
 //! [`SLAB_VALUES`] floats (in L2 cache); they are recomputed in the backward instead of kept.
