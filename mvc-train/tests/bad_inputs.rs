@@ -279,6 +279,23 @@ fn train_refuses_bad_rates_and_weights_before_writing() {
         );
         assert!(!out.exists(), "{flag} {value} created the run folder");
     }
+    let (code, text) = mvc(&[
+        "train",
+        "--data",
+        s(&data),
+        "--out",
+        s(&out),
+        "--quiet",
+        "--iters=100",
+        "--starts=3",
+        "--start-iters=100",
+    ]);
+    assert_eq!(code, Some(1), "{text}");
+    assert!(
+        text.contains("--start-iters 100") && text.contains("1 to --iters - 1 (99)"),
+        "{text}"
+    );
+    assert!(!out.exists(), "--start-iters created the run folder");
 }
 
 /// `--views 100` on a dataset of 2 views was silently reduced to 2.

@@ -14,6 +14,7 @@ use mvc_train::nn::Mode;
 use mvc_train::train::batch::{self, TrainSet};
 use mvc_train::train::config::{NetSize, ObsKind, Supervision, TrainConfig};
 use mvc_train::train::run;
+use mvc_train::train::starts;
 use mvc_train::train::trainer::Trainer;
 
 /// A tiny benchmark: `n` cars, 4 views each, no RGB supersampling (fast to make).
@@ -130,6 +131,27 @@ fn write_tiny(dir: &Path, n: usize, seed: u64) {
     synth::write_dataset(&tiny(n, seed), dir, &ProgressBar::hidden()).unwrap();
 }
 
+/// The checkpoints of the runs `a` and `b` hold the same settings and tensors, bit for bit.
+fn assert_same_checkpoints(a: &Path, b: &Path) {
+    let (ca, cb) = (
+        checkpoint::load(&a.join(run::CHECKPOINT)).unwrap(),
+        checkpoint::load(&b.join(run::CHECKPOINT)).unwrap(),
+    );
+    assert_eq!(ca.meta, cb.meta);
+    assert_eq!(ca.tensors.len(), cb.tensors.len());
+    for (x, y) in ca.tensors.iter().zip(&cb.tensors) {
+        assert_eq!(x.name, y.name);
+        assert!(
+            x.data
+                .iter()
+                .zip(&y.data)
+                .all(|(p, q)| p.to_bits() == q.to_bits()),
+            "{}",
+            x.name
+        );
+    }
+}
+
 /// 30 iterations in one go, and 20 then a resume to 30, give the same log and the same
 /// checkpoint, bit for bit.
 #[test]
@@ -162,22 +184,7 @@ fn resume_equals_an_uninterrupted_run() {
     };
     assert_eq!(rows(&a).len(), 31);
     assert_eq!(rows(&a), rows(&b));
-    let (ca, cb) = (
-        checkpoint::load(&a.join(run::CHECKPOINT)).unwrap(),
-        checkpoint::load(&b.join(run::CHECKPOINT)).unwrap(),
-    );
-    assert_eq!(ca.meta, cb.meta);
-    for (x, y) in ca.tensors.iter().zip(&cb.tensors) {
-        assert_eq!(x.name, y.name);
-        assert!(
-            x.data
-                .iter()
-                .zip(&y.data)
-                .all(|(p, q)| p.to_bits() == q.to_bits()),
-            "{}",
-            x.name
-        );
-    }
+    assert_same_checkpoints(&a, &b);
     assert!(a.join(run::CURVES).exists() && a.join(run::WEIGHTS).exists());
     // Resuming with other settings is refused; a fresh run over an existing one too.
     let other = TrainConfig {
@@ -192,6 +199,52 @@ fn resume_equals_an_uninterrupted_run() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("--resume"), "{e}");
+}
+
+/// Three starts of 10 iterations, then 10 more: the run goes on with the start of the lowest
+/// consistency loss over its last 2 iterations (`starts.json`), and ends bit for bit where a
+/// single run with that seed ends.
+#[test]
+fn several_starts_go_on_with_the_lowest_loss() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    write_tiny(&data, 8, 3);
+    let cfg = TrainConfig {
+        starts: 3,
+        start_iters: 10,
+        seed: 5,
+        ..small(Supervision::NoRot, ObsKind::Depth, 20)
+    };
+    let out = tmp.path().join("multi");
+    starts::run(cfg.clone(), &data, &out, false, false).unwrap();
+    let choice: starts::Choice =
+        serde_json::from_str(&std::fs::read_to_string(out.join(starts::STARTS_JSON)).unwrap())
+            .unwrap();
+    assert_eq!(choice.seeds, [5, 6, 7]);
+    assert_eq!(choice.window, 2);
+    for (seed, loss) in choice.seeds.iter().zip(&choice.losses) {
+        let log = starts::start_dir(&out, *seed).join(run::LOG);
+        assert_eq!(*loss, starts::mean_consistency(&log, 2).unwrap());
+    }
+    let best = choice.losses.iter().copied().fold(f32::INFINITY, f32::min);
+    let k = choice.losses.iter().position(|&l| l == best).unwrap();
+    assert_eq!(choice.chosen, choice.seeds[k]);
+    let single = tmp.path().join("single");
+    let chosen = TrainConfig {
+        seed: choice.chosen,
+        ..cfg.clone()
+    };
+    run::run(chosen, &data, &single, false, false).unwrap();
+    assert_same_checkpoints(&out, &single);
+    // Starting again over the finished run is refused; resuming it (with the base seed, as
+    // `mvc table1` does: the choice comes from starts.json) keeps it.
+    let e = starts::run(cfg.clone(), &data, &out, false, false)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--resume"), "{e}");
+    let o = starts::run(cfg, &data, &out, true, false).unwrap();
+    assert_eq!(o.iterations, 20);
+    assert_same_checkpoints(&out, &single);
 }
 
 /// A damaged checkpoint is refused with a message naming it.

@@ -61,6 +61,9 @@ impl Times {
     }
 }
 
+/// Verification views per instance in the demo: all 5 of the benchmark's.
+pub const DEMO_VIEWS: usize = 5;
+
 /// Runs `mvc demo`.
 pub fn run(args: &Args) -> Result<()> {
     let out = &args.out;
@@ -106,6 +109,10 @@ pub fn run(args: &Args) -> Result<()> {
         // learn within the demo's budget.
         lr: 1e-3,
         disc_lr: 1e-3,
+        // Every view of an instance checks its shape, as the paper's code did (the paper says
+        // 2 to 3): on the demo's cars, training seeds 1 and 2, IoU 0.788 and 0.785 against
+        // 0.765 and 0.781 with 3 views (docs/RESULTS.md, "The demo").
+        views: DEMO_VIEWS,
         iters,
         checkpoint_every: 1000,
         seed: args.seed,
@@ -185,11 +192,12 @@ fn report(
 ) -> Result<String> {
     let rel = |p: &str| p.to_string();
     let mut s = format!(
-        "# mvc demo\n\nShape and pose learned from multi-view depth alone (no shape or pose labels): {instances} procedural {}s, 5 views each; `{:?}` networks trained {} iterations (no-rot, depth, lr {}); evaluated on the {} test images (2 per test object) as the paper does.\n\n",
+        "# mvc demo\n\nShape and pose learned from multi-view depth alone (no shape or pose labels): {instances} procedural {}s, 5 views each; `{:?}` networks trained {} iterations (no-rot, depth, lr {}, {} verification views per instance); evaluated on the {} test images (2 per test object) as the paper does.\n\n",
         args.category.name(),
         config.net,
         config.iters,
         config.lr,
+        config.views,
         f.images
     );
     s.push_str("| model | IoU | Acc_pi/6 | median rotation error (deg) |\n|---|---|---|---|\n");

@@ -19,7 +19,7 @@ use crate::data::synth::{self, DEFAULT_TRANSLATION, SynthConfig};
 use crate::eval::{baseline, paper};
 use crate::io;
 use crate::train::config::{NetSize, ObsKind, Supervision, TrainConfig};
-use crate::train::run;
+use crate::train::{run, starts};
 
 /// Arguments of `mvc table1`.
 #[derive(Clone, Debug, ClapArgs)]
@@ -58,6 +58,11 @@ pub struct Args {
     /// if not, as for a table that spans sessions and takes its most wanted cells first.
     #[arg(long, value_delimiter = ',')]
     pub cells: Vec<String>,
+    /// Independent starts of each cell without pose supervision (no-rot, no-rot-trans), each
+    /// a quarter of --iters long, the run going on with the lowest consistency loss
+    /// (`mvc train --starts`, docs/TRAINING.md); 1: one start.
+    #[arg(long, default_value_t = 1)]
+    pub starts: usize,
 }
 
 /// Checks `--cells`: each name must be one of [`CELLS`]' folder names.
@@ -192,14 +197,23 @@ pub fn run(args: &Args) -> Result<()> {
             iters: args.iters,
             ..TrainConfig::new(sup, obs)
         };
+        let cfg = if sup.is_unsupervised() && args.starts > 1 {
+            TrainConfig {
+                starts: args.starts,
+                start_iters: args.iters / 4,
+                ..cfg
+            }
+        } else {
+            cfg
+        };
         println!(
             "{name}: training {} iterations on {}",
             args.iters,
             data.display()
         );
-        let resume = dir.join(run::CHECKPOINT).exists();
+        let resume = dir.join(run::CHECKPOINT).exists() || dir.join(starts::STARTS_DIR).exists();
         let start = Instant::now();
-        let outcome = run::run(cfg, data, &dir, resume, !args.quiet)?;
+        let outcome = starts::run(cfg, data, &dir, resume, !args.quiet)?;
         let seconds =
             cell.as_ref().map_or(0.0, |c| c.train_seconds) + start.elapsed().as_secs_f64();
         if outcome.interrupted {

@@ -9,6 +9,7 @@ use crate::train::config::{
     DEFAULT_HYPOTHESIS_GRADIENT, HypothesisGradient, NetSize, ObsKind, Supervision, TrainConfig,
 };
 use crate::train::run::{self, RunInfo};
+use crate::train::starts;
 use clap::Parser as _;
 
 /// Arguments of `mvc train`.
@@ -98,6 +99,14 @@ pub struct Args {
     /// it constant).
     #[arg(long, default_value_t = crate::train::config::DEFAULT_LR_FINAL)]
     pub lr_final: f32,
+    /// Independent starts (seeds --seed, --seed + 1, ...): each trains --start-iters
+    /// iterations and the run goes on with the one whose consistency loss is lowest
+    /// (docs/TRAINING.md, "Several starts").
+    #[arg(long, default_value_t = 1)]
+    pub starts: usize,
+    /// Iterations of each start with --starts above 1 (default: a quarter of --iters).
+    #[arg(long)]
+    pub start_iters: Option<usize>,
 }
 
 /// The iterations of a run when --iters is not given.
@@ -144,6 +153,12 @@ impl Args {
             scale_priors: self.scale_priors,
             lr_final: self.lr_final,
             hypothesis_gradient: self.hypothesis_gradient,
+            starts: self.starts,
+            start_iters: match (self.starts, self.start_iters) {
+                (1, _) => 0,
+                (_, Some(n)) => n,
+                (_, None) => self.iters.unwrap_or(DEFAULT_ITERS) / 4,
+            },
             ..TrainConfig::new(self.supervision, self.obs)
         }
     }
@@ -221,7 +236,7 @@ pub fn plan(args: &Args) -> Result<(TrainConfig, PathBuf, PathBuf, bool)> {
 /// Runs `mvc train`.
 pub fn run(args: &Args) -> Result<()> {
     let (config, data, out, resume) = plan(args)?;
-    let outcome = run::run(config, &data, &out, resume, !args.quiet)?;
+    let outcome = starts::run(config, &data, &out, resume, !args.quiet)?;
     let last = outcome
         .last
         .map_or(String::from("-"), |s| format!("{:.4}", s.total));

@@ -23,6 +23,7 @@
 //! rounding, tested against it and against the `f64` reference in `mvc-ref`). It runs where the
 //! CPU has AVX-512F (checked at run time, as faer does); elsewhere the GEMM form runs.
 
+use super::avx512::available as has_avx512;
 use super::conv_transpose::ConvTransposeShape;
 
 /// Input side of the one shape this module computes (one register of 16 lanes per row).
@@ -38,7 +39,7 @@ pub const PAIRS: [[(isize, usize); 2]; 2] = [[(0, 1), (-1, 3)], [(0, 2), (1, 0)]
 /// Values of the forward's packed weights of one `(z, y)` parity class.
 const PACKED_FORWARD: usize = 4 * CIN * 4 * COUT;
 /// Values of one image's `dout` split into even and odd lanes, `[co][oz][oy][parity][16]`.
-const TAP_VIEWS: usize = COUT * (2 * SIDE) * (2 * SIDE) * 2 * SIDE;
+const SPLIT_ROWS: usize = COUT * (2 * SIDE) * (2 * SIDE) * 2 * SIDE;
 /// Values of the backward's transposed weights `[co][kz][ky][kx][ci]`.
 const WEIGHTS_BY_TAP: usize = COUT * 64 * CIN;
 
@@ -47,8 +48,6 @@ pub fn runs(shape: ConvTransposeShape) -> bool {
     shape.cin == CIN && shape.cout == COUT && shape.side == SIDE && has_avx512()
 }
 
-use super::avx512::available as has_avx512;
-
 /// Scratch values [`forward`] needs.
 pub fn forward_scratch() -> usize {
     PACKED_FORWARD
@@ -56,7 +55,7 @@ pub fn forward_scratch() -> usize {
 
 /// Scratch values [`backward`] needs, as `(tap views, weights by tap)`.
 pub fn backward_scratch() -> (usize, usize) {
-    (TAP_VIEWS, WEIGHTS_BY_TAP)
+    (SPLIT_ROWS, WEIGHTS_BY_TAP)
 }
 
 fn check(out: usize, input: usize, weight: usize) {
@@ -112,7 +111,7 @@ pub fn backward(
         assert_eq!(d.len(), input.len(), "conv_transpose_direct: d_input");
     }
     let (taps, by_tap) = scratch;
-    assert!(taps.len() >= TAP_VIEWS && by_tap.len() >= WEIGHTS_BY_TAP);
+    assert!(taps.len() >= SPLIT_ROWS && by_tap.len() >= WEIGHTS_BY_TAP);
     assert!(
         has_avx512(),
         "conv_transpose_direct: the CPU has no AVX-512F"
@@ -229,7 +228,7 @@ mod x86 {
     /// and odd lanes ([`views`] makes the four tap views of them).
     ///
     /// # Safety
-    /// AVX-512F must be present; `taps` must hold `TAP_VIEWS` values and `dout` one image.
+    /// AVX-512F must be present; `taps` must hold `SPLIT_ROWS` values and `dout` one image.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn split_rows(taps: &mut [f32], dout: &[f32]) {
         let evens = indices([0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30]);

@@ -160,10 +160,22 @@ pub struct TrainConfig {
     /// from `lr` over the run (1 keeps it constant, the paper's schedule).
     #[serde(default = "one")]
     pub lr_final: f32,
+    /// Independent starts: with more than 1, seeds `seed`, `seed + 1`, ... each train
+    /// `start_iters` iterations and the run goes on with the one whose consistency loss is
+    /// lowest ([`crate::train::starts`]).
+    #[serde(default = "one_start")]
+    pub starts: usize,
+    /// Iterations of each start when `starts > 1`.
+    #[serde(default)]
+    pub start_iters: usize,
 }
 
 fn one() -> f32 {
     1.0
+}
+
+fn one_start() -> usize {
+    1
 }
 
 impl TrainConfig {
@@ -196,6 +208,8 @@ impl TrainConfig {
             shape_translation_prior_weight: DEFAULT_SHAPE_TRANSLATION_PRIOR,
             scale_priors: true,
             lr_final: DEFAULT_LR_FINAL,
+            starts: 1,
+            start_iters: 0,
         }
     }
 
@@ -239,6 +253,17 @@ impl TrainConfig {
         }
         if self.views < 1 {
             bail!("--views must be at least 1");
+        }
+        if self.starts < 1 {
+            bail!("--starts must be at least 1");
+        }
+        if self.starts > 1 && !(1..self.iters).contains(&self.start_iters) {
+            bail!(
+                "--start-iters {}: with --starts {} each start trains 1 to --iters - 1 ({}) iterations",
+                self.start_iters,
+                self.starts,
+                self.iters.saturating_sub(1)
+            );
         }
         let most = mvc_infer::consistency::MAX_DEPTH_SAMPLES;
         if !(2..=most).contains(&self.depth_samples) {

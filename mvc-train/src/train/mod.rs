@@ -7,5 +7,6 @@ pub mod prior;
 pub mod rng;
 pub mod run;
 pub mod scoring;
+pub mod starts;
 pub mod trainer;
 pub mod views;

@@ -234,11 +234,27 @@ fn kept_checkpoint(path: &Path, last_saved: Option<usize>) -> String {
 /// (the last finite checkpoint stays on disk, and the error says where it is or that none was
 /// written), or an I/O failure.
 pub fn run(
+    config: TrainConfig,
+    data: &Path,
+    out: &Path,
+    resume: bool,
+    show_progress: bool,
+) -> Result<Outcome> {
+    run_until(config, data, out, resume, show_progress, None)
+}
+
+/// [`run`], stopped with a checkpoint after iteration `stop` when given and below
+/// `config.iters` (the run's schedule stays that of `config.iters`; a resume continues it).
+///
+/// # Errors
+/// As [`run`].
+pub fn run_until(
     mut config: TrainConfig,
     data: &Path,
     out: &Path,
     resume: bool,
     show_progress: bool,
+    stop: Option<usize>,
 ) -> Result<Outcome> {
     let start = Instant::now();
     config.validate()?;
@@ -309,7 +325,8 @@ pub fn run(
     let mut interrupted = false;
     // The iteration of the checkpoint on disk, if any (a resume starts from one).
     let mut last_saved = resume.then(|| trainer.iteration());
-    while trainer.iteration() < total {
+    let stop = stop.map_or(total, |s| s.min(total));
+    while trainer.iteration() < stop {
         let stats = match trainer.step(&set) {
             Ok(s) => s,
             Err(e) => {
@@ -340,7 +357,7 @@ pub fn run(
         bar.set_message(loss_message(&stats));
         let done = trainer.iteration();
         interrupted = INTERRUPTED.load(Ordering::SeqCst);
-        if done % every == 0 || done == total || interrupted {
+        if done % every == 0 || done == stop || interrupted {
             log.flush()
                 .with_context(|| format!("{}: cannot write", out.join(LOG).display()))?;
             save_finite(&trainer, &ck_path, last_saved)?;
