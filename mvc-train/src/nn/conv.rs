@@ -319,6 +319,7 @@ fn conv_backward_adjoint(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nn::testing::assert_close;
 
     #[test]
     fn identity_kernel_copies_the_input_in_every_slab() {
@@ -341,32 +342,21 @@ mod tests {
             eprintln!("no AVX-512F here: the direct layer is not used, nothing to compare");
             return;
         }
-        let val = |i: usize, k: usize| (((i * 7919 + k * 104_729) % 1000) as f32) / 500.0 - 1.0;
+        let val = crate::nn::testing::pattern;
         let x: Vec<f32> = (0..s.cin * s.volume()).map(|i| val(i, 1)).collect();
         let w: Vec<f32> = (0..s.weight_len()).map(|i| val(i, 2) * 0.1).collect();
         let dy: Vec<f32> = (0..s.volume()).map(|i| val(i, 3)).collect();
         let mut sc = Scratch::default();
-        let close = |got: &[f32], want: &[f32], what: &str| {
-            let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
-            let worst = got
-                .iter()
-                .zip(want)
-                .fold(0f32, |m, (g, w)| m.max((g - w).abs()));
-            assert!(
-                worst <= 1e-5 * scale,
-                "{what}: worst {worst} of scale {scale}"
-            );
-        };
         let (mut got, mut want) = (vec![f32::NAN; s.volume()], vec![0.0; s.volume()]);
         conv_forward(&mut got, &x, &w, &[0.25], s, &mut sc);
         forward_gemm(&mut want, &x, &w, &[0.25], s, &mut sc);
-        close(&got, &want, "forward");
+        assert_close(&got, &want, "forward");
         let (mut dx, mut dw, mut db) = (vec![f32::NAN; x.len()], vec![0.5; w.len()], [0.0]);
         conv_backward(Some(&mut dx), &mut dw, &mut db, &dy, &x, &w, s, &mut sc);
         let (mut gx, mut gw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
         backward_gemm(Some(&mut gx), &mut gw, &dy, &x, &w, s, &mut sc);
-        close(&dx, &gx, "input gradient");
-        close(&dw, &gw, "weight gradient");
+        assert_close(&dx, &gx, "input gradient");
+        assert_close(&dw, &gw, "weight gradient");
     }
 
     #[test]

@@ -459,6 +459,7 @@ pub fn conv_transpose_backward_images(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nn::testing::assert_close;
 
     /// One input voxel of value 1 with all weights 1 writes 1 to each output it reaches: the
     /// 4 taps per axis minus those falling off the border.
@@ -491,33 +492,22 @@ mod tests {
             eprintln!("no AVX-512F here: the direct layer is not used, nothing to compare");
             return;
         }
-        let val = |i: usize, k: usize| (((i * 7919 + k * 104_729) % 1000) as f32) / 500.0 - 1.0;
+        let val = crate::nn::testing::pattern;
         let x: Vec<f32> = (0..s.input_len()).map(|i| val(i, 1)).collect();
         let w: Vec<f32> = (0..s.weight_len()).map(|i| val(i, 2) * 0.1).collect();
         let b: Vec<f32> = (0..s.cout).map(|i| val(i, 4)).collect();
         let dy: Vec<f32> = (0..s.output_len()).map(|i| val(i, 3)).collect();
         let mut sc = Scratch::default();
-        let close = |got: &[f32], want: &[f32], what: &str| {
-            let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
-            let worst = got
-                .iter()
-                .zip(want)
-                .fold(0f32, |m, (g, w)| m.max((g - w).abs()));
-            assert!(
-                worst <= 1e-5 * scale,
-                "{what}: worst {worst} of scale {scale}"
-            );
-        };
         let (mut got, mut want) = (vec![f32::NAN; s.output_len()], vec![0.0; s.output_len()]);
         conv_transpose_forward(&mut got, &x, &w, &b, s, &mut sc);
         forward_gemm(&mut want, &x, &w, &b, s, &mut sc);
-        close(&got, &want, "forward");
+        assert_close(&got, &want, "forward");
         let (mut dx, mut dw, mut db) = (vec![f32::NAN; x.len()], vec![0.5; w.len()], [0.0; 8]);
         conv_transpose_backward(Some(&mut dx), &mut dw, &mut db, &dy, &x, &w, s, &mut sc);
         let (mut gx, mut gw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
         backward_gemm(Some(&mut gx), &mut gw, &dy, &x, &w, s, &mut sc);
-        close(&dx, &gx, "input gradient");
-        close(&dw, &gw, "weight gradient");
+        assert_close(&dx, &gx, "input gradient");
+        assert_close(&dw, &gw, "weight gradient");
     }
 
     /// The grouped forward and backward give the one-image-at-a-time results bit for bit
@@ -531,7 +521,7 @@ mod tests {
         };
         assert!(s.images_per_product() > 1);
         let images = 5;
-        let val = |i: usize, k: usize| (((i * 7919 + k * 104_729) % 1000) as f32) / 500.0 - 1.0;
+        let val = crate::nn::testing::pattern;
         let x: Vec<f32> = (0..images * s.input_len()).map(|i| val(i, 1)).collect();
         let w: Vec<f32> = (0..s.weight_len()).map(|i| val(i, 2)).collect();
         let b = [0.25, -0.5];

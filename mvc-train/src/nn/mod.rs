@@ -42,6 +42,29 @@ pub use linear::{LinearShape, linear_backward, linear_forward};
 pub use maxpool::{maxpool2_backward, maxpool2_forward};
 pub use softmax::{softmax_backward, softmax_forward};
 
+/// What the layers' unit tests share.
+#[cfg(test)]
+pub(crate) mod testing {
+    /// Value `i` of the fixed test pattern `k`, in [-1, 1).
+    pub fn pattern(i: usize, k: usize) -> f32 {
+        (((i * 7919 + k * 104_729) % 1000) as f32) / 500.0 - 1.0
+    }
+
+    /// Asserts that `got` is within `1e-5` of `want`'s largest magnitude everywhere (f32
+    /// rounding of sums in another order), naming `what` and the worst difference if not.
+    pub fn assert_close(got: &[f32], want: &[f32], what: &str) {
+        let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
+        let worst = got
+            .iter()
+            .zip(want)
+            .fold(0f32, |m, (g, w)| m.max((g - w).abs()));
+        assert!(
+            worst <= 1e-5 * scale,
+            "{what}: worst {worst} of scale {scale}"
+        );
+    }
+}
+
 /// The sum of `values` in `f64`, eight lanes at a time (vectorises; a fixed order): the bias
 /// gradients' sums over positions, which one serial `f32` chain made latency-bound (2.5 ms of
 /// a step's 8 images at 32^3, `perf record`).
