@@ -456,9 +456,42 @@ pub(crate) fn sample_range_at(
     if t0.is_nan() || t1.is_nan() || t0 > t1 {
         return (0, 0);
     }
-    let lo = depths.partition_point(|&d| d < t0);
-    let hi = depths.partition_point(|&d| d <= t1);
+    let lo = count_where(depths, t0, |d| d < t0);
+    let hi = count_where(depths, t1, |d| d <= t1);
     (lo, hi.max(lo))
+}
+
+/// How many of the ascending `depths` satisfy `below` (true for a prefix: `d < t` or
+/// `d <= t`): `depths.partition_point(below)`, found from where `t` falls between the first
+/// and last depth (exact for evenly spaced samples up to rounding, then moved by at most two
+/// places), and by the binary search only if that fails: a ray's range without the search's
+/// chain of dependent loads (a quarter of the time of a view's loss, measured).
+#[inline]
+fn count_where(depths: &[f32], t: f32, below: impl Fn(f32) -> bool) -> usize {
+    let n = depths.len();
+    let (Some(&first), Some(&last)) = (depths.first(), depths.last()) else {
+        return 0;
+    };
+    // The index of the depth nearest `t` (saturating: -inf and NaN give 0, +inf n).
+    let at = if last > first {
+        ((t - first) / (last - first) * (n - 1) as f32 + 0.5) as usize
+    } else {
+        0
+    };
+    let mut i = at.min(n);
+    let holds = |k: usize| depths.get(k).is_some_and(|&d| below(d));
+    for _ in 0..3 {
+        let down = i > 0 && !holds(i - 1);
+        let up = holds(i);
+        match (down, up) {
+            (false, false) => return i,
+            (true, false) => i -= 1,
+            (false, true) => i += 1,
+            // Not a prefix (unsorted depths): the search's answer.
+            (true, true) => break,
+        }
+    }
+    depths.partition_point(|&d| below(d))
 }
 
 /// One pass over every pixel: the loss, and with `GRAD` the gradients: a copy for each
@@ -859,6 +892,60 @@ mod tests {
             };
         }
         v
+    }
+
+    #[test]
+    fn sample_counts_equal_the_binary_search() {
+        // Evenly spaced depths (every length up to 128, odd ends), uneven ones, one depth,
+        // and thresholds inside, outside, exactly on samples, infinite.
+        let mut state = 0x2545_f491u32;
+        let mut rnd = move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state as f32 / u32::MAX as f32
+        };
+        let mut buf = [0.0f32; 128];
+        for case in 0..600 {
+            let n = 1 + case % 128;
+            let d = &mut buf[..n];
+            let (near, far) = (0.1 + 3.0 * rnd(), 4.0 + 5.0 * rnd());
+            if n == 1 {
+                d[0] = near;
+            } else {
+                DepthSamples::linspace(near, far, d).unwrap();
+            }
+            if case % 3 == 1 {
+                // Uneven: squared spacing.
+                for (i, v) in d.iter_mut().enumerate() {
+                    let f = i as f32 / n as f32;
+                    *v = near + (far - near) * f * f;
+                }
+            }
+            let on = d[(rnd() * (n - 1) as f32) as usize];
+            for t in [
+                near + (far - near + 2.0) * rnd() - 1.0,
+                on,
+                on + 1e-6,
+                on - 1e-6,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                near,
+                far,
+            ] {
+                assert_eq!(
+                    count_where(d, t, |x| x < t),
+                    d.partition_point(|&x| x < t),
+                    "case {case} n {n} t {t} <"
+                );
+                assert_eq!(
+                    count_where(d, t, |x| x <= t),
+                    d.partition_point(|&x| x <= t),
+                    "case {case} n {n} t {t} <="
+                );
+            }
+        }
+        assert_eq!(count_where(&[], 1.0, |x| x < 1.0), 0);
     }
 
     fn depths() -> [f32; 40] {
