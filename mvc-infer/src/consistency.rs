@@ -456,28 +456,30 @@ pub(crate) fn sample_range_at(
     if t0.is_nan() || t1.is_nan() || t0 > t1 {
         return (0, 0);
     }
-    let lo = count_where(depths, t0, |d| d < t0);
-    let hi = count_where(depths, t1, |d| d <= t1);
+    // Samples per unit of depth, for the estimates (0 for fewer than two distinct depths).
+    let per = match (depths.first(), depths.last()) {
+        (Some(&first), Some(&last)) if last > first => (depths.len() - 1) as f32 / (last - first),
+        _ => 0.0,
+    };
+    let lo = count_where(depths, per, t0, |d| d < t0);
+    let hi = count_where(depths, per, t1, |d| d <= t1);
     (lo, hi.max(lo))
 }
 
 /// How many of the ascending `depths` satisfy `below` (true for a prefix: `d < t` or
 /// `d <= t`): `depths.partition_point(below)`, found from where `t` falls between the first
-/// and last depth (exact for evenly spaced samples up to rounding, then moved by at most two
-/// places), and by the binary search only if that fails: a ray's range without the search's
-/// chain of dependent loads (a quarter of the time of a view's loss, measured).
+/// and last depth (`per` samples per unit of depth: exact for evenly spaced samples up to
+/// rounding), then moved by at most three places, and by the binary search only if that
+/// fails: a ray's range without the search's chain of dependent loads (a quarter of the time
+/// of a view's loss, measured).
 #[inline]
-fn count_where(depths: &[f32], t: f32, below: impl Fn(f32) -> bool) -> usize {
+fn count_where(depths: &[f32], per: f32, t: f32, below: impl Fn(f32) -> bool) -> usize {
     let n = depths.len();
-    let (Some(&first), Some(&last)) = (depths.first(), depths.last()) else {
+    let Some(&first) = depths.first() else {
         return 0;
     };
     // The index of the depth nearest `t` (saturating: -inf and NaN give 0, +inf n).
-    let at = if last > first {
-        ((t - first) / (last - first) * (n - 1) as f32 + 0.5) as usize
-    } else {
-        0
-    };
+    let at = ((t - first) * per + 0.5) as usize;
     let mut i = at.min(n);
     let holds = |k: usize| depths.get(k).is_some_and(|&d| below(d));
     for _ in 0..3 {
@@ -933,19 +935,24 @@ mod tests {
                 near,
                 far,
             ] {
+                let per = if n > 1 {
+                    (n - 1) as f32 / (d[n - 1] - d[0])
+                } else {
+                    0.0
+                };
                 assert_eq!(
-                    count_where(d, t, |x| x < t),
+                    count_where(d, per, t, |x| x < t),
                     d.partition_point(|&x| x < t),
                     "case {case} n {n} t {t} <"
                 );
                 assert_eq!(
-                    count_where(d, t, |x| x <= t),
+                    count_where(d, per, t, |x| x <= t),
                     d.partition_point(|&x| x <= t),
                     "case {case} n {n} t {t} <="
                 );
             }
         }
-        assert_eq!(count_where(&[], 1.0, |x| x < 1.0), 0);
+        assert_eq!(count_where(&[], 1.0, 1.0, |x| x < 1.0), 0);
     }
 
     fn depths() -> [f32; 40] {
