@@ -461,19 +461,24 @@ pub(crate) fn sample_range_at(
         (Some(&first), Some(&last)) if last > first => (depths.len() - 1) as f32 / (last - first),
         _ => 0.0,
     };
-    let lo = count_where(depths, per, t0, |d| d < t0);
-    let hi = count_where(depths, per, t1, |d| d <= t1);
+    let lo = count_below(depths, per, t0, false);
+    let hi = count_below(depths, per, t1, true);
     (lo, hi.max(lo))
 }
 
-/// How many of the ascending `depths` satisfy `below` (true for a prefix: `d < t` or
-/// `d <= t`): `depths.partition_point(below)`, found from where `t` falls between the first
-/// and last depth (`per` samples per unit of depth: exact for evenly spaced samples up to
-/// rounding), then moved by at most three places, and by the binary search only if that
-/// fails: a ray's range without the search's chain of dependent loads (a quarter of the time
-/// of a view's loss, measured).
+/// How many of the ascending `depths` are below `t` (`d < t`, or with `inclusive` `d <= t`):
+/// `depths.partition_point(..)`, found from where `t` falls between the first and last
+/// depth (`per` samples per unit of depth: exact for evenly spaced samples up to rounding),
+/// then moved by at most three places, and by the binary search only if that fails: a ray's
+/// range without the search's chain of dependent loads (a quarter of the time of a view's
+/// loss, measured). On wasm32 the binary search alone: the estimate cost 420 B of module,
+/// over its budget (docs/EMBEDDING.md), for the same values.
 #[inline]
-fn count_where(depths: &[f32], per: f32, t: f32, below: impl Fn(f32) -> bool) -> usize {
+fn count_below(depths: &[f32], per: f32, t: f32, inclusive: bool) -> usize {
+    let below = |d: f32| if inclusive { d <= t } else { d < t };
+    if cfg!(target_arch = "wasm32") {
+        return depths.partition_point(|&d| below(d));
+    }
     let n = depths.len();
     let Some(&first) = depths.first() else {
         return 0;
@@ -941,18 +946,18 @@ mod tests {
                     0.0
                 };
                 assert_eq!(
-                    count_where(d, per, t, |x| x < t),
+                    count_below(d, per, t, false),
                     d.partition_point(|&x| x < t),
                     "case {case} n {n} t {t} <"
                 );
                 assert_eq!(
-                    count_where(d, per, t, |x| x <= t),
+                    count_below(d, per, t, true),
                     d.partition_point(|&x| x <= t),
                     "case {case} n {n} t {t} <="
                 );
             }
         }
-        assert_eq!(count_where(&[], 1.0, 1.0, |x| x < 1.0), 0);
+        assert_eq!(count_below(&[], 1.0, 1.0, false), 0);
     }
 
     fn depths() -> [f32; 40] {
