@@ -258,6 +258,38 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     fn parity(&self, block: usize) -> Option<usize> {
         self.by_parity.then_some(block % 8)
     }
+    /// On the Cortex-M DSP path: two rows at a time from their int8 weights in place
+    /// (`kernels::arm::dot2_i8`); `false` (the staged path) if a row's length is not the
+    /// input's.
+    #[cfg(mvc_dsp)]
+    fn dense(&self, x: &[i16], out: &mut [i16]) -> bool {
+        let rows = self.layout.rows;
+        if (0..rows).any(|r| self.weight.row(r).len() != x.len()) {
+            return false;
+        }
+        let mut r = 0;
+        while r < out.len() {
+            let w1 = if r + 1 < rows {
+                self.weight.row(r + 1)
+            } else {
+                self.weight.row(r)
+            };
+            let Some(acc) = crate::kernels::arm::dot2_i8(x, [self.weight.row(r), w1]) else {
+                return false;
+            };
+            for (j, &a) in acc.iter().enumerate() {
+                if let Some(o) = out.get_mut(r + j) {
+                    *o = match (r + j < rows, self.requant.row32(r + j)) {
+                        (true, Some(f)) => f.apply(a),
+                        (true, None) => self.requant.apply(r + j, a),
+                        (false, _) => 0,
+                    };
+                }
+            }
+            r += 2;
+        }
+        true
+    }
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
     fn dense(&self, x: &[i16], out: &mut [i16]) -> bool {
         let rows = self.layout.rows;

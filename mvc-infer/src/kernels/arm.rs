@@ -312,6 +312,126 @@ fn words41(a: &[i16], stride: usize, w: &[i16], s: &mut [i32; 4]) {
     }
 }
 
+/// `[x . w0, x . w1]` for two int8 weight rows read in place (no staged `i16` copy: a
+/// dense layer's weights serve one position, so staging them cost more than the products),
+/// `x` the `i16` inputs, all three of one length (`None` otherwise). Per four inputs: two
+/// `LDR`s of `x` repacked by `PKHBT`/`PKHTB` into the pairs `(x0, x2)` and `(x1, x3)`, and
+/// per row one `LDR` of four weights sign-extended by two `SXTB16`s into the same pairs
+/// `(w0, w2)` and `(w1, w3)`, then two `SMLAD`s (CMSIS-NN's reordering, done on the
+/// inputs): 15 instructions per 8 multiply-adds, the loop unrolled by two. Exact (wrapping `i32`), as every tile.
+#[inline]
+pub fn dot2_i8(x: &[i16], w: [&[u8]; 2]) -> Option<[i32; 2]> {
+    let n = x.len();
+    if w[0].len() != n || w[1].len() != n {
+        return None;
+    }
+    let groups = n / 4;
+    let mut s = [0i32; 2];
+    if groups > 0 {
+        s = quads2_i8(x, w, groups);
+    }
+    let tail = 4 * groups;
+    for (sc, row) in s.iter_mut().zip(w) {
+        for (&xv, &wv) in x.iter().zip(row).skip(tail) {
+            *sc = sc.wrapping_add(i32::from(xv) * i32::from(wv as i8));
+        }
+    }
+    Some(s)
+}
+
+/// [`dot2_i8`]'s first `4 groups` values (`groups >= 1`, `4 groups <= x.len()`, and the
+/// rows as long as `x`: checked by the caller).
+#[cfg(mvc_dsp)]
+#[inline(always)]
+fn quads2_i8(x: &[i16], w: [&[u8]; 2], groups: usize) -> [i32; 2] {
+    let (mut s0, mut s1) = (0i32, 0i32);
+    // SAFETY: the loop reads `groups` times two words of `x` (8 bytes) and one word of each
+    // row (4 bytes), advancing past what it read: `8 groups <= 2 x.len()` bytes and
+    // `4 groups <= w[c].len()` bytes, which `dot2_i8` checked. Unaligned `LDR`s (the
+    // Cortex-M4/M7 load unaligned words). Nothing is written; the stack is not used.
+    unsafe {
+        core::arch::asm!(
+            // Unrolled by two: an odd count enters at the second half (as `words22_raw`).
+            "subs {n}, {n}, #1",
+            "lsrs {n}, {n}, #1",
+            "bcc 3f",
+            "2:",
+            "ldr {a}, [{p}], #4",
+            "ldr {b}, [{p}], #4",
+            "pkhbt {e}, {a}, {b}, lsl #16",
+            "pkhtb {b}, {b}, {a}, asr #16",
+            "ldr {y}, [{u}], #4",
+            "sxtb16 {a}, {y}",
+            "sxtb16 {y}, {y}, ror #8",
+            "smlad {s0}, {e}, {a}, {s0}",
+            "smlad {s0}, {b}, {y}, {s0}",
+            "ldr {y}, [{v}], #4",
+            "sxtb16 {a}, {y}",
+            "sxtb16 {y}, {y}, ror #8",
+            "smlad {s1}, {e}, {a}, {s1}",
+            "smlad {s1}, {b}, {y}, {s1}",
+            "3:",
+            "ldr {a}, [{p}], #4",
+            "ldr {b}, [{p}], #4",
+            "pkhbt {e}, {a}, {b}, lsl #16",
+            "pkhtb {b}, {b}, {a}, asr #16",
+            "ldr {y}, [{u}], #4",
+            "sxtb16 {a}, {y}",
+            "sxtb16 {y}, {y}, ror #8",
+            "smlad {s0}, {e}, {a}, {s0}",
+            "smlad {s0}, {b}, {y}, {s0}",
+            "ldr {y}, [{v}], #4",
+            "sxtb16 {a}, {y}",
+            "sxtb16 {y}, {y}, ror #8",
+            "smlad {s1}, {e}, {a}, {s1}",
+            "smlad {s1}, {b}, {y}, {s1}",
+            "subs {n}, {n}, #1",
+            "bpl 2b",
+            p = inout(reg) x.as_ptr() => _,
+            u = inout(reg) w[0].as_ptr() => _,
+            v = inout(reg) w[1].as_ptr() => _,
+            n = inout(reg) groups => _,
+            a = out(reg) _,
+            b = out(reg) _,
+            e = out(reg) _,
+            y = out(reg) _,
+            s0 = inout(reg) s0,
+            s1 = inout(reg) s1,
+            options(nostack, readonly),
+        );
+    }
+    [s0, s1]
+}
+
+/// [`quads2_i8`]'s steps in portable form (the host test's check of the lane pairing).
+#[cfg(not(mvc_dsp))]
+#[inline(always)]
+fn quads2_i8(x: &[i16], w: [&[u8]; 2], groups: usize) -> [i32; 2] {
+    let pkhbt = |a: u32, b: u32| (a & 0xFFFF) | (b << 16);
+    let pkhtb = |b: u32, a: u32| (b & 0xFFFF_0000) | (a >> 16);
+    let sxtb16 =
+        |y: u32| u32::from(y as u8 as i8 as u16) | (u32::from((y >> 16) as u8 as i8 as u16) << 16);
+    let mut s = [0i32; 2];
+    for g in 0..groups {
+        let (Some(xq), Some(w0), Some(w1)) = (
+            x.get(4 * g..4 * g + 4),
+            w[0].get(4 * g..4 * g + 4),
+            w[1].get(4 * g..4 * g + 4),
+        ) else {
+            break;
+        };
+        let a = word(&[xq[0], xq[1]]);
+        let b = word(&[xq[2], xq[3]]);
+        let (e, b) = (pkhbt(a, b), pkhtb(b, a));
+        for (sc, wq) in s.iter_mut().zip([w0, w1]) {
+            let y = u32::from_le_bytes([wq[0], wq[1], wq[2], wq[3]]);
+            *sc = smlad(e, sxtb16(y), *sc);
+            *sc = smlad(b, sxtb16(y.rotate_right(8)), *sc);
+        }
+    }
+    s
+}
+
 /// The pairs of a run (of even length: the tiles' fast paths) as words.
 #[inline(always)]
 fn pairs(x: &[i16]) -> &[[i16; 2]] {
@@ -580,6 +700,31 @@ impl<'a> Checked<'a> {
 mod tests {
     use super::*;
     use crate::kernels::dot::block_i16_portable;
+
+    #[test]
+    fn int8_rows_in_place_equal_the_plain_dot() {
+        for n in [0usize, 1, 3, 4, 5, 8, 100, 103, 512] {
+            let x: std::vec::Vec<i16> = (0..n).map(|i| ((i * 37) % 511) as i16 - 255).collect();
+            let w: std::vec::Vec<std::vec::Vec<u8>> = (0..2)
+                .map(|k| (0..n).map(|i| ((i * 13 + 7 * k) % 256) as u8).collect())
+                .collect();
+            let want: std::vec::Vec<i32> = w
+                .iter()
+                .map(|r| {
+                    x.iter()
+                        .zip(r)
+                        .map(|(&a, &b)| i32::from(a) * i32::from(b as i8))
+                        .sum()
+                })
+                .collect();
+            assert_eq!(
+                dot2_i8(&x, [&w[0], &w[1]]),
+                Some([want[0], want[1]]),
+                "n {n}"
+            );
+        }
+        assert_eq!(dot2_i8(&[1, 2], [&[1, 2], &[1]]), None);
+    }
 
     #[test]
     fn tiles_equal_portable() {
