@@ -257,8 +257,9 @@ echo "Flash without the self-test's inputs ($inputs B): $shipped (the product bu
 # The plain example: code + weights = its flash less the image it carries as its input (an
 # embedder's image comes from a camera). Issue 14 asks for <= 1,200,000 B with 8 KB to spare
 # (<= 1,191,808 B); the int8 paper-size blob alone is 1,172,756 B, so that does not hold yet.
-# Enforced: what holds now with about 12 KB of headroom (measured 1,217,480 B on 2026-12-21).
-plain_budget=1230000
+# Enforced: what holds now with about 3 KB of headroom (measured 1,231,680 B on 2026-12-24,
+# after the first-layer and dense kernels of kernels/arm.rs added 5.1 KB of code).
+plain_budget=1235000
 # Issue 14's RAM target for the shape network: arena + occupancy + stack <= 128 KiB. The
 # plain example streams the occupancy (`shape::predict_int8_slices`), so it holds no grid.
 plain_ram_budget=131072
@@ -310,10 +311,11 @@ untimed=$((m4_insns - timed))
     }' "$m4"
 } >>"$summary.tmp"
 # The Cortex-M4's instructions per MAC (the SMLAD tiles of mvc-infer/src/kernels/arm.rs):
-# enforced ceilings a little above what they measure (shape 1.80, pose 2.32 on 2026-12-24;
-# issue 14 asks for <= 1.5 and <= 2.0, not met yet).
-m4_shape_ceiling=1.85
-m4_pose_ceiling=2.35
+# enforced ceilings at or a little above what they measure (shape 1.70, pose 1.98 on
+# 2026-12-24; issue 14 asks for <= 1.5 and <= 2.0: the pose's is enforced, the shape's is not
+# met yet).
+m4_shape_ceiling=1.75
+m4_pose_ceiling=2.0
 read -r m4_shape_ipm m4_pose_ipm <<<"$(awk -v k="$per_tick" '
   /^layer / { macs[$2] += $6 } /^time (shape|pose) / { t[$2] = $3 * k }
   END { printf "%.4f %.4f\n", t["shape"] / macs["shape"], t["pose"] / macs["pose"] }' "$m4")"

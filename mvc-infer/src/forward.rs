@@ -259,35 +259,34 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         self.by_parity.then_some(block % 8)
     }
     /// On the Cortex-M DSP path: two rows at a time from their int8 weights in place
-    /// (`kernels::arm::dot2_i8`); `false` (the staged path) if a row's length is not the
-    /// input's.
+    /// (`kernels::arm::dot2_i8`); `false` (the staged path) unless the weights are
+    /// `rows x x.len()` bytes.
     #[cfg(mvc_dsp)]
+    #[inline(never)]
     fn dense(&self, x: &[i16], out: &mut [i16]) -> bool {
-        let rows = self.layout.rows;
-        if (0..rows).any(|r| self.weight.row(r).len() != x.len()) {
+        let (rows, n, w) = (self.layout.rows, x.len(), self.weight.bytes);
+        if self.weight.dtype != crate::model::format::DType::I8
+            || self.weight.cols != n
+            || rows.checked_mul(n).is_none_or(|len| w.len() < len)
+        {
             return false;
         }
+        let row = |r: usize| w.get(r * n..r * n + n).unwrap_or(&[]);
         let mut r = 0;
-        while r < out.len() {
-            let w1 = if r + 1 < rows {
-                self.weight.row(r + 1)
-            } else {
-                self.weight.row(r)
-            };
-            let Some(acc) = crate::kernels::arm::dot2_i8(x, [self.weight.row(r), w1]) else {
+        while r < rows {
+            // (An odd last row is paired with itself.)
+            let Some(acc) = crate::kernels::arm::dot2_i8(x, [row(r), row((r + 1).min(rows - 1))])
+            else {
                 return false;
             };
-            for (j, &a) in acc.iter().enumerate() {
+            for (j, &a) in acc.iter().enumerate().take(rows - r) {
                 if let Some(o) = out.get_mut(r + j) {
-                    *o = match (r + j < rows, self.requant.row32(r + j)) {
-                        (true, Some(f)) => f.apply(a),
-                        (true, None) => self.requant.apply(r + j, a),
-                        (false, _) => 0,
-                    };
+                    *o = self.requant.apply_dsp(r + j, a);
                 }
             }
             r += 2;
         }
+        out.iter_mut().skip(rows).for_each(|o| *o = 0);
         true
     }
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]

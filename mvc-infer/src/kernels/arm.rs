@@ -330,11 +330,11 @@ pub fn dot2_i8(x: &[i16], w: [&[u8]; 2]) -> Option<[i32; 2]> {
     if groups > 0 {
         s = quads2_i8(x, w, groups);
     }
-    let tail = 4 * groups;
-    for (sc, row) in s.iter_mut().zip(w) {
-        for (&xv, &wv) in x.iter().zip(row).skip(tail) {
-            *sc = sc.wrapping_add(i32::from(xv) * i32::from(wv as i8));
-        }
+    let mut k = 4 * groups;
+    while let (Some(&xv), Some(&a), Some(&b)) = (x.get(k), w[0].get(k), w[1].get(k)) {
+        s[0] = s[0].wrapping_add(i32::from(xv) * i32::from(a as i8));
+        s[1] = s[1].wrapping_add(i32::from(xv) * i32::from(b as i8));
+        k += 1;
     }
     Some(s)
 }
@@ -430,6 +430,113 @@ fn quads2_i8(x: &[i16], w: [&[u8]; 2], groups: usize) -> [i32; 2] {
         }
     }
     s
+}
+
+/// The reduction of the first layer's kernel ([`C4_RUN`] values per kernel row, three rows):
+/// a 3x3 convolution of a 4-channel (RGB + padding) input.
+pub const C4_REDUCTION: usize = 36;
+
+/// One kernel row of the first layer: 3 pixels x 4 channels.
+pub const C4_RUN: usize = 12;
+
+/// One word (two input channels) of [`c4_run8`]: one `LDR` of the input, then per row one
+/// `LDR` of its weight pair ([`C4_REDUCTION`] values apart: 72 bytes, less the 4 the first
+/// load advanced) and one `SMLAD`.
+#[cfg(mvc_dsp)]
+macro_rules! c4_word {
+    () => {
+        concat!(
+            "ldr {x}, [{p}], #4\n",
+            "ldr {w}, [{q}], #4\n",
+            "smlad {s0}, {x}, {w}, {s0}\n",
+            "ldr {w}, [{q}, #68]\n",
+            "smlad {s1}, {x}, {w}, {s1}\n",
+            "ldr {w}, [{q}, #140]\n",
+            "smlad {s2}, {x}, {w}, {s2}\n",
+            "ldr {w}, [{q}, #212]\n",
+            "smlad {s3}, {x}, {w}, {s3}\n",
+            "ldr {w}, [{q}, #284]\n",
+            "smlad {s4}, {x}, {w}, {s4}\n",
+            "ldr {w}, [{q}, #356]\n",
+            "smlad {s5}, {x}, {w}, {s5}\n",
+            "ldr {w}, [{q}, #428]\n",
+            "smlad {s6}, {x}, {w}, {s6}\n",
+            "ldr {w}, [{q}, #500]\n",
+            "smlad {s7}, {x}, {w}, {s7}\n",
+        )
+    };
+}
+
+/// `s[c] += a . w_c` for one position and all 8 rows of the first layer (8 output channels
+/// from a 4-channel input): `a` one kernel row's [`C4_RUN`] inputs, `w` the staged weights
+/// of row 0 at this kernel row's offset, the other rows [`C4_REDUCTION`] values apart. Per
+/// word of input: one `LDR` of it and eight `LDR`s and `SMLAD`s, written out for the run's
+/// 6 words (no loop, no run bookkeeping: the layer's 27-value reductions are too short for
+/// the tiles' per-run cost). `None` unless `a` holds a run and `w` the 8 rows from it.
+#[inline(always)]
+pub fn c4_run8(a: &[i16], w: &[i16], s: &mut [i32; 8]) -> Option<()> {
+    let a = a.get(..C4_RUN)?;
+    let w = w.get(..7 * C4_REDUCTION + C4_RUN)?;
+    c4_run8_checked(a, w, s);
+    Some(())
+}
+
+#[cfg(mvc_dsp)]
+#[inline(always)]
+fn c4_run8_checked(a: &[i16], w: &[i16], s: &mut [i32; 8]) {
+    let [
+        mut s0,
+        mut s1,
+        mut s2,
+        mut s3,
+        mut s4,
+        mut s5,
+        mut s6,
+        mut s7,
+    ] = *s;
+    // SAFETY: reads the 12 values of `a` (6 words, advancing `p`) and for each of the 8 rows
+    // the 12 values from `w + 36 r` (the `q` loads: `q` advances by one word per input word,
+    // the other rows at `72 r - 4` bytes past it): `w` holds `7 * 36 + 12` values and `a`
+    // 12, as `c4_run8` checked. Unaligned `LDR`s (the Cortex-M4/M7 load unaligned words).
+    // Nothing is written; the stack is not used.
+    unsafe {
+        core::arch::asm!(
+            c4_word!(),
+            c4_word!(),
+            c4_word!(),
+            c4_word!(),
+            c4_word!(),
+            c4_word!(),
+            p = inout(reg) a.as_ptr() => _,
+            q = inout(reg) w.as_ptr() => _,
+            x = out(reg) _,
+            w = out(reg) _,
+            s0 = inout(reg) s0,
+            s1 = inout(reg) s1,
+            s2 = inout(reg) s2,
+            s3 = inout(reg) s3,
+            s4 = inout(reg) s4,
+            s5 = inout(reg) s5,
+            s6 = inout(reg) s6,
+            s7 = inout(reg) s7,
+            options(nostack, readonly),
+        );
+    }
+    *s = [s0, s1, s2, s3, s4, s5, s6, s7];
+}
+
+/// [`c4_run8_checked`] with the portable `smlad` (the host test's check of its offsets).
+#[cfg(not(mvc_dsp))]
+#[inline(always)]
+fn c4_run8_checked(a: &[i16], w: &[i16], s: &mut [i32; 8]) {
+    for (r, sr) in s.iter_mut().enumerate() {
+        let row = w
+            .get(r * C4_REDUCTION..r * C4_REDUCTION + C4_RUN)
+            .unwrap_or(&[]);
+        for (x, y) in pairs(a).iter().zip(pairs(row)) {
+            *sr = smlad(word(x), word(y), *sr);
+        }
+    }
 }
 
 /// The pairs of a run (of even length: the tiles' fast paths) as words.
@@ -724,6 +831,31 @@ mod tests {
             );
         }
         assert_eq!(dot2_i8(&[1, 2], [&[1, 2], &[1]]), None);
+    }
+
+    #[test]
+    fn first_layer_rows_equal_the_plain_dot() {
+        let a: std::vec::Vec<i16> = (0..C4_RUN).map(|i| (i as i16 * 41) % 255 - 120).collect();
+        let w: std::vec::Vec<i16> = (0..8 * C4_REDUCTION)
+            .map(|i| (i as i16 * 29) % 255 - 127)
+            .collect();
+        for run in 0..3 {
+            let at = run * C4_RUN;
+            let mut s = [5i32; 8];
+            c4_run8(&a, &w[at..], &mut s).unwrap();
+            for (r, &v) in s.iter().enumerate() {
+                let row = &w[r * C4_REDUCTION + at..r * C4_REDUCTION + at + C4_RUN];
+                let want: i32 = 5 + a
+                    .iter()
+                    .zip(row)
+                    .map(|(&x, &y)| i32::from(x) * i32::from(y))
+                    .sum::<i32>();
+                assert_eq!(v, want, "run {run} row {r}");
+            }
+        }
+        let mut s = [0; 8];
+        assert_eq!(c4_run8(&a[..11], &w, &mut s), None);
+        assert_eq!(c4_run8(&a, &w[..7 * C4_REDUCTION + 11], &mut s), None);
     }
 
     #[test]

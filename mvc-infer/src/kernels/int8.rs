@@ -272,12 +272,36 @@ pub struct Row32 {
 
 #[cfg(mvc_dsp)]
 impl Row32 {
+    /// A row whose every output is 0 (a placeholder, overwritten before use).
+    const ZERO: Row32 = Row32 {
+        bias: 0,
+        pos: (0, 0),
+        neg: (0, 0),
+        lo: 0,
+        hi: 0,
+    };
+
     /// [`Requant::apply_row`]'s value for `acc`, by [`requantize_shifted`].
     #[inline(always)]
     pub fn apply(&self, acc: i32) -> i16 {
         let x = acc.saturating_add(self.bias);
         let (m, s) = if x < 0 { self.neg } else { self.pos };
         requantize_shifted(x, m, s).max(self.lo).min(self.hi) as i16
+    }
+
+    /// `out[k] = rows[k].apply(acc[k])` (out of line: the first layer's 8 channels of a
+    /// position).
+    #[inline(never)]
+    pub fn apply_all(rows: &[Row32], acc: &[i32], out: &mut [i16]) {
+        for ((o, f), &v) in out.iter_mut().zip(rows).zip(acc) {
+            *o = f.apply(v);
+        }
+    }
+
+    /// [`Row32::apply`] out of line (for [`Requant::apply_dsp`]).
+    #[inline(never)]
+    fn apply_once(&self, acc: i32) -> i16 {
+        self.apply(acc)
     }
 }
 
@@ -314,6 +338,36 @@ impl Requant<'_> {
     #[inline(never)]
     pub fn apply_row_cold(&self, rp: &RowParams, acc: i32) -> i16 {
         self.apply_row(rp, acc)
+    }
+
+    /// [`Requant::apply`] on the DSP path: by [`Row32::apply`] where the row has it, out of
+    /// line (the dense layers: few outputs, and flash counts).
+    #[cfg(mvc_dsp)]
+    #[inline(never)]
+    pub fn apply_dsp(&self, row: usize, acc: i32) -> i16 {
+        match self.row32_once(row) {
+            Some(f) => f.apply_once(acc),
+            None => self.apply_row_cold(&self.row(row), acc),
+        }
+    }
+
+    /// [`Requant::row32`] of rows `r0..r0 + out.len()` into `out`; `None` if a row has no
+    /// 32-bit rule. (Out of line, a loop: unrolled for 8 rows it was 1 KB of flash.)
+    #[cfg(mvc_dsp)]
+    #[inline(never)]
+    pub fn rows32(&self, r0: usize, out: &mut [Row32]) -> Option<()> {
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = self.row32_once(r0 + k)?;
+        }
+        Some(())
+    }
+
+    /// [`Requant::row32`] out of line, for the few-output paths above (the tiles' loops keep
+    /// it inlined: out of line there, the shape network took 6% more instructions).
+    #[cfg(mvc_dsp)]
+    #[inline(never)]
+    fn row32_once(&self, row: usize) -> Option<Row32> {
+        self.row32(row)
     }
 
     /// Row `row`'s parameters for [`Row32::apply`], if both its shifts are at least 32 and
@@ -565,6 +619,12 @@ impl Int8Layer<'_, '_> {
         cp: usize,
     ) {
         use super::arm::{Checked, tile11, tile12, tile22, tile41};
+        if self
+            .dsp_first_layer(planes, runs.as_slice(), stride, n, out, o0, ostride, cp)
+            .is_some()
+        {
+            return;
+        }
         let red = self.reduction;
         let row = |r: usize| {
             let at = (r - self.r0) * red;
@@ -573,7 +633,7 @@ impl Int8Layer<'_, '_> {
             w.unwrap_or(&[])
         };
         let runs = runs.as_slice();
-        let mut put = |p: usize, r: usize, rp: &(RowParams, Option<Row32>), v: i32| {
+        let put = |out: &mut [i16], p: usize, r: usize, rp: &(RowParams, Option<Row32>), v: i32| {
             debug_assert!(
                 (o0 + p * ostride) * cp + r < out.len(),
                 "SMLAD tile output inside the output"
@@ -599,15 +659,27 @@ impl Int8Layer<'_, '_> {
                         None => tile22(planes, runs, p * stride, stride, w),
                     };
                     for (j, tj) in t.iter().enumerate() {
-                        put(p + j, r, &rp[0], tj[0]);
-                        put(p + j, r + 1, &rp[1], tj[1]);
+                        // Both rows' outputs of a position are neighbours: one bounds
+                        // check, and no per-output choice of the rule where both rows
+                        // have the 32-bit one (always, in the exported networks).
+                        let at = (o0 + (p + j) * ostride) * cp + r;
+                        match (&rp[0].1, &rp[1].1, out.get_mut(at..at + 2)) {
+                            (Some(f0), Some(f1), Some([o0v, o1v])) => {
+                                *o0v = f0.apply(tj[0]);
+                                *o1v = f1.apply(tj[1]);
+                            }
+                            _ => {
+                                put(out, p + j, r, &rp[0], tj[0]);
+                                put(out, p + j, r + 1, &rp[1], tj[1]);
+                            }
+                        }
                     }
                     p += 2;
                 }
                 if p < n {
                     let t = tile12(planes, runs, p * stride, w);
-                    put(p, r, &rp[0], t[0]);
-                    put(p, r + 1, &rp[1], t[1]);
+                    put(out, p, r, &rp[0], t[0]);
+                    put(out, p, r + 1, &rp[1], t[1]);
                 }
                 r += 2;
             } else {
@@ -620,18 +692,65 @@ impl Int8Layer<'_, '_> {
                         None => tile41(planes, runs, p * stride, stride, w),
                     };
                     for (j, &v) in t.iter().enumerate() {
-                        put(p + j, r, &rp, v);
+                        put(out, p + j, r, &rp, v);
                     }
                     p += 4;
                 }
                 while p < n {
-                    put(p, r, &rp, tile11(planes, runs, p * stride, w));
+                    put(out, p, r, &rp, tile11(planes, runs, p * stride, w));
                     p += 1;
                 }
                 r += 1;
             }
         }
         self.zero_padding(n, out, o0, ostride, cp);
+    }
+
+    /// [`Int8Layer::dsp_positions`] for the first layer's blocks (8 rows of 3 runs of
+    /// [`super::arm::C4_RUN`], a 3x3 convolution of the 4-channel input, all rows staged):
+    /// each position's 8 channels at once ([`super::arm::c4_run8`]), requantized together.
+    /// `None` where the block is not of that shape (the caller's tiles then compute every
+    /// position, over anything written here).
+    #[cfg(mvc_dsp)]
+    #[allow(clippy::too_many_arguments)]
+    fn dsp_first_layer(
+        &self,
+        planes: &[&[i16]; 3],
+        runs: &[super::Run],
+        stride: usize,
+        n: usize,
+        out: &mut [i16],
+        o0: usize,
+        ostride: usize,
+        cp: usize,
+    ) -> Option<()> {
+        use super::arm::{C4_REDUCTION, C4_RUN, Checked, c4_run8};
+        let shaped = self.r0 == 0
+            && self.r1 == 8
+            && self.rows == 8
+            && self.reduction == C4_REDUCTION
+            && runs.len() == 3
+            && runs
+                .iter()
+                .enumerate()
+                .all(|(j, r)| r.len == C4_RUN && r.weight == j * C4_RUN);
+        if !shaped || !Checked::new(planes, runs, stride, n, C4_REDUCTION).ok {
+            return None;
+        }
+        let staged = self.staged.get(..8 * C4_REDUCTION)?;
+        let mut params = [Row32::ZERO; 8];
+        self.requant.rows32(0, &mut params)?;
+        for p in 0..n {
+            let mut s = [0i32; 8];
+            for r in runs {
+                let a = planes.get(r.plane)?.get(r.input + p * stride..)?;
+                c4_run8(a, staged.get(r.weight..)?, &mut s)?;
+            }
+            let at = (o0 + p * ostride) * cp;
+            Row32::apply_all(&params, &s, out.get_mut(at..at + 8)?);
+        }
+        self.zero_padding(n, out, o0, ostride, cp);
+        Some(())
     }
 
     /// [`Int8Layer::positions`] through the staged panels ([`stage_panels`]): for each
