@@ -339,6 +339,30 @@ pub fn dot2_i8(x: &[i16], w: [&[u8]; 2]) -> Option<[i32; 2]> {
     Some(s)
 }
 
+/// One group of four inputs of [`quads2_i8`]: two `LDR`s of `x` repacked into `(x0, x2)` and
+/// `(x1, x3)`, then per row one `LDR` of four weights, two `SXTB16`s and two `SMLAD`s.
+#[cfg(mvc_dsp)]
+macro_rules! quad2_i8 {
+    () => {
+        concat!(
+            "ldr {a}, [{p}], #4\n",
+            "ldr {b}, [{p}], #4\n",
+            "pkhbt {e}, {a}, {b}, lsl #16\n",
+            "pkhtb {b}, {b}, {a}, asr #16\n",
+            "ldr {y}, [{u}], #4\n",
+            "sxtb16 {a}, {y}\n",
+            "sxtb16 {y}, {y}, ror #8\n",
+            "smlad {s0}, {e}, {a}, {s0}\n",
+            "smlad {s0}, {b}, {y}, {s0}\n",
+            "ldr {y}, [{v}], #4\n",
+            "sxtb16 {a}, {y}\n",
+            "sxtb16 {y}, {y}, ror #8\n",
+            "smlad {s1}, {e}, {a}, {s1}\n",
+            "smlad {s1}, {b}, {y}, {s1}\n",
+        )
+    };
+}
+
 /// [`dot2_i8`]'s first `4 groups` values (`groups >= 1`, `4 groups <= x.len()`, and the
 /// rows as long as `x`: checked by the caller).
 #[cfg(mvc_dsp)]
@@ -356,35 +380,9 @@ fn quads2_i8(x: &[i16], w: [&[u8]; 2], groups: usize) -> [i32; 2] {
             "lsrs {n}, {n}, #1",
             "bcc 3f",
             "2:",
-            "ldr {a}, [{p}], #4",
-            "ldr {b}, [{p}], #4",
-            "pkhbt {e}, {a}, {b}, lsl #16",
-            "pkhtb {b}, {b}, {a}, asr #16",
-            "ldr {y}, [{u}], #4",
-            "sxtb16 {a}, {y}",
-            "sxtb16 {y}, {y}, ror #8",
-            "smlad {s0}, {e}, {a}, {s0}",
-            "smlad {s0}, {b}, {y}, {s0}",
-            "ldr {y}, [{v}], #4",
-            "sxtb16 {a}, {y}",
-            "sxtb16 {y}, {y}, ror #8",
-            "smlad {s1}, {e}, {a}, {s1}",
-            "smlad {s1}, {b}, {y}, {s1}",
+            quad2_i8!(),
             "3:",
-            "ldr {a}, [{p}], #4",
-            "ldr {b}, [{p}], #4",
-            "pkhbt {e}, {a}, {b}, lsl #16",
-            "pkhtb {b}, {b}, {a}, asr #16",
-            "ldr {y}, [{u}], #4",
-            "sxtb16 {a}, {y}",
-            "sxtb16 {y}, {y}, ror #8",
-            "smlad {s0}, {e}, {a}, {s0}",
-            "smlad {s0}, {b}, {y}, {s0}",
-            "ldr {y}, [{v}], #4",
-            "sxtb16 {a}, {y}",
-            "sxtb16 {y}, {y}, ror #8",
-            "smlad {s1}, {e}, {a}, {s1}",
-            "smlad {s1}, {b}, {y}, {s1}",
+            quad2_i8!(),
             "subs {n}, {n}, #1",
             "bpl 2b",
             p = inout(reg) x.as_ptr() => _,

@@ -272,7 +272,8 @@ pub struct Row32 {
 
 #[cfg(mvc_dsp)]
 impl Row32 {
-    /// A row whose every output is 0 (a placeholder, overwritten before use).
+    /// A row whose every output is 0: the initial value of the array
+    /// [`Requant::rows32`] fills.
     const ZERO: Row32 = Row32 {
         bias: 0,
         pos: (0, 0),
