@@ -108,6 +108,7 @@ pub fn simd_mismatches(seed: u32, rounds: u32) -> usize {
                 );
                 let one = super::simd::panel_i16::<1>(&pl, &runs, STRIDE, &panel);
                 bad += count(&want[..1], &one);
+                bad += staging_mismatches(&rows, round);
             }
         }
         bad += planar_mismatches(&mut rng);
@@ -122,8 +123,9 @@ pub fn simd_mismatches(seed: u32, rounds: u32) -> usize {
 /// The SIMD128 panel requantization (`wasm::requant_panel`, 2-4 positions) against
 /// [`super::int8::RowParams::apply`] on the panel sums of pseudo-random inputs, with
 /// pseudo-random and extreme biases, multipliers and shifts (both sides of a LeakyReLU,
-/// shifts outside `1..=62`, saturating bias adds) and the output ranges of a hidden layer
-/// (with and without ReLU) and a final layer.
+/// shifts outside `1..=62`, saturating bias adds of the largest sums; every fourth round the multipliers and
+/// shifts of valid blobs, which take the 32-bit rounding) and the output ranges of a hidden
+/// layer (with and without ReLU) and a final layer.
 #[cfg(all(target_arch = "wasm32", mvc_panels))]
 fn requant_mismatches(rng: &mut Rng, round: u32) -> usize {
     use super::int8::RowParams;
@@ -138,22 +140,34 @@ fn requant_mismatches(rng: &mut Rng, round: u32) -> usize {
             (r.next() as i32) >> 12
         }
     };
-    let shift = |r: &mut Rng| (r.next() % 70) as i32 - 4;
+    // Every fourth round the parameters of valid blobs (multipliers in `[0, 2^31)`, shifts of
+    // 32 and more: the 32-bit rounding), the others any pair.
+    let valid = round % 4 == 1;
+    let pair = |r: &mut Rng| {
+        if valid {
+            let m = match r.next() % 4 {
+                0 => EDGES[(r.next() % 4) as usize].max(0) | ((r.next() % 2) as i32) << 30,
+                _ => (r.next() >> 1) as i32,
+            };
+            (m.max(0), 32 + (r.next() % 35) as i32)
+        } else {
+            (value(r, true), (r.next() % 70) as i32 - 4)
+        }
+    };
     let params: [RowParams; 8] = core::array::from_fn(|_| {
-        let neg = (round % 2 == 0).then(|| (value(rng, true), shift(rng)));
-        RowParams::new(
-            value(rng, round % 3 == 0),
-            (value(rng, true), shift(rng)),
-            neg,
-        )
+        let neg = (round % 2 == 0 || valid && round % 8 == 1).then(|| pair(rng));
+        RowParams::new(value(rng, round % 3 == 0), pair(rng), neg)
     });
     let (lo, hi) = match round % 3 {
         0 => (-32768, 32767),
         1 => (-128 - 5, 127 - 5),
         _ => (0, 127 + 9),
     };
-    let sums: [[i32; 8]; 4] =
-        core::array::from_fn(|_| core::array::from_fn(|_| value(rng, round % 5 != 0)));
+    // Sums as a layer's can be (within `±ACC_BOUND`), the extremes included.
+    let bound = super::simd::ACC_BOUND;
+    let sums: [[i32; 8]; 4] = core::array::from_fn(|_| {
+        core::array::from_fn(|_| value(rng, round % 5 != 0).clamp(-bound, bound))
+    });
     let v = sums.map(|s| {
         [
             core::arch::wasm32::i32x4(s[0], s[1], s[2], s[3]),
@@ -174,6 +188,43 @@ fn requant_mismatches(rng: &mut Rng, round: u32) -> usize {
     one(&super::simd::requant_panel::<3>(&v3, &q));
     let v2 = [v[0], v[1]];
     one(&super::simd::requant_panel::<2>(&v2, &q));
+    bad
+}
+
+/// The panel staging of this build (`int8::stage_panel_cols`, SIMD128 on wasm, AVX2 on
+/// x86-64) of the 8 `rows` as `i8` weights, with 5-8 of them present and a column range that
+/// starts and ends at varying even columns, against the layout written out: `[k / 2][row][k %
+/// 2]`, rows past the last present zero.
+#[cfg(mvc_panels)]
+fn staging_mismatches(rows: &[[i16; RED]; 8], round: u32) -> usize {
+    use crate::model::{DType, Tensor};
+    let mut bytes = [0u8; 8 * RED];
+    for (b, &v) in bytes.iter_mut().zip(rows.iter().flatten()) {
+        *b = v as i8 as u8;
+    }
+    let weight = Tensor {
+        dtype: DType::I8,
+        rows: 8,
+        cols: RED,
+        bytes: &bytes,
+    };
+    let present = 5 + round as usize % 4;
+    let cols = 2 * (round as usize % 3)..RED - 2 * (round as usize % 7);
+    let mut got = [0i16; 8 * RED];
+    super::int8::stage_panel_cols(&weight, 0, present, cols.clone(), &mut got);
+    let mut bad = 0;
+    for (k2, d) in got.chunks_exact(16).take(cols.len() / 2).enumerate() {
+        for (j, row) in rows.iter().enumerate() {
+            for h in 0..2 {
+                let want = if j < present {
+                    row[cols.start + 2 * k2 + h]
+                } else {
+                    0
+                };
+                bad += usize::from(d[2 * j + h] != want);
+            }
+        }
+    }
     bad
 }
 

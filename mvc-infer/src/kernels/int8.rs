@@ -198,6 +198,14 @@ pub fn stage_panel_cols(
                 pairs.iter_mut().for_each(|d| d[2 * j..2 * j + 2].fill(0));
                 continue;
             }
+            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            let (pairs, row) = {
+                let done = super::simd::stage_row(row, j, pairs);
+                (
+                    pairs.get_mut(done..).unwrap_or(&mut []),
+                    row.get(2 * done..).unwrap_or(&[]),
+                )
+            };
             for (d, s) in pairs.iter_mut().zip(row.chunks_exact(2)) {
                 d[2 * j] = i16::from(s[0] as i8);
                 d[2 * j + 1] = i16::from(s[1] as i8);

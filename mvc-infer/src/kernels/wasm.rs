@@ -22,11 +22,11 @@
 use super::Run;
 use super::int8::RowParams;
 use core::arch::wasm32::{
-    i16x8, i16x8_extend_low_i8x16, i16x8_extract_lane, i16x8_narrow_i32x4, i16x8_shuffle,
-    i32x4_add, i32x4_dot_i16x8, i32x4_extract_lane, i32x4_max, i32x4_min, i32x4_shr, i32x4_shuffle,
-    i32x4_splat, i64x2_add, i64x2_extmul_high_i32x4, i64x2_extmul_low_i32x4, i64x2_gt, i64x2_lt,
-    i64x2_shuffle, i64x2_splat, i64x2_sub, u64x2, u64x2_shr, v128, v128_and, v128_bitselect,
-    v128_xor,
+    i16x8, i16x8_extend_high_i8x16, i16x8_extend_low_i8x16, i16x8_extract_lane, i16x8_narrow_i32x4,
+    i16x8_shuffle, i32x4_add, i32x4_dot_i16x8, i32x4_extract_lane, i32x4_max, i32x4_min, i32x4_shr,
+    i32x4_shuffle, i32x4_splat, i64x2_add, i64x2_extmul_high_i32x4, i64x2_extmul_low_i32x4,
+    i64x2_gt, i64x2_lt, i64x2_shuffle, i64x2_splat, i64x2_sub, u8x16, u64x2, u64x2_shr, v128,
+    v128_and, v128_bitselect, v128_xor,
 };
 
 /// `for $i in 0..$n $body` written out, for a constant `$n <= 8`: each index a constant
@@ -71,6 +71,32 @@ pub fn dot_i8(x: &[i16], w: &[u8]) -> i32 {
         0
     };
     lanes(acc).iter().fold(tail, |s, &v| s.wrapping_add(v))
+}
+
+/// Row `j`'s part of staged panel pairs ([`super::int8::stage_panel_cols`]): `out[k][2 j..2
+/// j + 2]` is the row's `k`-th byte pair widened to `i16`, for whole chunks of 8 pairs (one
+/// 16-byte load, two sign extensions, eight 32-bit lane stores); returns how many pairs it
+/// wrote.
+pub fn stage_row(row: &[u8], j: usize, out: &mut [[i16; 16]]) -> usize {
+    let (src, _) = row.as_chunks::<16>();
+    let (dst, _) = out.as_chunks_mut::<8>();
+    for (s, d) in src.iter().zip(dst.iter_mut()) {
+        let v = u8x16(
+            s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[12], s[13],
+            s[14], s[15],
+        );
+        let halves = [i16x8_extend_low_i8x16(v), i16x8_extend_high_i8x16(v)];
+        for (h, d4) in halves.iter().zip(d.as_chunks_mut::<4>().0) {
+            let [a, b, c, e] = lanes(*h);
+            for (o, x) in d4.iter_mut().zip([a, b, c, e]) {
+                let pair = o.as_chunks_mut::<2>().0;
+                if let Some(o) = pair.get_mut(j & 7) {
+                    *o = [x as i16, (x >> 16) as i16];
+                }
+            }
+        }
+    }
+    8 * src.len().min(dst.len())
 }
 
 /// The zero vector.
@@ -220,16 +246,16 @@ pub fn panel_sums<const P: usize>(
         if w.len() != 2 * n || a.iter().any(|x| x.len() != n) {
             continue;
         }
-        // Two pairs at a time: each position's two input pairs in one 64-bit load, each
-        // broadcast by a lane shuffle; then the last pair (odd `n`) splatted.
+        // Two pairs at a time: each of a position's two input pairs splatted from memory
+        // (`v128.load32_splat`: one instruction, where a 64-bit load and two lane shuffles
+        // compile to four lane inserts and two shuffles); then the last pair (odd `n`).
         let (w2, _) = w.as_chunks::<4>();
         for (i, w2) in w2.iter().enumerate() {
             let wv: [v128; 4] = core::array::from_fn(|u| load8(&w2[u]));
             unroll!(p in 0..P => {
                 if let Some(x) = a[p].get(2 * i..2 * i + 2) {
-                    let x = i16x8(x[0][0], x[0][1], x[1][0], x[1][1], 0, 0, 0, 0);
-                    let b0 = i32x4_shuffle::<0, 0, 0, 0>(x, x);
-                    let b1 = i32x4_shuffle::<1, 1, 1, 1>(x, x);
+                    let b0 = i32x4_splat(pair(&x[0]));
+                    let b1 = i32x4_splat(pair(&x[1]));
                     s[p][0] = madd(madd(s[p][0], b0, wv[0]), b1, wv[2]);
                     s[p][1] = madd(madd(s[p][1], b0, wv[1]), b1, wv[3]);
                 } else {
@@ -270,10 +296,13 @@ fn transpose4(r: [v128; 4]) -> [v128; 4] {
 
 /// One panel's requantization parameters as vectors ([`requant_panel`]), made once per panel
 /// from its 8 channels' [`RowParams`] and the output range: per side (0 for `x >= 0`, 1 for
-/// `x < 0`) and channel the multiplier, and the rounding shift `(p + 2^(n-1)) >> n` rewritten
-/// as the x86-64 kernel does, `((p + 2^62 + 2^(n-1)) >>> n) - 2^(62-n)` (the sum is in `[0,
-/// 2^64)`, so the logical shift of it is the floor: engines have no 64-bit arithmetic shift
-/// on x86-64 before AVX-512).
+/// `x < 0`) and channel the multiplier and the shift. With every shift at least 32 and no
+/// multiplier negative (valid blobs: multipliers about `2^30`, scales below one) the
+/// rounding is [`super::int8::requantize_shifted`]'s, in 32-bit lanes: one shift per side of
+/// the product's word `x m >> 31`. Otherwise the rounding shift `(p + 2^(n-1)) >> n` is
+/// rewritten as the x86-64 kernel does, `((p + 2^62 + 2^(n-1)) >>> n) - 2^(62-n)` (the sum is
+/// in `[0, 2^64)`, so the logical shift of it is the floor: engines have no 64-bit arithmetic
+/// shift on x86-64 before AVX-512).
 #[derive(Clone, Copy, Debug)]
 pub struct PanelRequant {
     /// The channels' parameters (the scalar requantization of single positions).
@@ -290,10 +319,12 @@ pub struct PanelRequant {
     hi32: v128,
     /// Some channel's negative side differs from its positive one (LeakyReLU).
     sided: bool,
-    /// Every shift is at least 31 and no multiplier is `i32::MIN`, so every rounded product
-    /// fits in `i32` (`|x m| <= 2^31 (2^31 - 1)`), and the range fits too: the clamp can
-    /// follow the narrowing to 32-bit lanes.
-    narrow: bool,
+    /// Every shift is at least 32 and no multiplier negative, and the range fits `i32`: the
+    /// rounding in 32-bit lanes ([`requant_lanes`]).
+    short: bool,
+    /// Every bias is small enough that no accumulator ([`ACC_BOUND`]) plus it overflows: the
+    /// bias add needs no saturation.
+    small_bias: bool,
     /// The range fits `i16`: the results narrow to 16 bits exactly.
     fits16: bool,
 }
@@ -314,20 +345,22 @@ impl PanelRequant {
             lo32: i32x4_splat(lo as i32),
             hi32: i32x4_splat(hi as i32),
             sided: false,
-            narrow: i32::try_from(lo).is_ok() && i32::try_from(hi).is_ok(),
+            small_bias: true,
+            short: i32::try_from(lo).is_ok() && i32::try_from(hi).is_ok(),
             fits16: i16::try_from(lo).is_ok() && i16::try_from(hi).is_ok(),
         };
         for (j, rp) in params.iter().enumerate() {
             let neg = rp.neg.unwrap_or(rp.pos);
             r.sided |= neg != rp.pos;
             r.bias[j] = i32x4_splat(rp.bias);
+            r.small_bias &= rp.bias.unsigned_abs() <= (i32::MAX - ACC_BOUND) as u32;
             for (side, (m, n)) in [rp.pos, neg].into_iter().enumerate() {
                 let n = n.clamp(1, 62) as u32;
                 r.m[side][j] = i32x4_splat(m);
                 r.add[side][j] = i64x2_splat((1i64 << 62).wrapping_add(1i64 << (n - 1)));
                 r.sub[side][j] = i64x2_splat(1i64 << (62 - n));
                 r.shift[side][j] = n;
-                r.narrow &= n >= 31 && m != i32::MIN;
+                r.short &= n >= 32 && m >= 0;
             }
         }
         r
@@ -340,10 +373,6 @@ impl PanelRequant {
 fn round_shift(p: [v128; 2], q: &PanelRequant, side: usize, j: usize) -> v128 {
     let (add, sub, n) = (q.add[side][j], q.sub[side][j], q.shift[side][j]);
     let [a, b] = p.map(|p| i64x2_sub(u64x2_shr(i64x2_add(p, add), n), sub));
-    if q.narrow {
-        let r = i32x4_shuffle::<0, 2, 4, 6>(a, b);
-        return i32x4_min(i32x4_max(r, q.lo32), q.hi32);
-    }
     let clamp = |v: v128| {
         let v = v128_bitselect(q.lo, v, i64x2_lt(v, q.lo));
         v128_bitselect(q.hi, v, i64x2_gt(v, q.hi))
@@ -354,16 +383,22 @@ fn round_shift(p: [v128; 2], q: &PanelRequant, side: usize, j: usize) -> v128 {
 /// Channel `j`'s requantization ([`RowParams::apply`]) of four accumulators: the saturating
 /// bias add, the side's multiplier per lane, the exact 64-bit products
 /// (`i64x2.extmul_*_i32x4_s`), each side's rounding shift (one shift for all lanes: the
-/// channel's), the lanes picked by side.
+/// channel's), the lanes picked by side. In the short case ([`PanelRequant`]) the shifts
+/// are of the four words `q = x m >> 31` (the high words of `2 x m`, which fits: `m >= 0`),
+/// and the rounding `(q >> s >> 1) + (q >> s & 1)`, as [`super::int8::requantize_shifted`].
 #[inline(always)]
 fn requant_lanes(acc: v128, q: &PanelRequant, j: usize) -> v128 {
     let b = q.bias[j];
     let s = i32x4_add(acc, b);
     // Saturating add: on overflow (acc and bias of one sign, the sum of the other) the bound
     // of acc's sign.
-    let over = i32x4_shr(v128_and(v128_xor(s, acc), v128_xor(s, b)), 31);
-    let bound = v128_xor(i32x4_shr(acc, 31), i32x4_splat(i32::MAX));
-    let x = v128_bitselect(bound, s, over);
+    let x = if q.small_bias {
+        s
+    } else {
+        let over = i32x4_shr(v128_and(v128_xor(s, acc), v128_xor(s, b)), 31);
+        let bound = v128_xor(i32x4_shr(acc, 31), i32x4_splat(i32::MAX));
+        v128_bitselect(bound, s, over)
+    };
     let negative = i32x4_shr(x, 31);
     let m = if q.sided {
         v128_bitselect(q.m[1][j], q.m[0][j], negative)
@@ -371,6 +406,18 @@ fn requant_lanes(acc: v128, q: &PanelRequant, j: usize) -> v128 {
         q.m[0][j]
     };
     let p = [i64x2_extmul_low_i32x4(x, m), i64x2_extmul_high_i32x4(x, m)];
+    if q.short {
+        let [a, b] = p.map(|p| i64x2_add(p, p));
+        let w = i32x4_shuffle::<1, 3, 5, 7>(a, b);
+        let shift = |side: usize| i32x4_shr(w, q.shift[side][j] - 32);
+        let v = if q.sided {
+            v128_bitselect(shift(1), shift(0), negative)
+        } else {
+            shift(0)
+        };
+        let r = i32x4_add(i32x4_shr(v, 1), v128_and(v, i32x4_splat(1)));
+        return i32x4_min(i32x4_max(r, q.lo32), q.hi32);
+    }
     let pos = round_shift(p, q, 0, j);
     if q.sided {
         v128_bitselect(round_shift(p, q, 1, j), pos, negative)
@@ -379,9 +426,14 @@ fn requant_lanes(acc: v128, q: &PanelRequant, j: usize) -> v128 {
     }
 }
 
+/// The largest accumulator of an int8 layer in magnitude: at most 65,536 products (the
+/// parser's limit on an int8 layer's reduction) of inputs `|q - z| <= 255` and weights
+/// `|w| <= 128`.
+pub(crate) const ACC_BOUND: i32 = (crate::model::MAX_INT8_REDUCTION * 255 * 128) as i32;
+
 /// The requantized outputs (`q - z`, or a final layer's 16-bit values) of `P <= 4` positions'
-/// panel sums ([`panel_sums`]) for the panel's 8 channels: [`RowParams::apply`] of every sum,
-/// through [`requant4`] (positions past 4 are left zero).
+/// panel sums ([`panel_sums`], each within `±ACC_BOUND`) for the panel's 8 channels:
+/// [`RowParams::apply`] of every sum, through [`requant4`] (positions past 4 are left zero).
 #[inline(always)]
 pub fn requant_panel<const P: usize>(sums: &[[v128; 2]; P], q: &PanelRequant) -> [[i16; 8]; P] {
     let padded = core::array::from_fn(|p| sums.get(p).copied().unwrap_or([zero(); 2]));

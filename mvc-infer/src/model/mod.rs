@@ -23,6 +23,8 @@ pub use config::{INPUT_SCALE, ModelConfig, PIXEL_MAX};
 pub use crc::{crc32, update as crc32_update};
 pub use format::{DType, Role};
 pub use layout::LayerLayout;
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+pub(crate) use validate::MAX_INT8_REDUCTION;
 
 use crate::arch::{Activation, Layer, MAX_LAYERS};
 use crate::error::Error;
