@@ -304,6 +304,10 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     }
     fn prepare(&self, block: usize, stage_buf: &mut [i16]) {
         let (r0, r1, cols, panels) = self.block_of(block);
+        #[cfg(mvc_dsp)]
+        if crate::kernels::int8::dsp_pairs(self.layout.rows, cols.len(), r0, r1) {
+            return crate::kernels::int8::stage_pair_cols(&self.weight, r0, r1, cols, stage_buf);
+        }
         if panels {
             stage_panel_cols(&self.weight, r0, r1, cols, stage_buf);
         } else {

@@ -75,85 +75,130 @@ fn word(p: &[i16; 2]) -> u32 {
     u32::from(p[0] as u16) | (u32::from(p[1] as u16) << 16)
 }
 
-/// `s[p][c] += a_p . w_c` for the two positions of the 2x2 tile: `a` holds position 0's
-/// run at its start and position 1's at `stride` (`a.len() == stride + len`), `w` the run's
-/// weights in the two rows (`len` each), `len` even (the tile's inner loop). Per pair of
-/// words: four `LDR`s and four `SMLAD`s per eight multiply-adds; the loop is unrolled by two
-/// (an odd pair count enters at its second half) and costs two instructions per two pairs.
-/// [`words22`]'s loop on pointers.
+/// One step of the 2x2 run loop ([`runs22_raw`], its registers): a word of each position
+/// (`r4`, `r5` from `r0`, `r1`), the two rows' words of the same value pair in one `LDRD`
+/// (`r8`, `r9` from `r2`), four `SMLAD`s (8 multiply-adds) into `r10`-`r12`, `lr`.
+#[cfg(mvc_dsp)]
+macro_rules! step22 {
+    () => {
+        concat!(
+            "ldr r4, [r0], #4\n",
+            "ldr r5, [r1], #4\n",
+            "ldrd r8, r9, [r2], #8\n",
+            "smlad r10, r4, r8, r10\n",
+            "smlad r12, r5, r8, r12\n",
+            "smlad r11, r4, r9, r11\n",
+            "smlad lr, r5, r9, lr\n",
+        )
+    };
+}
+
+/// One run of a 2x2 tile as [`runs22_raw`] reads it ([`Checked`] makes them once per
+/// block): position 0's input address, the run's offset in a staged row pair in bytes (`4
+/// weight`), its length in values (even, not 0).
+#[cfg(mvc_dsp)]
+pub type Run22 = [usize; 3];
+
+/// `s[p][c] += a_p . w_c` over all the runs of a 2x2 tile, run after run inside the
+/// assembly: `runs` the block's runs ([`Run22`]), `at` the tile's first position's offset
+/// from the block's (bytes), `stride` the positions' distance (bytes), `w` the row pair as
+/// staged ([`super::int8::stage_pair_cols`]). Per word of input: two `LDR`s, one `LDRD` and
+/// four `SMLAD`s (8 multiply-adds), four words a turn after the `len / 2 mod 4` first ones;
+/// per run 14 instructions (its descriptor and the loop state from the stack with two `LDM`s,
+/// three additions for the pointers, the count's shifts). Registers are explicit: the run
+/// state lives in `r0`-`r5` between runs and on the stack during one.
 ///
 /// # Safety
-/// `a[0]`, `a[1]`, `w[0]` and `w[1]` must each start `len` readable `i16` values, and `len`
-/// must be even and not 0.
+/// For every run `[a, wo, len]` of `runs`: `a + at` and `a + at + stride` must each start
+/// `len` readable `i16` values and `w + wo` `2 len`; `w + wo` must be word-aligned
+/// (`LDRD`); `len` must be even and not 0.
 #[cfg(mvc_dsp)]
 #[inline(always)]
-unsafe fn words22_raw(a: [*const i16; 2], w: [*const i16; 2], len: usize, s: &mut [[i32; 2]; 2]) {
+unsafe fn runs22_raw(
+    runs: &[Run22],
+    at: usize,
+    stride: usize,
+    w: *const i16,
+    s: &mut [[i32; 2]; 2],
+) {
     let [[mut s00, mut s01], [mut s10, mut s11]] = *s;
-    // SAFETY: the loop reads `len / 2` words through each pointer, advancing by one word
-    // per read: every read is inside the `len` values the caller vouches for (unaligned
-    // `LDR`s: the Cortex-M4/M7 loads unaligned words, and the values are only 2-byte
-    // aligned). Nothing is written; the stack is not used.
+    let (first, end) = (runs.as_ptr(), runs.as_ptr().wrapping_add(runs.len()));
+    // SAFETY: each run's steps read `len / 2` words from `a + at` and `a + at + stride` and
+    // `len / 2` double words from `w + wo`, each pointer advancing past what it read: inside
+    // what the caller vouches for (the inputs' `LDR`s may be unaligned, which the
+    // Cortex-M4/M7 allows for `LDR`; `LDRD`'s address is word-aligned, as the caller
+    // checked). The descriptors are read inside `runs`. The five words pushed are popped
+    // before the end (`sp` restored); nothing else is written. The flags the shifts set
+    // survive the steps (`LDR`, `LDRD` and `SMLAD` set none).
     unsafe {
         core::arch::asm!(
-            "subs {c}, {c}, #1",
-            "lsrs {c}, {c}, #1",
-            "bcc 3f",
+            "push {{r0, r1, r2, r3, r4}}",
+            "1:",
+            // r0 next descriptor, r1 end, r2 at, r3 stride, r4 w.
+            "ldm sp, {{r0, r1, r2, r3, r4}}",
+            "cmp r0, r1",
+            "beq 9f",
+            "ldm r0!, {{r1, r5, r8}}",
+            "str r0, [sp]",
+            "add r0, r1, r2",
+            "add r1, r0, r3",
+            "add r2, r4, r5",
+            // Words: the odd one, then an odd pair, then turns of four.
+            "lsrs r3, r8, #2",
+            "bcc 2f",
+            step22!(),
             "2:",
-            "ldr {x0}, [{p}], #4",
-            "ldr {x1}, [{q}], #4",
-            "ldr {y}, [{u}], #4",
-            "smlad {s00}, {x0}, {y}, {s00}",
-            "smlad {s10}, {x1}, {y}, {s10}",
-            "ldr {y}, [{v}], #4",
-            "smlad {s01}, {x0}, {y}, {s01}",
-            "smlad {s11}, {x1}, {y}, {s11}",
+            "lsrs r3, r3, #1",
+            "bcc 3f",
+            step22!(),
+            step22!(),
             "3:",
-            "ldr {x0}, [{p}], #4",
-            "ldr {x1}, [{q}], #4",
-            "ldr {y}, [{u}], #4",
-            "smlad {s00}, {x0}, {y}, {s00}",
-            "smlad {s10}, {x1}, {y}, {s10}",
-            "ldr {y}, [{v}], #4",
-            "smlad {s01}, {x0}, {y}, {s01}",
-            "smlad {s11}, {x1}, {y}, {s11}",
-            "subs {c}, {c}, #1",
-            "bpl 2b",
-            p = inout(reg) a[0] => _,
-            q = inout(reg) a[1] => _,
-            u = inout(reg) w[0] => _,
-            v = inout(reg) w[1] => _,
-            c = inout(reg) len / 2 => _,
-            x0 = out(reg) _,
-            x1 = out(reg) _,
-            y = out(reg) _,
-            s00 = inout(reg) s00,
-            s01 = inout(reg) s01,
-            s10 = inout(reg) s10,
-            s11 = inout(reg) s11,
-            options(nostack, readonly),
+            "beq 1b",
+            "4:",
+            step22!(),
+            step22!(),
+            step22!(),
+            step22!(),
+            "subs r3, r3, #1",
+            "bne 4b",
+            "b 1b",
+            "9:",
+            "add sp, sp, #20",
+            inout("r0") first => _,
+            inout("r1") end => _,
+            inout("r2") at => _,
+            inout("r3") stride => _,
+            inout("r4") w => _,
+            out("r5") _,
+            out("r8") _,
+            out("r9") _,
+            inout("r10") s00,
+            inout("r11") s01,
+            inout("r12") s10,
+            inout("lr") s11,
+            options(readonly),
         );
     }
     *s = [[s00, s01], [s10, s11]];
 }
 
-/// [`words22`] with the portable `smlad` (the host test's reference for the same loop).
+/// [`runs22_raw`]'s loop for one run with the portable `smlad` on slices (the host test's
+/// reference): `a` holds position 0's run at its start and position 1's at `stride` (`a.len()
+/// == stride + len`), `w` the pair's `2 len` staged weights.
 #[cfg(not(mvc_dsp))]
 #[inline(always)]
-fn words22(a: &[i16], stride: usize, w: [&[i16]; 2], s: &mut [[i32; 2]; 2]) {
-    let len = w[0].len();
-    if w[1].len() != len || a.len() != stride.wrapping_add(len) || !len.is_multiple_of(2) {
+fn words22p(a: &[i16], stride: usize, w: &[i16], s: &mut [[i32; 2]; 2]) {
+    let len = w.len() / 2;
+    if w.len() != 2 * len || a.len() != stride.wrapping_add(len) || !len.is_multiple_of(2) {
         return;
     }
-    debug_assert!(
-        len <= a.len() && stride <= a.len(),
-        "both positions inside the span"
-    );
     let (a0, a1) = (
         pairs(a.get(..len).unwrap_or(&[])),
         pairs(a.get(stride..).unwrap_or(&[])),
     );
-    for (((x0, x1), y0), y1) in a0.iter().zip(a1).zip(pairs(w[0])).zip(pairs(w[1])) {
-        let (x0, x1, y0, y1) = (word(x0), word(x1), word(y0), word(y1));
+    for ((x0, x1), y) in a0.iter().zip(a1).zip(w.as_chunks::<4>().0) {
+        let (x0, x1) = (word(x0), word(x1));
+        let (y0, y1) = (word(&[y[0], y[1]]), word(&[y[2], y[3]]));
         s[0][0] = smlad(x0, y0, s[0][0]);
         s[1][0] = smlad(x1, y0, s[1][0]);
         s[0][1] = smlad(x0, y1, s[0][1]);
@@ -161,73 +206,62 @@ fn words22(a: &[i16], stride: usize, w: [&[i16]; 2], s: &mut [[i32; 2]; 2]) {
     }
 }
 
-/// `s[c] += sum_k smlad(a[k], w_c[k])` over whole word slices of one length (one position,
-/// two rows: the last position of an odd block, the dense layers). Per two pairs of words:
-/// six `LDR`s and four `SMLAD`s per eight multiply-adds.
-#[cfg(mvc_dsp)]
+/// `s[c] += a . w_c` for one position and a staged row pair (`w`: `2 a.len()` values as
+/// [`runs22_raw`] reads them): the last position of an odd block. On the device, for a
+/// word-aligned `w`: per two words of input two `LDR`s, two `LDRD`s and four `SMLAD`s (the
+/// loop unrolled by two, an odd word first).
 #[inline(always)]
-fn words12(a: &[[i16; 2]], w: [&[[i16; 2]]; 2], s: &mut [i32; 2]) {
-    let n = a.len();
-    if w[0].len() != n || w[1].len() != n {
+fn words12p(a: &[[i16; 2]], w: &[[i16; 4]], s: &mut [i32; 2]) {
+    if w.len() != a.len() {
         return;
     }
-    let [mut s0, mut s1] = *s;
-    let (mut p, mut u, mut v) = (a.as_ptr(), w[0].as_ptr(), w[1].as_ptr());
-    if let (true, Some(x), Some(y0), Some(y1)) =
-        (!n.is_multiple_of(2), a.first(), w[0].first(), w[1].first())
-    {
-        let x = word(x);
-        s0 = smlad(x, word(y0), s0);
-        s1 = smlad(x, word(y1), s1);
-        p = p.wrapping_add(1);
-        u = u.wrapping_add(1);
-        v = v.wrapping_add(1);
-    }
-    let steps = n / 2;
-    if steps > 0 {
-        // SAFETY: as in `words22`: each pointer is at pair `n % 2` of a slice of `n` pairs
-        // and the loop reads the `n - n % 2` words after it; unaligned `LDR`s; no writes,
-        // no stack.
+    #[cfg(mvc_dsp)]
+    if !a.is_empty() && (w.as_ptr() as usize).is_multiple_of(4) {
+        let [mut s0, mut s1] = *s;
+        // SAFETY: `a` holds `n` words and `w` `n` double words (`n = a.len()`, not 0), `w`
+        // word-aligned (`LDRD`); the loop reads `n` of each, advancing past them
+        // (unaligned `LDR`s of `a`, which the Cortex-M4/M7 allows). The shift's flags survive
+        // the steps. No writes, no stack.
         unsafe {
             core::arch::asm!(
+                "lsrs {c}, {c}, #1",
+                "bcc 2f",
+                "ldr {x}, [{p}], #4",
+                "ldrd {y0}, {y1}, [{w}], #8",
+                "smlad {s0}, {x}, {y0}, {s0}",
+                "smlad {s1}, {x}, {y1}, {s1}",
                 "2:",
+                "beq 9f",
+                "3:",
                 "ldr {x}, [{p}], #4",
-                "ldr {y}, [{u}], #4",
-                "smlad {s0}, {x}, {y}, {s0}",
-                "ldr {y}, [{v}], #4",
-                "smlad {s1}, {x}, {y}, {s1}",
+                "ldrd {y0}, {y1}, [{w}], #8",
+                "smlad {s0}, {x}, {y0}, {s0}",
+                "smlad {s1}, {x}, {y1}, {s1}",
                 "ldr {x}, [{p}], #4",
-                "ldr {y}, [{u}], #4",
-                "smlad {s0}, {x}, {y}, {s0}",
-                "ldr {y}, [{v}], #4",
-                "smlad {s1}, {x}, {y}, {s1}",
-                "subs {n}, {n}, #1",
-                "bne 2b",
-                p = inout(reg) p => _,
-                u = inout(reg) u => _,
-                v = inout(reg) v => _,
-                n = inout(reg) steps => _,
+                "ldrd {y0}, {y1}, [{w}], #8",
+                "smlad {s0}, {x}, {y0}, {s0}",
+                "smlad {s1}, {x}, {y1}, {s1}",
+                "subs {c}, {c}, #1",
+                "bne 3b",
+                "9:",
+                p = inout(reg) a.as_ptr() => _,
+                w = inout(reg) w.as_ptr() => _,
+                c = inout(reg) a.len() => _,
                 x = out(reg) _,
-                y = out(reg) _,
+                y0 = out(reg) _,
+                y1 = out(reg) _,
                 s0 = inout(reg) s0,
                 s1 = inout(reg) s1,
                 options(nostack, readonly),
             );
         }
-    }
-    *s = [s0, s1];
-}
-
-/// [`words12`] with the portable `smlad`.
-#[cfg(not(mvc_dsp))]
-#[inline(always)]
-fn words12(a: &[[i16; 2]], w: [&[[i16; 2]]; 2], s: &mut [i32; 2]) {
-    if w[0].len() != a.len() || w[1].len() != a.len() {
+        *s = [s0, s1];
         return;
     }
-    for ((x, y0), y1) in a.iter().zip(w[0]).zip(w[1]) {
-        s[0] = smlad(word(x), word(y0), s[0]);
-        s[1] = smlad(word(x), word(y1), s[1]);
+    for (x, y) in a.iter().zip(w) {
+        let x = word(x);
+        s[0] = smlad(x, word(&[y[0], y[1]]), s[0]);
+        s[1] = smlad(x, word(&[y[2], y[3]]), s[1]);
     }
 }
 
@@ -584,49 +618,63 @@ fn weights<'a>(row: &'a [i16], r: &Run) -> Option<&'a [i16]> {
 }
 
 /// The 2x2 tile: `out[p][c] = sum over runs of input(p) . row c` for the two positions at
-/// `at` and `at + stride` (the runs shifted so) and two rows of staged `i16` weights,
-/// exactly (wrapping `i32`). A run outside a plane is skipped; a run outside a row adds
-/// nothing to that row (as in [`super::dot::block_i16_portable`]).
+/// `at` and `at + stride` (the runs shifted so) and a row pair staged as
+/// [`super::int8::stage_pair_cols`] does (`w`: value `k` of row `c` at `4 (k / 2) + 2 c + k
+/// % 2`), exactly (wrapping `i32`). A run outside a plane is skipped; a run outside the pair
+/// adds nothing (as in [`super::dot::block_i16_portable`] for rows too short).
 #[inline(always)]
 pub fn tile22(
     planes: &[&[i16]; 3],
     runs: &[Run],
     at: usize,
     stride: usize,
-    rows: [&[i16]; 2],
+    w: &[i16],
 ) -> [[i32; 2]; 2] {
     let mut s = [[0i32; 2]; 2];
     for r in runs {
         // Both positions' inputs in one span: position 1's fitting implies position 0's.
         let i = at + r.input;
-        let Some(a) = planes
-            .get(r.plane)
-            .and_then(|p| p.get(i..i + stride + r.len))
-        else {
+        let (Some(a), Some(wr)) = (
+            planes
+                .get(r.plane)
+                .and_then(|p| p.get(i..i + stride + r.len)),
+            pair_weights(w, r),
+        ) else {
             continue;
         };
-        match (weights(rows[0], r), weights(rows[1], r)) {
-            #[cfg(not(mvc_dsp))]
-            (Some(w0), Some(w1)) if r.len.is_multiple_of(2) => words22(a, stride, [w0, w1], &mut s),
-            // (An odd run, or a row too short: never in the networks' layers, whose runs
-            // are whole padded channel groups.)
-            (w0, w1) => {
-                debug_assert!(
-                    r.len <= a.len() && stride <= a.len(),
-                    "both positions in the span"
-                );
-                let a0 = a.get(..r.len).unwrap_or(&[]);
-                let a1 = a.get(stride..).unwrap_or(&[]);
-                for (c, w) in [w0, w1].into_iter().enumerate() {
-                    if let Some(w) = w {
-                        s[0][c] = run11(a0, w, s[0][c]);
-                        s[1][c] = run11(a1, w, s[1][c]);
-                    }
+        #[cfg(not(mvc_dsp))]
+        if r.len.is_multiple_of(2) {
+            words22p(a, stride, wr, &mut s);
+            continue;
+        }
+        // (An odd run: never in the networks' layers, whose runs are whole padded channel
+        // groups; and on the device the checked tile's loop.)
+        debug_assert!(
+            r.len <= a.len() && stride <= a.len(),
+            "both positions in the span"
+        );
+        for (p, sp) in s.iter_mut().enumerate() {
+            let ap = a.get(p * stride..p * stride + r.len).unwrap_or(&[]);
+            for (k, &x) in ap.iter().enumerate() {
+                for (c, sc) in sp.iter_mut().enumerate() {
+                    let y = wr.get(4 * (k / 2) + 2 * c + k % 2).copied().unwrap_or(0);
+                    *sc = sc.wrapping_add(i32::from(x) * i32::from(y));
                 }
             }
         }
     }
     s
+}
+
+/// Run `r`'s weights in a staged row pair: `2 len` values from `2 weight` (`len` rounded up
+/// to even: an odd run's last value sits in a pair), `None` if the pair is too short or the
+/// run starts at an odd value (the pair's words hold value pairs).
+#[inline(always)]
+fn pair_weights<'a>(w: &'a [i16], r: &Run) -> Option<&'a [i16]> {
+    if !r.weight.is_multiple_of(2) {
+        return None;
+    }
+    w.get(2 * r.weight..2 * (r.weight + r.len + r.len % 2))
 }
 
 /// The 4x1 tile: [`tile22`] for four positions `stride` apart and one row.
@@ -665,32 +713,31 @@ pub fn tile41(
     s
 }
 
-/// One position and two rows ([`tile22`]'s rule): the last position of an odd block and
-/// the dense layers.
+/// One position and a staged row pair ([`tile22`]'s rule): the last position of an odd
+/// block.
 #[inline(always)]
-pub fn tile12(planes: &[&[i16]; 3], runs: &[Run], at: usize, rows: [&[i16]; 2]) -> [i32; 2] {
+pub fn tile12(planes: &[&[i16]; 3], runs: &[Run], at: usize, w: &[i16]) -> [i32; 2] {
     let mut s = [0i32; 2];
     for r in runs {
-        let Some([a]) = inputs::<1>(planes, r, at, 0) else {
+        let (Some([a]), Some(wr)) = (inputs::<1>(planes, r, at, 0), pair_weights(w, r)) else {
             continue;
         };
-        match (weights(rows[0], r), weights(rows[1], r)) {
-            (Some(w0), Some(w1)) if r.len.is_multiple_of(2) => {
-                words12(pairs(a), [pairs(w0), pairs(w1)], &mut s);
-            }
-            (w0, w1) => {
-                for (sc, w) in s.iter_mut().zip([w0, w1]) {
-                    if let Some(w) = w {
-                        *sc = run11(a, w, *sc);
-                    }
-                }
+        if r.len.is_multiple_of(2) {
+            words12p(pairs(a), wr.as_chunks::<4>().0, &mut s);
+            continue;
+        }
+        for (k, &x) in a.iter().enumerate() {
+            for (c, sc) in s.iter_mut().enumerate() {
+                let y = wr.get(4 * (k / 2) + 2 * c + k % 2).copied().unwrap_or(0);
+                *sc = sc.wrapping_add(i32::from(x) * i32::from(y));
             }
         }
     }
     s
 }
 
-/// One position and one row ([`tile22`]'s rule).
+/// One position and one row staged row after row (a layer's odd last row, or the first
+/// layer's rows: [`super::int8::dsp_pairs`]).
 #[inline(always)]
 pub fn tile11(planes: &[&[i16]; 3], runs: &[Run], at: usize, row: &[i16]) -> i32 {
     let mut s = 0;
@@ -716,6 +763,8 @@ pub struct Checked<'a> {
     red: usize,
     /// Whether every run passed.
     pub ok: bool,
+    /// The runs as [`runs22_raw`] reads them (when `ok`).
+    runs22: [Run22; super::MAX_RUNS],
 }
 
 #[cfg(mvc_dsp)]
@@ -737,7 +786,17 @@ impl<'a> Checked<'a> {
             (end <= plane.len() && wend <= red && r.len.is_multiple_of(2) && r.len > 0)
                 .then_some(())
         };
-        let ok = runs.iter().all(|r| fits(r).is_some());
+        let ok = runs.len() <= super::MAX_RUNS
+            && runs
+                .iter()
+                .all(|r| fits(r).is_some() && r.weight.is_multiple_of(2));
+        let mut runs22 = [[0; 3]; super::MAX_RUNS];
+        if ok {
+            for (d, r) in runs22.iter_mut().zip(runs) {
+                let a = planes.get(r.plane).map_or(0, |p| p.as_ptr() as usize);
+                *d = [a.wrapping_add(2 * r.input), 4 * r.weight, r.len];
+            }
+        }
         Checked {
             planes,
             runs,
@@ -745,35 +804,36 @@ impl<'a> Checked<'a> {
             stride,
             red,
             ok,
+            runs22,
         }
     }
 
     /// [`tile22`] for positions `p` and `p + 1` of the block (`None` unless the runs passed,
-    /// `p + 1 < n` and both rows have at least `red` values).
+    /// `p + 1 < n`, and the pair `w` holds `2 red` values and starts word-aligned).
     #[inline(always)]
-    pub fn tile22(&self, p: usize, rows: [&[i16]; 2]) -> Option<[[i32; 2]; 2]> {
-        if !self.ok || p + 1 >= self.n || rows.iter().any(|r| r.len() < self.red) {
+    pub fn tile22(&self, p: usize, w: &[i16]) -> Option<[[i32; 2]; 2]> {
+        if !self.ok
+            || p + 1 >= self.n
+            || w.len() < 2 * self.red
+            || !(w.as_ptr() as usize).is_multiple_of(4)
+        {
             return None;
         }
+        let runs = self.runs22.get(..self.runs.len())?;
         let mut s = [[0i32; 2]; 2];
-        let at = p * self.stride;
-        for r in self.runs {
-            let Some(plane) = self.planes.get(r.plane) else {
-                debug_assert!(false, "a checked run's plane exists");
-                continue;
-            };
-            let a0 = plane.as_ptr().wrapping_add(r.input + at);
-            // SAFETY: `new` checked `input + (n - 1) stride + len <= plane.len()` for this
-            // run, and `p + 1 <= n - 1`, so both positions' `len` values are in the plane;
-            // `weight + len <= red <= rows[c].len()`; `len` is even and not 0.
-            unsafe {
-                words22_raw(
-                    [a0, a0.wrapping_add(self.stride)],
-                    rows.map(|w| w.as_ptr().wrapping_add(r.weight)),
-                    r.len,
-                    &mut s,
-                );
-            }
+        // SAFETY: `new` checked, for every run, `input + (n - 1) stride + len <=
+        // plane.len()`, and `p + 1 <= n - 1`, so both positions' `len` values from `a +
+        // at` are in the plane; `weight + len <= red` with `weight` even, so the run's `2
+        // len` pair values from `4 weight` bytes are inside `w` (`2 red` values), and start
+        // word-aligned as `w` does; `len` is even and not 0.
+        unsafe {
+            runs22_raw(
+                runs,
+                2 * p * self.stride,
+                2 * self.stride,
+                w.as_ptr(),
+                &mut s,
+            );
         }
         Some(s)
     }
@@ -865,7 +925,8 @@ mod tests {
             let wi: std::vec::Vec<std::vec::Vec<i16>> = (0..2)
                 .map(|k| (0..n).map(|i| ((i * 13 + k) as i16 % 255) - 127).collect())
                 .collect();
-            let h = n / 2;
+            // (Run 1's weights start at an even value, as a row pair's must.)
+            let h = (n / 2) & !1;
             let runs = [
                 Run {
                     plane: 0,
@@ -889,13 +950,14 @@ mod tests {
             ];
             let planes = [&q0[..], &q1[..], &[][..]];
             let w = [&wi[0][..], &wi[1][..]];
+            let pair = staged_pair(w);
             let at = 2;
             let shifted = planes.map(|p| p.get(at..).unwrap_or(&[]));
             let want = block_i16_portable::<4, 2>(&shifted, &runs, stride, w);
-            let t22 = tile22(&planes, &runs, at, stride, w);
-            let t22b = tile22(&planes, &runs, at + 2 * stride, stride, w);
+            let t22 = tile22(&planes, &runs, at, stride, &pair);
+            let t22b = tile22(&planes, &runs, at + 2 * stride, stride, &pair);
             let t41 = tile41(&planes, &runs, at, stride, w[1]);
-            let t12 = tile12(&planes, &runs, at + 3 * stride, w);
+            let t12 = tile12(&planes, &runs, at + 3 * stride, &pair);
             let t11 = tile11(&planes, &runs, at + 3 * stride, w[1]);
             for p in 0..4 {
                 let t = if p < 2 { t22[p] } else { t22b[p - 2] };
@@ -904,10 +966,23 @@ mod tests {
             }
             assert_eq!(t12, want[3]);
             assert_eq!(t11, want[3][1]);
-            // A row shorter than the runs adds nothing to that row only.
-            let short = [&wi[0][..], &wi[1][..h]];
-            let want = block_i16_portable::<2, 2>(&shifted, &runs, stride, short);
+            // A pair shorter than a run adds nothing from that run.
+            let want = block_i16_portable::<2, 2>(&shifted, &runs[..1], stride, w);
+            let short = &pair[..2 * h];
             assert_eq!(tile22(&planes, &runs, at, stride, short), want);
         }
+    }
+
+    /// Two rows as `int8::stage_pair_cols` stages them (`[k / 2][row][k % 2]`, an odd last
+    /// value padded with zeros).
+    fn staged_pair(w: [&[i16]; 2]) -> std::vec::Vec<i16> {
+        let n = w[0].len().next_multiple_of(2);
+        let mut out = std::vec![0i16; 2 * n];
+        for (c, row) in w.iter().enumerate() {
+            for (k, &v) in row.iter().enumerate() {
+                out[4 * (k / 2) + 2 * c + k % 2] = v;
+            }
+        }
+        out
     }
 }

@@ -101,6 +101,69 @@ pub fn stage_cols(
     }
 }
 
+/// Whether the Cortex-M DSP path stages a block of rows `r0..r1` of a layer with `rows` rows
+/// of `reduction` values in row pairs ([`stage_pair_cols`], for the 2x2 tiles' `LDRD`):
+/// always, but for the first layer's kernel ([`first_layer`]: `arm::c4_run8` reads its 8
+/// rows one after another) and odd reductions (row after row then, [`stage_cols`]).
+#[cfg(mvc_dsp)]
+pub const fn dsp_pairs(rows: usize, reduction: usize, r0: usize, r1: usize) -> bool {
+    reduction.is_multiple_of(2) && !first_layer(rows, reduction, r0, r1)
+}
+
+/// Whether a block is all 8 rows of a layer of the first layer's shape on the DSP path (a
+/// 3x3 convolution of the 4-channel input: [`super::arm::C4_REDUCTION`] values a row).
+#[cfg(mvc_dsp)]
+const fn first_layer(rows: usize, reduction: usize, r0: usize, r1: usize) -> bool {
+    r0 == 0 && r1 == 8 && rows == 8 && reduction == super::arm::C4_REDUCTION
+}
+
+/// [`stage_cols`] in row pairs: rows `r0 + 2 g` and `r0 + 2 g + 1` at `2 g n..` (`n =
+/// cols.len()`, even) as `[k / 2][row of the pair][k % 2]`, so the two rows' words of one
+/// value pair are side by side (one `LDRD` on the Cortex-M4); an odd last row after them, as
+/// [`stage_cols`] writes it (the offset of row `r0 + i`'s pair or row is `i n` either way).
+#[cfg(any(mvc_dsp, test))]
+pub fn stage_pair_cols(
+    weight: &Tensor<'_>,
+    r0: usize,
+    r1: usize,
+    cols: core::ops::Range<usize>,
+    out: &mut [i16],
+) {
+    let (width, n) = (weight.cols, cols.len());
+    debug_assert!(n.is_multiple_of(2), "row pairs of whole value pairs");
+    let row = |r: usize| {
+        let w = weight
+            .bytes
+            .get(r * width + cols.start..r * width + cols.end);
+        debug_assert!(w.is_some(), "staged row inside the weight tensor");
+        w.unwrap_or(&[])
+    };
+    let widen = |b: u8| i16::from(b as i8);
+    let mut r = r0;
+    while r + 1 < r1 {
+        let at = (r - r0) * n;
+        let dst = out.get_mut(at..at + 2 * n).unwrap_or(&mut []);
+        let (a, b) = (row(r), row(r + 1));
+        for ((d, x), y) in dst
+            .as_chunks_mut::<4>()
+            .0
+            .iter_mut()
+            .zip(a.as_chunks::<2>().0)
+            .zip(b.as_chunks::<2>().0)
+        {
+            *d = [widen(x[0]), widen(x[1]), widen(y[0]), widen(y[1])];
+        }
+        r += 2;
+    }
+    if r < r1 {
+        let at = (r - r0) * n;
+        let dst = out.get_mut(at..at + n).unwrap_or(&mut []);
+        for (o, &b) in dst.iter_mut().zip(row(r)) {
+            *o = widen(b);
+        }
+    }
+}
+
 /// Narrows `buf`, `q - zero` values of one int8 activation, to their `i8` bytes `q` in place,
 /// two per element (value `2 k` in the low byte of element `k`, `2 k + 1` in the high byte:
 /// on a little-endian target the elements' bytes are the `i8` values in order). Returns the
@@ -635,12 +698,14 @@ impl Int8Layer<'_, '_> {
             return;
         }
         let red = self.reduction;
-        let row = |r: usize| {
+        // Row `r`'s values (`len = red`), or its pair's (`2 red`: [`stage_pair_cols`]).
+        let row = |r: usize, len: usize| {
             let at = (r - self.r0) * red;
-            let w = self.staged.get(at..at + red);
+            let w = self.staged.get(at..at + len);
             debug_assert!(w.is_some(), "staged row inside the stage");
             w.unwrap_or(&[])
         };
+        let paired = dsp_pairs(self.rows, red, self.r0, self.r1);
         let runs = runs.as_slice();
         let put = |out: &mut [i16], p: usize, r: usize, rp: &(RowParams, Option<Row32>), v: i32| {
             debug_assert!(
@@ -658,9 +723,9 @@ impl Int8Layer<'_, '_> {
         let checked = Checked::new(planes, runs, stride, n, red);
         let mut r = self.r0;
         while r < self.r1 {
-            if self.r1 - r >= 2 {
+            if self.r1 - r >= 2 && paired {
                 let rp = [params(r), params(r + 1)];
-                let w = [row(r), row(r + 1)];
+                let w = row(r, 2 * red);
                 let mut p = 0;
                 while p + 2 <= n {
                     let t = match checked.tile22(p, w) {
@@ -692,8 +757,9 @@ impl Int8Layer<'_, '_> {
                 }
                 r += 2;
             } else {
+                // A layer's odd last row, or a row of a layer staged row after row.
                 let rp = params(r);
-                let w = row(r);
+                let w = row(r, red);
                 let mut p = 0;
                 while p + 4 <= n {
                     let t = match checked.tile41(p, w) {
@@ -992,6 +1058,33 @@ impl Int8Layer<'_, '_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn row_pairs_hold_each_value_where_the_tiles_read_it() {
+        // 7 rows of 10 columns; rows 1..6 (two pairs and an odd last row) of columns 2..8.
+        let bytes: std::vec::Vec<u8> = (0..70).map(|i| (i * 37 % 256) as u8).collect();
+        let weight = Tensor {
+            dtype: crate::model::DType::I8,
+            rows: 7,
+            cols: 10,
+            bytes: &bytes,
+        };
+        let (r0, r1, cols) = (1, 6, 2..8);
+        let n = cols.len();
+        let mut out = std::vec![0i16; (r1 - r0) * n];
+        stage_pair_cols(&weight, r0, r1, cols.clone(), &mut out);
+        let value = |r: usize, k: usize| i16::from(bytes[r * 10 + cols.start + k] as i8);
+        for i in 0..4 {
+            let (g, c) = (i / 2, i % 2);
+            for k in 0..n {
+                let at = 2 * g * n + 4 * (k / 2) + 2 * c + k % 2;
+                assert_eq!(out[at], value(r0 + i, k), "row {} value {k}", r0 + i);
+            }
+        }
+        for k in 0..n {
+            assert_eq!(out[4 * n + k], value(r1 - 1, k), "odd last row, value {k}");
+        }
+    }
 
     #[test]
     fn narrowed_activations_widen_to_the_same_values() {
