@@ -93,9 +93,9 @@ macro_rules! step22 {
     };
 }
 
-/// One run of a 2x2 tile as [`runs22_raw`] reads it ([`Checked`] makes them once per
-/// block): position 0's input address, the run's offset in a staged row pair in bytes (`4
-/// weight`), its length in values (even, not 0).
+/// One run of a tile as [`runs22_raw`] and [`runs41_raw`] read it ([`Checked`] makes them
+/// once per block): position 0's input address, the run's weight offset in a staged row in
+/// bytes (`2 weight`; twice that in a row pair), its length in values (even, not 0).
 #[cfg(mvc_dsp)]
 pub type Run22 = [usize; 3];
 
@@ -110,7 +110,7 @@ pub type Run22 = [usize; 3];
 ///
 /// # Safety
 /// For every run `[a, wo, len]` of `runs`: `a + at` and `a + at + stride` must each start
-/// `len` readable `i16` values and `w + wo` `2 len`; `w + wo` must be word-aligned
+/// `len` readable `i16` values and `w + 2 wo` `2 len`; `w + 2 wo` must be word-aligned
 /// (`LDRD`); `len` must be even and not 0.
 #[cfg(mvc_dsp)]
 #[inline(always)]
@@ -124,7 +124,7 @@ unsafe fn runs22_raw(
     let [[mut s00, mut s01], [mut s10, mut s11]] = *s;
     let (first, end) = (runs.as_ptr(), runs.as_ptr().wrapping_add(runs.len()));
     // SAFETY: each run's steps read `len / 2` words from `a + at` and `a + at + stride` and
-    // `len / 2` double words from `w + wo`, each pointer advancing past what it read: inside
+    // `len / 2` double words from `w + 2 wo`, each pointer advancing past what it read: inside
     // what the caller vouches for (the inputs' `LDR`s may be unaligned, which the
     // Cortex-M4/M7 allows for `LDR`; `LDRD`'s address is word-aligned, as the caller
     // checked). The descriptors are read inside `runs`. The five words pushed are popped
@@ -142,7 +142,7 @@ unsafe fn runs22_raw(
             "str r0, [sp]",
             "add r0, r1, r2",
             "add r1, r0, r3",
-            "add r2, r4, r5",
+            "add r2, r4, r5, lsl #1",
             // Words: the odd one, then an odd pair, then turns of four.
             "lsrs r3, r8, #2",
             "bcc 2f",
@@ -180,6 +180,96 @@ unsafe fn runs22_raw(
         );
     }
     *s = [[s00, s01], [s10, s11]];
+}
+
+/// One step of the 4x1 run loop ([`runs41_raw`], its registers): the row's word (`r9` from
+/// `r4`), then each position's word (`r8` from `r0`-`r3`) and its `SMLAD` into `r10`-`r12`,
+/// `lr` (8 multiply-adds).
+#[cfg(mvc_dsp)]
+macro_rules! step41 {
+    () => {
+        concat!(
+            "ldr r9, [r4], #4\n",
+            "ldr r8, [r0], #4\n",
+            "smlad r10, r8, r9, r10\n",
+            "ldr r8, [r1], #4\n",
+            "smlad r11, r8, r9, r11\n",
+            "ldr r8, [r2], #4\n",
+            "smlad r12, r8, r9, r12\n",
+            "ldr r8, [r3], #4\n",
+            "smlad lr, r8, r9, lr\n",
+        )
+    };
+}
+
+/// `s[p] += a_p . w` over all the runs of a 4x1 tile (four positions `stride` bytes apart, one
+/// row staged row after row), run after run inside the assembly as [`runs22_raw`]: per word
+/// of input five `LDR`s and four `SMLAD`s, four words a turn after the `len / 2 mod 4`
+/// first ones; per run 16 instructions.
+///
+/// # Safety
+/// For every run `[a, wo, len]` of `runs`: `a + at + k stride` for `k` in `0..4` must each
+/// start `len` readable `i16` values and `w + wo` `len`; `len` must be even and not 0.
+#[cfg(mvc_dsp)]
+#[inline(always)]
+unsafe fn runs41_raw(runs: &[Run22], at: usize, stride: usize, w: *const i16, s: &mut [i32; 4]) {
+    let [mut s0, mut s1, mut s2, mut s3] = *s;
+    let (first, end) = (runs.as_ptr(), runs.as_ptr().wrapping_add(runs.len()));
+    // SAFETY: each run's steps read `len / 2` words from each position's `a + at + k stride`
+    // and from `w + wo`, each pointer advancing past what it read: inside what the caller
+    // vouches for (unaligned `LDR`s, which the Cortex-M4/M7 allows). The descriptors are read
+    // inside `runs`; the five words pushed are popped before the end; nothing else is
+    // written. The shifts' flags survive the steps.
+    unsafe {
+        core::arch::asm!(
+            "push {{r0, r1, r2, r3, r4}}",
+            "1:",
+            "ldm sp, {{r0, r1, r2, r3, r4}}",
+            "cmp r0, r1",
+            "beq 9f",
+            "ldm r0!, {{r1, r5, r8}}",
+            "str r0, [sp]",
+            "add r0, r1, r2",
+            "add r1, r0, r3",
+            "add r2, r1, r3",
+            "add r3, r2, r3",
+            "add r4, r4, r5",
+            "lsrs r5, r8, #2",
+            "bcc 2f",
+            step41!(),
+            "2:",
+            "lsrs r5, r5, #1",
+            "bcc 3f",
+            step41!(),
+            step41!(),
+            "3:",
+            "beq 1b",
+            "4:",
+            step41!(),
+            step41!(),
+            step41!(),
+            step41!(),
+            "subs r5, r5, #1",
+            "bne 4b",
+            "b 1b",
+            "9:",
+            "add sp, sp, #20",
+            inout("r0") first => _,
+            inout("r1") end => _,
+            inout("r2") at => _,
+            inout("r3") stride => _,
+            inout("r4") w => _,
+            out("r5") _,
+            out("r8") _,
+            out("r9") _,
+            inout("r10") s0,
+            inout("r11") s1,
+            inout("r12") s2,
+            inout("lr") s3,
+            options(readonly),
+        );
+    }
+    *s = [s0, s1, s2, s3];
 }
 
 /// [`runs22_raw`]'s loop for one run with the portable `smlad` on slices (the host test's
@@ -263,67 +353,6 @@ fn words12p(a: &[[i16; 2]], w: &[[i16; 4]], s: &mut [i32; 2]) {
         s[0] = smlad(x, word(&[y[0], y[1]]), s[0]);
         s[1] = smlad(x, word(&[y[2], y[3]]), s[1]);
     }
-}
-
-/// `s[p] += a_p . w` for the four positions of the 4x1 tile: `a` holds position `p`'s run
-/// at `p * stride` (`a.len() == 3 stride + len`), `w` the run's weights (`len`, even). Per
-/// two pairs of words: ten `LDR`s and eight `SMLAD`s per sixteen multiply-adds (the loop
-/// unrolled by two as in [`words22`]).
-/// [`words41`]'s loop on pointers.
-///
-/// # Safety
-/// `a + k stride` for `k` in `0..4` and `w` must each start `len` readable `i16` values,
-/// and `len` must be even and not 0.
-#[cfg(mvc_dsp)]
-#[inline(always)]
-unsafe fn words41_raw(p: *const i16, stride: usize, w: *const i16, len: usize, s: &mut [i32; 4]) {
-    let [mut s0, mut s1, mut s2, mut s3] = *s;
-    // SAFETY: the loop reads `len / 2` words through each pointer, one word per read:
-    // every read is inside the values the caller vouches for (unaligned `LDR`s, as in
-    // `words22_raw`). Nothing is written; the stack is not used.
-    unsafe {
-        core::arch::asm!(
-            "subs {c}, {c}, #1",
-            "lsrs {c}, {c}, #1",
-            "bcc 3f",
-            "2:",
-            "ldr {y}, [{u}], #4",
-            "ldr {x}, [{p0}], #4",
-            "smlad {s0}, {x}, {y}, {s0}",
-            "ldr {x}, [{p1}], #4",
-            "smlad {s1}, {x}, {y}, {s1}",
-            "ldr {x}, [{p2}], #4",
-            "smlad {s2}, {x}, {y}, {s2}",
-            "ldr {x}, [{p3}], #4",
-            "smlad {s3}, {x}, {y}, {s3}",
-            "3:",
-            "ldr {y}, [{u}], #4",
-            "ldr {x}, [{p0}], #4",
-            "smlad {s0}, {x}, {y}, {s0}",
-            "ldr {x}, [{p1}], #4",
-            "smlad {s1}, {x}, {y}, {s1}",
-            "ldr {x}, [{p2}], #4",
-            "smlad {s2}, {x}, {y}, {s2}",
-            "ldr {x}, [{p3}], #4",
-            "smlad {s3}, {x}, {y}, {s3}",
-            "subs {c}, {c}, #1",
-            "bpl 2b",
-            u = inout(reg) w => _,
-            p0 = inout(reg) p => _,
-            p1 = inout(reg) p.wrapping_add(stride) => _,
-            p2 = inout(reg) p.wrapping_add(2 * stride) => _,
-            p3 = inout(reg) p.wrapping_add(3 * stride) => _,
-            c = inout(reg) len / 2 => _,
-            x = out(reg) _,
-            y = out(reg) _,
-            s0 = inout(reg) s0,
-            s1 = inout(reg) s1,
-            s2 = inout(reg) s2,
-            s3 = inout(reg) s3,
-            options(nostack, readonly),
-        );
-    }
-    *s = [s0, s1, s2, s3];
 }
 
 /// [`words41`] with the portable `smlad`.
@@ -750,13 +779,13 @@ pub fn tile11(planes: &[&[i16]; 3], runs: &[Run], at: usize, row: &[i16]) -> i32
 }
 
 /// The runs of a block of `n` positions `stride` apart, checked once (every run even and not
-/// empty, inside its plane for the last position, its weights inside rows of `red` values),
+/// empty, inside its plane for the last position, its weights inside rows of `red` values
+/// from an even offset), and written as the assembly's run descriptors ([`Run22`]),
 /// so that the block's tiles ([`Checked::tile22`], [`Checked::tile41`]) need no per-run
 /// checks. Where a check fails (never in the networks' layers) the layer walk uses the
 /// checked tiles [`tile22`] and [`tile41`] (position by row there).
 #[cfg(mvc_dsp)]
 pub struct Checked<'a> {
-    planes: &'a [&'a [i16]; 3],
     runs: &'a [Run],
     n: usize,
     stride: usize,
@@ -794,11 +823,10 @@ impl<'a> Checked<'a> {
         if ok {
             for (d, r) in runs22.iter_mut().zip(runs) {
                 let a = planes.get(r.plane).map_or(0, |p| p.as_ptr() as usize);
-                *d = [a.wrapping_add(2 * r.input), 4 * r.weight, r.len];
+                *d = [a.wrapping_add(2 * r.input), 2 * r.weight, r.len];
             }
         }
         Checked {
-            planes,
             runs,
             n,
             stride,
@@ -845,18 +873,19 @@ impl<'a> Checked<'a> {
         if !self.ok || p + 3 >= self.n || row.len() < self.red {
             return None;
         }
+        let runs = self.runs22.get(..self.runs.len())?;
         let mut s = [0i32; 4];
-        let at = p * self.stride;
-        for r in self.runs {
-            let Some(plane) = self.planes.get(r.plane) else {
-                debug_assert!(false, "a checked run's plane exists");
-                continue;
-            };
-            let a0 = plane.as_ptr().wrapping_add(r.input + at);
-            let w = row.as_ptr().wrapping_add(r.weight);
-            // SAFETY: as in `tile22`, with `p + 3 <= n - 1`.
-            unsafe { words41_raw(a0, self.stride, w, r.len, &mut s) };
-        }
+        // SAFETY: as in `tile22`, with `p + 3 <= n - 1`: the four positions' `len` values
+        // from `a + at` are in the plane, and `weight + len <= red <= row.len()`.
+        unsafe {
+            runs41_raw(
+                runs,
+                2 * p * self.stride,
+                2 * self.stride,
+                row.as_ptr(),
+                &mut s,
+            )
+        };
         Some(s)
     }
 }

@@ -611,14 +611,20 @@ impl Int8Layer<'_, '_> {
     /// holds the layer's last row.
     #[inline(always)]
     fn zero_padding(&self, n: usize, out: &mut [i16], o0: usize, ostride: usize, cp: usize) {
-        if self.r1 < self.rows {
+        let pad = cp.saturating_sub(self.rows);
+        if self.r1 < self.rows || pad == 0 {
             return;
         }
         for p in 0..n {
-            let at = (o0 + p * ostride) * cp;
-            debug_assert!(at + cp <= out.len(), "padded position inside the output");
-            if let Some(o) = out.get_mut(at..at + cp) {
-                o.iter_mut().skip(self.rows).for_each(|v| *v = 0);
+            let at = (o0 + p * ostride) * cp + self.rows;
+            debug_assert!(at + pad <= out.len(), "padded position inside the output");
+            // (One padding channel, the layers' case, without a loop over it.)
+            if pad == 1 {
+                if let Some(v) = out.get_mut(at) {
+                    *v = 0;
+                }
+            } else if let Some(o) = out.get_mut(at..at + pad) {
+                o.iter_mut().for_each(|v| *v = 0);
             }
         }
     }
