@@ -257,8 +257,8 @@ echo "Flash without the self-test's inputs ($inputs B): $shipped (the product bu
 # The plain example: code + weights = its flash less the image it carries as its input (an
 # embedder's image comes from a camera). Issue 14 asks for <= 1,200,000 B with 8 KB to spare
 # (<= 1,191,808 B); the int8 paper-size blob alone is 1,172,756 B, so that does not hold yet.
-# Enforced: what holds now with about 3 KB of headroom (measured 1,231,680 B on 2026-12-24,
-# after the first-layer and dense kernels of kernels/arm.rs added 5.1 KB of code).
+# Enforced: what holds now with about 3 KB of headroom (measured 1,232,312 B on 2026-12-24,
+# with the run-looping tiles of kernels/arm.rs).
 plain_budget=1235000
 # Issue 14's RAM target for the shape network: arena + occupancy + stack <= 128 KiB. The
 # plain example streams the occupancy (`shape::predict_int8_slices`), so it holds no grid.
@@ -282,13 +282,14 @@ plain_ram=$(ram_of "$plain_elf" plain)
 [ "$plain_ram" -le "$plain_ram_budget" ] || die "plain firmware RAM $plain_ram B > $plain_ram_budget B"
 
 # SysTick ticks -> instructions, checked against the plugin's exact count: the timed part
-# (`time total`) is all but the start-up (painting the stack region), the stack scan and
-# the report's output, so it must be a little below the total.
+# (`time total`) is all but the start-up (painting the 4 MiB stack region), the stack scan and
+# the report's output, about 10.3 M instructions whatever the networks cost, so it must be
+# below the total by at most 15 M.
 per_tick=$((1000000000 / $(hz_of "$m4")))
 m4_insns=$(awk '/^insns:/ { print $2 }' "$out/fw/m4.err")
 timed=$(($(awk '/^time total/ { print $3 }' "$m4") * per_tick))
 untimed=$((m4_insns - timed))
-[ "$timed" -le "$m4_insns" ] && [ $((untimed * 20)) -le "$m4_insns" ] ||
+[ "$timed" -le "$m4_insns" ] && [ "$untimed" -le 15000000 ] ||
   die "SysTick x $per_tick = $timed instructions, the plugin counted $m4_insns"
 {
   echo
@@ -311,10 +312,8 @@ untimed=$((m4_insns - timed))
     }' "$m4"
 } >>"$summary.tmp"
 # The Cortex-M4's instructions per MAC (the SMLAD tiles of mvc-infer/src/kernels/arm.rs):
-# enforced ceilings at or a little above what they measure (shape 1.70, pose 1.98 on
-# 2026-12-24; issue 14 asks for <= 1.5 and <= 2.0: the pose's is enforced, the shape's is not
-# met yet).
-m4_shape_ceiling=1.75
+# issue 14's targets, both met and enforced (shape 1.4914, pose 1.8022 on 2026-12-24).
+m4_shape_ceiling=1.5
 m4_pose_ceiling=2.0
 read -r m4_shape_ipm m4_pose_ipm <<<"$(awk -v k="$per_tick" '
   /^layer / { macs[$2] += $6 } /^time (shape|pose) / { t[$2] = $3 * k }

@@ -281,7 +281,12 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             };
             for (j, &a) in acc.iter().enumerate().take(rows - r) {
                 if let Some(o) = out.get_mut(r + j) {
-                    *o = self.requant.apply_dsp(r + j, a);
+                    // (The row's 32-bit rule read inline: out of line it cost as much as
+                    // the row's 100 multiply-adds in the small layers.)
+                    *o = match self.requant.row32(r + j) {
+                        Some(f) => f.apply(a),
+                        None => self.requant.apply_dsp(r + j, a),
+                    };
                 }
             }
             r += 2;

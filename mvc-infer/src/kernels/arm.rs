@@ -3,26 +3,31 @@
 //! one 32-bit accumulator per instruction, over register tiles of output positions and
 //! weight rows. `Int8Layer::positions` (`super::int8`) takes this path on those targets.
 //!
-//! Activations are stored as `i16` (`q - z`) and the staged weight rows as `i16` too
-//! ([`super::int8::stage`]), so one 32-bit load is one pair of either, ready for `SMLAD`
-//! with no unpacking (CMSIS-NN's `arm_nn_mat_mult_kernel_s8_s16` widens its int8 weights
-//! with `SXTB16` in the loop and copies the inputs into an im2col buffer; here both are
-//! read in place). The tiles, over a position's [`Run`]s:
-//! - 2x2 ([`tile22`], `Checked::tile22`): two output positions `stride` apart and two
-//!   weight rows; per pair of words four `LDR`s and four `SMLAD`s (8 multiply-adds): each
-//!   loaded weight word serves two positions and each loaded input word two output
-//!   channels. Every layer with two or more rows takes it, rows two at a time.
+//! Activations are stored as `i16` (`q - z`) and the staged weights as `i16` too, so one
+//! 32-bit load is one pair of either, ready for `SMLAD` with no unpacking (CMSIS-NN's
+//! `arm_nn_mat_mult_kernel_s8_s16` widens its int8 weights with `SXTB16` in the loop and
+//! copies the inputs into an im2col buffer; here both are read in place). Rows are staged in
+//! pairs ([`super::int8::stage_pair_cols`]: the two rows' words of each value pair side by
+//! side), a layer's odd last row and the first layer's rows one after another. The tiles,
+//! over a position's [`Run`]s:
+//! - 2x2 ([`tile22`], `Checked::tile22`): two output positions `stride` apart and a row
+//!   pair; per word of input two `LDR`s, one `LDRD` of both rows' words and four `SMLAD`s (8
+//!   multiply-adds): each loaded weight word serves two positions and each loaded input word
+//!   two output channels. Every layer with two or more rows takes it, rows two at a time.
 //! - 4x1 ([`tile41`], `Checked::tile41`): four positions, one row (five loads and four
-//!   `SMLAD`s per pair): a layer's odd last row, such as the one-channel occupancy
+//!   `SMLAD`s per word): a layer's odd last row, such as the one-channel occupancy
 //!   convolution's.
-//! - 1x2 ([`tile12`]) and 1x1 ([`tile11`]): the last position of an odd block, the dense
-//!   layers.
+//! - 1x2 ([`tile12`], a row pair) and 1x1 ([`tile11`], one row): the last position of an
+//!   odd block.
+//! - The first layer's 8 channels of one position ([`c4_run8`]) and the dense layers' rows
+//!   from their int8 weights ([`dot2_i8`]).
 //!
-//! The inner loops are inline assembly, unrolled by two (an odd pair count enters the loop
-//! at its second half); a block's runs are checked once (`Checked`: inside their planes for
-//! the block's last position, weights inside the rows, even lengths), so a tile goes from
-//! run to run with no further checks. Runs that fail a check (none in the networks' layers)
-//! take [`tile22`] and [`tile41`], which check each run and compute position by row.
+//! A block's runs are checked once (`Checked`: inside their planes for the block's last
+//! position, weights inside the rows from an even offset, even lengths) and written as run
+//! descriptors ([`Run22`]); the checked tiles loop over them inside the assembly (explicit
+//! registers, the loop state on the stack during a run), four words a turn. Runs that fail
+//! a check (none in the networks' layers) take [`tile22`] and [`tile41`], which check each
+//! run and compute position by row.
 //!
 //! Sums are exact and wrapping in `i32` (`SMLAD`'s accumulation is modular; it only sets the
 //! sticky Q flag on overflow, which nothing reads), so every result equals the portable
@@ -438,7 +443,7 @@ fn quads2_i8(x: &[i16], w: [&[u8]; 2], groups: usize) -> [i32; 2] {
     // Cortex-M4/M7 load unaligned words). Nothing is written; the stack is not used.
     unsafe {
         core::arch::asm!(
-            // Unrolled by two: an odd count enters at the second half (as `words22_raw`).
+            // Unrolled by two: an odd count enters at the second half.
             "subs {n}, {n}, #1",
             "lsrs {n}, {n}, #1",
             "bcc 3f",
