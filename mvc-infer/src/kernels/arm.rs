@@ -10,7 +10,7 @@
 //! pairs ([`super::int8::stage_pair_cols`]: the two rows' words of each value pair side by
 //! side), a layer's odd last row and the first layer's rows one after another. The tiles,
 //! over a position's [`Run`]s:
-//! - 2x2 ([`tile22`], `Checked::tile22`): two output positions `stride` apart and a row
+//! - 2x2 ([`tile22`], `Pair22::tile`): two output positions `stride` apart and a row
 //!   pair; per word of input two `LDR`s, one `LDRD` of both rows' words and four `SMLAD`s (8
 //!   multiply-adds): each loaded weight word serves two positions and each loaded input word
 //!   two output channels. Every layer with two or more rows takes it, rows two at a time.
@@ -786,7 +786,7 @@ pub fn tile11(planes: &[&[i16]; 3], runs: &[Run], at: usize, row: &[i16]) -> i32
 /// The runs of a block of `n` positions `stride` apart, checked once (every run even and not
 /// empty, inside its plane for the last position, its weights inside rows of `red` values
 /// from an even offset), and written as the assembly's run descriptors ([`Run22`]),
-/// so that the block's tiles ([`Checked::tile22`], [`Checked::tile41`]) need no per-run
+/// so that the block's tiles ([`Pair22::tile`], [`Checked::tile41`]) need no per-run
 /// checks. Where a check fails (never in the networks' layers) the layer walk uses the
 /// checked tiles [`tile22`] and [`tile41`] (position by row there).
 #[cfg(mvc_dsp)]
@@ -799,6 +799,42 @@ pub struct Checked<'a> {
     pub ok: bool,
     /// The runs as [`runs22_raw`] reads them (when `ok`).
     runs22: [Run22; super::MAX_RUNS],
+}
+
+/// A block's checked runs and one staged row pair ([`Checked::pair22`]).
+#[cfg(mvc_dsp)]
+pub struct Pair22<'w> {
+    runs: &'w [Run22],
+    n: usize,
+    stride: usize,
+    w: &'w [i16],
+}
+
+#[cfg(mvc_dsp)]
+impl Pair22<'_> {
+    /// [`tile22`] for positions `p` and `p + 1` of the block (`None` unless `p + 1 < n`).
+    #[inline(always)]
+    pub fn tile(&self, p: usize) -> Option<[[i32; 2]; 2]> {
+        if p + 1 >= self.n {
+            return None;
+        }
+        let mut s = [[0i32; 2]; 2];
+        // SAFETY: `Checked::new` checked, for every run, `input + (n - 1) stride + len <=
+        // plane.len()`, and `p + 1 <= n - 1`, so both positions' `len` values from `a + at`
+        // are in the plane; `weight + len <= red` with `weight` even, so the run's `2 len`
+        // pair values from `4 weight` bytes are inside `w` (`2 red` values, as `pair22`
+        // checked), and start word-aligned as `w` does; `len` is even and not 0.
+        unsafe {
+            runs22_raw(
+                self.runs,
+                2 * p * self.stride,
+                2 * self.stride,
+                self.w.as_ptr(),
+                &mut s,
+            );
+        }
+        Some(s)
+    }
 }
 
 #[cfg(mvc_dsp)]
@@ -841,34 +877,19 @@ impl<'a> Checked<'a> {
         }
     }
 
-    /// [`tile22`] for positions `p` and `p + 1` of the block (`None` unless the runs passed,
-    /// `p + 1 < n`, and the pair `w` holds `2 red` values and starts word-aligned).
+    /// The block's 2x2 tiles for one row pair `w` (`None` unless the runs passed, and `w`
+    /// holds `2 red` values and starts word-aligned): checked once per row pair.
     #[inline(always)]
-    pub fn tile22(&self, p: usize, w: &[i16]) -> Option<[[i32; 2]; 2]> {
-        if !self.ok
-            || p + 1 >= self.n
-            || w.len() < 2 * self.red
-            || !(w.as_ptr() as usize).is_multiple_of(4)
-        {
+    pub fn pair22<'w>(&'w self, w: &'w [i16]) -> Option<Pair22<'w>> {
+        if !self.ok || w.len() < 2 * self.red || !(w.as_ptr() as usize).is_multiple_of(4) {
             return None;
         }
-        let runs = self.runs22.get(..self.runs.len())?;
-        let mut s = [[0i32; 2]; 2];
-        // SAFETY: `new` checked, for every run, `input + (n - 1) stride + len <=
-        // plane.len()`, and `p + 1 <= n - 1`, so both positions' `len` values from `a +
-        // at` are in the plane; `weight + len <= red` with `weight` even, so the run's `2
-        // len` pair values from `4 weight` bytes are inside `w` (`2 red` values), and start
-        // word-aligned as `w` does; `len` is even and not 0.
-        unsafe {
-            runs22_raw(
-                runs,
-                2 * p * self.stride,
-                2 * self.stride,
-                w.as_ptr(),
-                &mut s,
-            );
-        }
-        Some(s)
+        Some(Pair22 {
+            runs: self.runs22.get(..self.runs.len())?,
+            n: self.n,
+            stride: self.stride,
+            w,
+        })
     }
 
     /// [`tile41`] for positions `p..p + 4` of the block (`None` unless the runs passed,

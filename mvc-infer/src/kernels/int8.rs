@@ -330,13 +330,13 @@ impl RowParams {
 
 /// One row's requantization in 32-bit steps ([`Requant::row32`]): the bias, the
 /// `(multiplier, shift - 32)` pairs for `x >= 0` and `x < 0` (the same pair unless the
-/// layer is LeakyReLU), and the output range.
+/// layer is LeakyReLU; side by side, so the side is an index: one `LDRD` from the sign bit,
+/// not two selects), and the output range.
 #[cfg(mvc_dsp)]
 #[derive(Clone, Copy, Debug)]
 pub struct Row32 {
     bias: i32,
-    pos: (i32, u32),
-    neg: (i32, u32),
+    sides: [(i32, u32); 2],
     lo: i32,
     hi: i32,
 }
@@ -347,8 +347,7 @@ impl Row32 {
     /// [`Requant::rows32`] fills.
     const ZERO: Row32 = Row32 {
         bias: 0,
-        pos: (0, 0),
-        neg: (0, 0),
+        sides: [(0, 0); 2],
         lo: 0,
         hi: 0,
     };
@@ -357,7 +356,7 @@ impl Row32 {
     #[inline(always)]
     pub fn apply(&self, acc: i32) -> i16 {
         let x = acc.saturating_add(self.bias);
-        let (m, s) = if x < 0 { self.neg } else { self.pos };
+        let (m, s) = self.sides[usize::from(x < 0)];
         requantize_shifted(x, m, s).max(self.lo).min(self.hi) as i16
     }
 
@@ -463,11 +462,13 @@ impl Requant<'_> {
         let short = |(m, n): (i32, i32)| (n >= 32 && m >= 0).then(|| (m, n.min(62) as u32 - 32));
         Some(Row32 {
             bias: rp.bias,
-            pos: short(rp.pos)?,
-            neg: match rp.neg {
-                Some(mn) => short(mn)?,
-                None => short(rp.pos)?,
-            },
+            sides: [
+                short(rp.pos)?,
+                match rp.neg {
+                    Some(mn) => short(mn)?,
+                    None => short(rp.pos)?,
+                },
+            ],
             lo,
             hi,
         })
@@ -732,9 +733,10 @@ impl Int8Layer<'_, '_> {
             if self.r1 - r >= 2 && paired {
                 let rp = [params(r), params(r + 1)];
                 let w = row(r, 2 * red);
+                let pair = checked.pair22(w);
                 let mut p = 0;
                 while p + 2 <= n {
-                    let t = match checked.tile22(p, w) {
+                    let t = match pair.as_ref().and_then(|q| q.tile(p)) {
                         Some(t) => t,
                         None => tile22(planes, runs, p * stride, stride, w),
                     };
