@@ -9,7 +9,7 @@ use crate::arena::{Plan, block_rows, fused_pool, parity_block_rows, planar_final
 use crate::error::{Error, Input};
 use crate::kernels::f32::F32Layer;
 use crate::kernels::int8::{Int8Layer, Requant, stage_cols, stage_panel_cols, uses_panels};
-use crate::kernels::{self, Runs, planar};
+use crate::kernels::{self, Place, Runs, Work, planar};
 
 use crate::model::format::NET_LEVEL;
 use crate::model::{LayerLayout, Model, Net, Precision, Role, is_final, layer_layout};
@@ -62,21 +62,15 @@ pub(crate) trait Exec<'a>: Sized {
         let _ = (x, out);
         false
     }
-    /// Computes block `block`'s channels of `n` positions whose runs are `runs` shifted by
-    /// `p * stride` (see [`crate::kernels::f32::F32Layer::positions`]).
-    #[allow(clippy::too_many_arguments)]
+    /// Computes block `block`'s channels of the positions of `work`, writing them where
+    /// `place` says (see [`crate::kernels::f32::F32Layer::positions`]).
     fn positions(
         &self,
         block: usize,
         stage: &[i16],
-        planes: &[&[Self::A]; 3],
-        runs: &Runs,
-        stride: usize,
-        n: usize,
+        work: Work<'_, Self::A>,
         out: &mut [Self::A],
-        o0: usize,
-        ostride: usize,
-        cp: usize,
+        place: Place,
     );
     /// Reports an output to an observer.
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[Self::A]);
@@ -131,21 +125,8 @@ impl<'a> Exec<'a> for F32Exec<'a> {
         1
     }
     fn prepare(&self, _: usize, _: &mut [i16]) {}
-    fn positions(
-        &self,
-        _: usize,
-        _: &[i16],
-        planes: &[&[f32]; 3],
-        runs: &Runs,
-        stride: usize,
-        n: usize,
-        out: &mut [f32],
-        o0: usize,
-        ostride: usize,
-        cp: usize,
-    ) {
-        self.0
-            .positions(planes, runs, stride, n, out, o0, ostride, cp);
+    fn positions(&self, _: usize, _: &[i16], work: Work<'_, f32>, out: &mut [f32], place: Place) {
+        self.0.positions(work, out, place);
     }
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[f32]) {
         obs.f32(net, layer, offset, values);
@@ -323,14 +304,9 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         &self,
         block: usize,
         staged: &[i16],
-        planes: &[&[i16]; 3],
-        runs: &Runs,
-        stride: usize,
-        n: usize,
+        work: Work<'_, i16>,
         out: &mut [i16],
-        o0: usize,
-        ostride: usize,
-        cp: usize,
+        place: Place,
     ) {
         let (r0, r1, cols, panels) = self.block_of(block);
         let layer = Int8Layer {
@@ -348,10 +324,17 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             lanes: &self.lanes,
         };
         if cols.start > 0 {
-            let runs = runs.weights_from(cols.start);
-            layer.positions(planes, &runs, stride, n, out, o0, ostride, cp);
+            let runs = work.runs.weights_from(cols.start);
+            layer.positions(
+                Work {
+                    runs: &runs,
+                    ..work
+                },
+                out,
+                place,
+            );
         } else {
-            layer.positions(planes, runs, stride, n, out, o0, ostride, cp);
+            layer.positions(work, out, place);
         }
     }
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[i16]) {
@@ -490,14 +473,18 @@ fn output_row<'a, E: Exec<'a>>(
             e.positions(
                 b,
                 stage,
-                &shifted,
-                &r,
-                stride,
-                m,
+                Work {
+                    planes: &shifted,
+                    runs: &r,
+                    stride,
+                    n: m,
+                },
                 out,
-                o0 + (i + j) * ostride,
-                ostride,
-                cp,
+                Place {
+                    o0: o0 + (i + j) * ostride,
+                    ostride,
+                    cp,
+                },
             );
             j += m;
         }
@@ -605,18 +592,19 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
             }
             for b in 0..e.blocks() {
                 e.prepare(b, s.stage);
-                e.positions(
-                    b,
-                    s.stage,
-                    &planes,
-                    &Runs::dense(x.len()),
-                    0,
-                    1,
-                    out,
-                    0,
-                    0,
+                let runs = Runs::dense(x.len());
+                let work = Work {
+                    planes: &planes,
+                    runs: &runs,
+                    stride: 0,
+                    n: 1,
+                };
+                let place = Place {
+                    o0: 0,
+                    ostride: 0,
                     cp,
-                );
+                };
+                e.positions(b, s.stage, work, out, place);
             }
         }
         Op::Conv2d { size, .. } => {

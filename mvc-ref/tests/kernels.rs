@@ -118,7 +118,18 @@ fn values(n: usize, seed: u64) -> Vec<f32> {
 fn at(layer: &F32Layer<'_>, planes: [&[f32]; 3], runs: &kernels::Runs, cout: usize) -> Vec<f32> {
     let cp = padded(cout);
     let mut out = vec![0.0f32; cp];
-    layer.positions(&planes, runs, 0, 1, &mut out, 0, 0, cp);
+    let work = kernels::Work {
+        planes: &planes,
+        runs,
+        stride: 0,
+        n: 1,
+    };
+    let place = kernels::Place {
+        o0: 0,
+        ostride: 0,
+        cp,
+    };
+    layer.positions(work, &mut out, place);
     out.truncate(cout);
     out
 }

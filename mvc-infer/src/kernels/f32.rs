@@ -334,25 +334,21 @@ impl F32Layer<'_> {
             .unwrap_or(&[])
     }
 
-    /// Computes every output channel of `n` positions (at most [`BLOCK_F32`]) whose runs are
-    /// `runs` shifted by `p * stride` for position `p`, writing position `p`'s channels at
-    /// `out[(o0 + p * ostride) * cp..][..cp]` (padding channels set to 0). Each weight panel
+    /// Computes every output channel of the `n` positions of `work` (at most [`BLOCK_F32`]),
+    /// writing position `p`'s channels at `out[(o0 + p * ostride) * cp..][..cp]` (`place`;
+    /// padding channels set to 0). Each weight panel
     /// is applied to the positions in register blocks of [`positions_per_panel`]; on x86-64
     /// with FMA, a last block of one to three positions takes several full panels at once
     /// (`panels`), and where the CPU has AVX-512 the full panels run in its 512-bit
     /// registers, [`WIDE_POSITIONS`] positions at a time.
-    #[allow(clippy::too_many_arguments)]
-    pub fn positions(
-        &self,
-        planes: &[&[f32]; 3],
-        runs: &Runs,
-        stride: usize,
-        n: usize,
-        out: &mut [f32],
-        o0: usize,
-        ostride: usize,
-        cp: usize,
-    ) {
+    pub fn positions(&self, work: super::Work<'_, f32>, out: &mut [f32], place: super::Place) {
+        let super::Work {
+            planes,
+            runs,
+            stride,
+            n,
+        } = work;
+        let super::Place { o0, ostride, cp } = place;
         let rows = self.weight.rows;
         let n = n.min(BLOCK_F32);
         let mut dest = Dest {

@@ -630,22 +630,17 @@ impl Int8Layer<'_, '_> {
         }
     }
 
-    /// Computes channels `r0..r1` of `n` positions (at most [`BLOCK_I16`]) whose runs are `runs`
-    /// shifted by `p * stride` for position `p`, writing position `p`'s channels at
-    /// `out[(o0 + p * ostride) * cp..][..cp]` (and zeroing its padding channels when the
-    /// block holds the last row).
-    #[allow(clippy::too_many_arguments)]
-    pub fn positions(
-        &self,
-        planes: &[&[i16]; 3],
-        runs: &Runs,
-        stride: usize,
-        n: usize,
-        out: &mut [i16],
-        o0: usize,
-        ostride: usize,
-        cp: usize,
-    ) {
+    /// Computes channels `r0..r1` of the `n` positions of `work` (at most [`BLOCK_I16`]),
+    /// writing position `p`'s channels at `out[(o0 + p * ostride) * cp..][..cp]` (`place`;
+    /// and zeroing its padding channels when the block holds the last row).
+    pub fn positions(&self, work: super::Work<'_, i16>, out: &mut [i16], place: super::Place) {
+        let super::Work {
+            planes,
+            runs,
+            stride,
+            n,
+        } = work;
+        let super::Place { o0, ostride, cp } = place;
         let n = n.min(BLOCK_I16);
         #[cfg(mvc_panels)]
         if self.panels {

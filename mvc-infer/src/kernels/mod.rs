@@ -17,6 +17,15 @@
 //! requantization and the activation; [`planar`] computes the one-channel occupancy conv
 //! along x; [`lut`] reads the int8 path's output nonlinearities.
 //!
+//! # The seam
+//!
+//! The layer walk (`crate::forward`) hands a backend one block of work at a time: a
+//! [`Work`] (the positions: their input planes, position 0's runs, the stride between
+//! positions, how many) and a [`Place`] (where their outputs go), through
+//! `forward::Exec::positions` to [`f32::F32Layer::positions`] or [`int8::Int8Layer::positions`],
+//! which pick the target's kernels below; `Exec::prepare` stages a block of weight rows in
+//! the layout those kernels read.
+//!
 //! # Which backend runs where
 //!
 //! Chosen at compile time by the `cfg`s `mvc-infer/build.rs` sets from the target (and, for
@@ -28,7 +37,7 @@
 //! |---|---|---|---|---|---|---|
 //! | x86-64 (AVX2; AVX-512 at run time) | `mvc_panels`, `mvc_fma`, `mvc_wide` | 8-row `pmaddwd` panels (`x86`) | planar rows (`x86`) | panels | panels, transposed convs by parity class | 16-channel FMA panels, 512-bit where the CPU has it |
 //! | wasm32 with SIMD128 | `mvc_panels` | 8-row `dot_i16x8` panels (`wasm`) | planar rows (`wasm`) | straight from the `i8` weights (`wasm::dot_i8`) | panels, by parity class | [`dot`] |
-//! | thumbv7em (Cortex-M4/M7) | `mvc_dsp` | 2x2 `SMLAD` tiles; the 4-channel first layer a position's 8 channels at once (`arm`) | 4x1 `SMLAD` tiles, channels-last | straight from the `i8` weights, two rows at a time (`arm::dot2_i8`) | `i16` rows, by parity class | [`dot`] |
+//! | thumbv7em (Cortex-M4/M7) | `mvc_dsp` | 2x2 `SMLAD` tiles; the 4-channel first layer a position's 8 channels at once (`arm`) | 4x1 `SMLAD` tiles, channels-last | straight from the `i8` weights, two rows at a time (`arm::dot2_i8`) | `i16` row pairs side by side (`int8::stage_pair_cols`), by parity class | [`dot`] |
 //! | thumbv6m, riscv32imac, wasm32 without SIMD | none | [`ROWS`]-row dot products ([`dot`]) | the same | the same | `i16` rows, by parity class | [`dot`] |
 //!
 //! The memory plan follows the same two questions ([`crate::arena::COMPACT`] for wasm32,
@@ -109,6 +118,34 @@ pub const BLOCK_I16: usize = 32;
 pub const PANEL_POSITIONS_I16: usize = if cfg!(target_feature = "avx2") { 8 } else { 4 };
 /// Output channels (weight rows) computed together (each loaded input serves them all).
 pub const ROWS: usize = 2;
+
+/// The seam between the layer walk and a backend: one block of work. `n` output positions
+/// (at most [`BLOCK_F32`] or [`BLOCK_I16`]), position `p` reducing the runs `runs` shifted by
+/// `p * stride` along `planes` ([`crate::forward`] finds the stretches whose positions share
+/// their runs so).
+#[derive(Clone, Copy, Debug)]
+pub struct Work<'p, A> {
+    /// The (up to three) input planes the runs read.
+    pub planes: &'p [&'p [A]; 3],
+    /// Position 0's runs.
+    pub runs: &'p Runs,
+    /// How far along its plane each next position's runs start.
+    pub stride: usize,
+    /// Positions.
+    pub n: usize,
+}
+
+/// Where a block's outputs go: position `p`'s `cp` channels (padded) at `out[(o0 + p *
+/// ostride) * cp..][..cp]`.
+#[derive(Clone, Copy, Debug)]
+pub struct Place {
+    /// Position 0's output position.
+    pub o0: usize,
+    /// Output positions between consecutive positions of the block.
+    pub ostride: usize,
+    /// Channels per output position.
+    pub cp: usize,
+}
 
 /// Most runs one output position reduces (a 3x3x3 convolution: one per `(dz, dy)`).
 pub const MAX_RUNS: usize = 9;
