@@ -257,7 +257,7 @@ echo "Flash without the self-test's inputs ($inputs B): $shipped (the product bu
 # The plain example: code + weights = its flash less the image it carries as its input (an
 # embedder's image comes from a camera). Issue 14 asks for <= 1,200,000 B with 8 KB to spare
 # (<= 1,191,808 B); the int8 paper-size blob alone is 1,172,756 B, so that does not hold yet.
-# Enforced: what holds now with about 2 KB of headroom (measured 1,232,732 B on 2026-12-24,
+# Enforced: what holds now with about 2 KB of headroom (measured 1,232,776 B on 2026-12-24,
 # with the run-looping tiles of kernels/arm.rs).
 plain_budget=1235000
 # Issue 14's RAM target for the shape network: arena + occupancy + stack <= 128 KiB. The
@@ -312,7 +312,7 @@ untimed=$((m4_insns - timed))
     }' "$m4"
 } >>"$summary.tmp"
 # The Cortex-M4's instructions per MAC (the SMLAD tiles of mvc-infer/src/kernels/arm.rs):
-# issue 14's targets, both met and enforced (shape 1.4674, pose 1.7455 on 2026-12-24).
+# issue 14's targets, both met and enforced (shape 1.4727, pose 1.7501 on 2026-12-24).
 m4_shape_ceiling=1.5
 m4_pose_ceiling=2.0
 read -r m4_shape_ipm m4_pose_ipm <<<"$(awk -v k="$per_tick" '
