@@ -41,7 +41,8 @@
 //! for a single accumulator chain: for a register tile it spills the accumulators and checks
 //! bounds inside the loop (about 2 instructions per MAC, measured). The `asm!` blocks read
 //! memory only through pointers to values their callers have checked (each block's SAFETY
-//! comment says how), write nothing and use no stack.
+//! comment says how) and write nothing but, in the run-looping tiles, five words of stack
+//! they pop again (the loop state during a run: the loop needs all twelve registers).
 #![cfg_attr(mvc_dsp, allow(unsafe_code))]
 
 use super::Run;
