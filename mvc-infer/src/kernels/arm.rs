@@ -99,6 +99,68 @@ macro_rules! step22 {
     };
 }
 
+/// The run loop of the tiles' assembly ([`runs22_raw`], [`runs41_raw`]), one `asm!` block:
+/// the loop state (`r0` next descriptor, `r1` end, `r2` at, `r3` stride, `r4` w) pushed; per
+/// run the state back with one `LDM`, the run's descriptor ([`Run22`]) into `r1`, `r5`, `r8`
+/// with another, the tile's pointer set-up (`$setup`), then its words in the count register
+/// `$count`: the odd one, an odd pair, then turns of four steps (`$step`, a macro naming its
+/// template). The accumulators are `r10`, `r11`, `r12` and `lr`. The flags the shifts set
+/// survive the steps (`LDR`, `LDRD` and `SMLAD` set none).
+#[cfg(mvc_dsp)]
+macro_rules! run_loop {
+    (
+        [$first:expr, $end:expr, $at:expr, $stride:expr, $w:expr],
+        [$($setup:literal),*],
+        $count:literal,
+        $step:ident,
+        [$s0:ident, $s1:ident, $s2:ident, $s3:ident]
+    ) => {
+        core::arch::asm!(
+            "push {{r0, r1, r2, r3, r4}}",
+            "1:",
+            "ldm sp, {{r0, r1, r2, r3, r4}}",
+            "cmp r0, r1",
+            "beq 9f",
+            "ldm r0!, {{r1, r5, r8}}",
+            "str r0, [sp]",
+            $($setup,)*
+            concat!("lsrs ", $count, ", r8, #2"),
+            "bcc 2f",
+            $step!(),
+            "2:",
+            concat!("lsrs ", $count, ", ", $count, ", #1"),
+            "bcc 3f",
+            $step!(),
+            $step!(),
+            "3:",
+            "beq 1b",
+            "4:",
+            $step!(),
+            $step!(),
+            $step!(),
+            $step!(),
+            concat!("subs ", $count, ", ", $count, ", #1"),
+            "bne 4b",
+            "b 1b",
+            "9:",
+            "add sp, sp, #20",
+            inout("r0") $first => _,
+            inout("r1") $end => _,
+            inout("r2") $at => _,
+            inout("r3") $stride => _,
+            inout("r4") $w => _,
+            out("r5") _,
+            out("r8") _,
+            out("r9") _,
+            inout("r10") $s0,
+            inout("r11") $s1,
+            inout("r12") $s2,
+            inout("lr") $s3,
+            options(readonly),
+        )
+    };
+}
+
 /// One run of a tile as [`runs22_raw`] and [`runs41_raw`] read it ([`Checked`] makes them
 /// once per block): position 0's input address, the run's weight offset in a staged row in
 /// bytes (`2 weight`; twice that in a row pair), its length in values (even, not 0).
@@ -137,52 +199,12 @@ unsafe fn runs22_raw(
     // before the end (`sp` restored); nothing else is written. The flags the shifts set
     // survive the steps (`LDR`, `LDRD` and `SMLAD` set none).
     unsafe {
-        core::arch::asm!(
-            "push {{r0, r1, r2, r3, r4}}",
-            "1:",
-            // r0 next descriptor, r1 end, r2 at, r3 stride, r4 w.
-            "ldm sp, {{r0, r1, r2, r3, r4}}",
-            "cmp r0, r1",
-            "beq 9f",
-            "ldm r0!, {{r1, r5, r8}}",
-            "str r0, [sp]",
-            "add r0, r1, r2",
-            "add r1, r0, r3",
-            "add r2, r4, r5, lsl #1",
-            // Words: the odd one, then an odd pair, then turns of four.
-            "lsrs r3, r8, #2",
-            "bcc 2f",
-            step22!(),
-            "2:",
-            "lsrs r3, r3, #1",
-            "bcc 3f",
-            step22!(),
-            step22!(),
-            "3:",
-            "beq 1b",
-            "4:",
-            step22!(),
-            step22!(),
-            step22!(),
-            step22!(),
-            "subs r3, r3, #1",
-            "bne 4b",
-            "b 1b",
-            "9:",
-            "add sp, sp, #20",
-            inout("r0") first => _,
-            inout("r1") end => _,
-            inout("r2") at => _,
-            inout("r3") stride => _,
-            inout("r4") w => _,
-            out("r5") _,
-            out("r8") _,
-            out("r9") _,
-            inout("r10") s00,
-            inout("r11") s01,
-            inout("r12") s10,
-            inout("lr") s11,
-            options(readonly),
+        run_loop!(
+            [first, end, at, stride, w],
+            ["add r0, r1, r2", "add r1, r0, r3", "add r2, r4, r5, lsl #1"],
+            "r3",
+            step22,
+            [s00, s01, s10, s11]
         );
     }
     *s = [[s00, s01], [s10, s11]];
@@ -227,52 +249,18 @@ unsafe fn runs41_raw(runs: &[Run22], at: usize, stride: usize, w: *const i16, s:
     // inside `runs`; the five words pushed are popped before the end; nothing else is
     // written. The shifts' flags survive the steps.
     unsafe {
-        core::arch::asm!(
-            "push {{r0, r1, r2, r3, r4}}",
-            "1:",
-            "ldm sp, {{r0, r1, r2, r3, r4}}",
-            "cmp r0, r1",
-            "beq 9f",
-            "ldm r0!, {{r1, r5, r8}}",
-            "str r0, [sp]",
-            "add r0, r1, r2",
-            "add r1, r0, r3",
-            "add r2, r1, r3",
-            "add r3, r2, r3",
-            "add r4, r4, r5",
-            "lsrs r5, r8, #2",
-            "bcc 2f",
-            step41!(),
-            "2:",
-            "lsrs r5, r5, #1",
-            "bcc 3f",
-            step41!(),
-            step41!(),
-            "3:",
-            "beq 1b",
-            "4:",
-            step41!(),
-            step41!(),
-            step41!(),
-            step41!(),
-            "subs r5, r5, #1",
-            "bne 4b",
-            "b 1b",
-            "9:",
-            "add sp, sp, #20",
-            inout("r0") first => _,
-            inout("r1") end => _,
-            inout("r2") at => _,
-            inout("r3") stride => _,
-            inout("r4") w => _,
-            out("r5") _,
-            out("r8") _,
-            out("r9") _,
-            inout("r10") s0,
-            inout("r11") s1,
-            inout("r12") s2,
-            inout("lr") s3,
-            options(readonly),
+        run_loop!(
+            [first, end, at, stride, w],
+            [
+                "add r0, r1, r2",
+                "add r1, r0, r3",
+                "add r2, r1, r3",
+                "add r3, r2, r3",
+                "add r4, r4, r5"
+            ],
+            "r5",
+            step41,
+            [s0, s1, s2, s3]
         );
     }
     *s = [s0, s1, s2, s3];
