@@ -43,8 +43,9 @@ pub(crate) trait Exec<'a>: Sized {
     type A: Copy + Default + PartialOrd;
     /// Positions computed together.
     const BLOCK: usize;
-    /// The layer `index` of `net`.
-    fn new(model: &Model<'a>, net: Net, index: usize) -> Result<Self, Error>;
+    /// The layer `index` of `net`, whose layout is `layout` (`layer_layout`'s, which the
+    /// walk has already made).
+    fn new(model: &Model<'a>, net: Net, index: usize, layout: &LayerLayout) -> Result<Self, Error>;
     /// Weight-row blocks the layer is computed in.
     fn blocks(&self) -> usize;
     /// The parity class (`4 pz + 2 py + px`) of the outputs block `block` of a transposed
@@ -56,10 +57,11 @@ pub(crate) trait Exec<'a>: Sized {
     /// Stages block `block`'s weights.
     fn prepare(&self, block: usize, stage: &mut [i16]);
     /// A dense layer on `x` straight from its weights, with no staging, where the backend
-    /// does so (int8 on wasm32 with SIMD128: a dense layer's weights serve one position, so
-    /// staging them cost as much as the products); `false` where it does not.
-    fn dense(&self, x: &[Self::A], out: &mut [Self::A]) -> bool {
-        let _ = (x, out);
+    /// does so (int8 on wasm32 with SIMD128 and on the Cortex-M DSP path, which may use
+    /// `stage` for its copy of `x`: a dense layer's weights serve one position, so staging
+    /// them cost as much as the products); `false` where it does not.
+    fn dense(&self, x: &[Self::A], out: &mut [Self::A], stage: &mut [i16]) -> bool {
+        let _ = (x, out, stage);
         false
     }
     /// Computes block `block`'s channels of the positions of `work`, writing them where
@@ -108,11 +110,10 @@ pub(crate) struct F32Exec<'a>(pub F32Layer<'a>);
 impl<'a> Exec<'a> for F32Exec<'a> {
     type A = f32;
     const BLOCK: usize = kernels::BLOCK_F32;
-    fn new(model: &Model<'a>, net: Net, index: usize) -> Result<Self, Error> {
+    fn new(model: &Model<'a>, net: Net, index: usize, l: &LayerLayout) -> Result<Self, Error> {
         if model.precision() != Precision::F32 {
             return Err(Error::WrongPrecision);
         }
-        let l = layer_layout(model.config(), net, index).ok_or(Error::InvalidConfig)?;
         Ok(F32Exec(F32Layer {
             weight: model.require(net, index, Role::Weight)?,
             bias: model.require(net, index, Role::Bias)?,
@@ -189,11 +190,11 @@ impl Int8Exec<'_> {
 impl<'a> Exec<'a> for Int8Exec<'a> {
     type A = i16;
     const BLOCK: usize = kernels::BLOCK_I16;
-    fn new(model: &Model<'a>, net: Net, index: usize) -> Result<Self, Error> {
+    fn new(model: &Model<'a>, net: Net, index: usize, l: &LayerLayout) -> Result<Self, Error> {
         if model.precision() != Precision::Int8 {
             return Err(Error::WrongPrecision);
         }
-        let layout = layer_layout(model.config(), net, index).ok_or(Error::InvalidConfig)?;
+        let layout = *l;
         let final_layer = is_final(net, index, model.config());
         let negative = if layout.layer.activation == Activation::LeakyRelu && !final_layer {
             Some((
@@ -240,43 +241,52 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         self.by_parity.then_some(block % 8)
     }
     /// On the Cortex-M DSP path: two rows at a time from their int8 weights in place
-    /// (`kernels::arm::dot2_i8`); `false` (the staged path) unless the weights are
-    /// `rows x x.len()` bytes.
+    /// (`kernels::arm::dot2_i8`) on the input packed once into `stage`; `false` (the staged
+    /// path) unless the weights are `rows x x.len()` bytes and `stage` holds the packing.
     #[cfg(mvc_dsp)]
     #[inline(never)]
-    fn dense(&self, x: &[i16], out: &mut [i16]) -> bool {
-        let (rows, n, w) = (self.layout.rows, x.len(), self.weight.bytes);
-        if self.weight.dtype != crate::model::format::DType::I8
-            || self.weight.cols != n
-            || rows.checked_mul(n).is_none_or(|len| w.len() < len)
-        {
+    fn dense(&self, x: &[i16], out: &mut [i16], stage: &mut [i16]) -> bool {
+        let (rows, n) = (self.layout.rows, x.len());
+        let w = rows
+            .checked_mul(n)
+            .and_then(|len| self.weight.bytes.get(..len));
+        let (Some(w), Some(x)) = (w, crate::kernels::arm::Packed::new(x, stage)) else {
+            return false;
+        };
+        if self.weight.dtype != crate::model::format::DType::I8 || self.weight.cols != n || n == 0 {
             return false;
         }
-        let row = |r: usize| w.get(r * n..r * n + n).unwrap_or(&[]);
         let mut r = 0;
-        while r < rows {
-            // (An odd last row is paired with itself.)
-            let Some(acc) = crate::kernels::arm::dot2_i8(x, [row(r), row((r + 1).min(rows - 1))])
-            else {
+        let mut pairs = w.chunks_exact(2 * n);
+        let mut outs = out.chunks_exact_mut(2);
+        for (pair, o) in (&mut pairs).zip(&mut outs) {
+            let (a, b) = pair.split_at(n);
+            let Some(acc) = crate::kernels::arm::dot2_i8(&x, [a, b]) else {
                 return false;
             };
-            for (j, &a) in acc.iter().enumerate().take(rows - r) {
-                if let Some(o) = out.get_mut(r + j) {
-                    // (The row's 32-bit rule read inline: out of line it cost as much as
-                    // the row's 100 multiply-adds in the small layers.)
-                    *o = match self.requant.row32(r + j) {
-                        Some(f) => f.apply(a),
-                        None => self.requant.apply_dsp(r + j, a),
-                    };
-                }
+            for (j, (o, a)) in o.iter_mut().zip(acc).enumerate() {
+                // (Inline: out of line the rule cost as much as the row's 100
+                // multiply-adds in the small layers.)
+                *o = self.requant.apply_dense(r + j, a);
             }
             r += 2;
         }
-        out.iter_mut().skip(rows).for_each(|o| *o = 0);
+        // An odd last row, paired with itself.
+        let last = pairs.remainder();
+        if !last.is_empty() {
+            let Some([acc, _]) = crate::kernels::arm::dot2_i8(&x, [last, last]) else {
+                return false;
+            };
+            if let Some(o) = out.get_mut(r) {
+                *o = self.requant.apply_dense(r, acc);
+            }
+            r += 1;
+        }
+        out.iter_mut().skip(r).for_each(|o| *o = 0);
         true
     }
     #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-    fn dense(&self, x: &[i16], out: &mut [i16]) -> bool {
+    fn dense(&self, x: &[i16], out: &mut [i16], _: &mut [i16]) -> bool {
         let rows = self.layout.rows;
         for (r, o) in out.iter_mut().enumerate() {
             *o = if r < rows {
@@ -587,7 +597,7 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
             let x = input.get(..l.reduction).unwrap_or(input);
             let planes: [&[E::A]; 3] = [x, &[], &[]];
             let cp = out.len();
-            if e.dense(x, out) {
+            if e.dense(x, out, s.stage) {
                 return;
             }
             for b in 0..e.blocks() {
@@ -792,7 +802,7 @@ pub(crate) fn walk<'a, E: Exec<'a>>(
             } else {
                 (&mut *b_buf, &mut *a_buf)
             };
-            let e = E::new(model, net, i)?;
+            let e = E::new(model, net, i, &l)?;
             conv_pool(
                 &e,
                 (net, i),
@@ -824,7 +834,7 @@ pub(crate) fn walk<'a, E: Exec<'a>>(
         if let Op::MaxPool2d { channels, size } = l.layer.op {
             kernels::maxpool2d(src, size, crate::model::layout::padded(channels), dst);
         } else {
-            let e = E::new(model, net, i)?;
+            let e = E::new(model, net, i, &l)?;
             layer(&e, &l, src, dst, s);
         }
         E::observe(obs, net, i, 0, dst);
@@ -987,9 +997,9 @@ pub(crate) fn stream_tail<'a, E: Exec<'a>, F: FnMut(usize, &mut [E::A])>(
     let (cin2, cout2) = channels(lb.layer.op);
     let (cin3, _) = channels(lc.layer.op);
     let (ta, tb, tc) = (
-        E::new(model, Net::Shape, n3)?,
-        E::new(model, Net::Shape, n2)?,
-        E::new(model, Net::Shape, n1)?,
+        E::new(model, Net::Shape, n3, &la)?,
+        E::new(model, Net::Shape, n2, &lb)?,
+        E::new(model, Net::Shape, n1, &lc)?,
     );
     let [p0, p1, p2] = plan.ring_planes;
     let slot1 = ring1_slot(&lc, p1, E::PLANAR);

@@ -369,43 +369,80 @@ fn words41(a: &[i16], stride: usize, w: &[i16], s: &mut [i32; 4]) {
     }
 }
 
+/// A dense layer's input in the order [`dot2_i8`] reads it: per group of four inputs
+/// `[x0, x2, x1, x3]` (the pairs `(x0, x2)` and `(x1, x3)` that `SXTB16` makes of four int8
+/// weights), word-aligned so that one `LDRD` loads a group, and the last `x.len() % 4`
+/// inputs as they are. Made once per layer ([`Packed::new`]), read by every row pair.
+#[derive(Clone, Copy, Debug)]
+pub struct Packed<'b> {
+    groups: &'b [[i16; 4]],
+    tail: &'b [i16],
+}
+
+impl<'b> Packed<'b> {
+    /// `x` packed into `buf` (which needs `x.len() + 1` values: one may be skipped to
+    /// align the groups); `None` if `buf` is shorter.
+    pub fn new(x: &'b [i16], buf: &'b mut [i16]) -> Option<Packed<'b>> {
+        let (quads, tail) = x.as_chunks::<4>();
+        let skip = (buf.as_ptr() as usize >> 1) & 1;
+        let dst = buf.get_mut(skip..skip + 4 * quads.len())?;
+        let (dst, _) = dst.as_chunks_mut::<4>();
+        for (d, q) in dst.iter_mut().zip(quads) {
+            // As words (`PKHBT`, `PKHTB`): moved value by value it took twice the
+            // instructions, a tenth of a pose head's.
+            let (a, b) = (word(&[q[0], q[1]]), word(&[q[2], q[3]]));
+            let (lo, hi) = ((a & 0xFFFF) | (b << 16), (a >> 16) | (b & 0xFFFF_0000));
+            *d = [lo as i16, (lo >> 16) as i16, hi as i16, (hi >> 16) as i16];
+        }
+        debug_assert!(
+            (dst.as_ptr() as usize).is_multiple_of(4),
+            "the packed groups start word-aligned"
+        );
+        Some(Packed { groups: dst, tail })
+    }
+
+    /// The number of inputs.
+    pub fn len(&self) -> usize {
+        4 * self.groups.len() + self.tail.len()
+    }
+}
+
 /// `[x . w0, x . w1]` for two int8 weight rows read in place (no staged `i16` copy: a
 /// dense layer's weights serve one position, so staging them cost more than the products),
-/// `x` the `i16` inputs, all three of one length (`None` otherwise). Per four inputs: two
-/// `LDR`s of `x` repacked by `PKHBT`/`PKHTB` into the pairs `(x0, x2)` and `(x1, x3)`, and
-/// per row one `LDR` of four weights sign-extended by two `SXTB16`s into the same pairs
-/// `(w0, w2)` and `(w1, w3)`, then two `SMLAD`s (CMSIS-NN's reordering, done on the
-/// inputs): 15 instructions per 8 multiply-adds, the loop unrolled by two. Exact (wrapping `i32`), as every tile.
+/// `x` the packed `i16` inputs, the rows as long as `x` (`None` otherwise). Per four
+/// inputs: one `LDRD` of the packed pairs `(x0, x2)` and `(x1, x3)`, and per row one `LDR`
+/// of four weights sign-extended by two `SXTB16`s into the same pairs `(w0, w2)` and `(w1,
+/// w3)`, then two `SMLAD`s (CMSIS-NN's reordering, done once on the inputs): 11
+/// instructions per 8 multiply-adds, the loop unrolled by two. Exact (wrapping `i32`), as
+/// every tile.
 #[inline]
-pub fn dot2_i8(x: &[i16], w: [&[u8]; 2]) -> Option<[i32; 2]> {
+pub fn dot2_i8(x: &Packed<'_>, w: [&[u8]; 2]) -> Option<[i32; 2]> {
     let n = x.len();
     if w[0].len() != n || w[1].len() != n {
         return None;
     }
-    let groups = n / 4;
+    let groups = x.groups.len();
     let mut s = [0i32; 2];
     if groups > 0 {
-        s = quads2_i8(x, w, groups);
+        s = quads2_i8(x.groups, w, groups);
     }
-    let mut k = 4 * groups;
-    while let (Some(&xv), Some(&a), Some(&b)) = (x.get(k), w[0].get(k), w[1].get(k)) {
-        s[0] = s[0].wrapping_add(i32::from(xv) * i32::from(a as i8));
-        s[1] = s[1].wrapping_add(i32::from(xv) * i32::from(b as i8));
-        k += 1;
+    let k = 4 * groups;
+    for (j, &xv) in x.tail.iter().enumerate() {
+        if let (Some(&a), Some(&b)) = (w[0].get(k + j), w[1].get(k + j)) {
+            s[0] = s[0].wrapping_add(i32::from(xv) * i32::from(a as i8));
+            s[1] = s[1].wrapping_add(i32::from(xv) * i32::from(b as i8));
+        }
     }
     Some(s)
 }
 
-/// One group of four inputs of [`quads2_i8`]: two `LDR`s of `x` repacked into `(x0, x2)` and
+/// One group of four inputs of [`quads2_i8`]: one `LDRD` of the packed pairs `(x0, x2)` and
 /// `(x1, x3)`, then per row one `LDR` of four weights, two `SXTB16`s and two `SMLAD`s.
 #[cfg(mvc_dsp)]
 macro_rules! quad2_i8 {
     () => {
         concat!(
-            "ldr {a}, [{p}], #4\n",
-            "ldr {b}, [{p}], #4\n",
-            "pkhbt {e}, {a}, {b}, lsl #16\n",
-            "pkhtb {b}, {b}, {a}, asr #16\n",
+            "ldrd {e}, {b}, [{p}], #8\n",
             "ldr {y}, [{u}], #4\n",
             "sxtb16 {a}, {y}\n",
             "sxtb16 {y}, {y}, ror #8\n",
@@ -420,16 +457,17 @@ macro_rules! quad2_i8 {
     };
 }
 
-/// [`dot2_i8`]'s first `4 groups` values (`groups >= 1`, `4 groups <= x.len()`, and the
-/// rows as long as `x`: checked by the caller).
+/// [`dot2_i8`]'s first `4 groups` values (`groups >= 1`, `groups <= x.len()`, and the rows
+/// at least `4 groups` long: checked by the caller).
 #[cfg(mvc_dsp)]
 #[inline(always)]
-fn quads2_i8(x: &[i16], w: [&[u8]; 2], groups: usize) -> [i32; 2] {
+fn quads2_i8(x: &[[i16; 4]], w: [&[u8]; 2], groups: usize) -> [i32; 2] {
     let (mut s0, mut s1) = (0i32, 0i32);
-    // SAFETY: the loop reads `groups` times two words of `x` (8 bytes) and one word of each
-    // row (4 bytes), advancing past what it read: `8 groups <= 2 x.len()` bytes and
-    // `4 groups <= w[c].len()` bytes, which `dot2_i8` checked. Unaligned `LDR`s (the
-    // Cortex-M4/M7 load unaligned words). Nothing is written; the stack is not used.
+    // SAFETY: the loop reads `groups` groups of `x` (8 bytes each, word-aligned as
+    // `Packed::new` placed them: `LDRD` needs it) and one word of each row per group,
+    // advancing past what it read: `groups <= x.len()` and `4 groups <= w[c].len()` bytes,
+    // which `dot2_i8` checked. Unaligned `LDR`s of the rows (the Cortex-M4/M7 load
+    // unaligned words). Nothing is written; the stack is not used.
     unsafe {
         core::arch::asm!(
             // Unrolled by two: an odd count enters at the second half.
@@ -461,23 +499,15 @@ fn quads2_i8(x: &[i16], w: [&[u8]; 2], groups: usize) -> [i32; 2] {
 /// [`quads2_i8`]'s steps in portable form (the host test's check of the lane pairing).
 #[cfg(not(mvc_dsp))]
 #[inline(always)]
-fn quads2_i8(x: &[i16], w: [&[u8]; 2], groups: usize) -> [i32; 2] {
-    let pkhbt = |a: u32, b: u32| (a & 0xFFFF) | (b << 16);
-    let pkhtb = |b: u32, a: u32| (b & 0xFFFF_0000) | (a >> 16);
+fn quads2_i8(x: &[[i16; 4]], w: [&[u8]; 2], groups: usize) -> [i32; 2] {
     let sxtb16 =
         |y: u32| u32::from(y as u8 as i8 as u16) | (u32::from((y >> 16) as u8 as i8 as u16) << 16);
     let mut s = [0i32; 2];
-    for g in 0..groups {
-        let (Some(xq), Some(w0), Some(w1)) = (
-            x.get(4 * g..4 * g + 4),
-            w[0].get(4 * g..4 * g + 4),
-            w[1].get(4 * g..4 * g + 4),
-        ) else {
+    for (g, xq) in x.iter().enumerate().take(groups) {
+        let (Some(w0), Some(w1)) = (w[0].get(4 * g..4 * g + 4), w[1].get(4 * g..4 * g + 4)) else {
             break;
         };
-        let a = word(&[xq[0], xq[1]]);
-        let b = word(&[xq[2], xq[3]]);
-        let (e, b) = (pkhbt(a, b), pkhtb(b, a));
+        let (e, b) = (word(&[xq[0], xq[1]]), word(&[xq[2], xq[3]]));
         for (sc, wq) in s.iter_mut().zip([w0, w1]) {
             let y = u32::from_le_bytes([wq[0], wq[1], wq[2], wq[3]]);
             *sc = smlad(e, sxtb16(y), *sc);
@@ -926,13 +956,21 @@ mod tests {
                         .sum()
                 })
                 .collect();
-            assert_eq!(
-                dot2_i8(&x, [&w[0], &w[1]]),
-                Some([want[0], want[1]]),
-                "n {n}"
-            );
+            // Both alignments of the packing buffer.
+            for skip in 0..2 {
+                let mut buf = std::vec![0i16; n + 2];
+                let packed = Packed::new(&x, &mut buf[skip..]).unwrap();
+                assert_eq!(
+                    dot2_i8(&packed, [&w[0], &w[1]]),
+                    Some([want[0], want[1]]),
+                    "n {n} skip {skip}"
+                );
+            }
         }
-        assert_eq!(dot2_i8(&[1, 2], [&[1, 2], &[1]]), None);
+        let mut buf = [0i16; 4];
+        let packed = Packed::new(&[1, 2], &mut buf).unwrap();
+        assert_eq!(dot2_i8(&packed, [&[1, 2], &[1]]), None);
+        assert!(Packed::new(&[1, 2, 3, 4], &mut [0; 3]).is_none());
     }
 
     #[test]

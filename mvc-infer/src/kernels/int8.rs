@@ -368,12 +368,6 @@ impl Row32 {
             *o = f.apply(v);
         }
     }
-
-    /// [`Row32::apply`] out of line (for [`Requant::apply_dsp`]).
-    #[inline(never)]
-    fn apply_once(&self, acc: i32) -> i16 {
-        self.apply(acc)
-    }
 }
 
 impl Requant<'_> {
@@ -403,7 +397,8 @@ impl Requant<'_> {
     }
 
     /// [`Requant::apply_row`] out of line: the DSP path's fallback for a row whose shift is
-    /// below 32 (none in the exported networks), kept out of the inlined output loops.
+    /// below 32 (in the exported networks only the pose heads', which are dense layers:
+    /// [`Requant::apply_dense`]), kept out of the inlined output loops.
     #[cfg(mvc_dsp)]
     #[cold]
     #[inline(never)]
@@ -411,14 +406,16 @@ impl Requant<'_> {
         self.apply_row(rp, acc)
     }
 
-    /// [`Requant::apply`] on the DSP path: by [`Row32::apply`] where the row has it, out of
-    /// line (the dense layers: few outputs, and flash counts).
+    /// [`Requant::apply`] for the dense layers' outputs on the DSP path: the row's
+    /// parameters read once, then [`Row32::apply`] where the row has it, else the 64-bit
+    /// rule (the final layers' shifts below 32: the pose heads'), both inline.
     #[cfg(mvc_dsp)]
-    #[inline(never)]
-    pub fn apply_dsp(&self, row: usize, acc: i32) -> i16 {
-        match self.row32_once(row) {
-            Some(f) => f.apply_once(acc),
-            None => self.apply_row_cold(&self.row(row), acc),
+    #[inline(always)]
+    pub fn apply_dense(&self, row: usize, acc: i32) -> i16 {
+        let rp = self.row(row);
+        match self.row32_of(&rp) {
+            Some(f) => f.apply(acc),
+            None => self.apply_row(&rp, acc),
         }
     }
 
@@ -448,7 +445,13 @@ impl Requant<'_> {
     #[cfg(mvc_dsp)]
     #[inline]
     pub fn row32(&self, row: usize) -> Option<Row32> {
-        let rp = self.row(row);
+        self.row32_of(&self.row(row))
+    }
+
+    /// [`Requant::row32`] from a row's parameters already read.
+    #[cfg(mvc_dsp)]
+    #[inline(always)]
+    fn row32_of(&self, rp: &RowParams) -> Option<Row32> {
         let (lo, hi) = if self.final_layer {
             (-32768, 32767)
         } else {

@@ -226,17 +226,15 @@ pub(crate) fn pose_list(config: &ModelConfig) -> heapless::Vec<Layer, { MAX_LAYE
 pub const fn layer_layout(config: &ModelConfig, net: Net, index: usize) -> Option<LayerLayout> {
     match net {
         Net::Shape => LayerLayout::of(config.net.shape_list().as_slice(), index),
-        Net::Pose => {
-            let list = config.net.pose_list();
-            let layers = list.as_slice();
-            if index < crate::arch::ENCODER_LAYERS {
-                LayerLayout::of(layers, index)
-            } else if index < layers.len() {
-                Some(LayerLayout::head(layers[index]))
-            } else {
-                None
-            }
+        Net::Pose if index < crate::arch::ENCODER_LAYERS => {
+            LayerLayout::of(config.net.pose_list().as_slice(), index)
         }
+        // (A head from its own definition: building the whole list cost a device more than
+        // a head's 800 multiply-adds.)
+        Net::Pose => match config.net.pose_head(index - crate::arch::ENCODER_LAYERS) {
+            Some((_, l)) => Some(LayerLayout::head(l)),
+            None => None,
+        },
     }
 }
 
