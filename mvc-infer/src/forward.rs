@@ -427,8 +427,9 @@ pub(crate) struct Scratch<'x> {
 }
 
 /// Computes the `count` positions of one output row in blocks of up to `E::BLOCK` where their
-/// runs allow it: position `i` has runs `runs_of(i)`, its input offsets `stride` after position
-/// `i - 1`'s, and its `cp` channels at `out[(o0 + i * ostride) * cp..]`. Runs are clipped
+/// runs allow it: position `i` has the runs `runs_of(i, ..)` writes, its input offsets
+/// `stride` after position `i - 1`'s, and its `cp` channels at `out[(o0 + i * ostride) *
+/// cp..]`. Runs are clipped
 /// only at the ends of a row, so a block whose first and last positions have the same runs
 /// up to the shift has it for every position; `uniform` says that every position has them
 /// (nothing to check).
@@ -441,7 +442,7 @@ fn output_row<'a, E: Exec<'a>>(
     planes: &[&[E::A]; 3],
     count: usize,
     stride: usize,
-    runs_of: &dyn Fn(usize) -> Runs,
+    runs_of: &dyn Fn(usize, &mut Runs),
     uniform: bool,
     out: &mut [E::A],
     o0: usize,
@@ -449,13 +450,18 @@ fn output_row<'a, E: Exec<'a>>(
     cp: usize,
 ) {
     let mut i = 0;
+    // (Two `Runs` for the row, refilled: not one made and copied per position.)
+    let (mut r, mut other) = (Runs::default(), Runs::default());
     while i < count {
-        let r = runs_of(i);
+        runs_of(i, &mut r);
         // The longest stretch from `i` whose positions have `r` shifted: runs change only
         // near the ends of a row, so a stretch whose last position has them has them all,
         // and it is found from the row's end down (a position whose runs differ from its
         // neighbour's is computed alone).
-        let ends = |n: usize| runs_of(i + n - 1).is_shift_of(&r, (n - 1) * stride);
+        let mut ends = |n: usize| {
+            runs_of(i + n - 1, &mut other);
+            other.is_shift_of(&r, (n - 1) * stride)
+        };
         let mut n = count - i;
         if uniform {
             // (Every position has `r` shifted.)
@@ -544,13 +550,13 @@ fn output_grid<'a, E: Exec<'a>>(
     stage: &[i16],
     planes: &[&[E::A]; 3],
     g: Grid,
-    runs_of: &dyn Fn(usize, usize) -> Runs,
+    runs_of: &dyn Fn(usize, usize, &mut Runs),
     out: &mut [E::A],
 ) {
     let inner = if g.cols > 2 { 1..g.cols - 1 } else { 0..0 };
     for r in 0..g.rows {
         let o0 = g.o0 + r * g.orow + inner.start * g.ocol;
-        let runs = |i| runs_of(r, inner.start + i);
+        let runs = |i, into: &mut Runs| runs_of(r, inner.start + i, into);
         output_row(
             e,
             b,
@@ -570,7 +576,7 @@ fn output_grid<'a, E: Exec<'a>>(
         if inner.contains(&c) {
             continue;
         }
-        let runs = |i| runs_of(i, c);
+        let runs = |i, into: &mut Runs| runs_of(i, c, into);
         let o0 = g.o0 + c * g.ocol;
         output_row(
             e, b, stage, planes, g.rows, g.in_row, &runs, false, out, o0, g.orow, g.cp,
@@ -622,7 +628,7 @@ pub(crate) fn layer<'a, E: Exec<'a>>(
             let g = Grid::square(size, cin, cout);
             for b in 0..e.blocks() {
                 e.prepare(b, s.stage);
-                let runs_of = |y, x| kernels::conv2d_runs(y, x, size, cin);
+                let runs_of = |y, x, r: &mut Runs| kernels::conv2d_runs_into(r, y, x, size, cin);
                 output_grid(e, b, s.stage, &planes, g, &runs_of, out);
             }
         }
@@ -711,8 +717,9 @@ fn transposed_plane<'a, E: Exec<'a>>(
                 ocol: 2,
                 cp: cout,
             };
-            let runs_of =
-                |j, m| kernels::transposed_runs(oz % 2, 2 * j + py, 2 * m + px, size, cin, valid);
+            let runs_of = |j, m, r: &mut Runs| {
+                kernels::transposed_runs_into(r, oz % 2, 2 * j + py, 2 * m + px, size, cin, valid)
+            };
             output_grid(e, b, s.stage, &p, g, &runs_of, out);
         }
     }
@@ -753,7 +760,7 @@ fn conv3d_plane<'a, E: Exec<'a>>(
     let valid = planes.map(|p| p.is_some());
     let p = planes.map(|p| p.unwrap_or(&[]));
     let g = Grid::square(size, cin, cout);
-    let runs_of = |y, x| kernels::conv3d_runs(y, x, size, cin, valid);
+    let runs_of = |y, x, r: &mut Runs| kernels::conv3d_runs_into(r, y, x, size, cin, valid);
     output_grid(e, b, s.stage, &p, g, &runs_of, out);
 }
 
@@ -889,7 +896,8 @@ fn conv_pool<'a, E: Exec<'a>>(
     for r in 0..size.checked_div(k).unwrap_or(0) {
         let input = buf.get(..l.input_len).ok_or(err)?;
         let planes: [&[E::A]; 3] = [input, &[], &[]];
-        let runs_of = |j, x| kernels::conv2d_runs(k * r + j, x, size, cin);
+        let runs_of =
+            |j, x, runs: &mut Runs| kernels::conv2d_runs_into(runs, k * r + j, x, size, cin);
         for b in 0..blocks {
             if blocks > 1 {
                 e.prepare(b, s.stage);

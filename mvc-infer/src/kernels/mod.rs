@@ -242,9 +242,18 @@ fn clip(first: isize, taps: usize, size: usize) -> Option<(usize, usize, usize)>
 
 /// The runs of output pixel `(y, x)` of a 3x3 convolution (padding 1) on a `size x size` map
 /// of `cp` channels, all on plane 0 (the whole map): one run per input row inside the map.
-#[cfg_attr(target_arch = "x86_64", inline(always))]
 pub fn conv2d_runs(y: usize, x: usize, size: usize, cp: usize) -> Runs {
     let mut r = Runs::default();
+    conv2d_runs_into(&mut r, y, x, size, cp);
+    r
+}
+
+/// [`conv2d_runs`] written over `r` (the layer walk refills one `Runs` per row of outputs:
+/// made and returned per position, its array was cleared and copied each time, a tenth of
+/// a small layer's instructions on a Cortex-M).
+#[cfg_attr(target_arch = "x86_64", inline(always))]
+pub fn conv2d_runs_into(r: &mut Runs, y: usize, x: usize, size: usize, cp: usize) {
+    r.count = 0;
     if let Some((lo, hi, tap0)) = clip(x as isize - 1, 3, size) {
         for dy in 0..3 {
             let iy = y as isize + dy as isize - 1;
@@ -259,16 +268,29 @@ pub fn conv2d_runs(y: usize, x: usize, size: usize, cp: usize) -> Runs {
             });
         }
     }
-    r
 }
 
 /// The runs of output voxel `(y, x)` of a 3x3x3 convolution (padding 1) on slices of
 /// `size x size` voxels of `cp` channels; planes 0, 1, 2 are input slices `z - 1, z, z + 1`.
-#[cfg_attr(target_arch = "x86_64", inline(always))]
 pub fn conv3d_runs(y: usize, x: usize, size: usize, cp: usize, valid: [bool; 3]) -> Runs {
     let mut r = Runs::default();
+    conv3d_runs_into(&mut r, y, x, size, cp, valid);
+    r
+}
+
+/// [`conv3d_runs`] written over `r` (see [`conv2d_runs_into`]).
+#[cfg_attr(target_arch = "x86_64", inline(always))]
+pub fn conv3d_runs_into(
+    r: &mut Runs,
+    y: usize,
+    x: usize,
+    size: usize,
+    cp: usize,
+    valid: [bool; 3],
+) {
+    r.count = 0;
     let Some((lo, hi, tap0)) = clip(x as isize - 1, 3, size) else {
-        return r;
+        return;
     };
     for (dz, &ok) in valid.iter().enumerate() {
         if !ok {
@@ -287,7 +309,6 @@ pub fn conv3d_runs(y: usize, x: usize, size: usize, cp: usize, valid: [bool; 3])
             });
         }
     }
-    r
 }
 
 /// The input slices a transposed convolution (kernel 4, stride 2, pad 1) reads for output
@@ -303,7 +324,6 @@ pub fn transposed_planes(oz: usize, size: usize) -> [Option<usize>; 2] {
 /// The runs of output voxel `(oy, ox)` of output slice parity `pz` of a transposed
 /// convolution from slices of `size x size` voxels of `cp` channels; planes 0, 1 are the two
 /// input slices of [`transposed_planes`] (`valid` says which exist).
-#[cfg_attr(target_arch = "x86_64", inline(always))]
 pub fn transposed_runs(
     pz: usize,
     oy: usize,
@@ -313,11 +333,27 @@ pub fn transposed_runs(
     valid: [bool; 2],
 ) -> Runs {
     let mut r = Runs::default();
+    transposed_runs_into(&mut r, pz, oy, ox, size, cp, valid);
+    r
+}
+
+/// [`transposed_runs`] written over `r` (see [`conv2d_runs_into`]).
+#[cfg_attr(target_arch = "x86_64", inline(always))]
+pub fn transposed_runs_into(
+    r: &mut Runs,
+    pz: usize,
+    oy: usize,
+    ox: usize,
+    size: usize,
+    cp: usize,
+    valid: [bool; 2],
+) {
+    r.count = 0;
     let (my, py) = (oy / 2, oy % 2);
     let (mx, px) = (ox / 2, ox % 2);
     let parity = pz * 4 + py * 2 + px;
     let Some((lo, hi, jx0)) = clip(mx as isize + px as isize - 1, 2, size) else {
-        return r;
+        return;
     };
     for (jz, &ok) in valid.iter().enumerate() {
         if !ok {
@@ -336,7 +372,6 @@ pub fn transposed_runs(
             });
         }
     }
-    r
 }
 
 /// 2x2 max pooling, stride 2, of a `(size, size, cp)` map into `(size / 2, size / 2, cp)`.
