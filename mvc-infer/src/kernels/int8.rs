@@ -647,10 +647,10 @@ impl Int8Layer<'_, '_> {
         let n = n.min(BLOCK_I16);
         #[cfg(mvc_panels)]
         if self.panels {
-            return self.panel_positions(planes, runs, stride, n, out, o0, ostride, cp);
+            return self.panel_positions(super::Work { n, ..work }, out, place);
         }
         #[cfg(mvc_dsp)]
-        return self.dsp_positions(planes, runs, stride, n, out, o0, ostride, cp);
+        return self.dsp_positions(super::Work { n, ..work }, out, place);
         #[allow(unreachable_code)]
         let mut p0 = 0;
         while p0 < n {
@@ -683,18 +683,14 @@ impl Int8Layer<'_, '_> {
     /// of rows, their requantization parameters once, then the positions two at a time
     /// (2x2 tiles); a last odd row four positions at a time.
     #[cfg(mvc_dsp)]
-    #[allow(clippy::too_many_arguments)]
-    fn dsp_positions(
-        &self,
-        planes: &[&[i16]; 3],
-        runs: &Runs,
-        stride: usize,
-        n: usize,
-        out: &mut [i16],
-        o0: usize,
-        ostride: usize,
-        cp: usize,
-    ) {
+    fn dsp_positions(&self, work: super::Work<'_, i16>, out: &mut [i16], place: super::Place) {
+        let super::Work {
+            planes,
+            runs,
+            stride,
+            n,
+        } = work;
+        let super::Place { o0, ostride, cp } = place;
         use super::arm::{Checked, tile11, tile12, tile22, tile41};
         if self
             .dsp_first_layer(planes, runs.as_slice(), stride, n, out, o0, ostride, cp)
@@ -791,7 +787,9 @@ impl Int8Layer<'_, '_> {
     /// [`super::arm::C4_RUN`], a 3x3 convolution of the 4-channel input, all rows staged):
     /// each position's 8 channels at once ([`super::arm::c4_run8`]), requantized together.
     /// `None` where the block is not of that shape (the caller's tiles then compute every
-    /// position, over anything written here).
+    /// position, over anything written here). (Its arguments one by one, not a `Work` and a
+    /// `Place` as the other helpers: with those LLVM laid out the M4 tiles' loops otherwise,
+    /// 0.9% more instructions for the shape network.)
     #[cfg(mvc_dsp)]
     #[allow(clippy::too_many_arguments)]
     fn dsp_first_layer(
@@ -838,18 +836,14 @@ impl Int8Layer<'_, '_> {
     /// panel, its requantization parameters once, then the positions in register blocks of
     /// [`super::PANEL_POSITIONS_I16`].
     #[cfg(mvc_panels)]
-    #[allow(clippy::too_many_arguments)]
-    fn panel_positions(
-        &self,
-        planes: &[&[i16]; 3],
-        runs: &Runs,
-        stride: usize,
-        n: usize,
-        out: &mut [i16],
-        o0: usize,
-        ostride: usize,
-        cp: usize,
-    ) {
+    fn panel_positions(&self, work: super::Work<'_, i16>, out: &mut [i16], place: super::Place) {
+        let super::Work {
+            planes,
+            runs,
+            stride,
+            n,
+        } = work;
+        let super::Place { o0, ostride, cp } = place;
         let per_panel = PANEL_I16 * self.reduction;
         let runs = runs.as_slice();
         for (g, panel) in self.staged.chunks(per_panel.max(1)).enumerate() {
