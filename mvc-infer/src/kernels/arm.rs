@@ -19,8 +19,9 @@
 //!   convolution's.
 //! - 1x2 ([`tile12`], a row pair) and 1x1 ([`tile11`], one row): the last position of an
 //!   odd block.
-//! - The first layer's 8 channels of one position ([`c4_run8`]) and the dense layers' rows
-//!   from their int8 weights ([`dot2_i8`]).
+//! - The first layer's 8 channels of one position ([`C4Block`]: its three runs checked once
+//!   per block, each by [`c4_run8`]'s kernel) and the dense layers' rows from their int8
+//!   weights ([`dot2_i8`], on an input packed once: [`Packed`]).
 //!
 //! A block's runs are checked once (`Checked`: inside their planes for the block's last
 //! position, weights inside the rows from an even offset, even lengths) and written as run
@@ -524,7 +525,7 @@ pub const C4_REDUCTION: usize = 36;
 /// One kernel row of the first layer: 3 pixels x 4 channels.
 pub const C4_RUN: usize = 12;
 
-/// One word (two input channels) of [`c4_run8`]: one `LDR` of the input, then per row one
+/// One word (two input channels) of [`c4_run8_raw`]: one `LDR` of the input, then per row one
 /// `LDR` of its weight pair ([`C4_REDUCTION`] values apart: 72 bytes, less the 4 the first
 /// load advanced) and one `SMLAD`.
 #[cfg(mvc_dsp)]
@@ -558,6 +559,8 @@ macro_rules! c4_word {
 /// word of input: one `LDR` of it and eight `LDR`s and `SMLAD`s, written out for the run's
 /// 6 words (no loop, no run bookkeeping: the layer's 27-value reductions are too short for
 /// the tiles' per-run cost). `None` unless `a` holds a run and `w` the 8 rows from it.
+/// (The portable form, on the host: the device reads through pointers, [`C4Block`].)
+#[cfg(not(mvc_dsp))]
 #[inline(always)]
 pub fn c4_run8(a: &[i16], w: &[i16], s: &mut [i32; 8]) -> Option<()> {
     let a = a.get(..C4_RUN)?;
@@ -566,9 +569,73 @@ pub fn c4_run8(a: &[i16], w: &[i16], s: &mut [i32; 8]) -> Option<()> {
     Some(())
 }
 
+/// A block of the first layer's positions, each three whole runs ([`C4_RUN`] values, one
+/// per kernel row, their weights one after another from the row's start), `stride` values
+/// apart: checked once ([`C4Block::new`]), so that a position's sums ([`C4Block::sums`])
+/// read through pointers with no bounds check per run (it cost about 80 instructions a
+/// position, a seventh of the layer).
+pub struct C4Block<'a> {
+    inputs: [&'a [i16]; 3],
+    w: &'a [i16],
+    stride: usize,
+    n: usize,
+}
+
+impl<'a> C4Block<'a> {
+    /// `n` positions whose kernel rows start at `inputs` (`None` unless each holds `(n - 1)
+    /// stride + C4_RUN` values and `w` the 8 staged rows, `8 C4_REDUCTION` values).
+    pub fn new(
+        inputs: [&'a [i16]; 3],
+        stride: usize,
+        n: usize,
+        w: &'a [i16],
+    ) -> Option<C4Block<'a>> {
+        let need = n.checked_sub(1)?.checked_mul(stride)?.checked_add(C4_RUN)?;
+        if inputs.iter().any(|a| a.len() < need) {
+            return None;
+        }
+        let w = w.get(..8 * C4_REDUCTION)?;
+        Some(C4Block {
+            inputs,
+            w,
+            stride,
+            n,
+        })
+    }
+
+    /// The 8 rows' sums of position `p` (`None` unless `p < n`).
+    #[inline(always)]
+    pub fn sums(&self, p: usize) -> Option<[i32; 8]> {
+        if p >= self.n {
+            return None;
+        }
+        let mut s = [0i32; 8];
+        for (j, a) in self.inputs.iter().enumerate() {
+            #[cfg(mvc_dsp)]
+            // SAFETY: `p < n`, so `p stride + C4_RUN <= a.len()` (`new` checked), and the
+            // weights from `j C4_RUN` (`j < 3`) hold `8 C4_REDUCTION - j C4_RUN >= 7
+            // C4_REDUCTION + C4_RUN` values.
+            unsafe {
+                c4_run8_raw(
+                    a.as_ptr().wrapping_add(p * self.stride),
+                    self.w.as_ptr().wrapping_add(j * C4_RUN),
+                    &mut s,
+                )
+            };
+            #[cfg(not(mvc_dsp))]
+            c4_run8(a.get(p * self.stride..)?, self.w.get(j * C4_RUN..)?, &mut s)?;
+        }
+        Some(s)
+    }
+}
+
+/// [`c4_run8`] through pointers.
+///
+/// # Safety
+/// `a` must point to [`C4_RUN`] readable values and `w` to `7 * C4_REDUCTION + C4_RUN`.
 #[cfg(mvc_dsp)]
 #[inline(always)]
-fn c4_run8_checked(a: &[i16], w: &[i16], s: &mut [i32; 8]) {
+unsafe fn c4_run8_raw(a: *const i16, w: *const i16, s: &mut [i32; 8]) {
     let [
         mut s0,
         mut s1,
@@ -579,11 +646,11 @@ fn c4_run8_checked(a: &[i16], w: &[i16], s: &mut [i32; 8]) {
         mut s6,
         mut s7,
     ] = *s;
-    // SAFETY: reads the 12 values of `a` (6 words, advancing `p`) and for each of the 8 rows
-    // the 12 values from `w + 36 r` (the `q` loads: `q` advances by one word per input word,
-    // the other rows at `72 r - 4` bytes past it): `w` holds `7 * 36 + 12` values and `a`
-    // 12, as `c4_run8` checked. Unaligned `LDR`s (the Cortex-M4/M7 load unaligned words).
-    // Nothing is written; the stack is not used.
+    // SAFETY: reads the 12 values from `a` (6 words, advancing `p`) and for each of the 8
+    // rows the 12 values from `w + 36 r` (the `q` loads: `q` advances by one word per input
+    // word, the other rows at `72 r - 4` bytes past it), which the caller vouches for.
+    // Unaligned `LDR`s (the Cortex-M4/M7 load unaligned words). Nothing is written; the
+    // stack is not used.
     unsafe {
         core::arch::asm!(
             c4_word!(),
@@ -592,8 +659,8 @@ fn c4_run8_checked(a: &[i16], w: &[i16], s: &mut [i32; 8]) {
             c4_word!(),
             c4_word!(),
             c4_word!(),
-            p = inout(reg) a.as_ptr() => _,
-            q = inout(reg) w.as_ptr() => _,
+            p = inout(reg) a => _,
+            q = inout(reg) w => _,
             x = out(reg) _,
             w = out(reg) _,
             s0 = inout(reg) s0,
@@ -610,7 +677,7 @@ fn c4_run8_checked(a: &[i16], w: &[i16], s: &mut [i32; 8]) {
     *s = [s0, s1, s2, s3, s4, s5, s6, s7];
 }
 
-/// [`c4_run8_checked`] with the portable `smlad` (the host test's check of its offsets).
+/// [`c4_run8`]'s sums with the portable `smlad` (the host test's check of its offsets).
 #[cfg(not(mvc_dsp))]
 #[inline(always)]
 fn c4_run8_checked(a: &[i16], w: &[i16], s: &mut [i32; 8]) {
@@ -996,6 +1063,43 @@ mod tests {
         let mut s = [0; 8];
         assert_eq!(c4_run8(&a[..11], &w, &mut s), None);
         assert_eq!(c4_run8(&a, &w[..7 * C4_REDUCTION + 11], &mut s), None);
+    }
+
+    #[test]
+    fn first_layer_blocks_sum_each_position_s_three_runs() {
+        let (n, stride) = (5, 4);
+        let plane: std::vec::Vec<i16> = (0..400).map(|i| (i as i16 * 53) % 255 - 127).collect();
+        let w: std::vec::Vec<i16> = (0..8 * C4_REDUCTION)
+            .map(|i| (i as i16 * 29) % 255 - 127)
+            .collect();
+        let starts = [3, 103, 203];
+        let inputs = starts.map(|s| &plane[s..]);
+        let block = C4Block::new(inputs, stride, n, &w).unwrap();
+        for p in 0..n {
+            let s = block.sums(p).unwrap();
+            for (r, &v) in s.iter().enumerate() {
+                let want: i32 = starts
+                    .iter()
+                    .enumerate()
+                    .map(|(j, &st)| {
+                        (0..C4_RUN)
+                            .map(|k| {
+                                i32::from(plane[st + p * stride + k])
+                                    * i32::from(w[r * C4_REDUCTION + j * C4_RUN + k])
+                            })
+                            .sum::<i32>()
+                    })
+                    .sum();
+                assert_eq!(v, want, "position {p} row {r}");
+            }
+        }
+        assert_eq!(block.sums(n), None);
+        // Inputs one value short of the last position, or too few weights: refused.
+        let short = (n - 1) * stride + C4_RUN - 1;
+        let cut = [&plane[3..3 + short], inputs[1], inputs[2]];
+        assert!(C4Block::new(cut, stride, n, &w).is_none());
+        assert!(C4Block::new(inputs, stride, n, &w[..8 * C4_REDUCTION - 1]).is_none());
+        assert!(C4Block::new(inputs, stride, 0, &w).is_none());
     }
 
     #[test]

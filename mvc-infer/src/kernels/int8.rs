@@ -103,7 +103,7 @@ pub fn stage_cols(
 
 /// Whether the Cortex-M DSP path stages a block of rows `r0..r1` of a layer with `rows` rows
 /// of `reduction` values in row pairs ([`stage_pair_cols`], for the 2x2 tiles' `LDRD`):
-/// always, but for the first layer's kernel ([`first_layer`]: `arm::c4_run8` reads its 8
+/// always, but for the first layer's kernel ([`first_layer`]: `arm::C4Block` reads its 8
 /// rows one after another) and odd reductions (row after row then, [`stage_cols`]).
 #[cfg(mvc_dsp)]
 pub const fn dsp_pairs(rows: usize, reduction: usize, r0: usize, r1: usize) -> bool {
@@ -637,14 +637,7 @@ impl Int8Layer<'_, '_> {
     /// writing position `p`'s channels at `out[(o0 + p * ostride) * cp..][..cp]` (`place`;
     /// and zeroing its padding channels when the block holds the last row).
     pub fn positions(&self, work: super::Work<'_, i16>, out: &mut [i16], place: super::Place) {
-        let super::Work {
-            planes,
-            runs,
-            stride,
-            n,
-        } = work;
-        let super::Place { o0, ostride, cp } = place;
-        let n = n.min(BLOCK_I16);
+        let n = work.n.min(BLOCK_I16);
         #[cfg(mvc_panels)]
         if self.panels {
             return self.panel_positions(super::Work { n, ..work }, out, place);
@@ -652,6 +645,13 @@ impl Int8Layer<'_, '_> {
         #[cfg(mvc_dsp)]
         return self.dsp_positions(super::Work { n, ..work }, out, place);
         #[allow(unreachable_code)]
+        let super::Work {
+            planes,
+            runs,
+            stride,
+            ..
+        } = work;
+        let super::Place { o0, ostride, cp } = place;
         let mut p0 = 0;
         while p0 < n {
             // (On wasm with SIMD128 one position at a time: its multi-position layers all
@@ -785,7 +785,7 @@ impl Int8Layer<'_, '_> {
 
     /// [`Int8Layer::dsp_positions`] for the first layer's blocks (8 rows of 3 runs of
     /// [`super::arm::C4_RUN`], a 3x3 convolution of the 4-channel input, all rows staged):
-    /// each position's 8 channels at once ([`super::arm::c4_run8`]), requantized together.
+    /// each position's 8 channels at once ([`super::arm::C4Block`]), requantized together.
     /// `None` where the block is not of that shape (the caller's tiles then compute every
     /// position, over anything written here). (Its arguments one by one, not a `Work` and a
     /// `Place` as the other helpers: with those LLVM laid out the M4 tiles' loops otherwise,
@@ -803,7 +803,7 @@ impl Int8Layer<'_, '_> {
         ostride: usize,
         cp: usize,
     ) -> Option<()> {
-        use super::arm::{C4_REDUCTION, C4_RUN, Checked, c4_run8};
+        use super::arm::{C4_REDUCTION, C4_RUN, C4Block};
         let shaped = self.r0 == 0
             && self.r1 == 8
             && self.rows == 8
@@ -813,18 +813,18 @@ impl Int8Layer<'_, '_> {
                 .iter()
                 .enumerate()
                 .all(|(j, r)| r.len == C4_RUN && r.weight == j * C4_RUN);
-        if !shaped || !Checked::new(planes, runs, stride, n, C4_REDUCTION).ok {
+        if !shaped {
             return None;
         }
-        let staged = self.staged.get(..8 * C4_REDUCTION)?;
+        let input = |j: usize| {
+            let r = runs.get(j)?;
+            planes.get(r.plane)?.get(r.input..)
+        };
+        let block = C4Block::new([input(0)?, input(1)?, input(2)?], stride, n, self.staged)?;
         let mut params = [Row32::ZERO; 8];
         self.requant.rows32(0, &mut params)?;
         for p in 0..n {
-            let mut s = [0i32; 8];
-            for r in runs {
-                let a = planes.get(r.plane)?.get(r.input + p * stride..)?;
-                c4_run8(a, staged.get(r.weight..)?, &mut s)?;
-            }
+            let s = block.sums(p)?;
             let at = (o0 + p * ostride) * cp;
             Row32::apply_all(&params, &s, out.get_mut(at..at + 8)?);
         }
