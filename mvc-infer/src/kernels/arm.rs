@@ -370,6 +370,55 @@ fn words41(a: &[i16], stride: usize, w: &[i16], s: &mut [i32; 4]) {
     }
 }
 
+/// Widens the int8 rows `a` and `b` (of one length) into `dst` in the row-pair layout of
+/// `int8::stage_pair_cols`, `[a_k, a_k+1, b_k, b_k+1]` per value pair, four values of each
+/// row a turn: per row one `LDR` of four weights, two `SXTB16`s (`(w0, w2)`, `(w1, w3)`) and
+/// `PKHBT`/`PKHTB` back into `(w0, w1)`, `(w2, w3)`, then two `STRD`s for both rows (14
+/// instructions per 8 weights; the byte-by-byte loop took 19). Returns the values of each
+/// row done (a multiple of 4; 0 unless `dst` is word-aligned and holds `2 a.len()` values:
+/// the caller stages the rest).
+#[cfg(mvc_dsp)]
+pub fn stage_pair_quads(a: &[u8], b: &[u8], dst: &mut [i16]) -> usize {
+    let quads = a.len().min(b.len()) / 4;
+    if quads == 0 || dst.len() < 8 * quads || !(dst.as_ptr() as usize).is_multiple_of(4) {
+        return 0;
+    }
+    // SAFETY: the loop reads `quads` words of `a` and of `b` (4 quads bytes each, inside them:
+    // `quads <= len / 4`) and writes `quads` times 16 bytes from `dst`, word-aligned
+    // (`STRD` needs it) and holding `8 quads` values, all checked above; unaligned `LDR`s
+    // (the Cortex-M4/M7 load unaligned words). The stack is not used.
+    unsafe {
+        core::arch::asm!(
+            "2:",
+            "ldr {x}, [{pa}], #4",
+            "ldr {y}, [{pb}], #4",
+            "sxtb16 {e}, {x}",
+            "sxtb16 {x}, {x}, ror #8",
+            "pkhbt {t}, {e}, {x}, lsl #16",
+            "pkhtb {x}, {x}, {e}, asr #16",
+            "sxtb16 {e}, {y}",
+            "sxtb16 {y}, {y}, ror #8",
+            "pkhbt {u}, {e}, {y}, lsl #16",
+            "pkhtb {y}, {y}, {e}, asr #16",
+            "strd {t}, {u}, [{d}], #8",
+            "strd {x}, {y}, [{d}], #8",
+            "subs {n}, {n}, #1",
+            "bne 2b",
+            pa = inout(reg) a.as_ptr() => _,
+            pb = inout(reg) b.as_ptr() => _,
+            d = inout(reg) dst.as_mut_ptr() => _,
+            n = inout(reg) quads => _,
+            x = out(reg) _,
+            y = out(reg) _,
+            e = out(reg) _,
+            t = out(reg) _,
+            u = out(reg) _,
+            options(nostack),
+        );
+    }
+    4 * quads
+}
+
 /// A dense layer's input in the order [`dot2_i8`] reads it: per group of four inputs
 /// `[x0, x2, x1, x3]` (the pairs `(x0, x2)` and `(x1, x3)` that `SXTB16` makes of four int8
 /// weights), word-aligned so that one `LDRD` loads a group, and the last `x.len() % 4`

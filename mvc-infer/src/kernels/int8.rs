@@ -144,6 +144,15 @@ pub fn stage_pair_cols(
         let at = (r - r0) * n;
         let dst = out.get_mut(at..at + 2 * n).unwrap_or(&mut []);
         let (a, b) = (row(r), row(r + 1));
+        #[cfg(mvc_dsp)]
+        let (dst, a, b) = {
+            let done = super::arm::stage_pair_quads(a, b, dst);
+            (
+                dst.get_mut(2 * done..).unwrap_or(&mut []),
+                a.get(done..).unwrap_or(&[]),
+                b.get(done..).unwrap_or(&[]),
+            )
+        };
         for ((d, x), y) in dst
             .as_chunks_mut::<4>()
             .0
