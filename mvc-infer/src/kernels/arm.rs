@@ -995,13 +995,13 @@ impl<'a> Checked<'a> {
             && runs
                 .iter()
                 .all(|r| fits(r).is_some() && r.weight.is_multiple_of(2));
-        let mut runs22 = [[0; 3]; super::MAX_RUNS];
-        if ok {
-            for (d, r) in runs22.iter_mut().zip(runs) {
+        let runs22 = core::array::from_fn(|i| match runs.get(i) {
+            Some(r) if ok => {
                 let a = planes.get(r.plane).map_or(0, |p| p.as_ptr() as usize);
-                *d = [a.wrapping_add(2 * r.input), 2 * r.weight, r.len];
+                [a.wrapping_add(2 * r.input), 2 * r.weight, r.len]
             }
-        }
+            _ => [0; 3],
+        });
         Checked {
             runs,
             n,
