@@ -448,19 +448,21 @@ fn output_row<'a, E: Exec<'a>>(
     o0: usize,
     ostride: usize,
     cp: usize,
+    scratch: &mut [Runs; 2],
 ) {
     let mut i = 0;
-    // (Two `Runs` for the row, refilled: not one made and copied per position.)
-    let (mut r, mut other) = (Runs::default(), Runs::default());
+    // (Two `Runs` refilled for every position: not one made and copied per position, nor
+    // cleared per row.)
+    let [r, other] = scratch;
     while i < count {
-        runs_of(i, &mut r);
+        runs_of(i, r);
         // The longest stretch from `i` whose positions have `r` shifted: runs change only
         // near the ends of a row, so a stretch whose last position has them has them all,
         // and it is found from the row's end down (a position whose runs differ from its
         // neighbour's is computed alone).
         let mut ends = |n: usize| {
-            runs_of(i + n - 1, &mut other);
-            other.is_shift_of(&r, (n - 1) * stride)
+            runs_of(i + n - 1, other);
+            other.is_shift_of(r, (n - 1) * stride)
         };
         let mut n = count - i;
         if uniform {
@@ -483,7 +485,7 @@ fn output_row<'a, E: Exec<'a>>(
                 p.get(j * stride..).unwrap_or(&[])
             });
             debug_assert!(
-                runs_fit(&shifted, &r, stride, m),
+                runs_fit(&shifted, r, stride, m),
                 "every run of the block inside its plane"
             );
             e.positions(
@@ -491,7 +493,7 @@ fn output_row<'a, E: Exec<'a>>(
                 stage,
                 Work {
                     planes: &shifted,
-                    runs: &r,
+                    runs: r,
                     stride,
                     n: m,
                 },
@@ -554,6 +556,7 @@ fn output_grid<'a, E: Exec<'a>>(
     out: &mut [E::A],
 ) {
     let inner = if g.cols > 2 { 1..g.cols - 1 } else { 0..0 };
+    let mut scratch = [Runs::default(); 2];
     for r in 0..g.rows {
         let o0 = g.o0 + r * g.orow + inner.start * g.ocol;
         let runs = |i, into: &mut Runs| runs_of(r, inner.start + i, into);
@@ -570,6 +573,7 @@ fn output_grid<'a, E: Exec<'a>>(
             o0,
             g.ocol,
             g.cp,
+            &mut scratch,
         );
     }
     for c in 0..g.cols {
@@ -579,7 +583,19 @@ fn output_grid<'a, E: Exec<'a>>(
         let runs = |i, into: &mut Runs| runs_of(i, c, into);
         let o0 = g.o0 + c * g.ocol;
         output_row(
-            e, b, stage, planes, g.rows, g.in_row, &runs, false, out, o0, g.orow, g.cp,
+            e,
+            b,
+            stage,
+            planes,
+            g.rows,
+            g.in_row,
+            &runs,
+            false,
+            out,
+            o0,
+            g.orow,
+            g.cp,
+            &mut scratch,
         );
     }
 }
