@@ -198,8 +198,8 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         let final_layer = is_final(net, index, model.config());
         let negative = if layout.layer.activation == Activation::LeakyRelu && !final_layer {
             Some((
-                model.require(net, index, Role::NegMultiplier)?,
-                model.require(net, index, Role::NegShift)?,
+                model.require(net, index, Role::NegMultiplier)?.bytes,
+                model.require(net, index, Role::NegShift)?.bytes,
             ))
         } else {
             None
@@ -210,9 +210,9 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             model.require(net, index, Role::OutputZeroPoint)?.i32_at(0)
         };
         let requant = Requant {
-            bias: model.require(net, index, Role::Bias)?,
-            multiplier: model.require(net, index, Role::Multiplier)?,
-            shift: model.require(net, index, Role::Shift)?,
+            bias: model.require(net, index, Role::Bias)?.bytes,
+            multiplier: model.require(net, index, Role::Multiplier)?.bytes,
+            shift: model.require(net, index, Role::Shift)?.bytes,
             negative,
             zero_point,
             activation: layout.layer.activation,

@@ -286,23 +286,34 @@ pub fn stage_panel_cols(
     }
 }
 
-/// The requantization parameters of one layer.
+/// The requantization parameters of one layer. (The tensors as their bytes: copied into
+/// every block's `Int8Layer`, whole `Tensor`s made it 108 bytes, a `memcpy` per block on
+/// the Cortex-M4.)
 #[derive(Clone, Copy, Debug)]
 pub struct Requant<'a> {
-    /// `[rows]` i32 biases.
-    pub bias: Tensor<'a>,
-    /// `[rows]` multipliers.
-    pub multiplier: Tensor<'a>,
-    /// `[rows]` right shifts.
-    pub shift: Tensor<'a>,
-    /// The negative-side pair of a LeakyReLU layer.
-    pub negative: Option<(Tensor<'a>, Tensor<'a>)>,
+    /// `[rows]` i32 biases, little-endian.
+    pub bias: &'a [u8],
+    /// `[rows]` i32 multipliers, little-endian.
+    pub multiplier: &'a [u8],
+    /// `[rows]` i32 right shifts, little-endian.
+    pub shift: &'a [u8],
+    /// The negative-side (multipliers, shifts) of a LeakyReLU layer.
+    pub negative: Option<(&'a [u8], &'a [u8])>,
     /// The output zero point (0 for a final layer).
     pub zero_point: i32,
     /// The activation.
     pub activation: Activation,
     /// Whether the layer is final (16-bit output, no activation).
     pub final_layer: bool,
+}
+
+/// Element `i` of little-endian i32 bytes (0 out of range, as `Tensor::i32_at`).
+#[inline(always)]
+fn i32_at(bytes: &[u8], i: usize) -> i32 {
+    match bytes.get(4 * i..4 * i + 4) {
+        Some(s) => i32::from_le_bytes([s[0], s[1], s[2], s[3]]),
+        None => 0,
+    }
 }
 
 /// One row's requantization parameters, read once for a block of positions.
@@ -386,9 +397,9 @@ impl Requant<'_> {
     #[cfg_attr(target_arch = "wasm32", inline(never))]
     pub fn row(&self, row: usize) -> RowParams {
         RowParams {
-            bias: self.bias.i32_at(row),
-            pos: (self.multiplier.i32_at(row), self.shift.i32_at(row)),
-            neg: self.negative.map(|(m, n)| (m.i32_at(row), n.i32_at(row))),
+            bias: i32_at(self.bias, row),
+            pos: (i32_at(self.multiplier, row), i32_at(self.shift, row)),
+            neg: self.negative.map(|(m, n)| (i32_at(m, row), i32_at(n, row))),
         }
     }
 
