@@ -49,7 +49,8 @@ pub(crate) trait Exec<'a>: Sized {
     /// Weight-row blocks the layer is computed in.
     fn blocks(&self) -> usize;
     /// The parity class (`4 pz + 2 py + px`) of the outputs block `block` of a transposed
-    /// convolution is for, when its blocks are staged one class at a time.
+    /// convolution is for, when its blocks are staged one class at a time; the walk then
+    /// gives the block's runs with weight offsets relative to the class's columns.
     fn parity(&self, block: usize) -> Option<usize> {
         let _ = block;
         None
@@ -333,19 +334,9 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
             ))]
             lanes: &self.lanes,
         };
-        if cols.start > 0 {
-            let runs = work.runs.weights_from(cols.start);
-            layer.positions(
-                Work {
-                    runs: &runs,
-                    ..work
-                },
-                out,
-                place,
-            );
-        } else {
-            layer.positions(work, out, place);
-        }
+        // (A block of one parity class gets its runs relative to the class's columns:
+        // `Exec::parity`.)
+        layer.positions(work, out, place);
     }
     fn observe(obs: &mut dyn Observer, net: Net, layer: usize, offset: usize, values: &[i16]) {
         obs.int8(net, layer, offset, values);
@@ -734,7 +725,8 @@ fn transposed_plane<'a, E: Exec<'a>>(
                 cp: cout,
             };
             let runs_of = |j, m, r: &mut Runs| {
-                kernels::transposed_runs_into(r, oz % 2, 2 * j + py, 2 * m + px, size, cin, valid)
+                let (y, x) = (2 * j + py, 2 * m + px);
+                kernels::transposed_runs_into(r, oz % 2, y, x, size, cin, valid, class.is_some())
             };
             output_grid(e, b, s.stage, &p, g, &runs_of, out);
         }

@@ -195,17 +195,6 @@ impl Runs {
         r
     }
 
-    /// The same runs with every weight offset moved back by `by` (runs against a staged
-    /// part of the weight rows that starts at column `by`).
-    pub fn weights_from(&self, by: usize) -> Runs {
-        let mut r = *self;
-        let n = r.count;
-        for run in r.runs.iter_mut().take(n) {
-            run.weight = run.weight.saturating_sub(by);
-        }
-        r
-    }
-
     /// Whether `other` is these runs with every input offset moved by `by` (two positions
     /// of an output row that can share a block).
     pub fn is_shift_of(&self, other: &Runs, by: usize) -> bool {
@@ -333,12 +322,15 @@ pub fn transposed_runs(
     valid: [bool; 2],
 ) -> Runs {
     let mut r = Runs::default();
-    transposed_runs_into(&mut r, pz, oy, ox, size, cp, valid);
+    transposed_runs_into(&mut r, pz, oy, ox, size, cp, valid, false);
     r
 }
 
-/// [`transposed_runs`] written over `r` (see [`conv2d_runs_into`]).
+/// [`transposed_runs`] written over `r` (see [`conv2d_runs_into`]); with `classed` the
+/// weight offsets are relative to the output's parity class (its `8 cp` columns: for
+/// weights staged one class at a time), not to the whole row.
 #[cfg_attr(target_arch = "x86_64", inline(always))]
+#[allow(clippy::too_many_arguments)]
 pub fn transposed_runs_into(
     r: &mut Runs,
     pz: usize,
@@ -347,11 +339,12 @@ pub fn transposed_runs_into(
     size: usize,
     cp: usize,
     valid: [bool; 2],
+    classed: bool,
 ) {
     r.count = 0;
     let (my, py) = (oy / 2, oy % 2);
     let (mx, px) = (ox / 2, ox % 2);
-    let parity = pz * 4 + py * 2 + px;
+    let parity = if classed { 0 } else { pz * 4 + py * 2 + px };
     let Some((lo, hi, jx0)) = clip(mx as isize + px as isize - 1, 2, size) else {
         return;
     };
@@ -495,6 +488,11 @@ mod tests {
                 len: 2
             }]
         );
+        // Relative to the parity class's columns (class 5: 8 taps of 2 channels before it).
+        let mut classed = Runs::default();
+        transposed_runs_into(&mut classed, 1, 0, 7, 4, 2, [true, false], true);
+        assert_eq!(classed.as_slice()[0].weight, 2 * 2);
+        assert_eq!(classed.as_slice()[0].input, 6);
         let mut out = [0i16; 4];
         maxpool2d(
             &[1i16, 5, 2, 3, 0, 0, 9, 1, 4, 4, 4, 4, 4, 4, 4, 4],
