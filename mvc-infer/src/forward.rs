@@ -254,7 +254,13 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         let (Some(w), Some(x)) = (w, crate::kernels::arm::Packed::new(x, stage)) else {
             return false;
         };
-        if self.weight.dtype != crate::model::format::DType::I8 || self.weight.cols != n || n == 0 {
+        // (`out` holding every row also makes the pairs and the odd last row below the
+        // rows they are.)
+        if self.weight.dtype != crate::model::format::DType::I8
+            || self.weight.cols != n
+            || n == 0
+            || out.len() < rows
+        {
             return false;
         }
         let mut r = 0;
