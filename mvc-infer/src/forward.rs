@@ -248,12 +248,6 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     #[inline(never)]
     fn dense(&self, x: &[i16], out: &mut [i16], stage: &mut [i16]) -> bool {
         let (rows, n) = (self.layout.rows, x.len());
-        let w = rows
-            .checked_mul(n)
-            .and_then(|len| self.weight.bytes.get(..len));
-        let (Some(w), Some(x)) = (w, crate::kernels::arm::Packed::new(x, stage)) else {
-            return false;
-        };
         // (`out` holding every row also makes the pairs and the odd last row below the
         // rows they are.)
         if self.weight.dtype != crate::model::format::DType::I8
@@ -263,6 +257,12 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         {
             return false;
         }
+        let w = rows
+            .checked_mul(n)
+            .and_then(|len| self.weight.bytes.get(..len));
+        let (Some(w), Some(x)) = (w, crate::kernels::arm::Packed::new(x, stage)) else {
+            return false;
+        };
         let mut r = 0;
         let mut pairs = w.chunks_exact(2 * n);
         let mut outs = out.chunks_exact_mut(2);

@@ -13,7 +13,7 @@
 use super::dot::block_i16;
 use super::{BLOCK_I16, ROWS, Runs};
 use crate::arch::Activation;
-use crate::model::Tensor;
+use crate::model::{Tensor, le_i32};
 
 /// `round(x * m / 2^n)` (half up) in `i64`; `n` is clamped to `1..=62`. With `|x| <= 2^31`
 /// and `0 <= m < 2^31` nothing overflows.
@@ -307,15 +307,6 @@ pub struct Requant<'a> {
     pub final_layer: bool,
 }
 
-/// Element `i` of little-endian i32 bytes (0 out of range, as `Tensor::i32_at`).
-#[inline(always)]
-fn i32_at(bytes: &[u8], i: usize) -> i32 {
-    match bytes.get(4 * i..4 * i + 4) {
-        Some(s) => i32::from_le_bytes([s[0], s[1], s[2], s[3]]),
-        None => 0,
-    }
-}
-
 /// One row's requantization parameters, read once for a block of positions.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct RowParams {
@@ -397,9 +388,9 @@ impl Requant<'_> {
     #[cfg_attr(target_arch = "wasm32", inline(never))]
     pub fn row(&self, row: usize) -> RowParams {
         RowParams {
-            bias: i32_at(self.bias, row),
-            pos: (i32_at(self.multiplier, row), i32_at(self.shift, row)),
-            neg: self.negative.map(|(m, n)| (i32_at(m, row), i32_at(n, row))),
+            bias: le_i32(self.bias, row),
+            pos: (le_i32(self.multiplier, row), le_i32(self.shift, row)),
+            neg: self.negative.map(|(m, n)| (le_i32(m, row), le_i32(n, row))),
         }
     }
 

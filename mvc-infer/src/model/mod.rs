@@ -115,7 +115,7 @@ impl<'a> Tensor<'a> {
 
     /// Element `i` of an i32 tensor (0 out of range).
     pub fn i32_at(&self, i: usize) -> i32 {
-        i32::from_le_bytes(self.word(i))
+        le_i32(self.bytes, i)
     }
 
     /// Element `i` of an i16 tensor (0 out of range).
@@ -209,6 +209,16 @@ impl<'a> Model<'a> {
             layer: layer.min(255) as u8,
             role: role as u8,
         })
+    }
+}
+
+/// Element `i` of little-endian `i32` bytes, 0 out of range ([`Tensor::i32_at`] on a
+/// tensor's bytes, for the kernels that keep only those).
+#[inline(always)]
+pub(crate) fn le_i32(bytes: &[u8], i: usize) -> i32 {
+    match bytes.get(4 * i..4 * i + 4) {
+        Some(s) => i32::from_le_bytes([s[0], s[1], s[2], s[3]]),
+        None => 0,
     }
 }
 
