@@ -11,7 +11,8 @@
 #      code + weights, and RAM <= 128 KiB);
 #   4. turns SysTick counts into executed instructions per layer and per network (checked
 #      against the runner's exact `insns:` total) and instructions per multiply-add, and
-#      enforces the Cortex-M4 networks' instructions per MAC (ceilings below);
+#      enforces the Cortex-M4 networks' instructions per MAC and every layer's (ceilings
+#      below);
 #   5. builds mvc-wasm (scripts/build-wasm.sh: cargo, then wasm-opt -Oz), reports its size and
 #      runs the Node test against the host bit for bit;
 #   6. builds the plain inference example (`mvc-plain`: parse, shape, pose, print) for the M4,
@@ -324,6 +325,15 @@ awk -v a="$m4_shape_ipm" -v b="$m4_shape_ceiling" 'BEGIN { exit !(a <= b) }' ||
   die "M4 shape network: $m4_shape_ipm instructions per MAC > $m4_shape_ceiling"
 awk -v a="$m4_pose_ipm" -v b="$m4_pose_ceiling" 'BEGIN { exit !(a <= b) }' ||
   die "M4 pose network: $m4_pose_ipm instructions per MAC > $m4_pose_ceiling"
+# No layer with multiply-adds above 3.0 per MAC (issue 14's target; the worst are the pose
+# heads, 800 MACs each, at 2.90-2.95 on 2026-12-25).
+m4_layer_ceiling=3.0
+worst_layer=$(awk -v k="$per_tick" '/^layer / && $6 > 0 {
+    r = $8 * k / $6; if (r > w) { w = r; l = $2 " " $3 } }
+  END { printf "%s %.2f\n", l, w }' "$m4")
+echo "Cortex-M4 worst layer: ${worst_layer% *} at ${worst_layer##* } instructions per MAC <= $m4_layer_ceiling (enforced)." >>"$summary.tmp"
+awk -v a="${worst_layer##* }" -v b="$m4_layer_ceiling" 'BEGIN { exit !(a <= b) }' ||
+  die "M4 layer ${worst_layer% *}: ${worst_layer##* } instructions per MAC > $m4_layer_ceiling"
 v6m_per_tick=$((1000000000 / $(hz_of "$out/fw/v6m.txt")))
 {
   echo

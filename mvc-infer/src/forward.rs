@@ -241,8 +241,8 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
     fn parity(&self, block: usize) -> Option<usize> {
         self.by_parity.then_some(block % 8)
     }
-    /// On the Cortex-M DSP path: two rows at a time from their int8 weights in place
-    /// (`kernels::arm::dot2_i8`) on the input packed once into `stage`; `false` (the staged
+    /// On the Cortex-M DSP path: four rows at a time from their int8 weights in place
+    /// (`kernels::arm::dot_rows_i8`) on the input packed once into `stage`; `false` (the staged
     /// path) unless the weights are `rows x x.len()` bytes and `stage` holds the packing.
     #[cfg(mvc_dsp)]
     #[inline(never)]
@@ -263,31 +263,24 @@ impl<'a> Exec<'a> for Int8Exec<'a> {
         let (Some(w), Some(x)) = (w, crate::kernels::arm::Packed::new(x, stage)) else {
             return false;
         };
+        // Sixteen rows' accumulators at a time, then their outputs in one pass.
+        const ROWS: usize = 16;
+        let mut accs = [0i32; ROWS];
         let mut r = 0;
-        let mut pairs = w.chunks_exact(2 * n);
-        let mut outs = out.chunks_exact_mut(2);
-        for (pair, o) in (&mut pairs).zip(&mut outs) {
-            let (a, b) = pair.split_at(n);
-            let Some(acc) = crate::kernels::arm::dot2_i8(&x, [a, b]) else {
+        while r < rows {
+            let k = (rows - r).min(ROWS);
+            let (Some(rows_w), Some(acc), Some(o)) = (
+                w.get(r * n..(r + k) * n),
+                accs.get_mut(..k),
+                out.get_mut(r..r + k),
+            ) else {
                 return false;
             };
-            for (j, (o, a)) in o.iter_mut().zip(acc).enumerate() {
-                // (Inline: out of line the rule cost as much as the row's 100
-                // multiply-adds in the small layers.)
-                *o = self.requant.apply_dense(r + j, a);
-            }
-            r += 2;
-        }
-        // An odd last row, paired with itself.
-        let last = pairs.remainder();
-        if !last.is_empty() {
-            let Some([acc, _]) = crate::kernels::arm::dot2_i8(&x, [last, last]) else {
+            if !crate::kernels::arm::dot_rows_i8(&x, rows_w, acc) {
                 return false;
-            };
-            if let Some(o) = out.get_mut(r) {
-                *o = self.requant.apply_dense(r, acc);
             }
-            r += 1;
+            self.requant.apply_rows(r, acc, o);
+            r += k;
         }
         out.iter_mut().skip(r).for_each(|o| *o = 0);
         true

@@ -21,7 +21,7 @@
 //!   odd block.
 //! - The first layer's 8 channels of one position ([`C4Block`]: its three runs checked once
 //!   per block, each by [`c4_run8`]'s kernel) and the dense layers' rows from their int8
-//!   weights ([`dot2_i8`], on an input packed once: [`Packed`]).
+//!   weights, four rows at a time ([`dot_rows_i8`], on an input packed once: [`Packed`]).
 //!
 //! A block's runs are checked once (`Checked`: inside their planes for the block's last
 //! position, weights inside the rows from an even offset, even lengths) and written as run
@@ -419,7 +419,7 @@ pub fn stage_pair_quads(a: &[u8], b: &[u8], dst: &mut [i16]) -> usize {
     4 * quads
 }
 
-/// A dense layer's input in the order [`dot2_i8`] reads it: per group of four inputs
+/// A dense layer's input in the order [`dot_rows_i8`] reads it: per group of four inputs
 /// `[x0, x2, x1, x3]` (the pairs `(x0, x2)` and `(x1, x3)` that `SXTB16` makes of four int8
 /// weights), word-aligned so that one `LDRD` loads a group, and the last `x.len() % 4`
 /// inputs as they are. Made once per layer ([`Packed::new`]), read by every row pair.
@@ -437,17 +437,11 @@ impl<'b> Packed<'b> {
         let skip = (buf.as_ptr() as usize >> 1) & 1;
         let dst = buf.get_mut(skip..skip + 4 * quads.len())?;
         let (dst, _) = dst.as_chunks_mut::<4>();
-        for (d, q) in dst.iter_mut().zip(quads) {
-            // As words (`PKHBT`, `PKHTB`): moved value by value it took twice the
-            // instructions, a tenth of a pose head's.
-            let (a, b) = (word(&[q[0], q[1]]), word(&[q[2], q[3]]));
-            let (lo, hi) = ((a & 0xFFFF) | (b << 16), (a >> 16) | (b & 0xFFFF_0000));
-            *d = [lo as i16, (lo >> 16) as i16, hi as i16, (hi >> 16) as i16];
-        }
         debug_assert!(
             (dst.as_ptr() as usize).is_multiple_of(4),
             "the packed groups start word-aligned"
         );
+        pack_groups(quads, dst);
         Some(Packed { groups: dst, tail })
     }
 
@@ -457,111 +451,204 @@ impl<'b> Packed<'b> {
     }
 }
 
-/// `[x . w0, x . w1]` for two int8 weight rows read in place (no staged `i16` copy: a
-/// dense layer's weights serve one position, so staging them cost more than the products),
-/// `x` the packed `i16` inputs, the rows as long as `x` (`None` otherwise). Per four
-/// inputs: one `LDRD` of the packed pairs `(x0, x2)` and `(x1, x3)`, and per row one `LDR`
-/// of four weights sign-extended by two `SXTB16`s into the same pairs `(w0, w2)` and `(w1,
-/// w3)`, then two `SMLAD`s (CMSIS-NN's reordering, done once on the inputs): 11
-/// instructions per 8 multiply-adds, the loop unrolled by two. Exact (wrapping `i32`), as
-/// every tile.
-#[inline]
-pub fn dot2_i8(x: &Packed<'_>, w: [&[u8]; 2]) -> Option<[i32; 2]> {
-    let n = x.len();
-    if w[0].len() != n || w[1].len() != n {
-        return None;
+/// `dst[g] = [q0, q2, q1, q3]` for `q = quads[g]` (as many as both hold), as words: per
+/// group two `LDR`s (the input need not be word-aligned: the M4 loads unaligned words),
+/// `PKHBT`, `PKHTB` and one `STRD` (`dst` word-aligned, as [`Packed::new`] places it), the
+/// loop unrolled by two. (LLVM moved the values one by one: 9 instructions a group, a
+/// tenth of a pose head's.)
+#[cfg(mvc_dsp)]
+fn pack_groups(quads: &[[i16; 4]], dst: &mut [[i16; 4]]) {
+    let n = quads.len().min(dst.len());
+    if n == 0 || !(dst.as_ptr() as usize).is_multiple_of(4) {
+        return;
     }
-    let groups = x.groups.len();
-    let mut s = [0i32; 2];
-    if groups > 0 {
-        s = quads2_i8(x.groups, w, groups);
+    // SAFETY: the loop reads `n` groups of `quads` (8 bytes each, two unaligned `LDR`s) and
+    // writes `n` groups of `dst` (one `STRD` each, word-aligned: checked above), `n` at most
+    // both lengths and at least 1. The stack is not used.
+    unsafe {
+        core::arch::asm!(
+            // Unrolled by two: an odd count enters at the second half.
+            "lsrs {n}, {n}, #1",
+            "bcs 3f",
+            "2:",
+            "ldr {a}, [{s}], #4",
+            "ldr {b}, [{s}], #4",
+            "pkhbt {t}, {a}, {b}, lsl #16",
+            "pkhtb {b}, {b}, {a}, asr #16",
+            "strd {t}, {b}, [{d}], #8",
+            "subs {n}, {n}, #1",
+            "3:",
+            "ldr {a}, [{s}], #4",
+            "ldr {b}, [{s}], #4",
+            "pkhbt {t}, {a}, {b}, lsl #16",
+            "pkhtb {b}, {b}, {a}, asr #16",
+            "strd {t}, {b}, [{d}], #8",
+            // (The flags of the `SUBS`, or of the `LSRS` on entry: none of the above sets any.)
+            "bne 2b",
+            s = inout(reg) quads.as_ptr() => _,
+            d = inout(reg) dst.as_mut_ptr() => _,
+            n = inout(reg) n => _,
+            a = out(reg) _,
+            b = out(reg) _,
+            t = out(reg) _,
+            options(nostack),
+        );
     }
-    let k = 4 * groups;
-    for (j, &xv) in x.tail.iter().enumerate() {
-        if let (Some(&a), Some(&b)) = (w[0].get(k + j), w[1].get(k + j)) {
-            s[0] = s[0].wrapping_add(i32::from(xv) * i32::from(a as i8));
-            s[1] = s[1].wrapping_add(i32::from(xv) * i32::from(b as i8));
-        }
-    }
-    Some(s)
 }
 
-/// One group of four inputs of [`quads2_i8`]: one `LDRD` of the packed pairs `(x0, x2)` and
-/// `(x1, x3)`, then per row one `LDR` of four weights, two `SXTB16`s and two `SMLAD`s.
+/// [`pack_groups`] in Rust (the host test checks the packing with it).
+#[cfg(not(mvc_dsp))]
+fn pack_groups(quads: &[[i16; 4]], dst: &mut [[i16; 4]]) {
+    for (d, q) in dst.iter_mut().zip(quads) {
+        let (a, b) = (word(&[q[0], q[1]]), word(&[q[2], q[3]]));
+        let (lo, hi) = ((a & 0xFFFF) | (b << 16), (a >> 16) | (b & 0xFFFF_0000));
+        *d = [lo as i16, (lo >> 16) as i16, hi as i16, (hi >> 16) as i16];
+    }
+}
+
+/// `acc[r] = x . w_r` for the int8 weight rows stored one after another in `w` (`acc.len()`
+/// rows of `x.len()` bytes; `false` otherwise), read in place (no staged `i16` copy: a
+/// dense layer's weights serve one position, so staging them cost more than the products).
+/// Per four inputs: one `LDRD` of the packed pairs `(x0, x2)` and `(x1, x3)` ([`Packed`]),
+/// and per row one `LDR` of four weights sign-extended by two `SXTB16`s into the same pairs
+/// `(w0, w2)` and `(w1, w3)`, then two `SMLAD`s (CMSIS-NN's reordering, done once on the
+/// inputs). Four rows at a time, so each input group is loaded once for four rows: 21
+/// instructions per 16 multiply-adds, the loop unrolled by two (two rows at a time took 22,
+/// and twice the loop's). The last one to three rows run the same loop with some rows
+/// repeated (rows `0, 1, 1, 2` for three, `0, 1, 0, 1` for two, row 0 for one). Exact
+/// (wrapping `i32`), as every tile.
+#[inline]
+pub fn dot_rows_i8(x: &Packed<'_>, w: &[u8], acc: &mut [i32]) -> bool {
+    let n = x.len();
+    if n == 0 || acc.len().checked_mul(n) != Some(w.len()) {
+        return false;
+    }
+    let groups = x.groups.len();
+    if groups == 0 {
+        acc.fill(0);
+    } else {
+        for (rows, s) in w.chunks(n.saturating_mul(4)).zip(acc.chunks_mut(4)) {
+            // The loop's rows 0 and 2 start at `rows` and `rows + far`, rows 1 and 3 `near`
+            // further (all inside `rows`: `far + near + 4 groups <= m n`): `(2 n, n)` for
+            // four rows, `(n, n)` for three, `(0, n)` for two, `(0, 0)` for one.
+            // (Arithmetic, not a `match`: LLVM gave each arm its own copy of the loop.)
+            let m = s.len();
+            let (far, near) = (n * m.saturating_sub(2), n * m.saturating_sub(1).min(1));
+            let mut v = quads4_i8(x.groups, rows, far, near, groups);
+            if m == 3 {
+                v[2] = v[3];
+            }
+            for (s, v) in s.iter_mut().zip(v) {
+                *s = v;
+            }
+        }
+    }
+    // The last `x.len() % 4` inputs, row by row.
+    if !x.tail.is_empty() {
+        let k = 4 * groups;
+        for (row, a) in w.chunks(n).zip(acc.iter_mut()) {
+            for (&xv, &wv) in x.tail.iter().zip(row.get(k..).unwrap_or(&[])) {
+                *a = a.wrapping_add(i32::from(xv) * i32::from(wv as i8));
+            }
+        }
+    }
+    true
+}
+
+/// One group of four inputs of [`quads4_i8`]: one `LDRD` of the packed pairs, then per row
+/// one `LDR` of four weights (rows 1 and 3 at the offset `k` = the row length from rows 0
+/// and 2, which advance), two `SXTB16`s and two `SMLAD`s.
 #[cfg(mvc_dsp)]
-macro_rules! quad2_i8 {
+macro_rules! quad4_i8 {
     () => {
         concat!(
             "ldrd {e}, {b}, [{p}], #8\n",
+            "ldr {y}, [{u}, {k}]\n",
+            "sxtb16 {a}, {y}\n",
+            "sxtb16 {y}, {y}, ror #8\n",
+            "smlad {s1}, {e}, {a}, {s1}\n",
+            "smlad {s1}, {b}, {y}, {s1}\n",
             "ldr {y}, [{u}], #4\n",
             "sxtb16 {a}, {y}\n",
             "sxtb16 {y}, {y}, ror #8\n",
             "smlad {s0}, {e}, {a}, {s0}\n",
             "smlad {s0}, {b}, {y}, {s0}\n",
+            "ldr {y}, [{v}, {k}]\n",
+            "sxtb16 {a}, {y}\n",
+            "sxtb16 {y}, {y}, ror #8\n",
+            "smlad {s3}, {e}, {a}, {s3}\n",
+            "smlad {s3}, {b}, {y}, {s3}\n",
             "ldr {y}, [{v}], #4\n",
             "sxtb16 {a}, {y}\n",
             "sxtb16 {y}, {y}, ror #8\n",
-            "smlad {s1}, {e}, {a}, {s1}\n",
-            "smlad {s1}, {b}, {y}, {s1}\n",
+            "smlad {s2}, {e}, {a}, {s2}\n",
+            "smlad {s2}, {b}, {y}, {s2}\n",
         )
     };
 }
 
-/// [`dot2_i8`]'s first `4 groups` values (`groups >= 1`, `groups <= x.len()`, and the rows
-/// at least `4 groups` long: checked by the caller).
+/// [`dot_rows_i8`]'s first `4 groups` values of the loop's rows (at `w`, `w + near`, `w + far`
+/// and `w + far + near`; `groups >= 1`, `groups <= x.len()`, every row `4 groups` bytes
+/// inside `w`: checked by the caller).
 #[cfg(mvc_dsp)]
 #[inline(always)]
-fn quads2_i8(x: &[[i16; 4]], w: [&[u8]; 2], groups: usize) -> [i32; 2] {
-    let (mut s0, mut s1) = (0i32, 0i32);
+fn quads4_i8(x: &[[i16; 4]], w: &[u8], far: usize, near: usize, groups: usize) -> [i32; 4] {
+    let [mut s0, mut s1, mut s2, mut s3] = [0i32; 4];
     // SAFETY: the loop reads `groups` groups of `x` (8 bytes each, word-aligned as
-    // `Packed::new` placed them: `LDRD` needs it) and one word of each row per group,
-    // advancing past what it read: `groups <= x.len()` and `4 groups <= w[c].len()` bytes,
-    // which `dot2_i8` checked. Unaligned `LDR`s of the rows (the Cortex-M4/M7 load
-    // unaligned words). Nothing is written; the stack is not used.
+    // `Packed::new` placed them: `LDRD` needs it) and per group one word of each row, rows
+    // 0 and 2 from `w` and `w + far`, advancing, rows 1 and 3 `near` bytes further; the
+    // rows `dot_rows_i8` picks are whole rows of `w` of at least `4 groups` bytes, so every
+    // word is inside `w`. Unaligned `LDR`s of the rows (the Cortex-M4/M7 load unaligned words).
+    // Nothing is written; the stack is not used.
     unsafe {
         core::arch::asm!(
             // Unrolled by two: an odd count enters at the second half.
-            "subs {n}, {n}, #1",
-            "lsrs {n}, {n}, #1",
+            "subs {c}, {c}, #1",
+            "lsrs {c}, {c}, #1",
             "bcc 3f",
             "2:",
-            quad2_i8!(),
+            quad4_i8!(),
             "3:",
-            quad2_i8!(),
-            "subs {n}, {n}, #1",
+            quad4_i8!(),
+            "subs {c}, {c}, #1",
             "bpl 2b",
             p = inout(reg) x.as_ptr() => _,
-            u = inout(reg) w[0].as_ptr() => _,
-            v = inout(reg) w[1].as_ptr() => _,
-            n = inout(reg) groups => _,
+            u = inout(reg) w.as_ptr() => _,
+            v = inout(reg) w.as_ptr().wrapping_add(far) => _,
+            k = in(reg) near,
+            c = inout(reg) groups => _,
             a = out(reg) _,
             b = out(reg) _,
             e = out(reg) _,
             y = out(reg) _,
             s0 = inout(reg) s0,
             s1 = inout(reg) s1,
+            s2 = inout(reg) s2,
+            s3 = inout(reg) s3,
             options(nostack, readonly),
         );
     }
-    [s0, s1]
+    [s0, s1, s2, s3]
 }
 
-/// [`quads2_i8`]'s steps in portable form (the host test's check of the lane pairing).
+/// [`quads4_i8`]'s steps in portable form (the host test's check of the lane pairing and
+/// the rows' offsets).
 #[cfg(not(mvc_dsp))]
 #[inline(always)]
-fn quads2_i8(x: &[[i16; 4]], w: [&[u8]; 2], groups: usize) -> [i32; 2] {
+fn quads4_i8(x: &[[i16; 4]], w: &[u8], far: usize, near: usize, groups: usize) -> [i32; 4] {
     let sxtb16 =
         |y: u32| u32::from(y as u8 as i8 as u16) | (u32::from((y >> 16) as u8 as i8 as u16) << 16);
-    let mut s = [0i32; 2];
+    let mut s = [0i32; 4];
+    let starts = [0, near, far, far + near];
     for (g, xq) in x.iter().enumerate().take(groups) {
-        let (Some(w0), Some(w1)) = (w[0].get(4 * g..4 * g + 4), w[1].get(4 * g..4 * g + 4)) else {
-            break;
-        };
         let (e, b) = (word(&[xq[0], xq[1]]), word(&[xq[2], xq[3]]));
-        for (sc, wq) in s.iter_mut().zip([w0, w1]) {
+        for (sr, &at) in s.iter_mut().zip(&starts) {
+            let Some(wq) = w.get(at + 4 * g..at + 4 * g + 4) else {
+                continue;
+            };
             let y = u32::from_le_bytes([wq[0], wq[1], wq[2], wq[3]]);
-            *sc = smlad(e, sxtb16(y), *sc);
-            *sc = smlad(b, sxtb16(y.rotate_right(8)), *sc);
+            *sr = smlad(e, sxtb16(y), *sr);
+            *sr = smlad(b, sxtb16(y.rotate_right(8)), *sr);
         }
     }
     s
@@ -1060,7 +1147,7 @@ mod tests {
     fn int8_rows_in_place_equal_the_plain_dot() {
         for n in [0usize, 1, 3, 4, 5, 8, 100, 103, 512] {
             let x: std::vec::Vec<i16> = (0..n).map(|i| ((i * 37) % 511) as i16 - 255).collect();
-            let w: std::vec::Vec<std::vec::Vec<u8>> = (0..2)
+            let w: std::vec::Vec<std::vec::Vec<u8>> = (0..4)
                 .map(|k| (0..n).map(|i| ((i * 13 + 7 * k) % 256) as u8).collect())
                 .collect();
             let want: std::vec::Vec<i32> = w
@@ -1076,16 +1163,20 @@ mod tests {
             for skip in 0..2 {
                 let mut buf = std::vec![0i16; n + 2];
                 let packed = Packed::new(&x, &mut buf[skip..]).unwrap();
-                assert_eq!(
-                    dot2_i8(&packed, [&w[0], &w[1]]),
-                    Some([want[0], want[1]]),
-                    "n {n} skip {skip}"
-                );
+                for m in 0..=4 {
+                    let mut got = [7i32; 4];
+                    let ok = dot_rows_i8(&packed, &w[..m].concat(), &mut got[..m]);
+                    assert_eq!(ok, n > 0, "n {n} rows {m}");
+                    if ok {
+                        assert_eq!(got[..m], want[..m], "n {n} skip {skip} rows {m}");
+                    }
+                }
             }
         }
         let mut buf = [0i16; 4];
         let packed = Packed::new(&[1, 2], &mut buf).unwrap();
-        assert_eq!(dot2_i8(&packed, [&[1, 2], &[1]]), None);
+        assert!(!dot_rows_i8(&packed, &[0; 7], &mut [0; 3]));
+        assert!(!dot_rows_i8(&packed, &[0; 4], &mut [0; 3]));
         assert!(Packed::new(&[1, 2, 3, 4], &mut [0; 3]).is_none());
     }
 

@@ -45,6 +45,37 @@ pub fn requantize_shifted(x: i32, m: i32, s: u32) -> i32 {
     (q >> 1).wrapping_add(q & 1)
 }
 
+/// [`requantize`] (its shift clamped to `1..=62`) in 32-bit steps for `m >= 0` (as parsed
+/// models have it), where they can give it: for `n >= 32` [`requantize_shifted`] by `n -
+/// 32`; for `n` in `1..32` the same with `x` moved up by `32 - n` bits first (`x 2^(32-n) m
+/// / 2^32 = x m / 2^n`, so the one rounding is the same), if `x` fits after the move. `None`
+/// otherwise (the caller then uses the 64-bit rule): `|x| < 2^(n-1)` always fits, which a
+/// pose head's accumulators of 100 products are (shifts 30-32).
+#[cfg(any(mvc_dsp, test))]
+#[inline(always)]
+pub fn requantize32(x: i32, m: i32, n: i32) -> Option<i32> {
+    if n >= 32 {
+        return Some(requantize_shifted(x, m, (n - 32).min(30) as u32));
+    }
+    if n < 1 {
+        return None;
+    }
+    let up = (32 - n) as u32;
+    let moved = x.wrapping_shl(up);
+    (moved.wrapping_shr(up) == x).then(|| requantize_shifted(moved, m, 0))
+}
+
+/// [`requantize`] clamped to `lo..=hi`: the 64-bit rule where [`requantize32`] gives no
+/// value (out of line and cold: never for the exported networks' accumulators).
+#[cfg(mvc_dsp)]
+#[cold]
+#[inline(never)]
+fn rule64(x: i32, m: i32, n: i32, lo: i32, hi: i32) -> i16 {
+    requantize(x, m, n.clamp(1, 62) as u32)
+        .max(i64::from(lo))
+        .min(i64::from(hi)) as i16
+}
+
 /// Output channels per staged panel of the int8 outer-product kernel (x86-64 and wasm32
 /// with SIMD128 only).
 pub const PANEL_I16: usize = 8;
@@ -407,9 +438,9 @@ impl Requant<'_> {
         rp.apply(acc, lo, hi)
     }
 
-    /// [`Requant::apply_row`] out of line: the DSP path's fallback for a row whose shift is
+    /// [`Requant::apply_row`] out of line: the DSP tiles' fallback for a row whose shift is
     /// below 32 (in the exported networks only the pose heads', which are dense layers:
-    /// [`Requant::apply_dense`]), kept out of the inlined output loops.
+    /// [`Requant::apply_rows`]), kept out of the inlined output loops.
     #[cfg(mvc_dsp)]
     #[cold]
     #[inline(never)]
@@ -417,16 +448,64 @@ impl Requant<'_> {
         self.apply_row(rp, acc)
     }
 
-    /// [`Requant::apply`] for the dense layers' outputs on the DSP path: the row's
-    /// parameters read once, then [`Row32::apply`] where the row has it, else the 64-bit
-    /// rule (the final layers' shifts below 32: the pose heads'), both inline.
+    /// `out[k]` = [`Requant::apply`] of row `r0 + k` for `acc[k]`, the dense layers' outputs
+    /// on the DSP path: the rows' parameters read in order (zipped slices: no check per
+    /// row), each row in 32-bit steps ([`requantize32`], also for the pose heads' shifts
+    /// below 32) or, where they cannot give it, the 64-bit rule. Rows without parameters
+    /// (never in a parsed model) are left as they are.
     #[cfg(mvc_dsp)]
-    #[inline(always)]
-    pub fn apply_dense(&self, row: usize, acc: i32) -> i16 {
-        let rp = self.row(row);
-        match self.row32_of(&rp) {
-            Some(f) => f.apply(acc),
-            None => self.apply_row(&rp, acc),
+    #[inline(never)]
+    pub fn apply_rows(&self, r0: usize, acc: &[i32], out: &mut [i16]) {
+        let (lo, hi) = self.range();
+        let (lo, hi) = (lo as i32, hi as i32);
+        let from = r0.saturating_mul(4);
+        fn words(b: &[u8], from: usize) -> &[[u8; 4]] {
+            b.get(from..).unwrap_or(&[]).as_chunks::<4>().0
+        }
+        let word = |w: &[u8; 4]| i32::from_le_bytes(*w);
+        let rule = |x: i32, m: &[u8; 4], n: &[u8; 4]| {
+            let (m, n) = (word(m), word(n));
+            match requantize32(x, m, n) {
+                Some(r) => r.max(lo).min(hi) as i16,
+                None => rule64(x, m, n, lo, hi),
+            }
+        };
+        // A final layer's range as constants (one `SSAT`, not two compares and selects).
+        let final_rule = |x: i32, m: &[u8; 4], n: &[u8; 4]| {
+            let (m, n) = (word(m), word(n));
+            match requantize32(x, m, n) {
+                Some(r) => r.clamp(-32768, 32767) as i16,
+                None => rule64(x, m, n, -32768, 32767),
+            }
+        };
+        let rows = words(self.bias, from)
+            .iter()
+            .zip(words(self.multiplier, from))
+            .zip(words(self.shift, from));
+        debug_assert!(rows.len() >= acc.len(), "every row has its parameters");
+        let outs = out.iter_mut().zip(acc);
+        match self.negative {
+            None if self.final_layer => {
+                for ((o, &a), ((b, m), n)) in outs.zip(rows) {
+                    *o = final_rule(a.saturating_add(word(b)), m, n);
+                }
+            }
+            None => {
+                for ((o, &a), ((b, m), n)) in outs.zip(rows) {
+                    *o = rule(a.saturating_add(word(b)), m, n);
+                }
+            }
+            Some((nm, ns)) => {
+                let neg = words(nm, from).iter().zip(words(ns, from));
+                for (((o, &a), ((b, m), n)), (nm, ns)) in outs.zip(rows).zip(neg) {
+                    let x = a.saturating_add(word(b));
+                    *o = if x < 0 {
+                        rule(x, nm, ns)
+                    } else {
+                        rule(x, m, n)
+                    };
+                }
+            }
         }
     }
 
@@ -1163,6 +1242,17 @@ mod tests {
                         requantize(x, m, n),
                         "x {x} m {m} n {n}"
                     );
+                }
+                // Any shift (clamped as `requantize`'s): the same value wherever the 32-bit
+                // steps give one, and one for every shift from 32 and every `|x| < 2^(n-1)`.
+                for n in -2..=66i32 {
+                    let got = requantize32(x, m, n);
+                    let want = requantize(x, m, n.clamp(1, 62) as u32);
+                    if let Some(v) = got {
+                        assert_eq!(i64::from(v), want, "x {x} m {m} n {n}");
+                    }
+                    let fits = n >= 32 || (n >= 1 && i64::from(x).abs() < 1i64 << (n - 1));
+                    assert!(!fits || got.is_some(), "x {x} m {m} n {n}: no 32-bit value");
                 }
             }
         }

@@ -37,7 +37,7 @@
 //! |---|---|---|---|---|---|---|
 //! | x86-64 (AVX2; AVX-512 at run time) | `mvc_panels`, `mvc_fma`, `mvc_wide` | 8-row `pmaddwd` panels (`x86`) | planar rows (`x86`) | panels | panels, transposed convs by parity class | 16-channel FMA panels, 512-bit where the CPU has it |
 //! | wasm32 with SIMD128 | `mvc_panels` | 8-row `dot_i16x8` panels (`wasm`) | planar rows (`wasm`) | straight from the `i8` weights (`wasm::dot_i8`) | panels, by parity class | [`dot`] |
-//! | thumbv7em (Cortex-M4/M7) | `mvc_dsp` | 2x2 `SMLAD` tiles; the 4-channel first layer a position's 8 channels at once (`arm`) | 4x1 `SMLAD` tiles, channels-last | straight from the `i8` weights, two rows at a time (`arm::dot2_i8`) | `i16` row pairs side by side (`int8::stage_pair_cols`), by parity class | [`dot`] |
+//! | thumbv7em (Cortex-M4/M7) | `mvc_dsp` | 2x2 `SMLAD` tiles; the 4-channel first layer a position's 8 channels at once (`arm`) | 4x1 `SMLAD` tiles, channels-last | straight from the `i8` weights, four rows at a time (`arm::dot_rows_i8`) | `i16` row pairs side by side (`int8::stage_pair_cols`), by parity class | [`dot`] |
 //! | thumbv6m, riscv32imac, wasm32 without SIMD | none | [`ROWS`]-row dot products ([`dot`]) | the same | the same | `i16` rows, by parity class | [`dot`] |
 //!
 //! The memory plan follows the same two questions ([`crate::arena::COMPACT`] for wasm32,
