@@ -64,7 +64,7 @@ fn check(bytes: &[u8]) -> Result<(), mvc_infer::Error> {
 enum Mutation {
     Truncate(usize),
     FlipBit(usize),
-    /// A little-endian u32 field (header, or an entry's dims/offset/len) set to a value.
+    /// A little-endian u32 field (header, or an entry's dims/offset) set to a value.
     Field(usize, u32),
     Byte(usize, u8),
 }
@@ -79,7 +79,7 @@ fn mutation() -> impl Strategy<Value = Mutation> {
     ];
     let field = prop_oneof![
         (0usize..HEADER_LEN / 4).prop_map(|w| 4 * w),
-        (0usize..64, 1usize..5).prop_map(|(e, f)| TABLE_OFFSET + e * ENTRY_LEN + 4 * f),
+        (0usize..64, 1usize..4).prop_map(|(e, f)| TABLE_OFFSET + e * ENTRY_LEN + 4 * f),
         (0usize..34).prop_map(|w| HEADER_LEN + 4 * w),
     ];
     prop_oneof![

@@ -65,6 +65,12 @@ pub fn requantize32(x: i32, m: i32, n: i32) -> Option<i32> {
     (moved.wrapping_shr(up) == x).then(|| requantize_shifted(moved, m, 0))
 }
 
+/// Element `i` of an `i8` tensor's bytes as `i32` (a row's shift), 0 out of range.
+#[inline(always)]
+fn shift_at(bytes: &[u8], i: usize) -> i32 {
+    bytes.get(i).map_or(0, |&b| i32::from(b as i8))
+}
+
 /// [`requantize`] clamped to `lo..=hi`: the 64-bit rule where [`requantize32`] gives no
 /// value (out of line and cold: never for the exported networks' accumulators).
 #[cfg(mvc_dsp)]
@@ -326,9 +332,10 @@ pub struct Requant<'a> {
     pub bias: &'a [u8],
     /// `[rows]` i32 multipliers, little-endian.
     pub multiplier: &'a [u8],
-    /// `[rows]` i32 right shifts, little-endian.
+    /// `[rows]` i8 right shifts.
     pub shift: &'a [u8],
-    /// The negative-side (multipliers, shifts) of a LeakyReLU layer.
+    /// The negative-side (multipliers, shifts) of a LeakyReLU layer, as `multiplier` and
+    /// `shift`.
     pub negative: Option<(&'a [u8], &'a [u8])>,
     /// The output zero point (0 for a final layer).
     pub zero_point: i32,
@@ -420,8 +427,10 @@ impl Requant<'_> {
     pub fn row(&self, row: usize) -> RowParams {
         RowParams {
             bias: le_i32(self.bias, row),
-            pos: (le_i32(self.multiplier, row), le_i32(self.shift, row)),
-            neg: self.negative.map(|(m, n)| (le_i32(m, row), le_i32(n, row))),
+            pos: (le_i32(self.multiplier, row), shift_at(self.shift, row)),
+            neg: self
+                .negative
+                .map(|(m, n)| (le_i32(m, row), shift_at(n, row))),
         }
     }
 
@@ -463,16 +472,16 @@ impl Requant<'_> {
             b.get(from..).unwrap_or(&[]).as_chunks::<4>().0
         }
         let word = |w: &[u8; 4]| i32::from_le_bytes(*w);
-        let rule = |x: i32, m: &[u8; 4], n: &[u8; 4]| {
-            let (m, n) = (word(m), word(n));
+        let rule = |x: i32, m: &[u8; 4], n: &u8| {
+            let (m, n) = (word(m), i32::from(*n as i8));
             match requantize32(x, m, n) {
                 Some(r) => r.max(lo).min(hi) as i16,
                 None => rule64(x, m, n, lo, hi),
             }
         };
         // A final layer's range as constants (one `SSAT`, not two compares and selects).
-        let final_rule = |x: i32, m: &[u8; 4], n: &[u8; 4]| {
-            let (m, n) = (word(m), word(n));
+        let final_rule = |x: i32, m: &[u8; 4], n: &u8| {
+            let (m, n) = (word(m), i32::from(*n as i8));
             match requantize32(x, m, n) {
                 Some(r) => r.clamp(-32768, 32767) as i16,
                 None => rule64(x, m, n, -32768, 32767),
@@ -481,7 +490,7 @@ impl Requant<'_> {
         let rows = words(self.bias, from)
             .iter()
             .zip(words(self.multiplier, from))
-            .zip(words(self.shift, from));
+            .zip(self.shift.get(r0..).unwrap_or(&[]));
         debug_assert!(rows.len() >= acc.len(), "every row has its parameters");
         let outs = out.iter_mut().zip(acc);
         match self.negative {
@@ -496,7 +505,7 @@ impl Requant<'_> {
                 }
             }
             Some((nm, ns)) => {
-                let neg = words(nm, from).iter().zip(words(ns, from));
+                let neg = words(nm, from).iter().zip(ns.get(r0..).unwrap_or(&[]));
                 for (((o, &a), ((b, m), n)), (nm, ns)) in outs.zip(rows).zip(neg) {
                     let x = a.saturating_add(word(b));
                     *o = if x < 0 {

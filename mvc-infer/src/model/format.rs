@@ -18,13 +18,13 @@ use super::config::CONFIG_LEN;
 /// The first four bytes of every blob.
 pub const MAGIC: [u8; 4] = *b"MVCW";
 /// The format version this crate writes and reads.
-pub const VERSION: u16 = 2;
+pub const VERSION: u16 = 3;
 /// Bytes of the fixed header before the config.
 pub const HEADER_LEN: usize = 32;
 /// Offset of the tensor table.
 pub const TABLE_OFFSET: usize = HEADER_LEN + CONFIG_LEN;
 /// Bytes of one tensor table entry.
-pub const ENTRY_LEN: usize = 32;
+pub const ENTRY_LEN: usize = 16;
 /// Alignment (from the blob start) of the payload and of every tensor in it.
 pub const ALIGN: usize = 16;
 /// The largest number of tensors a blob may list.
@@ -59,11 +59,11 @@ pub enum Role {
     Weight = 1,
     /// The bias, `[rows]` (f32, or i32 in units of input scale times weight scale).
     Bias = 2,
-    /// Per-row weight scales, `[rows]` f32 (int8: the real weight is `q * scale`).
-    WeightScale = 3,
+    // (Code 3 is unassigned: version 2's per-row weight scales, which int8 inference never
+    // read.)
     /// Per-row requantization multipliers `M`, `[rows]` i32 in `[0, 2^31)`.
     Multiplier = 4,
-    /// Per-row requantization right shifts `n` in `1..=62`, `[rows]` i32: the output is
+    /// Per-row requantization right shifts `n` in `1..=62`, `[rows]` i8: the output is
     /// `round(acc * M / 2^n)`.
     Shift = 5,
     /// As [`Role::Multiplier`], for negative accumulators of a LeakyReLU layer (slope folded in).
@@ -94,7 +94,6 @@ impl Role {
         Some(match code {
             1 => Role::Weight,
             2 => Role::Bias,
-            3 => Role::WeightScale,
             4 => Role::Multiplier,
             5 => Role::Shift,
             6 => Role::NegMultiplier,
@@ -154,7 +153,8 @@ impl DType {
     }
 }
 
-/// One tensor table entry, as stored (32 bytes):
+/// One tensor table entry, as stored (16 bytes; the tensor's length is `dims[0] * dims[1] *
+/// dtype size`):
 ///
 /// | bytes | field |
 /// |---|---|
@@ -164,8 +164,6 @@ impl DType {
 /// | 3 | `dtype`: [`DType`] code |
 /// | 4..12 | `dims`: two u32, rows then columns (a vector is `[n, 1]`) |
 /// | 12..16 | `offset`: u32, from the blob start, a multiple of [`ALIGN`] |
-/// | 16..20 | `len`: u32, bytes, `dims[0] * dims[1] * dtype size` |
-/// | 20..32 | reserved, zero |
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TensorEntry {
     /// The network (0 shape, 1 pose).
@@ -180,12 +178,10 @@ pub struct TensorEntry {
     pub dims: [u32; 2],
     /// Offset from the blob start.
     pub offset: u32,
-    /// Length in bytes.
-    pub len: u32,
 }
 
 impl TensorEntry {
-    /// The entry's 32 bytes.
+    /// The entry's 16 bytes.
     pub fn to_bytes(&self) -> [u8; ENTRY_LEN] {
         let mut b = [0u8; ENTRY_LEN];
         b[0] = self.net;
@@ -195,7 +191,6 @@ impl TensorEntry {
         b[4..8].copy_from_slice(&self.dims[0].to_le_bytes());
         b[8..12].copy_from_slice(&self.dims[1].to_le_bytes());
         b[12..16].copy_from_slice(&self.offset.to_le_bytes());
-        b[16..20].copy_from_slice(&self.len.to_le_bytes());
         b
     }
 
@@ -210,8 +205,16 @@ impl TensorEntry {
             dtype: b[3],
             dims: [read_u32(b, 4)?, read_u32(b, 8)?],
             offset: read_u32(b, 12)?,
-            len: read_u32(b, 16)?,
         })
+    }
+
+    /// The tensor's length in bytes for its dims and type, if the type is known and the
+    /// product fits `usize`.
+    pub fn byte_len(&self) -> Option<usize> {
+        let size = DType::from_code(self.dtype)?.size();
+        (self.dims[0] as usize)
+            .checked_mul(self.dims[1] as usize)?
+            .checked_mul(size)
     }
 }
 

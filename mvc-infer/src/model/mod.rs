@@ -187,11 +187,15 @@ impl<'a> Model<'a> {
         let e = TensorEntry::from_bytes(self.bytes.get(at..)?)?;
         let dtype = DType::from_code(e.dtype)?;
         let start = e.offset as usize;
-        let bytes = self.bytes.get(start..start.checked_add(e.len as usize)?)?;
+        let (rows, cols) = (e.dims[0] as usize, e.dims[1] as usize);
+        // (Wrapping: [`Model::parse`] checked the product; a wrapped length could only come
+        // from a blob it rejects, and the slice below is checked either way.)
+        let len = rows.wrapping_mul(cols).wrapping_mul(dtype.size());
+        let bytes = self.bytes.get(start..start.checked_add(len)?)?;
         Some(Tensor {
             dtype,
-            rows: e.dims[0] as usize,
-            cols: e.dims[1] as usize,
+            rows,
+            cols,
             bytes,
         })
     }
@@ -287,7 +291,6 @@ pub(crate) fn required_roles(
     add(Role::Weight);
     add(Role::Bias);
     if precision == Precision::Int8 {
-        add(Role::WeightScale);
         add(Role::Multiplier);
         add(Role::Shift);
         if layer.activation == Activation::LeakyRelu && !final_layer {

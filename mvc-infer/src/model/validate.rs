@@ -100,17 +100,14 @@ fn index_entries(
         let raw = model.bytes.get(at..at + ENTRY_LEN).unwrap_or(&[]);
         let bad = Error::InvalidTensor { index: i };
         let e = TensorEntry::from_bytes(raw).ok_or(bad)?;
-        let (Some(role), Some(dtype)) = (Role::from_code(e.role), DType::from_code(e.dtype)) else {
+        // (`byte_len` is `None` for an unknown type.)
+        let (Some(role), Some(n)) = (Role::from_code(e.role), e.byte_len()) else {
             return Err(bad);
         };
-        let elems = (e.dims[0] as usize).checked_mul(e.dims[1] as usize);
-        let size = elems.and_then(|n| n.checked_mul(dtype.size()));
-        let (offset, n) = (e.offset as usize, e.len as usize);
-        let ok = size == Some(n)
-            && offset % ALIGN == 0
+        let offset = e.offset as usize;
+        let ok = offset.is_multiple_of(ALIGN)
             && offset >= prev_end
-            && offset.checked_add(n).is_some_and(|x| x <= end)
-            && raw.get(20..).is_some_and(|r| r.iter().all(|&b| b == 0));
+            && offset.checked_add(n).is_some_and(|x| x <= end);
         if !ok {
             return Err(bad);
         }
@@ -168,11 +165,10 @@ fn check_layers(model: &Model<'_>) -> Result<(), Error> {
                         range: None,
                     },
                     Role::Bias => vector(real, rows, None),
-                    Role::WeightScale => vector(DType::F32, rows, None),
                     Role::Multiplier | Role::NegMultiplier => {
                         vector(DType::I32, rows, Some((0, i64::from(i32::MAX))))
                     }
-                    Role::Shift | Role::NegShift => vector(DType::I32, rows, Some((1, 62))),
+                    Role::Shift | Role::NegShift => vector(DType::I8, rows, Some((1, 62))),
                     Role::OutputScale => vector(DType::F32, 1, None),
                     Role::OutputZeroPoint => vector(DType::I32, 1, Some((-128, 127))),
                     Role::Table => vector(DType::U16, 257, None),
@@ -261,21 +257,85 @@ fn check_tensor(
                 return Err(bad);
             }
         }
-        DType::I32 | DType::I16 => {
+        DType::I32 | DType::I16 | DType::I8 => {
             if let Some((lo, hi)) = e.range {
-                let v = |i| {
-                    if t.dtype == DType::I32 {
-                        i64::from(t.i32_at(i))
-                    } else {
-                        i64::from(t.i16_at(i))
-                    }
+                let v = |i: usize| match t.dtype {
+                    DType::I32 => i64::from(t.i32_at(i)),
+                    DType::I16 => i64::from(t.i16_at(i)),
+                    _ => t.bytes.get(i).map_or(0, |&b| i64::from(b as i8)),
                 };
                 if !(0..n).all(|i| (lo..=hi).contains(&v(i))) {
                     return Err(bad);
                 }
             }
         }
-        DType::I8 | DType::U16 => {}
+        DType::U16 => {}
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TINY_INT8: &[u8] = include_bytes!("../../../fuzz/seeds/tiny-int8.mvc");
+
+    /// `b` with its CRC made right again.
+    fn fixed(mut b: std::vec::Vec<u8>) -> std::vec::Vec<u8> {
+        let n = b.len() - CRC_LEN;
+        let crc = super::super::crc32(&b[..n]);
+        b[n..].copy_from_slice(&crc.to_le_bytes());
+        b
+    }
+
+    /// The table entries of `b`, with their byte offsets.
+    fn entries(b: &[u8]) -> std::vec::Vec<(usize, TensorEntry)> {
+        let count = read_u32(b, header::TENSOR_COUNT).unwrap() as usize;
+        (0..count)
+            .map(|i| {
+                let at = TABLE_OFFSET + i * ENTRY_LEN;
+                (at, TensorEntry::from_bytes(&b[at..]).unwrap())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn shifts_are_bytes_in_range_and_role_3_is_gone() {
+        assert!(Model::parse(TINY_INT8).is_ok());
+        let shifts: std::vec::Vec<_> = entries(TINY_INT8)
+            .into_iter()
+            .filter(|(_, e)| e.role == Role::Shift as u8 || e.role == Role::NegShift as u8)
+            .collect();
+        assert!(!shifts.is_empty());
+        for (_, e) in &shifts {
+            assert_eq!(e.dtype, DType::I8 as u8);
+            assert_eq!(e.byte_len(), Some(e.dims[0] as usize));
+        }
+        let (_, e) = shifts[0];
+        let at = e.offset as usize;
+        for (v, ok) in [
+            (1u8, true),
+            (62, true),
+            (0, false),
+            (63, false),
+            (0xFF, false),
+        ] {
+            let mut b = TINY_INT8.to_vec();
+            b[at] = v;
+            let b = fixed(b);
+            let r = Model::parse(&b);
+            assert_eq!(r.is_ok(), ok, "shift {v}: {:?}", r.as_ref().err());
+            if !ok {
+                assert!(matches!(r, Err(Error::InvalidTensor { .. })));
+            }
+        }
+        // Version 2's weight scales (role 3) are no longer a role.
+        let (entry_at, _) = entries(TINY_INT8)[0];
+        let mut b = TINY_INT8.to_vec();
+        b[entry_at + 2] = 3;
+        assert!(matches!(
+            Model::parse(&fixed(b)),
+            Err(Error::InvalidTensor { index: 0 })
+        ));
+    }
 }

@@ -134,8 +134,11 @@ pub fn write_blob(
             dtype: t.dtype as u8,
             dims: t.dims,
             offset: u32::try_from(offset)?,
-            len: u32::try_from(t.bytes.len())?,
         });
+        debug_assert_eq!(
+            entries.last().and_then(|e| e.byte_len()),
+            Some(t.bytes.len())
+        );
         payload.extend_from_slice(&t.bytes);
         payload.resize(align_up(payload.len()), 0);
     }

@@ -37,8 +37,9 @@ pub fn asymmetric(lo: f64, hi: f64) -> ActQuant {
 }
 
 /// `m = M 2^-n` with `M` in `[2^30, 2^31)` and `n` in `1..=62` (a multiplier too small for
-/// that is rounded at `n = 62`, possibly to 0; one too large is clamped).
-pub fn multiplier(m: f64) -> (i32, i32) {
+/// that is rounded at `n = 62`, possibly to 0; one too large is clamped); `n` as the blob
+/// stores it, an `i8`.
+pub fn multiplier(m: f64) -> (i32, i8) {
     if m.is_nan() || m <= 0.0 {
         return (0, 31);
     }
@@ -56,7 +57,8 @@ pub fn multiplier(m: f64) -> (i32, i32) {
     if n < 1 {
         return (i32::MAX, 1);
     }
-    (big as i32, n)
+    // (`n` is in `1..=62` here.)
+    (big as i32, n as i8)
 }
 
 /// The output function a final layer's table holds, and whether its input is `max - v`
@@ -168,17 +170,15 @@ pub fn int8_tensors(
         };
         let (rows, red) = (p.layout.rows, p.layout.reduction);
         let mut wq = vec![0i8; rows * red];
-        let mut w_scale = vec![0f32; rows];
         let mut bias = vec![0i32; rows];
         let mut mult = vec![0i32; rows];
-        let mut shift = vec![0i32; rows];
+        let mut shift = vec![0i8; rows];
         let mut nmult = vec![0i32; rows];
-        let mut nshift = vec![0i32; rows];
+        let mut nshift = vec![0i8; rows];
         for r in 0..rows {
             let row = &p.weight[r * red..(r + 1) * red];
             let max = row.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             let sw = if max > 0.0 { max / 127.0 } else { 1.0 };
-            w_scale[r] = sw as f32;
             for (q, &w) in wq[r * red..(r + 1) * red].iter_mut().zip(row) {
                 *q = (w / sw).round().clamp(-127.0, 127.0) as i8;
             }
@@ -191,15 +191,8 @@ pub fn int8_tensors(
         }
         out.push(TensorOut::i8(net, i, Role::Weight, [rows, red], &wq));
         out.push(TensorOut::i32(net, i, Role::Bias, [rows, 1], &bias));
-        out.push(TensorOut::f32(
-            net,
-            i,
-            Role::WeightScale,
-            [rows, 1],
-            &w_scale,
-        ));
         out.push(TensorOut::i32(net, i, Role::Multiplier, [rows, 1], &mult));
-        out.push(TensorOut::i32(net, i, Role::Shift, [rows, 1], &shift));
+        out.push(TensorOut::i8(net, i, Role::Shift, [rows, 1], &shift));
         if layer.activation == Activation::LeakyRelu && !final_layer {
             out.push(TensorOut::i32(
                 net,
@@ -208,7 +201,7 @@ pub fn int8_tensors(
                 [rows, 1],
                 &nmult,
             ));
-            out.push(TensorOut::i32(net, i, Role::NegShift, [rows, 1], &nshift));
+            out.push(TensorOut::i8(net, i, Role::NegShift, [rows, 1], &nshift));
         }
         out.push(TensorOut::f32(
             net,
@@ -276,7 +269,7 @@ mod tests {
         for m in [1e-9, 3.7e-5, 0.0123, 0.5, 0.75, 0.999_999_9, 1.0, 17.0] {
             let (mm, n) = multiplier(m);
             assert!((1..=62).contains(&n));
-            let back = f64::from(mm) / 2f64.powi(n);
+            let back = f64::from(mm) / 2f64.powi(i32::from(n));
             assert!(
                 (back - m).abs() <= m * 1e-9 + 2f64.powi(-62),
                 "{m} -> {mm} {n}"
