@@ -260,7 +260,7 @@ echo "Flash without the self-test's inputs ($inputs B): $shipped (the product bu
 # (<= 1,191,808 B); the int8 paper-size blob alone is 1,172,756 B, so that does not hold yet.
 # Enforced: what holds now with about 2 KB of headroom (measured 1,232,776 B on 2026-12-24,
 # with the run-looping tiles of kernels/arm.rs).
-plain_budget=1235000
+plain_budget=1216000
 # Issue 14's RAM target for the shape network: arena + occupancy + stack <= 128 KiB. The
 # plain example streams the occupancy (`shape::predict_int8_slices`), so it holds no grid.
 plain_ram_budget=131072
