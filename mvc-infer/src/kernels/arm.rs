@@ -422,7 +422,7 @@ pub fn stage_pair_quads(a: &[u8], b: &[u8], dst: &mut [i16]) -> usize {
 /// A dense layer's input in the order [`dot_rows_i8`] reads it: per group of four inputs
 /// `[x0, x2, x1, x3]` (the pairs `(x0, x2)` and `(x1, x3)` that `SXTB16` makes of four int8
 /// weights), word-aligned so that one `LDRD` loads a group, and the last `x.len() % 4`
-/// inputs as they are. Made once per layer ([`Packed::new`]), read by every row pair.
+/// inputs as they are. Made once per layer ([`Packed::new`]), read by every group of rows.
 #[derive(Clone, Copy, Debug)]
 pub struct Packed<'b> {
     groups: &'b [[i16; 4]],
@@ -556,8 +556,8 @@ pub fn dot_rows_i8(x: &Packed<'_>, w: &[u8], acc: &mut [i32]) -> bool {
 }
 
 /// One group of four inputs of [`quads4_i8`]: one `LDRD` of the packed pairs, then per row
-/// one `LDR` of four weights (rows 1 and 3 at the offset `k` = the row length from rows 0
-/// and 2, which advance), two `SXTB16`s and two `SMLAD`s.
+/// one `LDR` of four weights (rows 1 and 3 at the offset `k`, [`quads4_i8`]'s `near`, from
+/// rows 0 and 2, which advance), two `SXTB16`s and two `SMLAD`s.
 #[cfg(mvc_dsp)]
 macro_rules! quad4_i8 {
     () => {
