@@ -451,6 +451,21 @@ impl<'b> Packed<'b> {
     }
 }
 
+/// One group of [`pack_groups`]: two `LDR`s of `[q0, q1]`, `[q2, q3]`, `PKHBT`/`PKHTB` into
+/// `[q0, q2]`, `[q1, q3]`, one `STRD`.
+#[cfg(mvc_dsp)]
+macro_rules! pack_group {
+    () => {
+        concat!(
+            "ldr {a}, [{s}], #4\n",
+            "ldr {b}, [{s}], #4\n",
+            "pkhbt {t}, {a}, {b}, lsl #16\n",
+            "pkhtb {b}, {b}, {a}, asr #16\n",
+            "strd {t}, {b}, [{d}], #8\n",
+        )
+    };
+}
+
 /// `dst[g] = [q0, q2, q1, q3]` for `q = quads[g]` (as many as both hold), as words: per
 /// group two `LDR`s (the input need not be word-aligned: the M4 loads unaligned words),
 /// `PKHBT`, `PKHTB` and one `STRD` (`dst` word-aligned, as [`Packed::new`] places it), the
@@ -471,18 +486,10 @@ fn pack_groups(quads: &[[i16; 4]], dst: &mut [[i16; 4]]) {
             "lsrs {n}, {n}, #1",
             "bcs 3f",
             "2:",
-            "ldr {a}, [{s}], #4",
-            "ldr {b}, [{s}], #4",
-            "pkhbt {t}, {a}, {b}, lsl #16",
-            "pkhtb {b}, {b}, {a}, asr #16",
-            "strd {t}, {b}, [{d}], #8",
+            pack_group!(),
             "subs {n}, {n}, #1",
             "3:",
-            "ldr {a}, [{s}], #4",
-            "ldr {b}, [{s}], #4",
-            "pkhbt {t}, {a}, {b}, lsl #16",
-            "pkhtb {b}, {b}, {a}, asr #16",
-            "strd {t}, {b}, [{d}], #8",
+            pack_group!(),
             // (The flags of the `SUBS`, or of the `LSRS` on entry: none of the above sets any.)
             "bne 2b",
             s = inout(reg) quads.as_ptr() => _,

@@ -13,7 +13,7 @@
 use super::dot::block_i16;
 use super::{BLOCK_I16, ROWS, Runs};
 use crate::arch::Activation;
-use crate::model::{Tensor, le_i32};
+use crate::model::{Tensor, byte_i8, le_i32};
 
 /// `round(x * m / 2^n)` (half up) in `i64`; `n` is clamped to `1..=62`. With `|x| <= 2^31`
 /// and `0 <= m < 2^31` nothing overflows.
@@ -65,21 +65,14 @@ pub fn requantize32(x: i32, m: i32, n: i32) -> Option<i32> {
     (moved.wrapping_shr(up) == x).then(|| requantize_shifted(moved, m, 0))
 }
 
-/// Element `i` of an `i8` tensor's bytes as `i32` (a row's shift), 0 out of range.
-#[inline(always)]
-fn shift_at(bytes: &[u8], i: usize) -> i32 {
-    bytes.get(i).map_or(0, |&b| i32::from(b as i8))
-}
-
-/// [`requantize`] clamped to `lo..=hi`: the 64-bit rule where [`requantize32`] gives no
-/// value (out of line and cold: never for the exported networks' accumulators).
+/// [`RowParams::apply`] (the 64-bit rule every requantization of the crate equals) of `x`,
+/// its bias already added, by `(m, n)`, out of line and cold: the dense path's fallback
+/// where [`requantize32`] gives no value (never for the exported networks' accumulators).
 #[cfg(mvc_dsp)]
 #[cold]
 #[inline(never)]
 fn rule64(x: i32, m: i32, n: i32, lo: i32, hi: i32) -> i16 {
-    requantize(x, m, n.clamp(1, 62) as u32)
-        .max(i64::from(lo))
-        .min(i64::from(hi)) as i16
+    RowParams::new(0, (m, n), None).apply(x, i64::from(lo), i64::from(hi))
 }
 
 /// Output channels per staged panel of the int8 outer-product kernel (x86-64 and wasm32
@@ -427,10 +420,13 @@ impl Requant<'_> {
     pub fn row(&self, row: usize) -> RowParams {
         RowParams {
             bias: le_i32(self.bias, row),
-            pos: (le_i32(self.multiplier, row), shift_at(self.shift, row)),
+            pos: (
+                le_i32(self.multiplier, row),
+                i32::from(byte_i8(self.shift, row)),
+            ),
             neg: self
                 .negative
-                .map(|(m, n)| (le_i32(m, row), shift_at(n, row))),
+                .map(|(m, n)| (le_i32(m, row), i32::from(byte_i8(n, row)))),
         }
     }
 
@@ -472,19 +468,11 @@ impl Requant<'_> {
             b.get(from..).unwrap_or(&[]).as_chunks::<4>().0
         }
         let word = |w: &[u8; 4]| i32::from_le_bytes(*w);
-        let rule = |x: i32, m: &[u8; 4], n: &u8| {
+        let rule = |x: i32, m: &[u8; 4], n: &u8, (lo, hi): (i32, i32)| {
             let (m, n) = (word(m), i32::from(*n as i8));
             match requantize32(x, m, n) {
                 Some(r) => r.max(lo).min(hi) as i16,
                 None => rule64(x, m, n, lo, hi),
-            }
-        };
-        // A final layer's range as constants (one `SSAT`, not two compares and selects).
-        let final_rule = |x: i32, m: &[u8; 4], n: &u8| {
-            let (m, n) = (word(m), i32::from(*n as i8));
-            match requantize32(x, m, n) {
-                Some(r) => r.clamp(-32768, 32767) as i16,
-                None => rule64(x, m, n, -32768, 32767),
             }
         };
         let rows = words(self.bias, from)
@@ -494,14 +482,15 @@ impl Requant<'_> {
         debug_assert!(rows.len() >= acc.len(), "every row has its parameters");
         let outs = out.iter_mut().zip(acc);
         match self.negative {
+            // A final layer's range as constants (one `SSAT`, not two compares and selects).
             None if self.final_layer => {
                 for ((o, &a), ((b, m), n)) in outs.zip(rows) {
-                    *o = final_rule(a.saturating_add(word(b)), m, n);
+                    *o = rule(a.saturating_add(word(b)), m, n, (-32768, 32767));
                 }
             }
             None => {
                 for ((o, &a), ((b, m), n)) in outs.zip(rows) {
-                    *o = rule(a.saturating_add(word(b)), m, n);
+                    *o = rule(a.saturating_add(word(b)), m, n, (lo, hi));
                 }
             }
             Some((nm, ns)) => {
@@ -509,9 +498,9 @@ impl Requant<'_> {
                 for (((o, &a), ((b, m), n)), (nm, ns)) in outs.zip(rows).zip(neg) {
                     let x = a.saturating_add(word(b));
                     *o = if x < 0 {
-                        rule(x, nm, ns)
+                        rule(x, nm, ns, (lo, hi))
                     } else {
-                        rule(x, m, n)
+                        rule(x, m, n, (lo, hi))
                     };
                 }
             }

@@ -118,6 +118,11 @@ impl<'a> Tensor<'a> {
         le_i32(self.bytes, i)
     }
 
+    /// Element `i` of an i8 tensor (0 out of range).
+    pub fn i8_at(&self, i: usize) -> i8 {
+        byte_i8(self.bytes, i)
+    }
+
     /// Element `i` of an i16 tensor (0 out of range).
     pub fn i16_at(&self, i: usize) -> i16 {
         i16::from_le_bytes(self.half(i))
@@ -214,6 +219,13 @@ impl<'a> Model<'a> {
             role: role as u8,
         })
     }
+}
+
+/// Element `i` of `i8` bytes, 0 out of range ([`Tensor::i8_at`] on a tensor's bytes, for
+/// the kernels that keep only those).
+#[inline(always)]
+pub(crate) fn byte_i8(bytes: &[u8], i: usize) -> i8 {
+    bytes.get(i).map_or(0, |&b| b as i8)
 }
 
 /// Element `i` of little-endian `i32` bytes, 0 out of range ([`Tensor::i32_at`] on a

@@ -262,7 +262,7 @@ fn check_tensor(
                 let v = |i: usize| match t.dtype {
                     DType::I32 => i64::from(t.i32_at(i)),
                     DType::I16 => i64::from(t.i16_at(i)),
-                    _ => t.bytes.get(i).map_or(0, |&b| i64::from(b as i8)),
+                    _ => i64::from(t.i8_at(i)),
                 };
                 if !(0..n).all(|i| (lo..=hi).contains(&v(i))) {
                     return Err(bad);
