@@ -12,6 +12,7 @@
 //! At `y = 0` ReLU and LeakyReLU take the derivative of the `y <= 0` side (PyTorch's choice).
 
 use mvc_infer::arch::{Activation, LEAKY_SLOPE};
+use mvc_infer::kernels::f32::output;
 
 /// Applies `act` to every value of `x` in place.
 pub fn activation_forward(act: Activation, x: &mut [f32]) {
@@ -21,19 +22,15 @@ pub fn activation_forward(act: Activation, x: &mut [f32]) {
         Activation::LeakyRelu => x
             .iter_mut()
             .for_each(|v| *v *= if *v > 0.0 { 1.0 } else { LEAKY_SLOPE }),
-        Activation::Occupancy => x.iter_mut().for_each(|v| *v = 0.5 * (v.tanh() + 1.0)),
-        Activation::Sigmoid => x.iter_mut().for_each(|v| *v = sigmoid(*v)),
-        Activation::Tanh => x.iter_mut().for_each(|v| *v = v.tanh()),
-    }
-}
-
-/// The logistic function, computed without overflow for large `|y|`.
-pub fn sigmoid(y: f32) -> f32 {
-    if y >= 0.0 {
-        1.0 / (1.0 + (-y).exp())
-    } else {
-        let e = y.exp();
-        e / (1.0 + e)
+        // The output functions are `mvc-infer`'s (the occupancy's branch-free `exp`
+        // vectorises here too), so training and inference compute the same values.
+        Activation::Occupancy => x
+            .iter_mut()
+            .for_each(|v| *v = output(Activation::Occupancy, *v)),
+        Activation::Sigmoid => x
+            .iter_mut()
+            .for_each(|v| *v = output(Activation::Sigmoid, *v)),
+        Activation::Tanh => x.iter_mut().for_each(|v| *v = output(Activation::Tanh, *v)),
     }
 }
 
@@ -78,10 +75,22 @@ mod tests {
         assert_eq!(x, [-0.2, 0.0, 2.0]);
         let mut x = [0.0f32, 100.0, -100.0];
         activation_forward(Activation::Occupancy, &mut x);
-        assert_eq!(x, [0.5, 1.0, 0.0]);
-        assert_eq!(sigmoid(-1000.0), 0.0);
-        assert_eq!(sigmoid(1000.0), 1.0);
-        assert!((sigmoid(0.3) - 1.0 / (1.0 + (-0.3f32).exp())).abs() < 1e-7);
+        assert_eq!(x[..2], [0.5, 1.0]);
+        assert!((0.0..1e-38).contains(&x[2]));
+        let mut x = [-1000.0f32, 1000.0, 0.3];
+        activation_forward(Activation::Sigmoid, &mut x);
+        assert_eq!(x[..2], [0.0, 1.0]);
+        assert!((x[2] - 1.0 / (1.0 + (-0.3f32).exp())).abs() < 1e-7);
+        // The occupancy `(tanh + 1) / 2` within a few f32 roundings, relative, over `[-20, 20]`.
+        let mut y: Vec<f32> = (-4000..=4000).map(|i| i as f32 * 0.005).collect();
+        let want: Vec<f64> = y
+            .iter()
+            .map(|&v| 1.0 / (1.0 + (-2.0 * f64::from(v)).exp()))
+            .collect();
+        activation_forward(Activation::Occupancy, &mut y);
+        for (a, w) in y.iter().zip(&want) {
+            assert!((f64::from(*a) - w).abs() <= 4e-7 * w, "{a} vs {w}");
+        }
     }
 
     #[test]

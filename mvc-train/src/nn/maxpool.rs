@@ -4,26 +4,22 @@
 //! (0,0), (0,1), (1,0), (1,1) (PyTorch's tie rule), recomputed from the input rather than
 //! stored; all other inputs get 0.
 
-/// The window offset of the first maximum of `[a, b, c, d]` (row-major 2x2 window).
-fn argmax(w: [f32; 4]) -> usize {
-    let mut best = 0;
-    for i in 1..4 {
-        if w[i] > w[best] {
-            best = i;
-        }
-    }
-    best
+/// The first maximum of a window `[a, b, c, d]` (row-major 2x2) and which of the four it is,
+/// as selects (a later value wins only if it is greater), so that the loops below vectorise.
+#[inline(always)]
+fn first_max(a: f32, b: f32, c: f32, d: f32) -> (f32, u8) {
+    let (m, i) = if b > a { (b, 1) } else { (a, 0) };
+    let (m, i) = if c > m { (c, 2) } else { (m, i) };
+    if d > m { (d, 3) } else { (m, i) }
 }
 
-fn windows(input: &[f32], side: usize, mut f: impl FnMut(usize, [usize; 4], [f32; 4])) {
+/// Calls `f(output row, input row 2y, input row 2y + 1)` (their starts) for every output row.
+fn rows(len: usize, side: usize, mut f: impl FnMut(usize, usize, usize)) {
     let half = side / 2;
-    for p in 0..input.len() / (side * side).max(1) {
+    for p in 0..len / (side * side).max(1) {
         for y in 0..half {
-            for x in 0..half {
-                let i = p * side * side + 2 * y * side + 2 * x;
-                let idx = [i, i + 1, i + side, i + side + 1];
-                f((p * half + y) * half + x, idx, idx.map(|i| input[i]));
-            }
+            let top = p * side * side + 2 * y * side;
+            f((p * half + y) * half, top, top + side);
         }
     }
 }
@@ -38,7 +34,15 @@ pub fn maxpool2_forward(out: &mut [f32], input: &[f32], planes: usize, side: usi
             && input.len() == planes * side * side
             && out.len() * 4 == input.len()
     );
-    windows(input, side, |o, _, w| out[o] = w[argmax(w)]);
+    let half = side / 2;
+    rows(input.len(), side, |o, top, bottom| {
+        let pairs = input[top..top + side]
+            .chunks_exact(2)
+            .zip(input[bottom..bottom + side].chunks_exact(2));
+        for (v, (t, b)) in out[o..o + half].iter_mut().zip(pairs) {
+            *v = first_max(t[0], t[1], b[0], b[1]).0;
+        }
+    });
 }
 
 /// Backward pass: overwrites `d_input` (see the module docs).
@@ -62,8 +66,22 @@ pub fn maxpool2_backward(
         input.len(),
         "maxpool2_backward: d_out length"
     );
-    d_input.fill(0.0);
-    windows(input, side, |o, idx, w| d_input[idx[argmax(w)]] = d_out[o]);
+    let half = side / 2;
+    rows(input.len(), side, |o, top, bottom| {
+        let (upper, lower) = d_input[top..bottom + side].split_at_mut(side);
+        let pairs = input[top..top + side]
+            .chunks_exact(2)
+            .zip(input[bottom..bottom + side].chunks_exact(2));
+        let grads = upper.chunks_exact_mut(2).zip(lower.chunks_exact_mut(2));
+        for ((g, (t, b)), (du, dl)) in d_out[o..o + half].iter().zip(pairs).zip(grads) {
+            let i = first_max(t[0], t[1], b[0], b[1]).1;
+            let pick = |k: u8| if i == k { *g } else { 0.0 };
+            du[0] = pick(0);
+            du[1] = pick(1);
+            dl[0] = pick(2);
+            dl[1] = pick(3);
+        }
+    });
 }
 
 #[cfg(test)]

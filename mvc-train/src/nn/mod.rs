@@ -28,7 +28,7 @@ pub mod linear;
 pub mod maxpool;
 pub mod softmax;
 
-pub use activation::{activation_backward, activation_forward, sigmoid};
+pub use activation::{activation_backward, activation_forward};
 pub use batchnorm::{
     BN_EPS, BN_MOMENTUM, BnSaved, BnShape, Mode, batchnorm_activation_backward,
     batchnorm_activation_forward, batchnorm_backward, batchnorm_forward,

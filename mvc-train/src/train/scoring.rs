@@ -17,13 +17,12 @@ use mvc_infer::consistency::{Observation, RaySettings, View};
 use mvc_infer::consistency_fixed::DEPTH_SCALE;
 use mvc_infer::consistency_lanes::{self, PaddedGrid};
 use mvc_infer::geometry::{Intrinsics, Pose};
-use mvc_infer::grid::Grid;
 use rayon::prelude::*;
 
 /// One pose image to score: its shape, camera, observation and the K candidate poses.
 pub struct Candidates<'a> {
-    /// The predicted occupancy of the image's instance (`G^3`, grid layout).
-    pub occupancy: &'a [f32],
+    /// The predicted occupancy of the image's instance, padded (`views::pad_shapes`).
+    pub grid: PaddedGrid<'a>,
     /// The camera of the observation.
     pub intrinsics: Intrinsics,
     /// The full-resolution observation.
@@ -58,12 +57,8 @@ pub fn quarter_image(image: &[f32], width: usize, height: usize) -> Vec<f32> {
 /// depend on the thread count.
 ///
 /// # Errors
-/// If a shape, camera or observation is invalid.
-pub fn score(
-    images: &[Candidates<'_>],
-    grid_size: usize,
-    settings: &RaySettings<'_>,
-) -> Result<Vec<f32>> {
+/// If a camera or observation is invalid.
+pub fn score(images: &[Candidates<'_>], settings: &RaySettings<'_>) -> Result<Vec<f32>> {
     // The quarter-resolution observations, once per image.
     let small: Vec<(Intrinsics, Vec<f32>, bool)> = images
         .iter()
@@ -98,20 +93,6 @@ pub fn score(
             ))
         })
         .collect::<Result<_>>()?;
-    // Each shape checked and copied into a zero-padded grid once, for all its hypotheses.
-    let len = consistency_lanes::padded_len(grid_size)
-        .ok_or_else(|| anyhow!("a grid of side {grid_size} is too large"))?;
-    let mut buffers = vec![vec![0.0f32; len]; images.len()];
-    let grids: Vec<PaddedGrid<'_>> = images
-        .iter()
-        .zip(buffers.iter_mut())
-        .enumerate()
-        .map(|(i, (c, buf))| {
-            let grid = Grid::new(c.occupancy, grid_size)
-                .map_err(|e| anyhow!("image {i}: predicted occupancy: {e}"))?;
-            PaddedGrid::new(&grid, buf).map_err(|e| anyhow!("image {i}: {e}"))
-        })
-        .collect::<Result<_>>()?;
     let pairs: Vec<(usize, usize)> = images
         .iter()
         .enumerate()
@@ -121,7 +102,6 @@ pub fn score(
         .par_iter()
         .map(|&(i, h)| {
             let c = &images[i];
-            let grid = &grids[i];
             let (k, obs, depth) = &small[i];
             let view = View {
                 intrinsics: *k,
@@ -132,7 +112,7 @@ pub fn score(
                     Observation::Mask(obs)
                 },
             };
-            consistency_lanes::loss(grid, &view, settings)
+            consistency_lanes::loss(&c.grid, &view, settings)
                 .map_err(|e| anyhow!("image {i}, hypothesis {h}: {e}"))
         })
         .collect()
@@ -142,6 +122,7 @@ pub fn score(
 mod tests {
     use super::*;
     use mvc_infer::consistency::{self, DepthSamples};
+    use mvc_infer::grid::Grid;
 
     #[test]
     fn the_quarter_camera_sees_the_odd_pixels_rays() {
@@ -199,13 +180,15 @@ mod tests {
             .iter()
             .map(|&a| Pose::look_at(a, 0.2, 4.0))
             .collect();
+        let mut buf = vec![vec![]];
+        let padded = crate::train::views::pad_shapes(&occ, g, &mut buf).unwrap();
         let cands = [Candidates {
-            occupancy: &occ,
+            grid: padded[0],
             intrinsics: k,
             observation: Observation::Depth(&depth),
             poses: poses.clone(),
         }];
-        let s = score(&cands, g, &settings).unwrap();
+        let s = score(&cands, &settings).unwrap();
         let full: Vec<f32> = poses
             .iter()
             .map(|&pose| {

@@ -375,9 +375,12 @@ impl Trainer {
         // Consistency of every shape with its views, in parallel over shapes.
         // Borrows only the depths and the config, so that `self.shape` stays free below.
         let settings = ray_settings(&self.depths, &self.config)?;
+        let grid = self.shape.config().grid_size();
+        let mut pad_buffers = vec![Vec::new(); b];
+        let grids = views::pad_shapes(&occ, grid, &mut pad_buffers)?;
         let shapes: Vec<ShapeViews<'_>> = (0..b)
             .map(|slot| ShapeViews {
-                occupancy: &occ[slot * g3..(slot + 1) * g3],
+                grid: grids[slot],
                 views: batch
                     .views
                     .iter()
@@ -399,7 +402,7 @@ impl Trainer {
                     .collect(),
             })
             .collect();
-        let results = views::evaluate(&shapes, self.shape.config().grid_size(), &settings)?;
+        let results = views::evaluate(&shapes, &settings)?;
         let mut losses = Vec::with_capacity(j_total);
         let mut pose_grads = Vec::with_capacity(j_total);
         let mut d_occ = vec![0.0f32; occ.len()];
@@ -416,7 +419,6 @@ impl Trainer {
         // `losses` and `pose_grads` follow `batch.views`, which is grouped by slot in order.
         let exact =
             cfg.hypothesis_gradient == HypothesisGradient::Exact && !gt && !cfg.known_rotation;
-        let grid = self.shape.config().grid_size();
         // The shape network's backward needs only `d_occ`: it runs beside the hypotheses'
         // scoring (which reads the forward's outputs only).
         let shape = &mut self.shape;
@@ -430,7 +432,7 @@ impl Trainer {
                         let (slot, v) = batch.views[j];
                         let view = &set.instances[batch.shapes[slot].0].views[v];
                         Candidates {
-                            occupancy: &occ[slot * g3..(slot + 1) * g3],
+                            grid: grids[slot],
                             intrinsics: view.intrinsics,
                             observation: match set.obs {
                                 ObsKind::Depth => {
@@ -450,7 +452,7 @@ impl Trainer {
                         }
                     })
                     .collect();
-                Ok(Some(scoring::score(&candidates, grid, &settings)?))
+                Ok(Some(scoring::score(&candidates, &settings)?))
             },
             || shape.backward(&d_occ),
         );
