@@ -469,18 +469,25 @@ proptest! {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(1))]
 
-    /// The shape network's two largest layers at their paper sizes, which run the direct
-    /// AVX-512 kernels where the CPU has them (`conv_direct`, `conv_transpose_direct`; the
-    /// GEMM form elsewhere): forward against the reference everywhere, backward at 6 random
-    /// coordinates per tensor (each difference is a 7 M (conv) or 34 M (transposed) multiply-
-    /// add reference run).
+    /// The layers that run direct AVX-512 kernels where the CPU has them (the GEMM form
+    /// elsewhere), at their paper sizes: the shape network's two largest (`conv_direct`,
+    /// `conv_transpose_direct`) and the encoders' first three (`conv2d_direct`: 3 -> 8 at 64^2,
+    /// 8 -> 16 at 32^2, 16 -> 32 at 16^2). Forward against the reference everywhere, backward at 6 random
+    /// coordinates per tensor (each difference is a 7 M (conv3d), 34 M (transposed) or 1-2 M
+    /// (2-D) multiply-add reference run).
     #[test]
     fn the_direct_layers_match_the_reference(
         c in conv_case(8..=8, 1..=1, 32..=32, 3),
         t in ct_case(16..=16, 8..=8, 16..=16),
+        e0 in conv_case(3..=3, 8..=8, 64..=64, 1),
+        e1 in conv_case(8..=8, 16..=16, 32..=32, 1),
+        e2 in conv_case(16..=16, 32..=32, 16..=16, 1),
         coords in prop::collection::vec(0usize..1_000_000, 6),
     ) {
         check_conv_all(&c, Some(&coords))?;
+        check_conv_all(&e0, Some(&coords))?;
+        check_conv_all(&e1, Some(&coords))?;
+        check_conv_all(&e2, Some(&coords))?;
         let (s, x, w, b, _) = &t;
         let mut out = vec![f32::NAN; s.output_len()];
         conv_transpose_forward(&mut out, x, w, b, *s, &mut Scratch::new());

@@ -34,6 +34,7 @@
 
 use super::Scratch;
 use super::conv_direct as direct;
+use super::conv2d_direct as direct2d;
 use super::gemm::{View, gemm};
 use super::im2col::{Patches, col2im_add, im2col};
 
@@ -155,6 +156,10 @@ pub fn conv_forward(
         direct::forward(out, input, weight, bias);
         return;
     }
+    if direct2d::runs(shape) {
+        direct2d::forward(out, input, weight, bias, shape);
+        return;
+    }
     forward_gemm(out, input, weight, bias, shape, scratch);
 }
 
@@ -222,6 +227,10 @@ pub fn conv_backward(
     }
     if direct::runs(shape) {
         direct::backward(d_input, d_weight, d_out, input, weight);
+        return;
+    }
+    if direct2d::runs(shape) {
+        direct2d::backward(d_input, d_weight, d_out, input, weight, shape);
         return;
     }
     backward_gemm(d_input, d_weight, d_out, input, weight, shape, scratch);
@@ -357,6 +366,45 @@ mod tests {
         backward_gemm(Some(&mut gx), &mut gw, &dy, &x, &w, s, &mut sc);
         assert_close(&dx, &gx, "input gradient");
         assert_close(&dw, &gw, "weight gradient");
+    }
+
+    /// The direct 2-D layers ([`direct2d`]) against the GEMM form, at the encoders' first three
+    /// shapes and at one with a partial block of output channels and an odd input count.
+    #[test]
+    fn the_direct_2d_layers_equal_the_gemm_form() {
+        for s in [
+            ConvShape::conv2d(3, 8, 64),
+            ConvShape::conv2d(8, 16, 32),
+            ConvShape::conv2d(16, 32, 16),
+            ConvShape::conv2d(3, 6, 32),
+        ] {
+            if !direct2d::runs(s) {
+                eprintln!("no AVX-512F here: the direct 2-D layers are not used");
+                return;
+            }
+            let val = crate::nn::testing::pattern;
+            let x: Vec<f32> = (0..s.cin * s.volume()).map(|i| val(i, 1)).collect();
+            let w: Vec<f32> = (0..s.weight_len()).map(|i| val(i, 2) * 0.1).collect();
+            let b: Vec<f32> = (0..s.cout).map(|i| val(i, 4)).collect();
+            let dy: Vec<f32> = (0..s.cout * s.volume()).map(|i| val(i, 3)).collect();
+            let mut sc = Scratch::default();
+            let n = s.cout * s.volume();
+            let (mut got, mut want) = (vec![f32::NAN; n], vec![0.0; n]);
+            conv_forward(&mut got, &x, &w, &b, s, &mut sc);
+            forward_gemm(&mut want, &x, &w, &b, s, &mut sc);
+            assert_close(&got, &want, "forward");
+            let mut db = vec![0.0; s.cout];
+            let (mut dx, mut dw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
+            conv_backward(Some(&mut dx), &mut dw, &mut db, &dy, &x, &w, s, &mut sc);
+            let (mut gx, mut gw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
+            backward_gemm(Some(&mut gx), &mut gw, &dy, &x, &w, s, &mut sc);
+            assert_close(&dx, &gx, "input gradient");
+            assert_close(&dw, &gw, "weight gradient");
+            // Without an input gradient, the same weight gradient.
+            let mut dw2 = vec![0.5; w.len()];
+            conv_backward(None, &mut dw2, &mut db, &dy, &x, &w, s, &mut sc);
+            assert_eq!(dw, dw2, "{s:?}: weight gradient without d_input");
+        }
     }
 
     #[test]

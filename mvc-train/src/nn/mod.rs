@@ -19,6 +19,7 @@ pub mod activation;
 pub mod avx512;
 pub mod batchnorm;
 pub mod conv;
+pub mod conv2d_direct;
 pub mod conv_direct;
 pub mod conv_transpose;
 pub mod conv_transpose_direct;
