@@ -66,20 +66,22 @@ pub fn maxpool2_backward(
         input.len(),
         "maxpool2_backward: d_out length"
     );
+    // Zeros, then one write per window: faster than writing all four by selects (the
+    // stores of a row's pairs do not vectorise).
+    d_input.fill(0.0);
     let half = side / 2;
     rows(input.len(), side, |o, top, bottom| {
-        let (upper, lower) = d_input[top..bottom + side].split_at_mut(side);
         let pairs = input[top..top + side]
             .chunks_exact(2)
             .zip(input[bottom..bottom + side].chunks_exact(2));
-        let grads = upper.chunks_exact_mut(2).zip(lower.chunks_exact_mut(2));
-        for ((g, (t, b)), (du, dl)) in d_out[o..o + half].iter().zip(pairs).zip(grads) {
-            let i = first_max(t[0], t[1], b[0], b[1]).1;
-            let pick = |k: u8| if i == k { *g } else { 0.0 };
-            du[0] = pick(0);
-            du[1] = pick(1);
-            dl[0] = pick(2);
-            dl[1] = pick(3);
+        for (x, (g, (t, b))) in d_out[o..o + half].iter().zip(pairs).enumerate() {
+            let at = match first_max(t[0], t[1], b[0], b[1]).1 {
+                0 => top + 2 * x,
+                1 => top + 2 * x + 1,
+                2 => bottom + 2 * x,
+                _ => bottom + 2 * x + 1,
+            };
+            d_input[at] = *g;
         }
     });
 }
