@@ -1,8 +1,9 @@
 //! One whole training step at the paper's sizes, on both cores: 8 shape images and 24 pose
 //! images (8 instances x 3 views), the consistency loss of 24 views (32 x 32 pixels, 80
-//! samples, 32^3 grids) with its gradients, REINFORCE, the adversarial prior and its
-//! discriminator step, both networks' backward passes and the Adam updates. The networks alone
-//! are `cargo bench --bench nets` (`nets/step`). About 4.4 GFLOP per step are the networks'.
+//! samples, 32^3 grids) with its gradients, the exact scoring of the 24 x 8 pose hypotheses
+//! (the default hypothesis gradient), the adversarial prior and its discriminator step, both
+//! networks' backward passes and the Adam updates. The networks alone are `cargo bench --bench
+//! nets` (`nets/step`). About 4.4 GFLOP per step are the networks'.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use mvc_train::data::procedural::Category;
