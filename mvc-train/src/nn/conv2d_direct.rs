@@ -245,19 +245,35 @@ mod x86 {
         side: usize,
     ) {
         let full = cout / BLOCK * BLOCK;
-        // SAFETY (all calls): the caller's; `co + C <= cout`.
         for co in (0..full).step_by(BLOCK) {
-            match side {
-                64 => unsafe { weight_rows::<BLOCK, 4>(dw, x, dout, cin, co) },
-                32 => unsafe { weight_rows::<BLOCK, 2>(dw, x, dout, cin, co) },
-                _ => unsafe { weight_rows::<BLOCK, 1>(dw, x, dout, cin, co) },
-            }
+            // SAFETY: the caller's; `co + BLOCK <= cout`.
+            unsafe { weight_block::<BLOCK>(dw, x, dout, cin, co, side) }
         }
         for co in full..cout {
+            // SAFETY: the caller's; `co < cout`.
+            unsafe { weight_block::<1>(dw, x, dout, cin, co, side) }
+        }
+    }
+
+    /// Output channels `co..co + C` of [`weight_gradient`], by side.
+    ///
+    /// # Safety
+    /// As [`weight_gradient`], and `co + C <= cout`.
+    #[target_feature(enable = "avx512f")]
+    unsafe fn weight_block<const C: usize>(
+        dw: &mut [f32],
+        x: &[f32],
+        dout: &[f32],
+        cin: usize,
+        co: usize,
+        side: usize,
+    ) {
+        // SAFETY: the caller's.
+        unsafe {
             match side {
-                64 => unsafe { weight_rows::<1, 4>(dw, x, dout, cin, co) },
-                32 => unsafe { weight_rows::<1, 2>(dw, x, dout, cin, co) },
-                _ => unsafe { weight_rows::<1, 1>(dw, x, dout, cin, co) },
+                64 => weight_rows::<C, 4>(dw, x, dout, cin, co),
+                32 => weight_rows::<C, 2>(dw, x, dout, cin, co),
+                _ => weight_rows::<C, 1>(dw, x, dout, cin, co),
             }
         }
     }
