@@ -479,8 +479,9 @@ mod tests {
         assert_eq!(out.iter().filter(|&&v| v == 0.5).count(), 64 - 27);
     }
 
-    /// The direct 16 -> 8 layer ([`direct`]) against the GEMM form: forward, input and weight
-    /// gradients agree to f32 rounding of sums of 128 (forward) to 512 (gradients) terms.
+    /// The direct 16 -> 8 layer ([`direct`]), each kernel this CPU has, against the GEMM form:
+    /// forward, input and weight gradients agree to f32 rounding of sums of 128 (forward) to
+    /// 512 (gradients) terms.
     #[test]
     fn the_direct_layer_equals_the_gemm_form() {
         let s = ConvTransposeShape {
@@ -488,8 +489,10 @@ mod tests {
             cout: direct::COUT,
             side: direct::SIDE,
         };
-        if !direct::runs(s) {
-            eprintln!("no AVX-512F here: the direct layer is not used, nothing to compare");
+        let kernels = direct::kernels();
+        assert_eq!(direct::runs(s), !kernels.is_empty());
+        if kernels.is_empty() {
+            eprintln!("no AVX-512F or AVX2 here: the direct layer is not used, nothing to compare");
             return;
         }
         let val = crate::nn::testing::pattern;
@@ -498,16 +501,22 @@ mod tests {
         let b: Vec<f32> = (0..s.cout).map(|i| val(i, 4)).collect();
         let dy: Vec<f32> = (0..s.output_len()).map(|i| val(i, 3)).collect();
         let mut sc = Scratch::default();
-        let (mut got, mut want) = (vec![f32::NAN; s.output_len()], vec![0.0; s.output_len()]);
-        conv_transpose_forward(&mut got, &x, &w, &b, s, &mut sc);
+        let mut want = vec![0.0; s.output_len()];
         forward_gemm(&mut want, &x, &w, &b, s, &mut sc);
-        assert_close(&got, &want, "forward");
-        let (mut dx, mut dw, mut db) = (vec![f32::NAN; x.len()], vec![0.5; w.len()], [0.0; 8]);
-        conv_transpose_backward(Some(&mut dx), &mut dw, &mut db, &dy, &x, &w, s, &mut sc);
         let (mut gx, mut gw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
         backward_gemm(Some(&mut gx), &mut gw, &dy, &x, &w, s, &mut sc);
-        assert_close(&dx, &gx, "input gradient");
-        assert_close(&dw, &gw, "weight gradient");
+        for kernel in kernels {
+            let mut got = vec![f32::NAN; s.output_len()];
+            let (packed, _) = sc.two(direct::forward_scratch(), 0);
+            direct::forward_on(kernel, &mut got, &x, &w, &b, packed);
+            assert_close(&got, &want, &format!("{kernel:?} forward"));
+            let (mut dx, mut dw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
+            let (taps, by_tap) = direct::backward_scratch();
+            let buffers = sc.two(taps, by_tap);
+            direct::backward_on(kernel, Some(&mut dx), &mut dw, &dy, &x, &w, buffers);
+            assert_close(&dx, &gx, &format!("{kernel:?} input gradient"));
+            assert_close(&dw, &gw, &format!("{kernel:?} weight gradient"));
+        }
     }
 
     /// The grouped forward and backward give the one-image-at-a-time results bit for bit

@@ -1,5 +1,6 @@
 //! The shape network's largest layer, the 16 -> 8 channel transposed convolution from side 16
-//! to 32, computed **directly by output parity class** in AVX-512 registers: no column matrix.
+//! to 32, computed **directly by output parity class** in AVX-512 registers (or AVX2 ones,
+//! [`avx2`]): no column matrix.
 //!
 //! Why: the GEMM form ([`super::conv_transpose`]) writes a `(cout 64, n^3)` column matrix, 8 MB
 //! per image here, and reads it back to scatter it (forward), or gathers one as large from
@@ -21,10 +22,42 @@
 //!
 //! The sums are the same terms as the GEMM form's in a different order (results agree to
 //! rounding, tested against it and against the `f64` reference in `mvc-ref`). It runs where the
-//! CPU has AVX-512F (checked at run time, as faer does); elsewhere the GEMM form runs.
+//! CPU has AVX-512F, else where it has AVX2 and FMA (both checked at run time, as faer does);
+//! elsewhere the GEMM form runs.
 
 use super::avx512::available as has_avx512;
 use super::conv_transpose::ConvTransposeShape;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+
+/// The kernels of this module, by instruction set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kernel {
+    /// 16-lane registers, one per row of inputs.
+    Avx512,
+    /// 8-lane registers with fused multiply-adds, two per row.
+    Avx2,
+}
+
+/// The kernels this CPU can run, fastest first.
+pub fn kernels() -> Vec<Kernel> {
+    let mut found = Vec::new();
+    if has_avx512() {
+        found.push(Kernel::Avx512);
+    }
+    #[cfg(target_arch = "x86_64")]
+    if avx2::available() {
+        found.push(Kernel::Avx2);
+    }
+    found
+}
+
+/// The kernel [`forward`] and [`backward`] run here (`None`: the GEMM form runs instead).
+fn kernel() -> Option<Kernel> {
+    static BEST: std::sync::OnceLock<Option<Kernel>> = std::sync::OnceLock::new();
+    *BEST.get_or_init(|| kernels().first().copied())
+}
 
 /// Input side of the one shape this module computes (one register of 16 lanes per row).
 pub const SIDE: usize = 16;
@@ -38,14 +71,15 @@ pub const PAIRS: [[(isize, usize); 2]; 2] = [[(0, 1), (-1, 3)], [(0, 2), (1, 0)]
 
 /// Values of the forward's packed weights of one `(z, y)` parity class.
 const PACKED_FORWARD: usize = 4 * CIN * 4 * COUT;
-/// Values of one image's `dout` split into even and odd lanes, `[co][oz][oy][parity][16]`.
-const SPLIT_ROWS: usize = COUT * (2 * SIDE) * (2 * SIDE) * 2 * SIDE;
+/// Values of one image's `dout` split into even and odd lanes, `[co][oz][oy][parity][16]`,
+/// with room for the AVX2 kernel's rows, which have a zero at each end (two values more).
+const SPLIT_ROWS_EITHER: usize = COUT * (2 * SIDE) * (2 * SIDE) * (2 * SIDE + 2);
 /// Values of the backward's transposed weights `[co][kz][ky][kx][ci]`.
 const WEIGHTS_BY_TAP: usize = COUT * 64 * CIN;
 
 /// Whether [`forward`] and [`backward`] compute `shape` on this CPU.
 pub fn runs(shape: ConvTransposeShape) -> bool {
-    shape.cin == CIN && shape.cout == COUT && shape.side == SIDE && has_avx512()
+    shape.cin == CIN && shape.cout == COUT && shape.side == SIDE && kernel().is_some()
 }
 
 /// Scratch values [`forward`] needs.
@@ -55,7 +89,36 @@ pub fn forward_scratch() -> usize {
 
 /// Scratch values [`backward`] needs, as `(tap views, weights by tap)`.
 pub fn backward_scratch() -> (usize, usize) {
-    (SPLIT_ROWS, WEIGHTS_BY_TAP)
+    (SPLIT_ROWS_EITHER, WEIGHTS_BY_TAP)
+}
+
+/// `packed[[jz][jy][ci][t][co]]`: the forward's weights of the `(z, y)` parity class with
+/// pairs `pz`, `py`, taps `t` = `kx` 1, 3 (even `x`) and 2, 0 (odd `x`).
+fn pack_forward(packed: &mut [f32], w: &[f32], pz: &[(isize, usize); 2], py: &[(isize, usize); 2]) {
+    const KX: [usize; 4] = [1, 3, 2, 0];
+    for jz in 0..2 {
+        for jy in 0..2 {
+            let (kz, ky) = (pz[jz].1, py[jy].1);
+            for ci in 0..CIN {
+                for (t, kx) in KX.into_iter().enumerate() {
+                    for co in 0..COUT {
+                        packed[(((jz * 2 + jy) * CIN + ci) * 4 + t) * COUT + co] =
+                            w[(ci * COUT + co) * 64 + (kz * 4 + ky) * 4 + kx];
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The output rows `2 i - 1 + k` (`k = 0..4`) of input row `i` that are inside `0..2 SIDE`.
+fn targets(i: usize) -> impl Iterator<Item = (usize, usize)> {
+    (0..4).filter_map(move |k| {
+        (2 * i + k)
+            .checked_sub(1)
+            .filter(|&o| o < 2 * SIDE)
+            .map(|o| (k, o))
+    })
 }
 
 fn check(out: usize, input: usize, weight: usize) {
@@ -75,16 +138,35 @@ fn check(out: usize, input: usize, weight: usize) {
 /// # Panics
 /// If [`runs`] is false for the module's shape, or a slice's length does not match it.
 pub fn forward(out: &mut [f32], input: &[f32], weight: &[f32], bias: &[f32], packed: &mut [f32]) {
+    let kernel = kernel().expect("conv_transpose_direct: the CPU has no AVX-512F or AVX2");
+    forward_on(kernel, out, input, weight, bias, packed);
+}
+
+/// [`forward`] on a given kernel (the tests run each one this CPU has).
+///
+/// # Panics
+/// If the CPU cannot run `kernel`, or a slice's length does not match the module's shape.
+pub fn forward_on(
+    kernel: Kernel,
+    out: &mut [f32],
+    input: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    packed: &mut [f32],
+) {
     check(out.len(), input.len(), weight.len());
     assert!(bias.len() == COUT && packed.len() >= PACKED_FORWARD);
     assert!(
-        has_avx512(),
-        "conv_transpose_direct: the CPU has no AVX-512F"
+        kernels().contains(&kernel),
+        "conv_transpose_direct: the CPU cannot run {kernel:?}"
     );
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: AVX-512F is present (checked above) and every slice has the module's shape.
+    // SAFETY: the CPU runs the kernel (checked above) and every slice has the module's shape.
     unsafe {
-        x86::forward(out, input, weight, bias, packed)
+        match kernel {
+            Kernel::Avx512 => x86::forward(out, input, weight, bias, packed),
+            Kernel::Avx2 => avx2::forward(out, input, weight, bias, packed),
+        }
     }
 }
 
@@ -94,6 +176,23 @@ pub fn forward(out: &mut [f32], input: &[f32], weight: &[f32], bias: &[f32], pac
 /// # Panics
 /// If [`runs`] is false for the module's shape, or a slice's length does not match it.
 pub fn backward(
+    d_input: Option<&mut [f32]>,
+    d_weight: &mut [f32],
+    d_out: &[f32],
+    input: &[f32],
+    weight: &[f32],
+    scratch: (&mut [f32], &mut [f32]),
+) {
+    let kernel = kernel().expect("conv_transpose_direct: the CPU has no AVX-512F or AVX2");
+    backward_on(kernel, d_input, d_weight, d_out, input, weight, scratch);
+}
+
+/// [`backward`] on a given kernel (the tests run each one this CPU has).
+///
+/// # Panics
+/// If the CPU cannot run `kernel`, or a slice's length does not match the module's shape.
+pub fn backward_on(
+    kernel: Kernel,
     d_input: Option<&mut [f32]>,
     d_weight: &mut [f32],
     d_out: &[f32],
@@ -111,25 +210,38 @@ pub fn backward(
         assert_eq!(d.len(), input.len(), "conv_transpose_direct: d_input");
     }
     let (taps, by_tap) = scratch;
-    assert!(taps.len() >= SPLIT_ROWS && by_tap.len() >= WEIGHTS_BY_TAP);
+    assert!(taps.len() >= SPLIT_ROWS_EITHER && by_tap.len() >= WEIGHTS_BY_TAP);
     assert!(
-        has_avx512(),
-        "conv_transpose_direct: the CPU has no AVX-512F"
+        kernels().contains(&kernel),
+        "conv_transpose_direct: the CPU cannot run {kernel:?}"
     );
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: AVX-512F is present (checked above) and every slice has the module's shape.
-    unsafe {
-        x86::split_rows(taps, d_out);
-        x86::weight_gradient(d_weight, input, taps);
-        if let Some(d) = d_input {
-            for co in 0..COUT {
-                for t in 0..64 {
-                    for ci in 0..CIN {
-                        by_tap[(co * 64 + t) * CIN + ci] = weight[(ci * COUT + co) * 64 + t];
-                    }
+    if d_input.is_some() {
+        for co in 0..COUT {
+            for t in 0..64 {
+                for ci in 0..CIN {
+                    by_tap[(co * 64 + t) * CIN + ci] = weight[(ci * COUT + co) * 64 + t];
                 }
             }
-            x86::input_gradient(d, taps, by_tap);
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: the CPU runs the kernel (checked above) and every slice has the module's shape.
+    unsafe {
+        match kernel {
+            Kernel::Avx512 => {
+                x86::split_rows(taps, d_out);
+                x86::weight_gradient(d_weight, input, taps);
+                if let Some(d) = d_input {
+                    x86::input_gradient(d, taps, by_tap);
+                }
+            }
+            Kernel::Avx2 => {
+                avx2::split_rows(taps, d_out);
+                avx2::weight_gradient(d_weight, input, taps);
+                if let Some(d) = d_input {
+                    avx2::input_gradient(d, taps, by_tap);
+                }
+            }
         }
     }
 }
@@ -149,25 +261,12 @@ mod x86 {
     /// AVX-512F must be present; the slices must have the module's shape.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn forward(out: &mut [f32], x: &[f32], w: &[f32], bias: &[f32], packed: &mut [f32]) {
-        const KX: [usize; 4] = [1, 3, 2, 0];
         let lo = indices([0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23]);
         let hi = indices([8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31]);
         let (xp, op) = (x.as_ptr(), out.as_mut_ptr());
         for (ez, pz) in PAIRS.iter().enumerate() {
             for (ey, py) in PAIRS.iter().enumerate() {
-                for jz in 0..2 {
-                    for jy in 0..2 {
-                        let (kz, ky) = (pz[jz].1, py[jy].1);
-                        for ci in 0..CIN {
-                            for (t, kx) in KX.into_iter().enumerate() {
-                                for co in 0..COUT {
-                                    packed[(((jz * 2 + jy) * CIN + ci) * 4 + t) * COUT + co] =
-                                        w[(ci * COUT + co) * 64 + (kz * 4 + ky) * 4 + kx];
-                                }
-                            }
-                        }
-                    }
-                }
+                super::pack_forward(packed, w, pz, py);
                 let wp = packed.as_ptr();
                 for mz in 0..N {
                     for my in 0..N {
@@ -256,16 +355,6 @@ mod x86 {
         [shift_up(odd), even, odd, shift_down(even)]
     }
 
-    /// The output rows `2 i - 1 + k` (`k = 0..4`) of input row `i` that are inside `0..M`.
-    fn targets(i: usize) -> impl Iterator<Item = (usize, usize)> {
-        (0..4).filter_map(move |k| {
-            (2 * i + k)
-                .checked_sub(1)
-                .filter(|&o| o < M)
-                .map(|o| (k, o))
-        })
-    }
-
     /// `acc[c][k] += x[c][r] E_k[r]` over `rows` rows: `x` rows 16 apart (channels `N^3`
     /// apart), split `dout` rows `t` two output rows (`2 M`) apart.
     ///
@@ -345,8 +434,8 @@ mod x86 {
             for iy in 0..N {
                 let mut acc = [_mm512_setzero_ps(); CIN];
                 for co in 0..COUT {
-                    for (kz, oz) in targets(iz) {
-                        for (ky, oy) in targets(iy) {
+                    for (kz, oz) in super::targets(iz) {
+                        for (ky, oy) in super::targets(iy) {
                             // SAFETY: the split row (co, oz, oy) is 32 values; 4 x CIN
                             // weights.
                             unsafe {
