@@ -21,13 +21,14 @@
 //! from about 161 ms to about 69 ms: the plain form's im2col/col2im of 216 rows and its
 //! 1-row products were a quarter of the step (`perf record`).
 //!
-//! Where the CPU has AVX-512F, that layer at the paper's size (8 -> 1 channels at 32^3) runs
-//! the direct kernel of [`super::conv_direct`] instead, with fused multiply-adds in 512-bit
-//! registers and no column matrix: 8 images, one thread, forward 3.00 against 4.12 ms of CPU
-//! and backward 1.44 against 3.62 ms for this form (`layer_profile`, docs/TRAINING.md; the
-//! forward rows include the sigmoid). A direct form in portable loops (x86-64-v3, unfused
-//! multiplies and adds) had been slower than this one (forward 2.44 against 1.99 ms, backward
-//! 5.3 against 4.5 ms, CHANGELOG.md).
+//! Where the CPU has AVX-512F (or AVX2 and FMA), that layer at the paper's size (8 -> 1
+//! channels at 32^3) runs the direct kernel of [`super::conv_direct`] instead, with fused
+//! multiply-adds and no column matrix: on an AVX-512 machine, 8 images, one thread, forward
+//! 3.00 against 4.12 ms of CPU and backward 1.44 against 3.62 ms for this form; on an AVX2
+//! one (Zen 3), forward 4.3 against 8.2 ms and backward 5.1 against 9.6 ms, interleaved
+//! (`layer_profile`, docs/TRAINING.md; the forward rows include the sigmoid). A direct form in
+//! portable loops (x86-64-v3, unfused multiplies and adds) had been slower than this one
+//! (forward 2.44 against 1.99 ms, backward 5.3 against 4.5 ms, CHANGELOG.md).
 //!
 //! A 3-D input is processed in slabs of whole planes so that the column matrices stay under
 //! [`SLAB_VALUES`] floats (in L2 cache); they are recomputed in the backward instead of kept.
@@ -342,13 +343,15 @@ mod tests {
         assert!(out.iter().zip(&x).all(|(o, x)| *o == 2.0 * x + 1.0));
     }
 
-    /// The direct 8 -> 1 layer ([`direct`]) against the GEMM form: forward, input and weight
-    /// gradients agree to f32 rounding.
+    /// The direct 8 -> 1 layer ([`direct`]), each kernel this CPU has, against the GEMM form:
+    /// forward, input and weight gradients agree to f32 rounding.
     #[test]
     fn the_direct_layer_equals_the_gemm_form() {
         let s = ConvShape::conv3d(direct::CIN, 1, direct::SIDE);
-        if !direct::runs(s) {
-            eprintln!("no AVX-512F here: the direct layer is not used, nothing to compare");
+        let kernels = crate::nn::isa::Kernel::available();
+        assert_eq!(direct::runs(s), !kernels.is_empty());
+        if kernels.is_empty() {
+            eprintln!("no AVX-512F or AVX2 here: the direct layer is not used, nothing to compare");
             return;
         }
         let val = crate::nn::testing::pattern;
@@ -356,16 +359,19 @@ mod tests {
         let w: Vec<f32> = (0..s.weight_len()).map(|i| val(i, 2) * 0.1).collect();
         let dy: Vec<f32> = (0..s.volume()).map(|i| val(i, 3)).collect();
         let mut sc = Scratch::default();
-        let (mut got, mut want) = (vec![f32::NAN; s.volume()], vec![0.0; s.volume()]);
-        conv_forward(&mut got, &x, &w, &[0.25], s, &mut sc);
+        let mut want = vec![0.0; s.volume()];
         forward_gemm(&mut want, &x, &w, &[0.25], s, &mut sc);
-        assert_close(&got, &want, "forward");
-        let (mut dx, mut dw, mut db) = (vec![f32::NAN; x.len()], vec![0.5; w.len()], [0.0]);
-        conv_backward(Some(&mut dx), &mut dw, &mut db, &dy, &x, &w, s, &mut sc);
         let (mut gx, mut gw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
         backward_gemm(Some(&mut gx), &mut gw, &dy, &x, &w, s, &mut sc);
-        assert_close(&dx, &gx, "input gradient");
-        assert_close(&dw, &gw, "weight gradient");
+        for kernel in kernels {
+            let mut got = vec![f32::NAN; s.volume()];
+            direct::forward_on(kernel, &mut got, &x, &w, &[0.25]);
+            assert_close(&got, &want, &format!("{kernel:?} forward"));
+            let (mut dx, mut dw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
+            direct::backward_on(kernel, Some(&mut dx), &mut dw, &dy, &x, &w);
+            assert_close(&dx, &gx, &format!("{kernel:?} input gradient"));
+            assert_close(&dw, &gw, &format!("{kernel:?} weight gradient"));
+        }
     }
 
     /// The direct 2-D layers ([`direct2d`]) against the GEMM form, at the encoders' first three

@@ -1,5 +1,5 @@
 //! The shape network's last layer, the 8 -> 1 channel 3x3x3 convolution at 32^3, computed
-//! **directly** in AVX-512 registers: no column matrix.
+//! **directly** in AVX-512 registers (or AVX2 ones, [`avx2`]): no column matrix.
 //!
 //! Why: in the GEMM form ([`super::conv`], adjoint) its products have one output row (or 27
 //! rows of 8), far from faer's best shapes (the GEMM ceiling of `1 x 216 x 131072` is about 12
@@ -17,10 +17,14 @@
 //!   the end.
 //!
 //! The sums are the GEMM form's terms in another order (tested against it, and against the
-//! `f64` reference in `mvc-ref`). It runs where the CPU has AVX-512F; elsewhere the GEMM form.
+//! `f64` reference in `mvc-ref`). It runs where the CPU has AVX-512F, else where it has AVX2
+//! and FMA ([`avx2`]); elsewhere the GEMM form.
 
-use super::avx512::available as has_avx512;
 use super::conv::ConvShape;
+use super::isa::Kernel;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 
 /// Side of the one shape this module computes (two registers of 16 lanes per row).
 pub const SIDE: usize = 32;
@@ -29,7 +33,7 @@ pub const CIN: usize = 8;
 
 /// Whether [`forward`] and [`backward`] compute `shape` on this CPU.
 pub fn runs(shape: ConvShape) -> bool {
-    shape == ConvShape::conv3d(CIN, 1, SIDE) && has_avx512()
+    shape == ConvShape::conv3d(CIN, 1, SIDE) && Kernel::best().is_some()
 }
 
 fn check(input: usize, out: usize, weight: usize) {
@@ -45,13 +49,28 @@ fn check(input: usize, out: usize, weight: usize) {
 /// # Panics
 /// If [`runs`] is false for the module's shape, or a slice's length does not match it.
 pub fn forward(out: &mut [f32], input: &[f32], weight: &[f32], bias: &[f32]) {
+    let kernel = Kernel::best().expect("conv_direct: the CPU has no AVX-512F or AVX2");
+    forward_on(kernel, out, input, weight, bias);
+}
+
+/// [`forward`] on a given kernel (the tests run each one this CPU has).
+///
+/// # Panics
+/// If the CPU cannot run `kernel`, or a slice's length does not match the module's shape.
+pub fn forward_on(kernel: Kernel, out: &mut [f32], input: &[f32], weight: &[f32], bias: &[f32]) {
     check(input.len(), out.len(), weight.len());
     assert_eq!(bias.len(), 1, "conv_direct: bias");
-    assert!(has_avx512(), "conv_direct: the CPU has no AVX-512F");
+    assert!(
+        Kernel::available().contains(&kernel),
+        "conv_direct: the CPU cannot run {kernel:?}"
+    );
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: AVX-512F is present (checked above) and every slice has the module's shape.
+    // SAFETY: the CPU runs the kernel (checked above) and every slice has the module's shape.
     unsafe {
-        x86::forward(out, input, weight, bias[0])
+        match kernel {
+            Kernel::Avx512 => x86::forward(out, input, weight, bias[0]),
+            Kernel::Avx2 => avx2::forward(out, input, weight, bias[0]),
+        }
     }
 }
 
@@ -67,18 +86,47 @@ pub fn backward(
     input: &[f32],
     weight: &[f32],
 ) {
+    let kernel = Kernel::best().expect("conv_direct: the CPU has no AVX-512F or AVX2");
+    backward_on(kernel, d_input, d_weight, d_out, input, weight);
+}
+
+/// [`backward`] on a given kernel (the tests run each one this CPU has).
+///
+/// # Panics
+/// If the CPU cannot run `kernel`, or a slice's length does not match the module's shape.
+pub fn backward_on(
+    kernel: Kernel,
+    d_input: Option<&mut [f32]>,
+    d_weight: &mut [f32],
+    d_out: &[f32],
+    input: &[f32],
+    weight: &[f32],
+) {
     check(input.len(), d_out.len(), weight.len());
     assert_eq!(d_weight.len(), weight.len(), "conv_direct: d_weight");
     if let Some(d) = &d_input {
         assert_eq!(d.len(), input.len(), "conv_direct: d_input");
     }
-    assert!(has_avx512(), "conv_direct: the CPU has no AVX-512F");
+    assert!(
+        Kernel::available().contains(&kernel),
+        "conv_direct: the CPU cannot run {kernel:?}"
+    );
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: AVX-512F is present (checked above) and every slice has the module's shape.
+    // SAFETY: the CPU runs the kernel (checked above) and every slice has the module's shape.
     unsafe {
-        x86::weight_gradient(d_weight, input, d_out);
-        if let Some(d) = d_input {
-            x86::input_gradient(d, d_out, weight);
+        match kernel {
+            Kernel::Avx512 => {
+                x86::weight_gradient(d_weight, input, d_out);
+                if let Some(d) = d_input {
+                    x86::input_gradient(d, d_out, weight);
+                }
+            }
+            Kernel::Avx2 => {
+                avx2::weight_gradient(d_weight, input, d_out);
+                if let Some(d) = d_input {
+                    avx2::input_gradient(d, d_out, weight);
+                }
+            }
         }
     }
 }

@@ -489,7 +489,7 @@ mod tests {
             cout: direct::COUT,
             side: direct::SIDE,
         };
-        let kernels = direct::kernels();
+        let kernels = crate::nn::isa::Kernel::available();
         assert_eq!(direct::runs(s), !kernels.is_empty());
         if kernels.is_empty() {
             eprintln!("no AVX-512F or AVX2 here: the direct layer is not used, nothing to compare");

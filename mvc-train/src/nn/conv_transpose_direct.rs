@@ -25,39 +25,11 @@
 //! CPU has AVX-512F, else where it has AVX2 and FMA (both checked at run time, as faer does);
 //! elsewhere the GEMM form runs.
 
-use super::avx512::available as has_avx512;
 use super::conv_transpose::ConvTransposeShape;
+use super::isa::Kernel;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
-
-/// The kernels of this module, by instruction set.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Kernel {
-    /// 16-lane registers, one per row of inputs.
-    Avx512,
-    /// 8-lane registers with fused multiply-adds, two per row.
-    Avx2,
-}
-
-/// The kernels this CPU can run, fastest first.
-pub fn kernels() -> Vec<Kernel> {
-    let mut found = Vec::new();
-    if has_avx512() {
-        found.push(Kernel::Avx512);
-    }
-    #[cfg(target_arch = "x86_64")]
-    if avx2::available() {
-        found.push(Kernel::Avx2);
-    }
-    found
-}
-
-/// The kernel [`forward`] and [`backward`] run here (`None`: the GEMM form runs instead).
-fn kernel() -> Option<Kernel> {
-    static BEST: std::sync::OnceLock<Option<Kernel>> = std::sync::OnceLock::new();
-    *BEST.get_or_init(|| kernels().first().copied())
-}
 
 /// Input side of the one shape this module computes (one register of 16 lanes per row).
 pub const SIDE: usize = 16;
@@ -79,7 +51,7 @@ const WEIGHTS_BY_TAP: usize = COUT * 64 * CIN;
 
 /// Whether [`forward`] and [`backward`] compute `shape` on this CPU.
 pub fn runs(shape: ConvTransposeShape) -> bool {
-    shape.cin == CIN && shape.cout == COUT && shape.side == SIDE && kernel().is_some()
+    shape.cin == CIN && shape.cout == COUT && shape.side == SIDE && Kernel::best().is_some()
 }
 
 /// Scratch values [`forward`] needs.
@@ -138,7 +110,7 @@ fn check(out: usize, input: usize, weight: usize) {
 /// # Panics
 /// If [`runs`] is false for the module's shape, or a slice's length does not match it.
 pub fn forward(out: &mut [f32], input: &[f32], weight: &[f32], bias: &[f32], packed: &mut [f32]) {
-    let kernel = kernel().expect("conv_transpose_direct: the CPU has no AVX-512F or AVX2");
+    let kernel = Kernel::best().expect("conv_transpose_direct: the CPU has no AVX-512F or AVX2");
     forward_on(kernel, out, input, weight, bias, packed);
 }
 
@@ -157,7 +129,7 @@ pub fn forward_on(
     check(out.len(), input.len(), weight.len());
     assert!(bias.len() == COUT && packed.len() >= PACKED_FORWARD);
     assert!(
-        kernels().contains(&kernel),
+        Kernel::available().contains(&kernel),
         "conv_transpose_direct: the CPU cannot run {kernel:?}"
     );
     #[cfg(target_arch = "x86_64")]
@@ -183,7 +155,7 @@ pub fn backward(
     weight: &[f32],
     scratch: (&mut [f32], &mut [f32]),
 ) {
-    let kernel = kernel().expect("conv_transpose_direct: the CPU has no AVX-512F or AVX2");
+    let kernel = Kernel::best().expect("conv_transpose_direct: the CPU has no AVX-512F or AVX2");
     backward_on(kernel, d_input, d_weight, d_out, input, weight, scratch);
 }
 
@@ -212,7 +184,7 @@ pub fn backward_on(
     let (taps, by_tap) = scratch;
     assert!(taps.len() >= SPLIT_ROWS_EITHER && by_tap.len() >= WEIGHTS_BY_TAP);
     assert!(
-        kernels().contains(&kernel),
+        Kernel::available().contains(&kernel),
         "conv_transpose_direct: the CPU cannot run {kernel:?}"
     );
     if d_input.is_some() {

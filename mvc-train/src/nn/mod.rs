@@ -16,6 +16,7 @@
 //! `mvc-ref/tests/layers.rs`.
 
 pub mod activation;
+pub mod avx2;
 pub mod avx512;
 pub mod batchnorm;
 pub mod conv;
@@ -25,6 +26,7 @@ pub mod conv_transpose;
 pub mod conv_transpose_direct;
 pub mod gemm;
 pub mod im2col;
+pub mod isa;
 pub mod linear;
 pub mod maxpool;
 pub mod softmax;

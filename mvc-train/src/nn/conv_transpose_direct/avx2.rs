@@ -5,11 +5,12 @@
 //! runs its accumulators over one half row at a time so that they, the row and its
 //! neighbours fit AVX2's 16 registers.
 //! - Neighbours: a half row's `x[m - 1]` and `x[m + 1]` are unaligned loads one value before
-//!   and after it, except at the row's ends, where one lane is rotated in and zeroed.
+//!   and after it, except at the row's ends ([`super::super::avx2::neighbours`]).
 //! - The backward's split rows are stored with a zero before the odd values and after the even
 //!   ones (`[0, odd 0..16, even 0..16, 0]`, [`SPLIT_ROW`] values a row), so that all four tap
 //!   views are unaligned loads.
 
+use super::super::avx2::{lane_sum, neighbours};
 use super::{CIN, COUT, PAIRS, SIDE as N};
 use std::arch::x86_64::*;
 
@@ -22,38 +23,6 @@ const _: () = assert!(SPLIT_ROWS == super::SPLIT_ROWS_EITHER);
 /// Where each tap view `E_kx` starts in a split row: `E0 = odd[m - 1]`, `E1 = even[m]`,
 /// `E2 = odd[m]`, `E3 = even[m + 1]`.
 const VIEW_AT: [usize; 4] = [0, N + 1, 1, N + 2];
-
-/// Whether this CPU has AVX2 and FMA (checked at run time).
-pub fn available() -> bool {
-    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-}
-
-/// Half row `h` of the 16 values at `p` and its neighbours `(x[m - 1], x[m + 1])` within the
-/// row (0 beyond its ends).
-///
-/// # Safety
-/// AVX2 must be present; `p` must point at 16 readable values.
-#[target_feature(enable = "avx2,fma")]
-#[inline]
-unsafe fn half_row(p: *const f32, h: usize) -> (__m256, __m256, __m256) {
-    let zero = _mm256_setzero_ps();
-    // SAFETY: every load is inside the row's 16 values (the caller's).
-    unsafe {
-        if h == 0 {
-            let v = _mm256_loadu_ps(p);
-            let up = _mm256_permutevar8x32_ps(v, _mm256_setr_epi32(7, 0, 1, 2, 3, 4, 5, 6));
-            (v, _mm256_blend_ps::<1>(up, zero), _mm256_loadu_ps(p.add(1)))
-        } else {
-            let v = _mm256_loadu_ps(p.add(8));
-            let down = _mm256_permutevar8x32_ps(v, _mm256_setr_epi32(1, 2, 3, 4, 5, 6, 7, 0));
-            (
-                v,
-                _mm256_loadu_ps(p.add(7)),
-                _mm256_blend_ps::<0x80>(down, zero),
-            )
-        }
-    }
-}
 
 /// The four tap views of half `h` of the split row at `t`.
 ///
@@ -115,8 +84,8 @@ pub unsafe fn forward(out: &mut [f32], x: &[f32], w: &[f32], bias: &[f32], packe
                                         // SAFETY: the row's 16 values are inside channel ci;
                                         // the packed block is PACKED_FORWARD values long.
                                         unsafe {
-                                            let (v, before, after) =
-                                                half_row(xp.add(ci * N * N * N + row), h);
+                                            let [before, v, after] =
+                                                neighbours::<2>(xp.add(ci * N * N * N + row), h);
                                             let wc =
                                                 wp.add(((jz * 2 + jy) * CIN + ci) * 4 * COUT + cb);
                                             for c in 0..BLOCK {
@@ -279,13 +248,4 @@ pub unsafe fn input_gradient(dx: &mut [f32], taps: &[f32], by_tap: &[f32]) {
             }
         }
     }
-}
-
-/// The sum of a register's eight lanes.
-#[target_feature(enable = "avx2,fma")]
-#[inline]
-fn lane_sum(v: __m256) -> f32 {
-    let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
-    let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
-    _mm_cvtss_f32(_mm_add_ss(s, _mm_movehdup_ps(s)))
 }
