@@ -469,9 +469,9 @@ proptest! {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(1))]
 
-    /// The layers that run direct AVX-512 kernels where the CPU has them (the GEMM form
-    /// elsewhere), at their paper sizes: the shape network's two largest (`conv_direct`,
-    /// `conv_transpose_direct`) and the encoders' first three (`conv2d_direct`: 3 -> 8 at 64^2,
+    /// The layers that run direct AVX-512 or AVX2 kernels where the CPU has them (the GEMM
+    /// form elsewhere), at their paper sizes: the shape network's three largest (`conv_direct`,
+    /// `conv_transpose_direct`'s 16 -> 8 and, with AVX2, 32 -> 16) and the encoders' first three (`conv2d_direct`: 3 -> 8 at 64^2,
     /// 8 -> 16 at 32^2, 16 -> 32 at 16^2). Forward against the reference everywhere, backward at 6 random
     /// coordinates per tensor (each difference is a 7 M (conv3d), 34 M (transposed) or 1-2 M
     /// (2-D) multiply-add reference run).
@@ -479,6 +479,7 @@ proptest! {
     fn the_direct_layers_match_the_reference(
         c in conv_case(8..=8, 1..=1, 32..=32, 3),
         t in ct_case(16..=16, 8..=8, 16..=16),
+        t2 in ct_case(32..=32, 16..=16, 8..=8),
         e0 in conv_case(3..=3, 8..=8, 64..=64, 1),
         e1 in conv_case(8..=8, 16..=16, 32..=32, 1),
         e2 in conv_case(16..=16, 32..=32, 16..=16, 1),
@@ -488,10 +489,12 @@ proptest! {
         check_conv_all(&e0, Some(&coords))?;
         check_conv_all(&e1, Some(&coords))?;
         check_conv_all(&e2, Some(&coords))?;
-        let (s, x, w, b, _) = &t;
-        let mut out = vec![f32::NAN; s.output_len()];
-        conv_transpose_forward(&mut out, x, w, b, *s, &mut Scratch::new());
-        check_forward(&out, &ct_ref(*s, &f64s(x), &f64s(w), &f64s(b)), 8 * s.cin)?;
-        check_ct_backward(&t, Some(&coords))?;
+        for t in [&t, &t2] {
+            let (s, x, w, b, _) = t;
+            let mut out = vec![f32::NAN; s.output_len()];
+            conv_transpose_forward(&mut out, x, w, b, *s, &mut Scratch::new());
+            check_forward(&out, &ct_ref(*s, &f64s(x), &f64s(w), &f64s(b)), 8 * s.cin)?;
+            check_ct_backward(t, Some(&coords))?;
+        }
     }
 }

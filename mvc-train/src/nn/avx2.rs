@@ -22,17 +22,17 @@ pub use x86::*;
 mod x86 {
     use std::arch::x86_64::*;
 
-    /// Register `q` of the row of `8 REGS` values at `p`, with its neighbours: `(x[m - 1],
+    /// Register `q` of the row of `8 regs` values at `p`, with its neighbours: `(x[m - 1],
     /// x[m], x[m + 1])` for its lanes `m`, 0 beyond the row's ends. Inside the row the
     /// neighbours are unaligned loads; at its ends one lane is rotated in and zeroed, so
     /// nothing outside the row is read.
     ///
     /// # Safety
-    /// The CPU must have AVX2 ([`super::available`]); `p` must point at `8 REGS` readable
-    /// values and `q < REGS`.
+    /// The CPU must have AVX2 ([`super::available`]); `p` must point at `8 regs` readable
+    /// values and `q < regs`.
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub unsafe fn neighbours<const REGS: usize>(p: *const f32, q: usize) -> [__m256; 3] {
+    pub unsafe fn neighbours(p: *const f32, q: usize, regs: usize) -> [__m256; 3] {
         let zero = _mm256_setzero_ps();
         // SAFETY: every load is inside the row (the caller's).
         unsafe {
@@ -43,7 +43,7 @@ mod x86 {
             } else {
                 _mm256_loadu_ps(p.add(8 * q - 1))
             };
-            let after = if q + 1 == REGS {
+            let after = if q + 1 == regs {
                 let down = _mm256_permutevar8x32_ps(v, _mm256_setr_epi32(1, 2, 3, 4, 5, 6, 7, 0));
                 _mm256_blend_ps::<0x80>(down, zero)
             } else {

@@ -176,8 +176,8 @@ pub fn conv_transpose_forward(
     scratch: &mut Scratch,
 ) {
     if direct::runs(shape) {
-        let (packed, _) = scratch.two(direct::forward_scratch(), 0);
-        direct::forward(out, input, weight, bias, packed);
+        let (packed, _) = scratch.two(direct::forward_scratch(shape), 0);
+        direct::forward(out, input, weight, bias, shape, packed);
         return;
     }
     forward_gemm(out, input, weight, bias, shape, scratch);
@@ -321,9 +321,9 @@ pub fn conv_transpose_backward(
         *db += super::sum(row);
     }
     if direct::runs(s) {
-        let (taps, by_tap) = direct::backward_scratch();
+        let (taps, by_tap) = direct::backward_scratch(s);
         let buffers = scratch.two(taps, by_tap);
-        direct::backward(d_input, d_weight, d_out, input, weight, buffers);
+        direct::backward(d_input, d_weight, d_out, input, weight, s, buffers);
         return;
     }
     backward_gemm(d_input, d_weight, d_out, input, weight, s, scratch);
@@ -479,43 +479,55 @@ mod tests {
         assert_eq!(out.iter().filter(|&&v| v == 0.5).count(), 64 - 27);
     }
 
-    /// The direct 16 -> 8 layer ([`direct`]), each kernel this CPU has, against the GEMM form:
-    /// forward, input and weight gradients agree to f32 rounding of sums of 128 (forward) to
-    /// 512 (gradients) terms.
+    /// The direct layers ([`direct`]), each shape with each kernel this CPU has that computes
+    /// it, against the GEMM form: forward, input and weight gradients agree to f32 rounding of
+    /// sums of 128-256 (forward) to 512-1024 (gradients) terms.
     #[test]
-    fn the_direct_layer_equals_the_gemm_form() {
-        let s = ConvTransposeShape {
-            cin: direct::CIN,
-            cout: direct::COUT,
-            side: direct::SIDE,
-        };
+    fn the_direct_layers_equal_the_gemm_form() {
         let kernels = crate::nn::isa::Kernel::available();
-        assert_eq!(direct::runs(s), !kernels.is_empty());
-        if kernels.is_empty() {
-            eprintln!("no AVX-512F or AVX2 here: the direct layer is not used, nothing to compare");
-            return;
-        }
-        let val = crate::nn::testing::pattern;
-        let x: Vec<f32> = (0..s.input_len()).map(|i| val(i, 1)).collect();
-        let w: Vec<f32> = (0..s.weight_len()).map(|i| val(i, 2) * 0.1).collect();
-        let b: Vec<f32> = (0..s.cout).map(|i| val(i, 4)).collect();
-        let dy: Vec<f32> = (0..s.output_len()).map(|i| val(i, 3)).collect();
-        let mut sc = Scratch::default();
-        let mut want = vec![0.0; s.output_len()];
-        forward_gemm(&mut want, &x, &w, &b, s, &mut sc);
-        let (mut gx, mut gw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
-        backward_gemm(Some(&mut gx), &mut gw, &dy, &x, &w, s, &mut sc);
-        for kernel in kernels {
-            let mut got = vec![f32::NAN; s.output_len()];
-            let (packed, _) = sc.two(direct::forward_scratch(), 0);
-            direct::forward_on(kernel, &mut got, &x, &w, &b, packed);
-            assert_close(&got, &want, &format!("{kernel:?} forward"));
-            let (mut dx, mut dw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
-            let (taps, by_tap) = direct::backward_scratch();
-            let buffers = sc.two(taps, by_tap);
-            direct::backward_on(kernel, Some(&mut dx), &mut dw, &dy, &x, &w, buffers);
-            assert_close(&dx, &gx, &format!("{kernel:?} input gradient"));
-            assert_close(&dw, &gw, &format!("{kernel:?} weight gradient"));
+        for (cin, cout, side) in direct::SHAPES {
+            let s = ConvTransposeShape { cin, cout, side };
+            let here: Vec<_> = kernels
+                .iter()
+                .copied()
+                .filter(|&k| direct::computes(k, s))
+                .collect();
+            assert_eq!(
+                direct::runs(s),
+                here.first() == kernels.first() && !here.is_empty()
+            );
+            if here.is_empty() {
+                eprintln!("{s:?}: no direct kernel here, nothing to compare");
+                continue;
+            }
+            let val = crate::nn::testing::pattern;
+            let x: Vec<f32> = (0..s.input_len()).map(|i| val(i, 1)).collect();
+            let w: Vec<f32> = (0..s.weight_len()).map(|i| val(i, 2) * 0.1).collect();
+            let b: Vec<f32> = (0..s.cout).map(|i| val(i, 4)).collect();
+            let dy: Vec<f32> = (0..s.output_len()).map(|i| val(i, 3)).collect();
+            let mut sc = Scratch::default();
+            let mut want = vec![0.0; s.output_len()];
+            forward_gemm(&mut want, &x, &w, &b, s, &mut sc);
+            let (mut gx, mut gw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
+            backward_gemm(Some(&mut gx), &mut gw, &dy, &x, &w, s, &mut sc);
+            for kernel in here {
+                let what = |part: &str| format!("{kernel:?} {s:?} {part}");
+                let mut got = vec![f32::NAN; s.output_len()];
+                let (packed, _) = sc.two(direct::forward_scratch(s), 0);
+                direct::forward_on(kernel, &mut got, &x, &w, &b, s, packed);
+                assert_close(&got, &want, &what("forward"));
+                let (mut dx, mut dw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
+                let (taps, by_tap) = direct::backward_scratch(s);
+                let buffers = sc.two(taps, by_tap);
+                direct::backward_on(kernel, Some(&mut dx), &mut dw, &dy, &x, &w, s, buffers);
+                assert_close(&dx, &gx, &what("input gradient"));
+                assert_close(&dw, &gw, &what("weight gradient"));
+                let mut dw2 = vec![0.5; w.len()];
+                let (taps, by_tap) = direct::backward_scratch(s);
+                let buffers = sc.two(taps, by_tap);
+                direct::backward_on(kernel, None, &mut dw2, &dy, &x, &w, s, buffers);
+                assert_eq!(dw, dw2, "{}", what("weight gradient without d_input"));
+            }
         }
     }
 

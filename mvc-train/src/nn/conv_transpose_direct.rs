@@ -31,51 +31,71 @@ use super::isa::Kernel;
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 
-/// Input side of the one shape this module computes (one register of 16 lanes per row).
+/// Input side of the shape the AVX-512 kernel computes (one register of 16 lanes per row).
 pub const SIDE: usize = 16;
 /// Input channels of that shape.
 pub const CIN: usize = 16;
 /// Output channels of that shape.
 pub const COUT: usize = 8;
 
+/// The shapes this module computes, `(cin, cout, side)`: the 16 -> 8 layer from side 16 (both
+/// kernels) and, with the AVX2 kernel only, the 32 -> 16 layer from side 8 (one 8-lane
+/// register a row; with AVX-512 that layer runs the GEMM form, not measured against it).
+pub const SHAPES: [(usize, usize, usize); 2] = [(CIN, COUT, SIDE), (32, 16, 8)];
+
 /// Per axis, for output parity `e` (`o = 2 m + e`) and choice `j`: `(input offset i - m, tap)`.
 pub const PAIRS: [[(isize, usize); 2]; 2] = [[(0, 1), (-1, 3)], [(0, 2), (1, 0)]];
 
-/// Values of the forward's packed weights of one `(z, y)` parity class.
-const PACKED_FORWARD: usize = 4 * CIN * 4 * COUT;
-/// Values of one image's `dout` split into even and odd lanes, `[co][oz][oy][parity][16]`,
-/// with room for the AVX2 kernel's rows, which have a zero at each end (two values more).
-const SPLIT_ROWS_EITHER: usize = COUT * (2 * SIDE) * (2 * SIDE) * (2 * SIDE + 2);
-/// Values of the backward's transposed weights `[co][kz][ky][kx][ci]`.
-const WEIGHTS_BY_TAP: usize = COUT * 64 * CIN;
+/// Whether `kernel` computes `shape` (whatever this CPU has).
+pub fn computes(kernel: Kernel, shape: ConvTransposeShape) -> bool {
+    match (shape.cin, shape.cout, shape.side) {
+        (CIN, COUT, SIDE) => true,
+        (32, 16, 8) => kernel == Kernel::Avx2,
+        _ => false,
+    }
+}
+
+/// The kernel [`forward`] and [`backward`] run for `shape` on this CPU (`None`: the GEMM form).
+fn kernel_for(shape: ConvTransposeShape) -> Option<Kernel> {
+    Kernel::best().filter(|&k| computes(k, shape))
+}
 
 /// Whether [`forward`] and [`backward`] compute `shape` on this CPU.
 pub fn runs(shape: ConvTransposeShape) -> bool {
-    shape.cin == CIN && shape.cout == COUT && shape.side == SIDE && Kernel::best().is_some()
+    kernel_for(shape).is_some()
 }
 
-/// Scratch values [`forward`] needs.
-pub fn forward_scratch() -> usize {
-    PACKED_FORWARD
+/// Scratch values [`forward`] needs for `shape`: the packed weights of one `(z, y)` parity
+/// class.
+pub fn forward_scratch(shape: ConvTransposeShape) -> usize {
+    4 * shape.cin * 4 * shape.cout
 }
 
-/// Scratch values [`backward`] needs, as `(tap views, weights by tap)`.
-pub fn backward_scratch() -> (usize, usize) {
-    (SPLIT_ROWS_EITHER, WEIGHTS_BY_TAP)
+/// Scratch values [`backward`] needs for `shape`, as `(tap views, weights by tap)`: `dout`'s
+/// rows split into even and odd lanes (with a zero at each end of a row for the AVX2
+/// kernel: two values more), and the transposed weights `[co][kz][ky][kx][ci]`.
+pub fn backward_scratch(shape: ConvTransposeShape) -> (usize, usize) {
+    let m = 2 * shape.side;
+    (shape.cout * m * m * (m + 2), shape.cout * 64 * shape.cin)
 }
 
 /// `packed[[jz][jy][ci][t][co]]`: the forward's weights of the `(z, y)` parity class with
 /// pairs `pz`, `py`, taps `t` = `kx` 1, 3 (even `x`) and 2, 0 (odd `x`).
-fn pack_forward(packed: &mut [f32], w: &[f32], pz: &[(isize, usize); 2], py: &[(isize, usize); 2]) {
+fn pack_forward<const CI: usize, const CO: usize>(
+    packed: &mut [f32],
+    w: &[f32],
+    pz: &[(isize, usize); 2],
+    py: &[(isize, usize); 2],
+) {
     const KX: [usize; 4] = [1, 3, 2, 0];
     for jz in 0..2 {
         for jy in 0..2 {
             let (kz, ky) = (pz[jz].1, py[jy].1);
-            for ci in 0..CIN {
+            for ci in 0..CI {
                 for (t, kx) in KX.into_iter().enumerate() {
-                    for co in 0..COUT {
-                        packed[(((jz * 2 + jy) * CIN + ci) * 4 + t) * COUT + co] =
-                            w[(ci * COUT + co) * 64 + (kz * 4 + ky) * 4 + kx];
+                    for co in 0..CO {
+                        packed[(((jz * 2 + jy) * CI + ci) * 4 + t) * CO + co] =
+                            w[(ci * CO + co) * 64 + (kz * 4 + ky) * 4 + kx];
                     }
                 }
             }
@@ -83,86 +103,101 @@ fn pack_forward(packed: &mut [f32], w: &[f32], pz: &[(isize, usize); 2], py: &[(
     }
 }
 
-/// The output rows `2 i - 1 + k` (`k = 0..4`) of input row `i` that are inside `0..2 SIDE`.
-fn targets(i: usize) -> impl Iterator<Item = (usize, usize)> {
+/// The output rows `2 i - 1 + k` (`k = 0..4`) of input row `i` that are inside `0..m`.
+fn targets(i: usize, m: usize) -> impl Iterator<Item = (usize, usize)> {
     (0..4).filter_map(move |k| {
         (2 * i + k)
             .checked_sub(1)
-            .filter(|&o| o < 2 * SIDE)
+            .filter(|&o| o < m)
             .map(|o| (k, o))
     })
 }
 
-fn check(out: usize, input: usize, weight: usize) {
-    let s = ConvTransposeShape {
-        cin: CIN,
-        cout: COUT,
-        side: SIDE,
-    };
+/// Panics unless the CPU runs `kernel`, `kernel` computes `shape` and the slices fit it.
+fn check(kernel: Kernel, s: ConvTransposeShape, out: usize, input: usize, weight: usize) {
+    assert!(
+        Kernel::available().contains(&kernel) && computes(kernel, s),
+        "conv_transpose_direct: {kernel:?} does not compute {s:?} on this CPU"
+    );
     assert!(
         out == s.output_len() && input == s.input_len() && weight == s.weight_len(),
         "conv_transpose_direct: slice lengths do not match {s:?}"
     );
 }
 
-/// `out = conv_transpose(input, weight) + bias` for one image.
+/// `out = conv_transpose(input, weight) + bias` for one image of `shape`.
 ///
 /// # Panics
-/// If [`runs`] is false for the module's shape, or a slice's length does not match it.
-pub fn forward(out: &mut [f32], input: &[f32], weight: &[f32], bias: &[f32], packed: &mut [f32]) {
-    let kernel = Kernel::best().expect("conv_transpose_direct: the CPU has no AVX-512F or AVX2");
-    forward_on(kernel, out, input, weight, bias, packed);
+/// If [`runs`] is false for `shape`, or a slice's length does not match it.
+pub fn forward(
+    out: &mut [f32],
+    input: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    shape: ConvTransposeShape,
+    packed: &mut [f32],
+) {
+    let kernel = kernel_for(shape).expect("conv_transpose_direct: no kernel for the shape here");
+    forward_on(kernel, out, input, weight, bias, shape, packed);
 }
 
 /// [`forward`] on a given kernel (the tests run each one this CPU has).
 ///
 /// # Panics
-/// If the CPU cannot run `kernel`, or a slice's length does not match the module's shape.
+/// If the CPU cannot run `kernel`, `kernel` does not compute `shape`, or a slice's length does
+/// not match it.
 pub fn forward_on(
     kernel: Kernel,
     out: &mut [f32],
     input: &[f32],
     weight: &[f32],
     bias: &[f32],
+    shape: ConvTransposeShape,
     packed: &mut [f32],
 ) {
-    check(out.len(), input.len(), weight.len());
-    assert!(bias.len() == COUT && packed.len() >= PACKED_FORWARD);
-    assert!(
-        Kernel::available().contains(&kernel),
-        "conv_transpose_direct: the CPU cannot run {kernel:?}"
-    );
+    check(kernel, shape, out.len(), input.len(), weight.len());
+    assert!(bias.len() == shape.cout && packed.len() >= forward_scratch(shape));
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: the CPU runs the kernel (checked above) and every slice has the module's shape.
+    // SAFETY: the CPU runs the kernel, which computes the shape, and every slice fits it
+    // (checked above).
     unsafe {
-        match kernel {
-            Kernel::Avx512 => x86::forward(out, input, weight, bias, packed),
-            Kernel::Avx2 => avx2::forward(out, input, weight, bias, packed),
+        match (kernel, shape.side) {
+            (Kernel::Avx512, _) => x86::forward(out, input, weight, bias, packed),
+            (Kernel::Avx2, SIDE) => {
+                avx2::forward::<SIDE, CIN, COUT>(out, input, weight, bias, packed)
+            }
+            (Kernel::Avx2, _) => avx2::forward::<8, 32, 16>(out, input, weight, bias, packed),
         }
     }
 }
 
-/// Backward for one image: `d_weight += ..` (accumulated) and, when given, `d_input`
-/// overwritten (the bias gradient is the caller's: a plain sum of `d_out`).
+/// Backward for one image of `shape`: `d_weight += ..` (accumulated) and, when given,
+/// `d_input` overwritten (the bias gradient is the caller's: a plain sum of `d_out`).
 ///
 /// # Panics
-/// If [`runs`] is false for the module's shape, or a slice's length does not match it.
+/// If [`runs`] is false for `shape`, or a slice's length does not match it.
+#[allow(clippy::too_many_arguments)]
 pub fn backward(
     d_input: Option<&mut [f32]>,
     d_weight: &mut [f32],
     d_out: &[f32],
     input: &[f32],
     weight: &[f32],
+    shape: ConvTransposeShape,
     scratch: (&mut [f32], &mut [f32]),
 ) {
-    let kernel = Kernel::best().expect("conv_transpose_direct: the CPU has no AVX-512F or AVX2");
-    backward_on(kernel, d_input, d_weight, d_out, input, weight, scratch);
+    let kernel = kernel_for(shape).expect("conv_transpose_direct: no kernel for the shape here");
+    backward_on(
+        kernel, d_input, d_weight, d_out, input, weight, shape, scratch,
+    );
 }
 
 /// [`backward`] on a given kernel (the tests run each one this CPU has).
 ///
 /// # Panics
-/// If the CPU cannot run `kernel`, or a slice's length does not match the module's shape.
+/// If the CPU cannot run `kernel`, `kernel` does not compute `shape`, or a slice's length does
+/// not match it.
+#[allow(clippy::too_many_arguments)]
 pub fn backward_on(
     kernel: Kernel,
     d_input: Option<&mut [f32]>,
@@ -170,9 +205,10 @@ pub fn backward_on(
     d_out: &[f32],
     input: &[f32],
     weight: &[f32],
+    shape: ConvTransposeShape,
     scratch: (&mut [f32], &mut [f32]),
 ) {
-    check(d_out.len(), input.len(), weight.len());
+    check(kernel, shape, d_out.len(), input.len(), weight.len());
     assert_eq!(
         d_weight.len(),
         weight.len(),
@@ -182,37 +218,35 @@ pub fn backward_on(
         assert_eq!(d.len(), input.len(), "conv_transpose_direct: d_input");
     }
     let (taps, by_tap) = scratch;
-    assert!(taps.len() >= SPLIT_ROWS_EITHER && by_tap.len() >= WEIGHTS_BY_TAP);
-    assert!(
-        Kernel::available().contains(&kernel),
-        "conv_transpose_direct: the CPU cannot run {kernel:?}"
-    );
+    let (need_taps, need_by_tap) = backward_scratch(shape);
+    assert!(taps.len() >= need_taps && by_tap.len() >= need_by_tap);
+    let (cin, cout) = (shape.cin, shape.cout);
     if d_input.is_some() {
-        for co in 0..COUT {
+        for co in 0..cout {
             for t in 0..64 {
-                for ci in 0..CIN {
-                    by_tap[(co * 64 + t) * CIN + ci] = weight[(ci * COUT + co) * 64 + t];
+                for ci in 0..cin {
+                    by_tap[(co * 64 + t) * cin + ci] = weight[(ci * cout + co) * 64 + t];
                 }
             }
         }
     }
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: the CPU runs the kernel (checked above) and every slice has the module's shape.
+    // SAFETY: the CPU runs the kernel, which computes the shape, and every slice fits it
+    // (checked above).
     unsafe {
-        match kernel {
-            Kernel::Avx512 => {
+        match (kernel, shape.side) {
+            (Kernel::Avx512, _) => {
                 x86::split_rows(taps, d_out);
                 x86::weight_gradient(d_weight, input, taps);
                 if let Some(d) = d_input {
                     x86::input_gradient(d, taps, by_tap);
                 }
             }
-            Kernel::Avx2 => {
-                avx2::split_rows(taps, d_out);
-                avx2::weight_gradient(d_weight, input, taps);
-                if let Some(d) = d_input {
-                    avx2::input_gradient(d, taps, by_tap);
-                }
+            (Kernel::Avx2, SIDE) => {
+                avx2::backward::<SIDE, CIN, COUT>(d_input, d_weight, d_out, input, taps, by_tap)
+            }
+            (Kernel::Avx2, _) => {
+                avx2::backward::<8, 32, 16>(d_input, d_weight, d_out, input, taps, by_tap)
             }
         }
     }
@@ -238,7 +272,7 @@ mod x86 {
         let (xp, op) = (x.as_ptr(), out.as_mut_ptr());
         for (ez, pz) in PAIRS.iter().enumerate() {
             for (ey, py) in PAIRS.iter().enumerate() {
-                super::pack_forward(packed, w, pz, py);
+                super::pack_forward::<CIN, COUT>(packed, w, pz, py);
                 let wp = packed.as_ptr();
                 for mz in 0..N {
                     for my in 0..N {
@@ -406,8 +440,8 @@ mod x86 {
             for iy in 0..N {
                 let mut acc = [_mm512_setzero_ps(); CIN];
                 for co in 0..COUT {
-                    for (kz, oz) in super::targets(iz) {
-                        for (ky, oy) in super::targets(iy) {
+                    for (kz, oz) in super::targets(iz, M) {
+                        for (ky, oy) in super::targets(iy, M) {
                             // SAFETY: the split row (co, oz, oy) is 32 values; 4 x CIN
                             // weights.
                             unsafe {

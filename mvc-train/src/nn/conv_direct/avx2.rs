@@ -79,7 +79,7 @@ pub unsafe fn forward(out: &mut [f32], x: &[f32], w: &[f32], bias: f32) {
                         unsafe {
                             let s = |i: usize| {
                                 let r = row(plane, (y0 + i) as isize - 1);
-                                [neighbours::<REGS>(r, q), neighbours::<REGS>(r, q + 1)]
+                                [neighbours(r, q, REGS), neighbours(r, q + 1, REGS)]
                             };
                             row_terms::<0>(&mut acc, s(0), wk);
                             row_terms::<1>(&mut acc, s(1), wk);
@@ -126,8 +126,7 @@ pub unsafe fn input_gradient(dx: &mut [f32], dout: &[f32], w: &[f32]) {
                         // SAFETY: a row of the plane (inside dout) or of ZEROS; the weights
                         // are inside w.
                         unsafe {
-                            let s =
-                                neighbours::<REGS>(row(plane, (y + 1) as isize - ky as isize), q);
+                            let s = neighbours(row(plane, (y + 1) as isize - ky as isize), q, REGS);
                             // Tap kx reads dout[x + 1 - kx]: s[2 - kx].
                             for (ci, a) in acc.iter_mut().enumerate() {
                                 for kx in 0..3 {
@@ -175,7 +174,7 @@ pub unsafe fn weight_gradient(dw: &mut [f32], x: &[f32], dout: &[f32]) {
                     for q in 0..REGS {
                         // SAFETY: rows of the planes (inside x and dout) or of ZEROS.
                         unsafe {
-                            let s = neighbours::<REGS>(xplane.add(r * N), q);
+                            let s = neighbours(xplane.add(r * N), q, REGS);
                             for (ky, a) in acc.iter_mut().enumerate() {
                                 let d = row(dplane, (r + 1) as isize - ky as isize);
                                 let dv = _mm256_loadu_ps(d.add(8 * q));
