@@ -81,6 +81,7 @@ pub fn backward_scratch(shape: ConvTransposeShape) -> (usize, usize) {
 
 /// `packed[[jz][jy][ci][t][co]]`: the forward's weights of the `(z, y)` parity class with
 /// pairs `pz`, `py`, taps `t` = `kx` 1, 3 (even `x`) and 2, 0 (odd `x`).
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 fn pack_forward<const CI: usize, const CO: usize>(
     packed: &mut [f32],
     w: &[f32],
@@ -104,6 +105,7 @@ fn pack_forward<const CI: usize, const CO: usize>(
 }
 
 /// The output rows `2 i - 1 + k` (`k = 0..4`) of input row `i` that are inside `0..m`.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 fn targets(i: usize, m: usize) -> impl Iterator<Item = (usize, usize)> {
     (0..4).filter_map(move |k| {
         (2 * i + k)
