@@ -363,7 +363,7 @@ mod tests {
         forward_gemm(&mut want, &x, &w, &[0.25], s, &mut sc);
         let (mut gx, mut gw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
         backward_gemm(Some(&mut gx), &mut gw, &dy, &x, &w, s, &mut sc);
-        for kernel in kernels {
+        for &kernel in kernels {
             let mut got = vec![f32::NAN; s.volume()];
             direct::forward_on(kernel, &mut got, &x, &w, &[0.25]);
             assert_close(&got, &want, &format!("{kernel:?} forward"));

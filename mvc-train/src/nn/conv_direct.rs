@@ -61,7 +61,7 @@ pub fn forward_on(kernel: Kernel, out: &mut [f32], input: &[f32], weight: &[f32]
     check(input.len(), out.len(), weight.len());
     assert_eq!(bias.len(), 1, "conv_direct: bias");
     assert!(
-        Kernel::available().contains(&kernel),
+        kernel.runs_here(),
         "conv_direct: the CPU cannot run {kernel:?}"
     );
     #[cfg(target_arch = "x86_64")]
@@ -108,7 +108,7 @@ pub fn backward_on(
         assert_eq!(d.len(), input.len(), "conv_direct: d_input");
     }
     assert!(
-        Kernel::available().contains(&kernel),
+        kernel.runs_here(),
         "conv_direct: the CPU cannot run {kernel:?}"
     );
     #[cfg(target_arch = "x86_64")]
@@ -131,26 +131,28 @@ pub fn backward_on(
     }
 }
 
+/// What a row outside the volume reads (both kernels).
+#[cfg(target_arch = "x86_64")]
+static ZEROS: [f32; SIDE] = [0.0; SIDE];
+
+/// Row `r` of the plane at `plane` (`SIDE x SIDE` values), or [`ZEROS`] outside `0..SIDE`.
+#[cfg(target_arch = "x86_64")]
+fn row(plane: *const f32, r: isize) -> *const f32 {
+    if (0..SIDE as isize).contains(&r) {
+        plane.wrapping_add(r as usize * SIDE)
+    } else {
+        ZEROS.as_ptr()
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::super::avx512::{shift_down, shift_down_from, shift_up, shift_up_from};
-    use super::{CIN, SIDE as N};
+    use super::{CIN, SIDE as N, row};
     use std::arch::x86_64::*;
-
-    /// What a row outside the volume reads.
-    static ZEROS: [f32; N] = [0.0; N];
 
     /// A row of 32 and its shifts: `[x - 1, x, x + 1]`, each as its two registers.
     type Shifted = [[__m512; 2]; 3];
-
-    /// Row `r` of the plane at `plane` (`N x N` values), or zeros outside `0..N`.
-    fn row(plane: *const f32, r: isize) -> *const f32 {
-        if (0..N as isize).contains(&r) {
-            plane.wrapping_add(r as usize * N)
-        } else {
-            ZEROS.as_ptr()
-        }
-    }
 
     /// The 32 values at `p` and their shifts by one voxel either way (zeros shifted in).
     ///

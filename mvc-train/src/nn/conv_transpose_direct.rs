@@ -41,7 +41,10 @@ pub const COUT: usize = 8;
 /// The shapes this module computes, `(cin, cout, side)`: the 16 -> 8 layer from side 16 (both
 /// kernels) and, with the AVX2 kernel only, the 32 -> 16 layer from side 8 (one 8-lane
 /// register a row; with AVX-512 that layer runs the GEMM form, not measured against it).
-pub const SHAPES: [(usize, usize, usize); 2] = [(CIN, COUT, SIDE), (32, 16, 8)];
+pub const SHAPES: [(usize, usize, usize); 2] = [(CIN, COUT, SIDE), AVX2_ONLY];
+
+/// The shape only the AVX2 kernel computes, `(cin, cout, side)`.
+const AVX2_ONLY: (usize, usize, usize) = (32, 16, 8);
 
 /// Per axis, for output parity `e` (`o = 2 m + e`) and choice `j`: `(input offset i - m, tap)`.
 pub const PAIRS: [[(isize, usize); 2]; 2] = [[(0, 1), (-1, 3)], [(0, 2), (1, 0)]];
@@ -50,7 +53,7 @@ pub const PAIRS: [[(isize, usize); 2]; 2] = [[(0, 1), (-1, 3)], [(0, 2), (1, 0)]
 pub fn computes(kernel: Kernel, shape: ConvTransposeShape) -> bool {
     match (shape.cin, shape.cout, shape.side) {
         (CIN, COUT, SIDE) => true,
-        (32, 16, 8) => kernel == Kernel::Avx2,
+        AVX2_ONLY => kernel == Kernel::Avx2,
         _ => false,
     }
 }
@@ -118,7 +121,7 @@ fn targets(i: usize, m: usize) -> impl Iterator<Item = (usize, usize)> {
 /// Panics unless the CPU runs `kernel`, `kernel` computes `shape` and the slices fit it.
 fn check(kernel: Kernel, s: ConvTransposeShape, out: usize, input: usize, weight: usize) {
     assert!(
-        Kernel::available().contains(&kernel) && computes(kernel, s),
+        kernel.runs_here() && computes(kernel, s),
         "conv_transpose_direct: {kernel:?} does not compute {s:?} on this CPU"
     );
     assert!(
@@ -168,7 +171,11 @@ pub fn forward_on(
             (Kernel::Avx2, SIDE) => {
                 avx2::forward::<SIDE, CIN, COUT>(out, input, weight, bias, packed)
             }
-            (Kernel::Avx2, _) => avx2::forward::<8, 32, 16>(out, input, weight, bias, packed),
+            (Kernel::Avx2, _) => {
+                avx2::forward::<{ AVX2_ONLY.2 }, { AVX2_ONLY.0 }, { AVX2_ONLY.1 }>(
+                    out, input, weight, bias, packed,
+                )
+            }
         }
     }
 }
@@ -248,7 +255,9 @@ pub fn backward_on(
                 avx2::backward::<SIDE, CIN, COUT>(d_input, d_weight, d_out, input, taps, by_tap)
             }
             (Kernel::Avx2, _) => {
-                avx2::backward::<8, 32, 16>(d_input, d_weight, d_out, input, taps, by_tap)
+                avx2::backward::<{ AVX2_ONLY.2 }, { AVX2_ONLY.0 }, { AVX2_ONLY.1 }>(
+                    d_input, d_weight, d_out, input, taps, by_tap,
+                )
             }
         }
     }

@@ -11,21 +11,29 @@ pub enum Kernel {
 }
 
 impl Kernel {
-    /// The kernels this CPU can run, fastest first (empty off x86-64 or without AVX2).
-    pub fn available() -> Vec<Kernel> {
-        let mut found = Vec::new();
-        if super::avx512::available() {
-            found.push(Kernel::Avx512);
-        }
-        if super::avx2::available() {
-            found.push(Kernel::Avx2);
-        }
-        found
+    /// The kernels this CPU can run, fastest first (empty off x86-64 or without AVX2), checked
+    /// once.
+    pub fn available() -> &'static [Kernel] {
+        static FOUND: std::sync::OnceLock<Vec<Kernel>> = std::sync::OnceLock::new();
+        FOUND.get_or_init(|| {
+            let mut found = Vec::new();
+            if super::avx512::available() {
+                found.push(Kernel::Avx512);
+            }
+            if super::avx2::available() {
+                found.push(Kernel::Avx2);
+            }
+            found
+        })
     }
 
-    /// The fastest kernel this CPU runs (`None`: the layers run their GEMM form), checked once.
+    /// The fastest kernel this CPU runs (`None`: the layers run their GEMM form).
     pub fn best() -> Option<Kernel> {
-        static BEST: std::sync::OnceLock<Option<Kernel>> = std::sync::OnceLock::new();
-        *BEST.get_or_init(|| Kernel::available().first().copied())
+        Kernel::available().first().copied()
+    }
+
+    /// Whether this CPU runs the kernel.
+    pub fn runs_here(self) -> bool {
+        Kernel::available().contains(&self)
     }
 }

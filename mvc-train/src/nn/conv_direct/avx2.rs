@@ -5,23 +5,11 @@
 //! are broadcast from memory at each use.
 
 use super::super::avx2::{lane_sum, neighbours};
-use super::{CIN, SIDE as N};
+use super::{CIN, SIDE as N, row};
 use std::arch::x86_64::*;
 
 /// Registers of a row.
 const REGS: usize = N / 8;
-
-/// What a row outside the volume reads.
-static ZEROS: [f32; N] = [0.0; N];
-
-/// Row `r` of the plane at `plane` (`N x N` values), or zeros outside `0..N`.
-fn row(plane: *const f32, r: isize) -> *const f32 {
-    if (0..N as isize).contains(&r) {
-        plane.wrapping_add(r as usize * N)
-    } else {
-        ZEROS.as_ptr()
-    }
-}
 
 /// Output rows [`forward`] accumulates at a time, each as two quarters (eight registers).
 const ROWS: usize = 4;
