@@ -93,6 +93,10 @@ fn mutation() -> impl Strategy<Value = Mutation> {
 fn apply(blob: &[u8], m: &Mutation) -> Vec<u8> {
     let mut b = blob.to_vec();
     let n = b.len();
+    if n == 0 {
+        // An earlier truncation left nothing to mutate.
+        return b;
+    }
     match *m {
         Mutation::Truncate(k) => b.truncate(k % n),
         Mutation::FlipBit(k) => b[(k / 8) % n] ^= 1 << (k % 8),
@@ -170,4 +174,22 @@ fn committed_fuzz_seed_blobs_parse_and_are_reproducible() {
         );
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A truncation to nothing followed by more mutations (CI found a divide by zero here in the
+/// harness itself): the empty blob stays empty and is a typed error.
+#[test]
+fn mutations_after_truncation_to_nothing() {
+    let blob = &blobs()[1];
+    let mut b = apply(blob, &Mutation::Truncate(blob.len()));
+    assert!(b.is_empty());
+    for m in [
+        Mutation::Byte(0, 0),
+        Mutation::FlipBit(3),
+        Mutation::Truncate(7),
+    ] {
+        b = apply(&b, &m);
+    }
+    assert!(b.is_empty());
+    assert!(check(&b).is_err());
 }
