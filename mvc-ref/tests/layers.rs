@@ -470,11 +470,12 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(1))]
 
     /// The layers that run direct AVX-512 or AVX2 kernels where the CPU has them (the GEMM
-    /// form elsewhere), at their paper sizes: the shape network's three largest (`conv_direct`,
-    /// `conv_transpose_direct`'s 16 -> 8 and, with AVX2, 32 -> 16) and the encoders' first three (`conv2d_direct`: 3 -> 8 at 64^2,
-    /// 8 -> 16 at 32^2, 16 -> 32 at 16^2). Forward against the reference everywhere, backward at 6 random
-    /// coordinates per tensor (each difference is a 7 M (conv3d), 34 M (transposed) or 1-2 M
-    /// (2-D) multiply-add reference run).
+    /// form elsewhere), at their paper sizes: the shape network's three largest
+    /// (`conv_direct`, `conv_transpose_direct`'s 16 -> 8 and, with AVX2, 32 -> 16) and the
+    /// encoders' first three (`conv2d_direct`: 3 -> 8 at 64^2, 8 -> 16 at 32^2, 16 -> 32 at
+    /// 16^2). Forward against the reference everywhere, backward at 6 random coordinates per
+    /// tensor (each difference is a 7 M (conv3d), 34 M (transposed) or 1-2 M (2-D) multiply-add
+    /// reference run).
     #[test]
     fn the_direct_layers_match_the_reference(
         c in conv_case(8..=8, 1..=1, 32..=32, 3),

@@ -374,18 +374,21 @@ mod tests {
         }
     }
 
-    /// The direct 2-D layers ([`direct2d`]) against the GEMM form, at the encoders' first three
-    /// shapes and at one with a partial block of output channels and an odd input count.
+    /// The direct 2-D layers ([`direct2d`]), each kernel this CPU has, against the GEMM form,
+    /// at the encoders' first three shapes and at one with a partial block of output channels
+    /// and an odd input count; and the layer's own dispatch (`conv_forward`, `conv_backward`).
     #[test]
     fn the_direct_2d_layers_equal_the_gemm_form() {
+        let kernels = crate::nn::isa::Kernel::available();
         for s in [
             ConvShape::conv2d(3, 8, 64),
             ConvShape::conv2d(8, 16, 32),
             ConvShape::conv2d(16, 32, 16),
             ConvShape::conv2d(3, 6, 32),
         ] {
-            if !direct2d::runs(s) {
-                eprintln!("no AVX-512F here: the direct 2-D layers are not used");
+            assert_eq!(direct2d::runs(s), !kernels.is_empty());
+            if kernels.is_empty() {
+                eprintln!("no AVX-512F or AVX2 here: the direct 2-D layers are not used");
                 return;
             }
             let val = crate::nn::testing::pattern;
@@ -395,21 +398,33 @@ mod tests {
             let dy: Vec<f32> = (0..s.cout * s.volume()).map(|i| val(i, 3)).collect();
             let mut sc = Scratch::default();
             let n = s.cout * s.volume();
-            let (mut got, mut want) = (vec![f32::NAN; n], vec![0.0; n]);
-            conv_forward(&mut got, &x, &w, &b, s, &mut sc);
+            let mut want = vec![0.0; n];
             forward_gemm(&mut want, &x, &w, &b, s, &mut sc);
-            assert_close(&got, &want, "forward");
+            let (mut gx, mut gw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
+            backward_gemm(Some(&mut gx), &mut gw, &dy, &x, &w, s, &mut sc);
+            for &kernel in kernels {
+                let what = |part: &str| format!("{s:?} {kernel:?} {part}");
+                let mut got = vec![f32::NAN; n];
+                direct2d::forward_on(kernel, &mut got, &x, &w, &b, s);
+                assert_close(&got, &want, &what("forward"));
+                let (mut dx, mut dw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
+                direct2d::backward_on(kernel, Some(&mut dx), &mut dw, &dy, &x, &w, s);
+                assert_close(&dx, &gx, &what("input gradient"));
+                assert_close(&dw, &gw, &what("weight gradient"));
+                // Without an input gradient, the same weight gradient.
+                let mut dw2 = vec![0.5; w.len()];
+                direct2d::backward_on(kernel, None, &mut dw2, &dy, &x, &w, s);
+                assert_eq!(dw, dw2, "{}", what("weight gradient without d_input"));
+            }
+            // The layer runs the best kernel, with the bias gradient beside it.
+            let mut got = vec![f32::NAN; n];
+            conv_forward(&mut got, &x, &w, &b, s, &mut sc);
+            assert_close(&got, &want, "conv_forward");
             let mut db = vec![0.0; s.cout];
             let (mut dx, mut dw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
             conv_backward(Some(&mut dx), &mut dw, &mut db, &dy, &x, &w, s, &mut sc);
-            let (mut gx, mut gw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
-            backward_gemm(Some(&mut gx), &mut gw, &dy, &x, &w, s, &mut sc);
-            assert_close(&dx, &gx, "input gradient");
-            assert_close(&dw, &gw, "weight gradient");
-            // Without an input gradient, the same weight gradient.
-            let mut dw2 = vec![0.5; w.len()];
-            conv_backward(None, &mut dw2, &mut db, &dy, &x, &w, s, &mut sc);
-            assert_eq!(dw, dw2, "{s:?}: weight gradient without d_input");
+            assert_close(&dx, &gx, "conv_backward input gradient");
+            assert_close(&dw, &gw, "conv_backward weight gradient");
         }
     }
 

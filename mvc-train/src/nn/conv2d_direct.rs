@@ -1,5 +1,5 @@
 //! The encoders' first three 2-D convolutions (3x3, padding 1, on images of side 64, 32 and
-//! 16) computed **directly** in AVX-512 registers: no column matrix.
+//! 16) computed **directly** in AVX-512 registers (or AVX2 ones, [`avx2`]): no column matrix.
 //!
 //! Why: in the GEMM form ([`super::conv`]) the first layer's products are `8 x 27 x 4096` per
 //! image and its weight gradient `8 x 4096 x 27`, far from faer's best shapes: 30-42 GFLOP/s
@@ -17,10 +17,18 @@
 //!   their taps flipped, `dx[ci][q] = sum_co sum_k w[co][ci][k] dout[co][q + 1 - k]`.
 //!
 //! The sums are the GEMM form's terms in another order (tested against it, and against the
-//! `f64` reference in `mvc-ref`). It runs where the CPU has AVX-512F; elsewhere the GEMM form.
+//! `f64` reference in `mvc-ref`). It runs where the CPU has AVX-512F, else where it has AVX2
+//! and FMA ([`avx2`], the same data flow on part of a row at a time); elsewhere the GEMM form.
 
-use super::avx512::available as has_avx512;
 use super::conv::ConvShape;
+use super::isa::Kernel;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+
+/// Output channels per block of the forward and the weight gradient (both kernels).
+#[cfg(target_arch = "x86_64")]
+const BLOCK: usize = 4;
 
 /// Whether [`forward`] and [`backward`] compute `shape` on this CPU: a 2-D convolution on
 /// images of side 16, 32 or 64.
@@ -30,13 +38,13 @@ pub fn runs(shape: ConvShape) -> bool {
         && matches!(shape.side, 16 | 32 | 64)
         && shape.cin > 0
         && shape.cout > 0
-        && has_avx512()
+        && Kernel::best().is_some()
 }
 
-fn check(shape: ConvShape, input: usize, out: usize, weight: usize) {
+fn check(kernel: Kernel, shape: ConvShape, input: usize, out: usize, weight: usize) {
     assert!(
-        runs(shape),
-        "conv2d_direct: {shape:?} is not a shape it computes on this CPU"
+        runs(shape) && kernel.runs_here(),
+        "conv2d_direct: {shape:?} on {kernel:?} is not a shape it computes on this CPU"
     );
     assert!(
         input == shape.cin * shape.volume()
@@ -46,17 +54,42 @@ fn check(shape: ConvShape, input: usize, out: usize, weight: usize) {
     );
 }
 
+fn best() -> Kernel {
+    Kernel::best().expect("conv2d_direct: the CPU has no AVX-512F or AVX2")
+}
+
 /// `out = conv(input, weight) + bias` for one image.
 ///
 /// # Panics
 /// If [`runs`] is false for `shape`, or a slice's length does not match it.
 pub fn forward(out: &mut [f32], input: &[f32], weight: &[f32], bias: &[f32], shape: ConvShape) {
-    check(shape, input.len(), out.len(), weight.len());
+    forward_on(best(), out, input, weight, bias, shape);
+}
+
+/// [`forward`] on a given kernel (the tests run each one this CPU has).
+///
+/// # Panics
+/// If [`runs`] is false for `shape`, the CPU cannot run `kernel`, or a slice's length does not
+/// match `shape`.
+pub fn forward_on(
+    kernel: Kernel,
+    out: &mut [f32],
+    input: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    shape: ConvShape,
+) {
+    check(kernel, shape, input.len(), out.len(), weight.len());
     assert_eq!(bias.len(), shape.cout, "conv2d_direct: bias");
+    let (cin, cout, side) = (shape.cin, shape.cout, shape.side);
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: AVX-512F is present (`runs`) and every slice has `shape`'s length.
+    // SAFETY: the CPU runs the kernel (`check`), every slice has `shape`'s length and its side
+    // is 16, 32 or 64.
     unsafe {
-        x86::forward(out, input, weight, bias, shape.cin, shape.cout, shape.side)
+        match kernel {
+            Kernel::Avx512 => x86::forward(out, input, weight, bias, cin, cout, side),
+            Kernel::Avx2 => avx2::forward(out, input, weight, bias, cin, cout, side),
+        }
     }
 }
 
@@ -73,38 +106,62 @@ pub fn backward(
     weight: &[f32],
     shape: ConvShape,
 ) {
-    check(shape, input.len(), d_out.len(), weight.len());
+    backward_on(best(), d_input, d_weight, d_out, input, weight, shape);
+}
+
+/// [`backward`] on a given kernel (the tests run each one this CPU has).
+///
+/// # Panics
+/// If [`runs`] is false for `shape`, the CPU cannot run `kernel`, or a slice's length does not
+/// match `shape`.
+pub fn backward_on(
+    kernel: Kernel,
+    d_input: Option<&mut [f32]>,
+    d_weight: &mut [f32],
+    d_out: &[f32],
+    input: &[f32],
+    weight: &[f32],
+    shape: ConvShape,
+) {
+    check(kernel, shape, input.len(), d_out.len(), weight.len());
     assert_eq!(d_weight.len(), weight.len(), "conv2d_direct: d_weight");
     if let Some(d) = &d_input {
         assert_eq!(d.len(), input.len(), "conv2d_direct: d_input");
     }
     let (cin, cout, side) = (shape.cin, shape.cout, shape.side);
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: AVX-512F is present (`runs`) and every slice has `shape`'s length.
+    // SAFETY: the CPU runs the kernel (`check`), every slice has `shape`'s length and its side
+    // is 16, 32 or 64.
     unsafe {
-        x86::weight_gradient(d_weight, input, d_out, cin, cout, side);
-        if let Some(d) = d_input {
-            // wt[ci][co][k] = w[co][ci][8 - k]: the forward of dout computes dx.
-            let mut wt = vec![0.0f32; weight.len()];
-            for co in 0..cout {
-                for ci in 0..cin {
-                    for k in 0..9 {
-                        wt[(ci * cout + co) * 9 + k] = weight[(co * cin + ci) * 9 + 8 - k];
-                    }
+        match kernel {
+            Kernel::Avx512 => x86::weight_gradient(d_weight, input, d_out, cin, cout, side),
+            Kernel::Avx2 => avx2::weight_gradient(d_weight, input, d_out, cin, cout, side),
+        }
+    }
+    if let Some(d) = d_input {
+        // wt[ci][co][k] = w[co][ci][8 - k]: the forward of dout computes dx.
+        let mut wt = vec![0.0f32; weight.len()];
+        for co in 0..cout {
+            for ci in 0..cin {
+                for k in 0..9 {
+                    wt[(ci * cout + co) * 9 + k] = weight[(co * cin + ci) * 9 + 8 - k];
                 }
             }
-            x86::forward(d, d_out, &wt, &vec![0.0; cin], cout, cin, side);
         }
+        let transposed = ConvShape {
+            cin: cout,
+            cout: cin,
+            ..shape
+        };
+        forward_on(kernel, d, d_out, &wt, &vec![0.0; cin], transposed);
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::super::avx512::{shift_down, shift_down_from, shift_up, shift_up_from};
+    use super::BLOCK;
     use std::arch::x86_64::*;
-
-    /// Output channels per block of the forward and the weight gradient.
-    const BLOCK: usize = 4;
 
     /// The `16 R` values at `p` and their shifts by one pixel either way (zeros shifted in):
     /// `[x - 1, x, x + 1]`, each as `R` registers.
