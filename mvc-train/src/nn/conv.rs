@@ -231,7 +231,7 @@ pub fn conv_backward(
         return;
     }
     if direct2d::runs(shape) {
-        direct2d::backward(d_input, d_weight, d_out, input, weight, shape);
+        direct2d::backward(d_input, d_weight, d_out, input, weight, shape, scratch);
         return;
     }
     backward_gemm(d_input, d_weight, d_out, input, weight, shape, scratch);
@@ -408,12 +408,12 @@ mod tests {
                 direct2d::forward_on(kernel, &mut got, &x, &w, &b, s);
                 assert_close(&got, &want, &what("forward"));
                 let (mut dx, mut dw) = (vec![f32::NAN; x.len()], vec![0.5; w.len()]);
-                direct2d::backward_on(kernel, Some(&mut dx), &mut dw, &dy, &x, &w, s);
+                direct2d::backward_on(kernel, Some(&mut dx), &mut dw, &dy, &x, &w, s, &mut sc);
                 assert_close(&dx, &gx, &what("input gradient"));
                 assert_close(&dw, &gw, &what("weight gradient"));
                 // Without an input gradient, the same weight gradient.
                 let mut dw2 = vec![0.5; w.len()];
-                direct2d::backward_on(kernel, None, &mut dw2, &dy, &x, &w, s);
+                direct2d::backward_on(kernel, None, &mut dw2, &dy, &x, &w, s, &mut sc);
                 assert_eq!(dw, dw2, "{}", what("weight gradient without d_input"));
             }
             // The layer runs the best kernel, with the bias gradient beside it.

@@ -20,6 +20,7 @@
 //! `f64` reference in `mvc-ref`). It runs where the CPU has AVX-512F, else where it has AVX2
 //! and FMA ([`avx2`], the same data flow on part of a row at a time); elsewhere the GEMM form.
 
+use super::Scratch;
 use super::conv::ConvShape;
 use super::isa::Kernel;
 
@@ -94,7 +95,7 @@ pub fn forward_on(
 }
 
 /// Backward for one image after the bias gradient: `d_weight += ..` (accumulated) and, when
-/// given, `d_input` overwritten.
+/// given, `d_input` overwritten (the transposed weights it needs go to `scratch`).
 ///
 /// # Panics
 /// If [`runs`] is false for `shape`, or a slice's length does not match it.
@@ -105,8 +106,18 @@ pub fn backward(
     input: &[f32],
     weight: &[f32],
     shape: ConvShape,
+    scratch: &mut Scratch,
 ) {
-    backward_on(best(), d_input, d_weight, d_out, input, weight, shape);
+    backward_on(
+        best(),
+        d_input,
+        d_weight,
+        d_out,
+        input,
+        weight,
+        shape,
+        scratch,
+    );
 }
 
 /// [`backward`] on a given kernel (the tests run each one this CPU has).
@@ -114,6 +125,7 @@ pub fn backward(
 /// # Panics
 /// If [`runs`] is false for `shape`, the CPU cannot run `kernel`, or a slice's length does not
 /// match `shape`.
+#[allow(clippy::too_many_arguments)]
 pub fn backward_on(
     kernel: Kernel,
     d_input: Option<&mut [f32]>,
@@ -122,6 +134,7 @@ pub fn backward_on(
     input: &[f32],
     weight: &[f32],
     shape: ConvShape,
+    scratch: &mut Scratch,
 ) {
     check(kernel, shape, input.len(), d_out.len(), weight.len());
     assert_eq!(d_weight.len(), weight.len(), "conv2d_direct: d_weight");
@@ -139,8 +152,10 @@ pub fn backward_on(
         }
     }
     if let Some(d) = d_input {
-        // wt[ci][co][k] = w[co][ci][8 - k]: the forward of dout computes dx.
-        let mut wt = vec![0.0f32; weight.len()];
+        // wt[ci][co][k] = w[co][ci][8 - k]: the forward of dout computes dx (every value of
+        // `wt` is written; `zero` is the forward's bias).
+        let (wt, zero) = scratch.two(weight.len(), cin);
+        zero.fill(0.0);
         for co in 0..cout {
             for ci in 0..cin {
                 for k in 0..9 {
@@ -153,7 +168,7 @@ pub fn backward_on(
             cout: cin,
             ..shape
         };
-        forward_on(kernel, d, d_out, &wt, &vec![0.0; cin], transposed);
+        forward_on(kernel, d, d_out, wt, zero, transposed);
     }
 }
 
