@@ -31,6 +31,15 @@ mod avx2;
 #[cfg(target_arch = "x86_64")]
 const BLOCK: usize = 4;
 
+/// The output channels' blocks, `(first channel, full)`: each full block of [`BLOCK`]
+/// channels, then each channel left over on its own (`full` false).
+#[cfg(target_arch = "x86_64")]
+fn blocks(cout: usize) -> impl Iterator<Item = (usize, bool)> {
+    let full = cout / BLOCK * BLOCK;
+    let whole = (0..full).step_by(BLOCK).map(|co| (co, true));
+    whole.chain((full..cout).map(|co| (co, false)))
+}
+
 /// Whether [`forward`] and [`backward`] compute `shape` on this CPU: a 2-D convolution on
 /// images of side 16, 32 or 64.
 pub fn runs(shape: ConvShape) -> bool {
@@ -82,14 +91,18 @@ pub fn forward_on(
 ) {
     check(kernel, shape, input.len(), out.len(), weight.len());
     assert_eq!(bias.len(), shape.cout, "conv2d_direct: bias");
-    let (cin, cout, side) = (shape.cin, shape.cout, shape.side);
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: the CPU runs the kernel (`check`), every slice has `shape`'s length and its side
-    // is 16, 32 or 64.
-    unsafe {
-        match kernel {
-            Kernel::Avx512 => x86::forward(out, input, weight, bias, cin, cout, side),
-            Kernel::Avx2 => avx2::forward(out, input, weight, bias, cin, cout, side),
+    for (co, full) in blocks(shape.cout) {
+        let (x, w, b, cin, side) = (input, weight, bias, shape.cin, shape.side);
+        // SAFETY: the CPU runs the kernel (`check`), every slice has `shape`'s length, its side
+        // is 16, 32 or 64, and the block ends at or before `cout`.
+        unsafe {
+            match (kernel, full) {
+                (Kernel::Avx512, true) => x86::forward_block::<BLOCK>(out, x, w, b, cin, co, side),
+                (Kernel::Avx512, false) => x86::forward_block::<1>(out, x, w, b, cin, co, side),
+                (Kernel::Avx2, true) => avx2::forward_block::<BLOCK>(out, x, w, b, cin, co, side),
+                (Kernel::Avx2, false) => avx2::forward_block::<1>(out, x, w, b, cin, co, side),
+            }
         }
     }
 }
@@ -141,14 +154,19 @@ pub fn backward_on(
     if let Some(d) = &d_input {
         assert_eq!(d.len(), input.len(), "conv2d_direct: d_input");
     }
-    let (cin, cout, side) = (shape.cin, shape.cout, shape.side);
+    let (cin, cout) = (shape.cin, shape.cout);
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: the CPU runs the kernel (`check`), every slice has `shape`'s length and its side
-    // is 16, 32 or 64.
-    unsafe {
-        match kernel {
-            Kernel::Avx512 => x86::weight_gradient(d_weight, input, d_out, cin, cout, side),
-            Kernel::Avx2 => avx2::weight_gradient(d_weight, input, d_out, cin, cout, side),
+    for (co, full) in blocks(cout) {
+        let (dw, x, dy, side) = (&mut *d_weight, input, d_out, shape.side);
+        // SAFETY: the CPU runs the kernel (`check`), every slice has `shape`'s length, its side
+        // is 16, 32 or 64, and the block ends at or before `cout`.
+        unsafe {
+            match (kernel, full) {
+                (Kernel::Avx512, true) => x86::weight_block::<BLOCK>(dw, x, dy, cin, co, side),
+                (Kernel::Avx512, false) => x86::weight_block::<1>(dw, x, dy, cin, co, side),
+                (Kernel::Avx2, true) => avx2::weight_block::<BLOCK>(dw, x, dy, cin, co, side),
+                (Kernel::Avx2, false) => avx2::weight_block::<1>(dw, x, dy, cin, co, side),
+            }
         }
     }
     if let Some(d) = d_input {
@@ -175,7 +193,6 @@ pub fn backward_on(
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::super::avx512::{shift_down, shift_down_from, shift_up, shift_up_from};
-    use super::BLOCK;
     use std::arch::x86_64::*;
 
     /// The `16 R` values at `p` and their shifts by one pixel either way (zeros shifted in):
@@ -204,37 +221,13 @@ mod x86 {
         [left, v, right]
     }
 
-    /// See [`super::forward`] (`cin`, `cout`, `side` as the shape's).
+    /// Output channels `co..co + C` of [`super::forward`], by side (`cin`, `side` as the
+    /// shape's).
     ///
     /// # Safety
-    /// AVX-512F must be present; the slices must have the shape's lengths.
+    /// AVX-512F must be present; the slices must have the shape's lengths and `co + C <= cout`.
     #[target_feature(enable = "avx512f")]
-    pub unsafe fn forward(
-        out: &mut [f32],
-        x: &[f32],
-        w: &[f32],
-        bias: &[f32],
-        cin: usize,
-        cout: usize,
-        side: usize,
-    ) {
-        let full = cout / BLOCK * BLOCK;
-        for co in (0..full).step_by(BLOCK) {
-            // SAFETY: the caller's; `co + BLOCK <= cout`.
-            unsafe { forward_block::<BLOCK>(out, x, w, bias, cin, co, side) }
-        }
-        for co in full..cout {
-            // SAFETY: the caller's; `co < cout`.
-            unsafe { forward_block::<1>(out, x, w, bias, cin, co, side) }
-        }
-    }
-
-    /// Output channels `co..co + C` of [`forward`], by side.
-    ///
-    /// # Safety
-    /// As [`forward`], and `co + C <= cout`.
-    #[target_feature(enable = "avx512f")]
-    unsafe fn forward_block<const C: usize>(
+    pub unsafe fn forward_block<const C: usize>(
         out: &mut [f32],
         x: &[f32],
         w: &[f32],
@@ -302,37 +295,13 @@ mod x86 {
         }
     }
 
-    /// `dw += dout x^T` through the taps (see the module docs; `cin`, `cout`, `side` as the
-    /// shape's).
+    /// Output channels `co..co + C` of `dw += dout x^T` through the taps (see the module docs),
+    /// by side (`cin`, `side` as the shape's).
     ///
     /// # Safety
-    /// AVX-512F must be present; the slices must have the shape's lengths.
+    /// AVX-512F must be present; the slices must have the shape's lengths and `co + C <= cout`.
     #[target_feature(enable = "avx512f")]
-    pub unsafe fn weight_gradient(
-        dw: &mut [f32],
-        x: &[f32],
-        dout: &[f32],
-        cin: usize,
-        cout: usize,
-        side: usize,
-    ) {
-        let full = cout / BLOCK * BLOCK;
-        for co in (0..full).step_by(BLOCK) {
-            // SAFETY: the caller's; `co + BLOCK <= cout`.
-            unsafe { weight_block::<BLOCK>(dw, x, dout, cin, co, side) }
-        }
-        for co in full..cout {
-            // SAFETY: the caller's; `co < cout`.
-            unsafe { weight_block::<1>(dw, x, dout, cin, co, side) }
-        }
-    }
-
-    /// Output channels `co..co + C` of [`weight_gradient`], by side.
-    ///
-    /// # Safety
-    /// As [`weight_gradient`], and `co + C <= cout`.
-    #[target_feature(enable = "avx512f")]
-    unsafe fn weight_block<const C: usize>(
+    pub unsafe fn weight_block<const C: usize>(
         dw: &mut [f32],
         x: &[f32],
         dout: &[f32],

@@ -1,4 +1,4 @@
-//! Which instruction set the direct layers ([`super::conv_direct`],
+//! Which instruction set the direct layers ([`super::conv_direct`], [`super::conv2d_direct`],
 //! [`super::conv_transpose_direct`]) run on this CPU, checked at run time as faer does.
 
 /// The instruction sets the direct kernels are written for.

@@ -10,44 +10,18 @@
 //!   channels, `kx`) take each `dout` register times the input register's three neighbours.
 
 use super::super::avx2::{lane_sum, neighbours};
-use super::BLOCK;
 use std::arch::x86_64::*;
 
 /// Registers of a row of the forward's accumulators.
 const PART: usize = 2;
 
-/// See [`super::forward`] (`cin`, `cout`, `side` as the shape's).
+/// Output channels `co..co + C` of [`super::forward`] (`cin`, `side` as the shape's).
 ///
 /// # Safety
-/// AVX2 and FMA must be present; the slices must have the shape's lengths and `side` must be
-/// a multiple of 16.
+/// AVX2 and FMA must be present; the slices must have the shape's lengths, `side` must be a
+/// multiple of 16 and `co + C <= cout`.
 #[target_feature(enable = "avx2,fma")]
-pub unsafe fn forward(
-    out: &mut [f32],
-    x: &[f32],
-    w: &[f32],
-    bias: &[f32],
-    cin: usize,
-    cout: usize,
-    side: usize,
-) {
-    let full = cout / BLOCK * BLOCK;
-    for co in (0..full).step_by(BLOCK) {
-        // SAFETY: the caller's; `co + BLOCK <= cout`.
-        unsafe { forward_block::<BLOCK>(out, x, w, bias, cin, co, side) }
-    }
-    for co in full..cout {
-        // SAFETY: the caller's; `co < cout`.
-        unsafe { forward_block::<1>(out, x, w, bias, cin, co, side) }
-    }
-}
-
-/// Output channels `co..co + C` of [`forward`].
-///
-/// # Safety
-/// As [`forward`], and `co + C <= cout`.
-#[target_feature(enable = "avx2,fma")]
-unsafe fn forward_block<const C: usize>(
+pub unsafe fn forward_block<const C: usize>(
     out: &mut [f32],
     x: &[f32],
     w: &[f32],
@@ -95,37 +69,14 @@ unsafe fn forward_block<const C: usize>(
     }
 }
 
-/// `dw += dout x^T` through the taps (`cin`, `cout`, `side` as the shape's).
+/// Output channels `co..co + C` of `dw += dout x^T` through the taps (`cin`, `side` as the
+/// shape's).
 ///
 /// # Safety
-/// AVX2 and FMA must be present; the slices must have the shape's lengths and `side` must be
-/// a multiple of 16.
+/// AVX2 and FMA must be present; the slices must have the shape's lengths, `side` must be a
+/// multiple of 16 and `co + C <= cout`.
 #[target_feature(enable = "avx2,fma")]
-pub unsafe fn weight_gradient(
-    dw: &mut [f32],
-    x: &[f32],
-    dout: &[f32],
-    cin: usize,
-    cout: usize,
-    side: usize,
-) {
-    let full = cout / BLOCK * BLOCK;
-    for co in (0..full).step_by(BLOCK) {
-        // SAFETY: the caller's; `co + BLOCK <= cout`.
-        unsafe { weight_block::<BLOCK>(dw, x, dout, cin, co, side) }
-    }
-    for co in full..cout {
-        // SAFETY: the caller's; `co < cout`.
-        unsafe { weight_block::<1>(dw, x, dout, cin, co, side) }
-    }
-}
-
-/// Output channels `co..co + C` of [`weight_gradient`].
-///
-/// # Safety
-/// As [`weight_gradient`], and `co + C <= cout`.
-#[target_feature(enable = "avx2,fma")]
-unsafe fn weight_block<const C: usize>(
+pub unsafe fn weight_block<const C: usize>(
     dw: &mut [f32],
     x: &[f32],
     dout: &[f32],
