@@ -3,7 +3,7 @@
 //! that teach the discriminator that `q` and `-q` are one rotation.
 
 use anyhow::{Context, Result};
-use mvc_infer::geometry::Quat;
+use mvc_infer::geometry::{Quat, azimuth_elevation_quaternion_jacobian};
 use rand::{Rng, RngExt};
 
 use crate::nets::{Discriminator, softplus};
@@ -75,6 +75,86 @@ pub fn discriminator_step(
     opt.step(p, g).context("discriminator update")?;
     disc.weights_mut().zero_grad();
     Ok(loss)
+}
+
+/// The adversarial prior's part of one training step: the discriminator, its optimiser,
+/// the training RNG (the sign flips and the prior samples draw from it) and the prior's
+/// elevation range (degrees).
+pub struct Adversary<'a, R: Rng> {
+    /// The discriminator.
+    pub disc: &'a mut Discriminator,
+    /// Its optimiser.
+    pub disc_opt: &'a mut Adam,
+    /// The training RNG.
+    pub rng: &'a mut R,
+    /// The prior's elevation range, degrees.
+    pub elevation_deg: (f32, f32),
+}
+
+impl<R: Rng> Adversary<'_, R> {
+    /// The adversarial prior: the generator loss `-log D(q)` of each chosen rotation (its
+    /// gradient added to `d_az`, `d_el`), then one discriminator step; returns the per-image
+    /// generator losses (unweighted) and the discriminator's loss.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        self,
+        fakes: &[[f32; 4]],
+        az: &[f32],
+        el: &[f32],
+        chosen: &[usize],
+        k: usize,
+        scale: f32,
+        w: f32,
+        d_az: &mut [f32],
+        d_el: &mut [f32],
+    ) -> Result<(Vec<f32>, f32)> {
+        let n = fakes.len();
+        let mut flipped = Vec::with_capacity(4 * n);
+        let mut signs = Vec::with_capacity(n);
+        for q in fakes {
+            let mut q = *q;
+            signs.push(random_sign(&mut q, self.rng));
+            flipped.extend_from_slice(&q);
+        }
+        // Generator: -log sigmoid(z) = softplus(-z); d/dz = sigmoid(z) - 1.
+        let z = self.disc.forward(&flipped)?.to_vec();
+        let generator: Vec<f32> = z.iter().map(|&z| softplus(-z)).collect();
+        let dz: Vec<f32> = z.iter().map(|&z| w * (sigmoid(z) - 1.0) * scale).collect();
+        let dq = self.disc.backward(&dz)?;
+        for j in 0..n {
+            let i = j * k + chosen[j];
+            let (ja, je) = azimuth_elevation_quaternion_jacobian(az[i], el[i]);
+            for c in 0..4 {
+                let g = signs[j] * dq[4 * j + c];
+                d_az[i] += g * ja[c];
+                d_el[i] += g * je[c];
+            }
+        }
+        // Discriminator: real prior samples against the (fixed) chosen rotations.
+        let loss = discriminator_step(
+            self.disc,
+            self.disc_opt,
+            &flipped,
+            self.elevation_deg,
+            self.rng,
+        )?;
+        Ok((generator, loss))
+    }
+}
+
+/// The generator cost `-log D(q)` of every hypothesis (`(images, K)`, as `az` and `el`),
+/// averaged over `q` and `-q` (the discriminator is trained on random signs).
+pub fn generator_costs(disc: &mut Discriminator, az: &[f32], el: &[f32]) -> Result<Vec<f32>> {
+    let mut qs = Vec::with_capacity(8 * az.len());
+    for (&a, &e) in az.iter().zip(el) {
+        let q = Quat::from_azimuth_elevation(a, e).to_array();
+        qs.extend_from_slice(&q);
+        qs.extend(q.iter().map(|v| -v));
+    }
+    let z = disc.forward(&qs)?;
+    Ok(z.chunks_exact(2)
+        .map(|p| 0.5 * (softplus(-p[0]) + softplus(-p[1])))
+        .collect())
 }
 
 #[cfg(test)]

@@ -28,12 +28,12 @@ use serde::{Deserialize, Serialize};
 use super::batch::{self, Batch, TrainSet};
 use super::config::{HypothesisGradient, ObsKind, Supervision, TrainConfig};
 use super::hypotheses::{self, Baseline};
-use super::prior::{self, sigmoid};
+use super::prior;
 use super::rng::{self, RngState};
 use super::scoring::{self, Candidates};
 use super::views::{self, ShapeViews};
 use crate::checkpoint::{Checkpoint, Tensor};
-use crate::nets::{Discriminator, PoseGrad, PoseNet, ShapeNet, softplus};
+use crate::nets::{Discriminator, PoseGrad, PoseNet, ShapeNet};
 use crate::nn::Mode;
 use crate::optim::Adam;
 
@@ -419,255 +419,220 @@ impl Trainer {
         // `losses` and `pose_grads` follow `batch.views`, which is grouped by slot in order.
         let exact =
             cfg.hypothesis_gradient == HypothesisGradient::Exact && !gt && !cfg.known_rotation;
-        // The shape network's backward needs only `d_occ`: it runs beside the hypotheses'
-        // scoring (which reads the forward's outputs only).
-        let shape = &mut self.shape;
-        let (hypothesis_costs, shape_backward) = rayon::join(
-            || -> Result<Option<Vec<f32>>> {
-                if !exact {
-                    return Ok(None);
-                }
-                let candidates: Vec<Candidates<'_>> = (0..j_total)
-                    .map(|j| {
-                        let (slot, v) = batch.views[j];
-                        let view = &set.instances[batch.shapes[slot].0].views[v];
-                        Candidates {
-                            grid: grids[slot],
-                            intrinsics: view.intrinsics,
-                            observation: match set.obs {
-                                ObsKind::Depth => {
-                                    Observation::Depth(view.depth.as_deref().unwrap_or(&[]))
-                                }
-                                ObsKind::Mask => Observation::Mask(&view.mask),
-                            },
-                            poses: (0..k)
-                                .map(|h| Pose {
-                                    rotation: Quat::from_azimuth_elevation(
-                                        az[j * k + h],
-                                        el[j * k + h],
-                                    ),
-                                    translation: poses[j].translation,
-                                })
-                                .collect(),
-                        }
-                    })
-                    .collect();
-                Ok(Some(scoring::score(&candidates, &settings)?))
-            },
-            || shape.backward(&d_occ),
-        );
-        let hypothesis_costs = hypothesis_costs?;
-        shape_backward?;
         let consistency = losses.iter().sum::<f32>() * scale;
-
-        let mut d_az = vec![0.0f32; j_total * k];
-        let mut d_el = vec![0.0f32; j_total * k];
-        let mut d_prob = vec![0.0f32; j_total * k];
-        let mut d_trans = trans.as_ref().map(|_| vec![0.0f32; j_total * 3]);
-        let mut stats = StepStats {
-            consistency,
-            entropy: (0..j_total)
-                .map(|j| hypotheses::entropy(&probs[j * k..(j + 1) * k]))
-                .sum::<f32>()
-                * scale,
-            ..StepStats::default()
-        };
-
-        if gt {
-            stats.supervised = self.pose_regression(
-                &poses,
-                &az,
-                &el,
-                &probs,
-                k,
-                scale,
-                &mut d_az,
-                &mut d_el,
-                &mut d_prob,
-            );
-            stats.total = consistency + stats.supervised;
-        } else {
-            for j in 0..j_total {
-                let c = j * k + chosen[j];
-                if !cfg.known_rotation {
-                    let (da, de) = pose_grads[j].azimuth_elevation(az[c], el[c]);
-                    d_az[c] += da * scale;
-                    d_el[c] += de * scale;
-                }
-                if let Some(dt) = d_trans.as_mut() {
-                    let g = pose_grads[j].translation.to_array();
-                    dt[3 * j..3 * j + 3]
-                        .iter_mut()
-                        .zip(g)
-                        .for_each(|(d, g)| *d = g * scale);
-                }
-            }
-            let prior_on = cfg.prior_active(self.iteration) && !cfg.known_rotation;
-            let prior_w = cfg.prior_weight * cfg.prior_scale();
-            if let (Some(dt), Some(t)) = (d_trans.as_mut(), trans.as_ref()) {
-                stats.total +=
-                    translation_prior(t, cfg.translation_prior_weight * cfg.prior_scale(), dt);
-                let rotations: Vec<Mat3> = poses.iter().map(|p| p.rotation.to_matrix()).collect();
-                stats.total += shape_translation_prior(
-                    t,
-                    &rotations,
-                    cfg.shape_translation_prior_weight * cfg.prior_scale(),
-                    dt,
-                );
-            }
-            // Exact mode: the generator cost of every hypothesis, with the discriminator as
-            // it is before this step's update (as the chosen ones' below).
-            let generator_costs = match (&hypothesis_costs, prior_on) {
-                (Some(_), true) => Some(self.generator_costs(&az, &el)?),
-                _ => None,
-            };
-            let mut rewards = losses.clone();
-            if prior_on {
-                let fakes: Vec<[f32; 4]> = (0..j_total)
-                    .map(|j| {
-                        Quat::from_azimuth_elevation(az[j * k + chosen[j]], el[j * k + chosen[j]])
-                            .to_array()
-                    })
-                    .collect();
-                let (generator, disc) = self.prior_step(
-                    &fakes, &az, &el, &chosen, k, scale, prior_w, &mut d_az, &mut d_el,
-                )?;
-                for (r, g) in rewards.iter_mut().zip(&generator) {
-                    *r += prior_w * g;
-                }
-                stats.prior = generator.iter().sum::<f32>() * scale;
-                stats.discriminator = disc;
-            }
-            stats.total += consistency + if prior_on { prior_w * stats.prior } else { 0.0 };
-            if let Some(costs) = &hypothesis_costs {
-                // The exact gradient of the expected cost: d/dp_k sum_k p_k c_k = c_k.
-                for (i, (d, c)) in d_prob.iter_mut().zip(costs).enumerate() {
-                    let g = generator_costs.as_ref().map_or(0.0, |g| prior_w * g[i]);
-                    *d = (c + g) * scale;
-                }
-            } else if !cfg.known_rotation {
-                // REINFORCE on the chosen hypotheses' probabilities.
-                let advantages = self.baseline.advantages(&rewards);
-                for j in 0..j_total {
-                    let c = j * k + chosen[j];
-                    d_prob[c] = advantages[j] / probs[c].max(1e-20) * scale;
-                }
-            }
-        }
-        self.pose.backward(PoseGrad {
-            azimuth: &d_az,
-            elevation: &d_el,
-            probabilities: &d_prob,
-            translation: d_trans.as_deref(),
-        })?;
-        Ok(stats)
-    }
-
-    /// gt-pose: the expected squared quaternion distance to the truth; fills the gradients and
-    /// returns the mean loss.
-    #[allow(clippy::too_many_arguments)]
-    fn pose_regression(
-        &self,
-        truth: &[Pose],
-        az: &[f32],
-        el: &[f32],
-        probs: &[f32],
-        k: usize,
-        scale: f32,
-        d_az: &mut [f32],
-        d_el: &mut [f32],
-        d_prob: &mut [f32],
-    ) -> f32 {
-        let mut total = 0.0;
-        for (j, pose) in truth.iter().enumerate() {
-            let t = pose.rotation.to_array();
-            for h in 0..k {
-                let i = j * k + h;
-                let q = Quat::from_azimuth_elevation(az[i], el[i]).to_array();
-                let plus: f32 = (0..4).map(|c| (q[c] - t[c]).powi(2)).sum();
-                let minus: f32 = (0..4).map(|c| (q[c] + t[c]).powi(2)).sum();
-                let (e, sign) = if plus <= minus {
-                    (plus, 1.0)
+        // The shape network's backward needs only `d_occ`; everything on the pose side (the
+        // hypotheses' scoring, the prior, the pose network's backward) reads the forward's
+        // outputs only. So the two run as one rayon task each, and each fills the threads the
+        // other leaves idle. Neither touches the RNG or the weights of the other, so the
+        // result is the same as one after the other.
+        let Trainer {
+            shape,
+            pose,
+            disc,
+            disc_opt,
+            baseline,
+            rng,
+            iteration,
+            ..
+        } = self;
+        let iteration = *iteration;
+        let (shape_backward, stats) = rayon::join(
+            || shape.backward(&d_occ),
+            || -> Result<StepStats> {
+                let hypothesis_costs = if exact {
+                    let candidates: Vec<Candidates<'_>> = (0..j_total)
+                        .map(|j| {
+                            let (slot, v) = batch.views[j];
+                            let view = &set.instances[batch.shapes[slot].0].views[v];
+                            Candidates {
+                                grid: grids[slot],
+                                intrinsics: view.intrinsics,
+                                observation: match set.obs {
+                                    ObsKind::Depth => {
+                                        Observation::Depth(view.depth.as_deref().unwrap_or(&[]))
+                                    }
+                                    ObsKind::Mask => Observation::Mask(&view.mask),
+                                },
+                                poses: (0..k)
+                                    .map(|h| Pose {
+                                        rotation: Quat::from_azimuth_elevation(
+                                            az[j * k + h],
+                                            el[j * k + h],
+                                        ),
+                                        translation: poses[j].translation,
+                                    })
+                                    .collect(),
+                            }
+                        })
+                        .collect();
+                    Some(scoring::score(&candidates, &settings)?)
                 } else {
-                    (minus, -1.0)
+                    None
                 };
-                total += probs[i] * e;
-                d_prob[i] += e * scale;
-                let (ja, je) = azimuth_elevation_quaternion_jacobian(az[i], el[i]);
-                for c in 0..4 {
-                    let dq = probs[i] * 2.0 * (q[c] - sign * t[c]) * scale;
-                    d_az[i] += dq * ja[c];
-                    d_el[i] += dq * je[c];
-                }
-            }
-        }
-        total * scale
-    }
 
-    /// The adversarial prior: the generator loss `-log D(q)` of each chosen rotation (its
-    /// gradient added to `d_az`, `d_el`), then one discriminator step; returns the per-image
-    /// generator losses (unweighted) and the discriminator's loss.
-    #[allow(clippy::too_many_arguments)]
-    fn prior_step(
-        &mut self,
-        fakes: &[[f32; 4]],
-        az: &[f32],
-        el: &[f32],
-        chosen: &[usize],
-        k: usize,
-        scale: f32,
-        w: f32,
-        d_az: &mut [f32],
-        d_el: &mut [f32],
-    ) -> Result<(Vec<f32>, f32)> {
-        let n = fakes.len();
-        let mut flipped = Vec::with_capacity(4 * n);
-        let mut signs = Vec::with_capacity(n);
-        for q in fakes {
-            let mut q = *q;
-            signs.push(prior::random_sign(&mut q, &mut self.rng));
-            flipped.extend_from_slice(&q);
-        }
-        // Generator: -log sigmoid(z) = softplus(-z); d/dz = sigmoid(z) - 1.
-        let z = self.disc.forward(&flipped)?.to_vec();
-        let generator: Vec<f32> = z.iter().map(|&z| softplus(-z)).collect();
-        let dz: Vec<f32> = z.iter().map(|&z| w * (sigmoid(z) - 1.0) * scale).collect();
-        let dq = self.disc.backward(&dz)?;
-        for j in 0..n {
-            let i = j * k + chosen[j];
+                let mut d_az = vec![0.0f32; j_total * k];
+                let mut d_el = vec![0.0f32; j_total * k];
+                let mut d_prob = vec![0.0f32; j_total * k];
+                let mut d_trans = trans.as_ref().map(|_| vec![0.0f32; j_total * 3]);
+                let mut stats = StepStats {
+                    consistency,
+                    entropy: (0..j_total)
+                        .map(|j| hypotheses::entropy(&probs[j * k..(j + 1) * k]))
+                        .sum::<f32>()
+                        * scale,
+                    ..StepStats::default()
+                };
+
+                if gt {
+                    stats.supervised = pose_regression(
+                        &poses,
+                        &az,
+                        &el,
+                        &probs,
+                        k,
+                        scale,
+                        &mut d_az,
+                        &mut d_el,
+                        &mut d_prob,
+                    );
+                    stats.total = consistency + stats.supervised;
+                } else {
+                    for j in 0..j_total {
+                        let c = j * k + chosen[j];
+                        if !cfg.known_rotation {
+                            let (da, de) = pose_grads[j].azimuth_elevation(az[c], el[c]);
+                            d_az[c] += da * scale;
+                            d_el[c] += de * scale;
+                        }
+                        if let Some(dt) = d_trans.as_mut() {
+                            let g = pose_grads[j].translation.to_array();
+                            dt[3 * j..3 * j + 3]
+                                .iter_mut()
+                                .zip(g)
+                                .for_each(|(d, g)| *d = g * scale);
+                        }
+                    }
+                    let prior_on = cfg.prior_active(iteration) && !cfg.known_rotation;
+                    let prior_w = cfg.prior_weight * cfg.prior_scale();
+                    if let (Some(dt), Some(t)) = (d_trans.as_mut(), trans.as_ref()) {
+                        stats.total += translation_prior(
+                            t,
+                            cfg.translation_prior_weight * cfg.prior_scale(),
+                            dt,
+                        );
+                        let rotations: Vec<Mat3> =
+                            poses.iter().map(|p| p.rotation.to_matrix()).collect();
+                        stats.total += shape_translation_prior(
+                            t,
+                            &rotations,
+                            cfg.shape_translation_prior_weight * cfg.prior_scale(),
+                            dt,
+                        );
+                    }
+                    // Exact mode: the generator cost of every hypothesis, with the
+                    // discriminator as it is before this step's update (as the chosen ones'
+                    // below).
+                    let generator_costs = match (&hypothesis_costs, prior_on) {
+                        (Some(_), true) => Some(prior::generator_costs(disc, &az, &el)?),
+                        _ => None,
+                    };
+                    let mut rewards = losses.clone();
+                    if prior_on {
+                        let fakes: Vec<[f32; 4]> = (0..j_total)
+                            .map(|j| {
+                                Quat::from_azimuth_elevation(
+                                    az[j * k + chosen[j]],
+                                    el[j * k + chosen[j]],
+                                )
+                                .to_array()
+                            })
+                            .collect();
+                        let adversary = prior::Adversary {
+                            disc,
+                            disc_opt,
+                            rng,
+                            elevation_deg: cfg.prior_elevation_deg,
+                        };
+                        let (generator, disc_loss) = adversary.step(
+                            &fakes, &az, &el, &chosen, k, scale, prior_w, &mut d_az, &mut d_el,
+                        )?;
+                        for (r, g) in rewards.iter_mut().zip(&generator) {
+                            *r += prior_w * g;
+                        }
+                        stats.prior = generator.iter().sum::<f32>() * scale;
+                        stats.discriminator = disc_loss;
+                    }
+                    stats.total += consistency + if prior_on { prior_w * stats.prior } else { 0.0 };
+                    if let Some(costs) = &hypothesis_costs {
+                        // The exact gradient of the expected cost: d/dp_k sum_k p_k c_k = c_k.
+                        for (i, (d, c)) in d_prob.iter_mut().zip(costs).enumerate() {
+                            let g = generator_costs.as_ref().map_or(0.0, |g| prior_w * g[i]);
+                            *d = (c + g) * scale;
+                        }
+                    } else if !cfg.known_rotation {
+                        // REINFORCE on the chosen hypotheses' probabilities.
+                        let advantages = baseline.advantages(&rewards);
+                        for j in 0..j_total {
+                            let c = j * k + chosen[j];
+                            d_prob[c] = advantages[j] / probs[c].max(1e-20) * scale;
+                        }
+                    }
+                }
+                pose.backward(PoseGrad {
+                    azimuth: &d_az,
+                    elevation: &d_el,
+                    probabilities: &d_prob,
+                    translation: d_trans.as_deref(),
+                })?;
+                Ok(stats)
+            },
+        );
+        shape_backward?;
+        stats
+    }
+}
+
+/// gt-pose: the expected squared quaternion distance to the truth; fills the gradients and
+/// returns the mean loss.
+#[allow(clippy::too_many_arguments)]
+fn pose_regression(
+    truth: &[Pose],
+    az: &[f32],
+    el: &[f32],
+    probs: &[f32],
+    k: usize,
+    scale: f32,
+    d_az: &mut [f32],
+    d_el: &mut [f32],
+    d_prob: &mut [f32],
+) -> f32 {
+    let mut total = 0.0;
+    for (j, pose) in truth.iter().enumerate() {
+        let t = pose.rotation.to_array();
+        for h in 0..k {
+            let i = j * k + h;
+            let q = Quat::from_azimuth_elevation(az[i], el[i]).to_array();
+            let plus: f32 = (0..4).map(|c| (q[c] - t[c]).powi(2)).sum();
+            let minus: f32 = (0..4).map(|c| (q[c] + t[c]).powi(2)).sum();
+            let (e, sign) = if plus <= minus {
+                (plus, 1.0)
+            } else {
+                (minus, -1.0)
+            };
+            total += probs[i] * e;
+            d_prob[i] += e * scale;
             let (ja, je) = azimuth_elevation_quaternion_jacobian(az[i], el[i]);
             for c in 0..4 {
-                let g = signs[j] * dq[4 * j + c];
-                d_az[i] += g * ja[c];
-                d_el[i] += g * je[c];
+                let dq = probs[i] * 2.0 * (q[c] - sign * t[c]) * scale;
+                d_az[i] += dq * ja[c];
+                d_el[i] += dq * je[c];
             }
         }
-        // Discriminator: real prior samples against the (fixed) chosen rotations.
-        let loss = prior::discriminator_step(
-            &mut self.disc,
-            &mut self.disc_opt,
-            &flipped,
-            self.config.prior_elevation_deg,
-            &mut self.rng,
-        )?;
-        Ok((generator, loss))
     }
+    total * scale
+}
 
-    /// The generator cost `-log D(q)` of every hypothesis (`(images, K)`, as `az` and `el`),
-    /// averaged over `q` and `-q` (the discriminator is trained on random signs).
-    fn generator_costs(&mut self, az: &[f32], el: &[f32]) -> Result<Vec<f32>> {
-        let mut qs = Vec::with_capacity(8 * az.len());
-        for (&a, &e) in az.iter().zip(el) {
-            let q = Quat::from_azimuth_elevation(a, e).to_array();
-            qs.extend_from_slice(&q);
-            qs.extend(q.iter().map(|v| -v));
-        }
-        let z = self.disc.forward(&qs)?;
-        Ok(z.chunks_exact(2)
-            .map(|p| 0.5 * (softplus(-p[0]) + softplus(-p[1])))
-            .collect())
-    }
-
+impl Trainer {
     /// The full state as a checkpoint.
     pub fn checkpoint(&self) -> Result<Checkpoint> {
         let meta = Meta {
