@@ -107,15 +107,13 @@ fn pack_forward<const CI: usize, const CO: usize>(
     }
 }
 
-/// The output rows `2 i - 1 + k` (`k = 0..4`) of input row `i` that are inside `0..m`.
+/// The taps `k` (ascending, within `0..4`) whose output row `2 i - 1 + k` of input row `i` is
+/// inside `0..m` (`m >= 2 i + 1`). A plain range, not an iterator of `Option`s: over the
+/// latter the compiler kept the input gradients' accumulators in memory (a store and a load
+/// of each per tap pair).
 #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-fn targets(i: usize, m: usize) -> impl Iterator<Item = (usize, usize)> {
-    (0..4).filter_map(move |k| {
-        (2 * i + k)
-            .checked_sub(1)
-            .filter(|&o| o < m)
-            .map(|o| (k, o))
-    })
+fn tap_range(i: usize, m: usize) -> core::ops::Range<usize> {
+    usize::from(i == 0)..(m + 1 - 2 * i).min(4)
 }
 
 /// Panics unless the CPU runs `kernel`, `kernel` computes `shape` and the slices fit it.
@@ -451,8 +449,10 @@ mod x86 {
             for iy in 0..N {
                 let mut acc = [_mm512_setzero_ps(); CIN];
                 for co in 0..COUT {
-                    for (kz, oz) in super::targets(iz, M) {
-                        for (ky, oy) in super::targets(iy, M) {
+                    for kz in super::tap_range(iz, M) {
+                        let oz = 2 * iz + kz - 1;
+                        for ky in super::tap_range(iy, M) {
+                            let oy = 2 * iy + ky - 1;
                             // SAFETY: the split row (co, oz, oy) is 32 values; 4 x CIN
                             // weights.
                             unsafe {
@@ -472,6 +472,26 @@ mod x86 {
                     // SAFETY: row (ci, iz, iy) is 16 values inside dx.
                     unsafe { _mm512_storeu_ps(dp.add(((ci * N + iz) * N + iy) * N), a) };
                 }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tap_range;
+
+    /// The range is exactly the taps whose output row `2 i - 1 + k` lies inside `0..m`, for
+    /// the kernels' sides and a few more.
+    #[test]
+    fn tap_range_is_the_taps_inside_the_output() {
+        for n in [1usize, 2, 4, 8, 16, 32] {
+            let m = 2 * n;
+            for i in 0..n {
+                let inside: Vec<usize> = (0..4)
+                    .filter(|&k| (2 * i + k).checked_sub(1).is_some_and(|o| o < m))
+                    .collect();
+                assert_eq!(tap_range(i, m).collect::<Vec<_>>(), inside, "n {n}, i {i}");
             }
         }
     }

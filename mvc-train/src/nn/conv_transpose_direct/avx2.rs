@@ -259,8 +259,10 @@ unsafe fn input_gradient<const N: usize, const CI: usize, const CO: usize>(
                 for h in 0..N / 8 {
                     let mut acc = [_mm256_setzero_ps(); BLOCK];
                     for co in 0..CO {
-                        for (kz, oz) in super::targets(iz, m) {
-                            for (ky, oy) in super::targets(iy, m) {
+                        for kz in super::tap_range(iz, m) {
+                            let oz = 2 * iz + kz - 1;
+                            for ky in super::tap_range(iy, m) {
+                                let oy = 2 * iy + ky - 1;
                                 // SAFETY: the split row (co, oz, oy) is `row` values; 4 x CI
                                 // weights.
                                 unsafe {
