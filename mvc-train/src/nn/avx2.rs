@@ -1,7 +1,7 @@
 //! What the direct AVX2 kernels (`conv_transpose_direct::avx2`, `conv_direct::avx2`,
 //! `conv2d_direct::avx2`) share: the run-time check, a row's neighbours `x[m - 1]` and
-//! `x[m + 1]` for one register of it, and a register's lane sum. They run on x86-64 CPUs without AVX-512F (where the AVX-512
-//! kernels of [`super::avx512`]'s users run instead).
+//! `x[m + 1]` for one register of it, and a register's lane sum. They run on x86-64 CPUs
+//! without AVX-512F (where the AVX-512 kernels of [`super::avx512`]'s users run instead).
 
 /// Whether this CPU has AVX2 and FMA (checked at run time).
 #[cfg(target_arch = "x86_64")]

@@ -3,6 +3,7 @@
 //! mask as observations; the shape's own view may be among them, as in the original code).
 
 use anyhow::{Result, bail};
+use mvc_infer::consistency::Observation;
 use mvc_infer::model::PIXEL_MAX;
 use rand::{Rng, RngExt};
 
@@ -18,6 +19,14 @@ pub struct TrainSet<'a> {
 }
 
 impl<'a> TrainSet<'a> {
+    /// What the consistency loss compares `view` with: its depth or its mask (`obs`).
+    pub fn observation<'v>(&self, view: &'v ViewData) -> Observation<'v> {
+        match self.obs {
+            ObsKind::Depth => Observation::Depth(view.depth.as_deref().unwrap_or(&[])),
+            ObsKind::Mask => Observation::Mask(&view.mask),
+        }
+    }
+
     /// The training split of `data`, checked against `cfg`: at least two views per instance
     /// (one for multi-view settings is not enough) and at least `cfg.views`, depth images for
     /// depth observations, true poses for `gt-pose`, voxels for `3d`. `source` names the

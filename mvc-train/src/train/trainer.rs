@@ -18,7 +18,8 @@
 //! part reduces in a fixed order, so a step's results depend only on the state and the data.
 
 use anyhow::{Context, Result, anyhow, bail, ensure};
-use mvc_infer::consistency::{DepthSamples, Observation, RaySettings, View};
+use mvc_infer::consistency::{DepthSamples, RaySettings, View};
+use mvc_infer::consistency_lanes::PaddedGrid;
 use mvc_infer::geometry::{
     DEFAULT_DISTANCE, Mat3, Pose, Quat, Vec3, azimuth_elevation_quaternion_jacobian,
 };
@@ -26,7 +27,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::batch::{self, Batch, TrainSet};
-use super::config::{HypothesisGradient, ObsKind, Supervision, TrainConfig};
+use super::config::{HypothesisGradient, Supervision, TrainConfig};
 use super::hypotheses::{self, Baseline};
 use super::prior;
 use super::rng::{self, RngState};
@@ -391,12 +392,7 @@ impl Trainer {
                         View {
                             intrinsics: view.intrinsics,
                             pose: *pose,
-                            observation: match set.obs {
-                                ObsKind::Depth => {
-                                    Observation::Depth(view.depth.as_deref().unwrap_or(&[]))
-                                }
-                                ObsKind::Mask => Observation::Mask(&view.mask),
-                            },
+                            observation: set.observation(view),
                         }
                     })
                     .collect(),
@@ -440,31 +436,7 @@ impl Trainer {
             || shape.backward(&d_occ),
             || -> Result<StepStats> {
                 let hypothesis_costs = if exact {
-                    let candidates: Vec<Candidates<'_>> = (0..j_total)
-                        .map(|j| {
-                            let (slot, v) = batch.views[j];
-                            let view = &set.instances[batch.shapes[slot].0].views[v];
-                            Candidates {
-                                grid: grids[slot],
-                                intrinsics: view.intrinsics,
-                                observation: match set.obs {
-                                    ObsKind::Depth => {
-                                        Observation::Depth(view.depth.as_deref().unwrap_or(&[]))
-                                    }
-                                    ObsKind::Mask => Observation::Mask(&view.mask),
-                                },
-                                poses: (0..k)
-                                    .map(|h| Pose {
-                                        rotation: Quat::from_azimuth_elevation(
-                                            az[j * k + h],
-                                            el[j * k + h],
-                                        ),
-                                        translation: poses[j].translation,
-                                    })
-                                    .collect(),
-                            }
-                        })
-                        .collect();
+                    let candidates = hypothesis_candidates(set, batch, &grids, &poses, &az, &el);
                     Some(scoring::score(&candidates, &settings)?)
                 } else {
                     None
@@ -590,6 +562,39 @@ impl Trainer {
         shape_backward?;
         stats
     }
+}
+
+/// Every hypothesis of every verification view (`az`, `el`: `(views, K)`) as a candidate pose
+/// for [`scoring::score`], with the translation the view's loss used (`poses`).
+fn hypothesis_candidates<'a>(
+    set: &TrainSet<'a>,
+    batch: &Batch,
+    grids: &[PaddedGrid<'a>],
+    poses: &[Pose],
+    az: &[f32],
+    el: &[f32],
+) -> Vec<Candidates<'a>> {
+    let k = az.len() / poses.len().max(1);
+    batch
+        .views
+        .iter()
+        .zip(poses)
+        .enumerate()
+        .map(|(j, (&(slot, v), pose))| {
+            let view = &set.instances[batch.shapes[slot].0].views[v];
+            Candidates {
+                grid: grids[slot],
+                intrinsics: view.intrinsics,
+                observation: set.observation(view),
+                poses: (0..k)
+                    .map(|h| Pose {
+                        rotation: Quat::from_azimuth_elevation(az[j * k + h], el[j * k + h]),
+                        translation: pose.translation,
+                    })
+                    .collect(),
+            }
+        })
+        .collect()
 }
 
 /// gt-pose: the expected squared quaternion distance to the truth; fills the gradients and
